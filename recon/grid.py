@@ -1,0 +1,120 @@
+"""Grid geometry and the ternary occupancy grid (unknown / free / occupied), ROS conventions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Ternary cell values, as nav_msgs/OccupancyGrid: -1 unknown, 0 free, 100 occupied.
+UNKNOWN = np.int8(-1)
+FREE = np.int8(0)
+OCCUPIED = np.int8(100)
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Geometry of a row-major grid whose row 0 is the bottom row (y grows with the row index).
+
+    Cell ``(r, c)`` covers ``x in [ox + c*res, ox + (c+1)*res)`` and ``y in [oy + r*res, oy + (r+1)*res)``
+    with ``(ox, oy) = origin_xy_m`` the lower-left corner of cell (0, 0) [m] and ``res`` [m/cell].
+    """
+
+    rows: int
+    cols: int
+    resolution_m: float
+    origin_xy_m: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.rows, self.cols)
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """(width, height) [m]."""
+        return (self.cols * self.resolution_m, self.rows * self.resolution_m)
+
+    def cell_of(self, x_m, y_m):
+        """Cell indices (row, col) containing the points; arrays in, int arrays out (may be out of bounds)."""
+        ox, oy = self.origin_xy_m
+        col = np.floor((np.asarray(x_m, dtype=float) - ox) / self.resolution_m).astype(np.int64)
+        row = np.floor((np.asarray(y_m, dtype=float) - oy) / self.resolution_m).astype(np.int64)
+        return row, col
+
+    def center_of(self, row, col):
+        """World coordinates (x, y) [m] of cell centres."""
+        ox, oy = self.origin_xy_m
+        x = ox + (np.asarray(col, dtype=float) + 0.5) * self.resolution_m
+        y = oy + (np.asarray(row, dtype=float) + 0.5) * self.resolution_m
+        return x, y
+
+    def in_bounds(self, row, col):
+        """True where (row, col) is a cell of the grid."""
+        row = np.asarray(row)
+        col = np.asarray(col)
+        return (row >= 0) & (row < self.rows) & (col >= 0) & (col < self.cols)
+
+    def contains(self, x_m, y_m):
+        """True where the world point lies on the grid."""
+        return self.in_bounds(*self.cell_of(x_m, y_m))
+
+    def flat(self, row, col):
+        """Flat (row-major) index of in-bounds cells."""
+        return np.asarray(row, dtype=np.int64) * self.cols + np.asarray(col, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Window:
+    """A half-open rectangle of cells ``[row0, row1) x [col0, col1)``."""
+
+    row0: int
+    col0: int
+    row1: int
+    col1: int
+
+    @property
+    def slices(self) -> tuple[slice, slice]:
+        return (slice(self.row0, self.row1), slice(self.col0, self.col1))
+
+    @property
+    def empty(self) -> bool:
+        return self.row1 <= self.row0 or self.col1 <= self.col0
+
+    def padded(self, cells: int, spec: GridSpec) -> "Window":
+        """This window grown by ``cells`` on every side, clipped to the grid."""
+        return Window(
+            max(0, self.row0 - cells),
+            max(0, self.col0 - cells),
+            min(spec.rows, self.row1 + cells),
+            min(spec.cols, self.col1 + cells),
+        )
+
+    def union(self, other: "Window | None") -> "Window":
+        if other is None or other.empty:
+            return self
+        if self.empty:
+            return other
+        return Window(
+            min(self.row0, other.row0),
+            min(self.col0, other.col0),
+            max(self.row1, other.row1),
+            max(self.col1, other.col1),
+        )
+
+    @staticmethod
+    def bounding(rows: np.ndarray, cols: np.ndarray) -> "Window":
+        """The smallest window holding every given cell (empty window for no cells)."""
+        if len(rows) == 0:
+            return Window(0, 0, 0, 0)
+        return Window(int(rows.min()), int(cols.min()), int(rows.max()) + 1, int(cols.max()) + 1)
+
+
+def frontier_mask(cells: np.ndarray) -> np.ndarray:
+    """Frontier cells (Yamauchi 1997): free cells with at least one 4-neighbour that is unknown.
+
+    Cells beyond the grid edge count as known, so the map border is never a frontier.
+    """
+    unknown = cells == UNKNOWN
+    pad = np.pad(unknown, 1, constant_values=False)
+    near_unknown = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
+    return (cells == FREE) & near_unknown
