@@ -112,6 +112,14 @@ class FootprintMasks:
         self.offsets, self.lengths = self._build()
 
     @cached_property
+    def rotation(self) -> "FootprintMasks":
+        """Masks of turning in place: the union of the footprint over every heading is the circumscribed disk."""
+        if not self.footprint.heading_dependent:
+            return self
+        return FootprintMasks(Disk(self.footprint.circumscribed_radius_m), self.resolution_m,
+                              subcells=self.subcells, margin_m=self.margin_m)
+
+    @cached_property
     def reach_m(self) -> float:
         """The farthest a covered cell's centre can be from the pose [m] (bounds every mask)."""
         res = self.resolution_m

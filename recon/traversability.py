@@ -109,14 +109,10 @@ def _classify_exact(grid, spec, masks, x, y, yaw) -> np.ndarray:
 
 
 def classify_rotations(grid, spec, masks: FootprintMasks, x_m, y_m, clearance=None) -> np.ndarray:
-    """T of turning in place through every heading at N positions (free only if free at all heading bins)."""
+    """T of turning in place through every heading at N positions: the footprint swept over all headings is its
+    circumscribed disk, checked with the disk's own masks (free only if the whole disk is free)."""
     x = np.atleast_1d(np.asarray(x_m, dtype=float))
-    y = np.atleast_1d(np.asarray(y_m, dtype=float))
-    nh = masks.heading_bins
-    yaws = np.arange(nh) * (2 * math.pi / nh)
-    states = classify_poses(grid, spec, masks, np.repeat(x, nh), np.repeat(y, nh), np.tile(yaws, x.shape[0]),
-                            clearance)
-    return states.reshape(-1, nh).max(axis=1)
+    return classify_poses(grid, spec, masks.rotation, x, y_m, np.zeros(x.shape[0]), clearance)
 
 
 def segment_samples(starts: np.ndarray, ends: np.ndarray, step_m: float):

@@ -1,0 +1,73 @@
+"""Task-aware viewpoint gains psi(v; U): route coverage, frontier visibility, Euclidean distance (three tiers)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .grid import UNKNOWN, GridSpec
+
+
+def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.ndarray,
+                            targets_flat: np.ndarray) -> np.ndarray:
+    """Weight 1/(1+d_f)^2 of each frontier cell that faces U, 0 for the others; d_f in metres.
+
+    "Facing" is our reading of the paper: a frontier cell f faces its nearest target u when the unknown space
+    behind f opens towards u, i.e. the outward normal of f (the sum of unit vectors to its unknown 4-neighbours)
+    has a positive dot product with u - f; a target within one cell of f (f is next to, or is, a target) always
+    faces. d_f is the distance from f to that nearest target.
+    """
+    out = np.zeros(frontier_flat.shape[0])
+    if frontier_flat.size == 0 or targets_flat.size == 0:
+        return out
+    fr, fc = np.divmod(frontier_flat, spec.cols)
+    tr, tc = np.divmod(targets_flat, spec.cols)
+    tree = cKDTree(np.column_stack([tr, tc]))
+    d_cells, nearest = tree.query(np.column_stack([fr, fc]))
+    pad = np.pad(grid == UNKNOWN, 1, constant_values=False)
+    nr = pad[fr + 2, fc + 1].astype(float) - pad[fr, fc + 1]     # +row neighbour unknown minus -row neighbour
+    nc = pad[fr + 1, fc + 2].astype(float) - pad[fr + 1, fc]
+    dot = nr * (tr[nearest] - fr) + nc * (tc[nearest] - fc)
+    faces = (dot > 0) | (d_cells <= 1.5)
+    d_m = d_cells * spec.resolution_m
+    out[faces] = 1.0 / (1.0 + d_m[faces]) ** 2
+    return out
+
+
+def tiered_gain(coverage: np.ndarray, frontier: np.ndarray, d_min_m: np.ndarray, *, beta: float,
+                gamma: float) -> np.ndarray:
+    """psi = psi_C if psi_C > 0, else beta psi_F if psi_F > 0, else gamma / (1 + d_min)^2 (eq. gain)."""
+    euclid = gamma / (1.0 + np.asarray(d_min_m, dtype=float)) ** 2
+    return np.where(coverage > 0, coverage, np.where(frontier > 0, beta * frontier, euclid))
+
+
+def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis_cells: np.ndarray, vis_owner: np.ndarray, n_nodes: int,
+                    node_xy: np.ndarray, frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float,
+                    gamma: float, coverage_tier: bool = True) -> np.ndarray:
+    """psi(v; U) for every node at once.
+
+    ``vis_cells``/``vis_owner`` are every Vis(v) concatenated with the owning node. A node that observes no
+    unknown cell and no frontier cell carries no information and gets 0 whatever its distance to U (otherwise the
+    Euclidean tier would send the scout to viewpoints that cannot reveal anything). With ``U`` empty every gain
+    is 0. ``coverage_tier=False`` disables the route-coverage tier (Phase 2, whose targets are frontier cells).
+    """
+    if targets_flat.size == 0 or n_nodes == 0:
+        return np.zeros(n_nodes)
+    size = spec.rows * spec.cols
+    is_target = np.zeros(size, dtype=bool)
+    is_target[targets_flat] = True
+    weight = np.zeros(size)
+    weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat)
+    is_frontier = np.zeros(size, dtype=bool)
+    is_frontier[frontier_flat] = True
+    flat_grid = grid.reshape(-1)
+    informative = np.bincount(vis_owner, weights=(is_frontier[vis_cells] | (flat_grid[vis_cells] == UNKNOWN)),
+                              minlength=n_nodes) > 0
+    cov = np.bincount(vis_owner, weights=is_target[vis_cells], minlength=n_nodes) if coverage_tier \
+        else np.zeros(n_nodes)
+    front = np.bincount(vis_owner, weights=weight[vis_cells], minlength=n_nodes)
+    tr, tc = np.divmod(targets_flat, spec.cols)
+    tx, ty = spec.center_of(tr, tc)
+    d_min, _ = cKDTree(np.column_stack([tx, ty])).query(node_xy)
+    psi = tiered_gain(cov, front, d_min, beta=beta, gamma=gamma)
+    return np.where(informative, psi, 0.0)

@@ -1,0 +1,295 @@
+"""The two-phase scout planner (pure): Phase 1 route-biased, Phase 2 cluster-biased next-best-view selection."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .corridor import CorridorTargets, preferred_route, route_corridor
+from .footprint import Footprint, FootprintMasks
+from .gains import viewpoint_gains
+from .grid import UNKNOWN, GridSpec, Window, frontier_mask
+from .policies import Candidates, ViewpointPolicy
+from .scout_graph import ScoutGraph, SensorModel
+from .traversability import ClearanceField, clearance_cap_m
+
+#: Why a mission ended; stable codes in the manner of Nav2's error codes.
+REASONS = {
+    "validated": 0,
+    "no_positive_gain_viewpoint": 1,
+    "reconnection_attempts_exhausted": 2,
+    "iteration_cap": 3,
+}
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Tuning of the planner (the scenario's ``planner:`` block); distances in metres."""
+
+    eta: float = 5.0
+    beta: float = 1.0
+    gamma: float = 0.7
+    coverage_threshold: float = 0.98
+    max_reconnect_attempts: int = 8
+    max_iterations: int = 300
+    heading_bins: int = 72
+    candidate_spacing_m: float = 1.0
+    candidates_per_update: int = 24
+    planning_beams: int = 120
+    phase2: bool = True
+
+
+@dataclass(frozen=True)
+class Components:
+    """What the planner needs from the validator's components k: worker vertices among G_S nodes and labels."""
+
+    node_ids: np.ndarray
+    labels: np.ndarray
+    goal_labels: np.ndarray
+    all_connected: bool
+
+
+@dataclass(frozen=True)
+class Decision:
+    """``kind``: "goal" (drive ``path`` to ``node_id``), "components" (need the validator's components for the
+    current map before deciding) or "finish" (with ``reason``, a key of REASONS)."""
+
+    kind: str
+    node_id: int = -1
+    path: np.ndarray | None = None
+    reason: str = ""
+
+
+@dataclass
+class _Phase2State:
+    failed_attempts: int = 0
+    last_progress: tuple[int, int] | None = None
+
+
+class ScoutPlanner:
+    """Scout side of the method: maps T_s, G_S, gains, NBV selection and the phase logic.
+
+    Call :meth:`observe` after every map update and then :meth:`decide`; in Phase 2 (and at the transition)
+    ``decide`` first asks for the validator's components of the current map, then is called again with them.
+    """
+
+    def __init__(self, spec: GridSpec, scout_footprint: Footprint, sensor: SensorModel, worker_footprint: Footprint,
+                 worker_start_xy, goals_xy, scout_start, config: PlannerConfig, policy: ViewpointPolicy,
+                 seed: int = 0):
+        self.spec = spec
+        self.config = config
+        self.policy = policy
+        self.sensor = sensor
+        self.masks = FootprintMasks(scout_footprint, spec.resolution_m, heading_bins=config.heading_bins)
+        self.grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
+        self.clearance = ClearanceField(self.grid, spec, clearance_cap_m(self.masks))
+        planning = SensorModel(sensor.range_m, sensor.fov_rad, min(sensor.beams, config.planning_beams))
+        self.graph = ScoutGraph(spec, self.masks, planning, spacing_m=config.candidate_spacing_m,
+                                candidates_per_update=config.candidates_per_update,
+                                rng=np.random.default_rng(seed))
+        worker_masks = FootprintMasks(worker_footprint, spec.resolution_m, heading_bins=config.heading_bins)
+        self.worker_reach_m = worker_masks.reach_m
+        self.route_xy = preferred_route(worker_start_xy, goals_xy)
+        self.goals_xy = self.route_xy                       # g0 (worker start), g1..gm
+        self.corridor = CorridorTargets(spec, route_corridor(spec, worker_masks, self.route_xy),
+                                        pad_cells=int(math.ceil(sensor.range_m / spec.resolution_m)))
+        self.current = self.graph.add_node(scout_start, visited=True)
+        self.phase = 1
+        self.iterations = 0
+        self.coverage = 0.0
+        self.frontier = np.zeros(spec.shape, dtype=bool)
+        self.last_gains = np.zeros(0)
+        self._p2 = _Phase2State()
+        self._awaiting_components = False
+
+    # -- map ---------------------------------------------------------------------------------------------------
+    def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
+        """Copy a map patch into the planner's map; returns its window."""
+        win = Window(row0, col0, row0 + cells.shape[0], col0 + cells.shape[1])
+        self.grid[win.slices] = cells
+        return win
+
+    def observe(self, window: Window) -> None:
+        """Update the scout's traversability, frontiers and G_S for a map change inside ``window``."""
+        self.clearance.update(self.grid, window)
+        grown = window.padded(1, self.spec)
+        self.frontier[grown.slices] = frontier_mask(self.grid[grown.slices])
+        # frontier_mask on a sub-block treats its border as known: recompute the border rows/cols in context
+        self._fix_frontier_border(grown)
+        self.graph.update(self.grid, self.clearance, window, self.frontier)
+
+    def _fix_frontier_border(self, win: Window) -> None:
+        outer = win.padded(1, self.spec)
+        full = frontier_mask(self.grid[outer.slices])
+        r0, c0 = win.row0 - outer.row0, win.col0 - outer.col0
+        self.frontier[win.slices] = full[r0:r0 + win.row1 - win.row0, c0:c0 + win.col1 - win.col0]
+
+    # -- decisions ---------------------------------------------------------------------------------------------
+    def decide(self, components: Components | None = None) -> Decision:
+        """The next decision of the online policy pi_k (see the class docstring)."""
+        if self.iterations >= self.config.max_iterations:
+            return Decision("finish", reason="iteration_cap")
+        if self.phase == 1:
+            targets = self.corridor.targets(self.grid)
+            self.coverage = self.corridor.coverage(self.grid, targets)
+            if self.coverage < self.config.coverage_threshold:
+                gains = self._gains_for(targets, coverage_tier=True)
+                choice = self._select(gains)
+                if choice is not None:
+                    return choice
+            self.phase = 2                                   # transition: project G_S onto G_W
+            return Decision("components")
+        if components is None:
+            return Decision("components")
+        if components.all_connected:
+            return Decision("finish", reason="validated")
+        if not self.config.phase2:
+            return Decision("finish", reason="no_positive_gain_viewpoint")
+        if self._count_attempt(components):
+            return Decision("finish", reason="reconnection_attempts_exhausted")
+        choice = self._select(self._phase2_gains(components))
+        return choice if choice is not None else Decision("finish", reason="no_positive_gain_viewpoint")
+
+    def arrive(self, node_id: int) -> None:
+        """The scout reached viewpoint ``node_id``: it becomes the current node and is marked visited."""
+        self.current = node_id
+        self.graph.mark_visited(node_id)
+        self.iterations += 1
+
+    def _select(self, gains: np.ndarray) -> Decision | None:
+        self.last_gains = gains
+        dist, paths = self.graph.distances_from(self.current)
+        n = len(self.graph)
+        d = np.full(n, np.inf)
+        reach = np.fromiter(dist.keys(), dtype=np.int64, count=len(dist))
+        d[reach] = np.fromiter(dist.values(), dtype=float, count=len(dist))
+        cand = np.flatnonzero(~self.graph.visited & (gains > 0) & np.isfinite(d))
+        if cand.size == 0:
+            return None
+        c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand])
+        pick = self.policy.select(c)
+        if pick is None:
+            return None
+        nid = int(cand[pick])
+        return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
+
+    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> np.ndarray:
+        cells, owner = self.graph.vis_index()
+        return viewpoint_gains(self.grid, self.spec, cells, owner, len(self.graph), self.graph.poses[:, :2],
+                               np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta,
+                               gamma=self.config.gamma, coverage_tier=coverage_tier)
+
+    # -- Phase 2 -----------------------------------------------------------------------------------------------
+    def active_pair(self, components: Components) -> tuple[int, int] | None:
+        """The connection under search: the first consecutive goal pair not in one component."""
+        lab = components.goal_labels
+        for i in range(len(lab) - 1):
+            if lab[i] < 0 or lab[i + 1] < 0 or lab[i] != lab[i + 1]:
+                return i, i + 1
+        return None
+
+    def _phase2_gains(self, components: Components) -> np.ndarray:
+        """psi(v; U_2(v)): targets are frontier cells adjacent to or visible from the active goal components
+        other than v's home component H(v); candidates homed on a component outside the active connection
+        search get 0. While a goal of the active pair is not yet a worker vertex (its surroundings are unobserved),
+        the targets are instead the unknown cells within the worker's reach of that goal, with all three tiers."""
+        n = len(self.graph)
+        pair = self.active_pair(components)
+        if pair is None:
+            return np.zeros(n)
+        missing = [gi for gi in pair if components.goal_labels[gi] < 0]
+        if missing:
+            # a goal that is not yet a worker vertex: observe the cells its worker footprint needs to turn in place
+            return self._gains_for(self._goal_area_unknown(missing), coverage_tier=True)
+        groups = self._goal_groups(components)               # label -> vertex positions (k, 2), node ids
+        active = list(dict.fromkeys(int(components.goal_labels[gi]) for gi in pair))
+        frontier_flat = np.flatnonzero(self.frontier.reshape(-1))
+        front_of = {key: self._component_frontier(*groups[key], frontier_flat) for key in active}
+        home = self._homes(components, groups)
+        gains = np.zeros(n)
+        for key in active:
+            others = [front_of[k] for k in active if k != key]
+            targets = np.unique(np.concatenate(others)) if others else np.empty(0, dtype=np.int64)
+            mine = home == key
+            if targets.size and mine.any():
+                g = self._gains_for(targets, coverage_tier=False)
+                gains[mine] = g[mine]
+        return gains
+
+    def _goal_area_unknown(self, goal_indices: list[int]) -> np.ndarray:
+        """Flat indices of unknown cells within the worker's reach of the given goals (g0 = worker start)."""
+        res = self.spec.resolution_m
+        reach = int(math.ceil(self.worker_reach_m / res))
+        d = np.arange(-reach, reach + 1)
+        dr, dc = np.meshgrid(d, d, indexing="ij")
+        disk = np.hypot(dr, dc) * res <= self.worker_reach_m
+        out = []
+        for gi in goal_indices:
+            r, c = self.spec.cell_of(self.goals_xy[gi, 0], self.goals_xy[gi, 1])
+            rows, cols = r + dr[disk], c + dc[disk]
+            ok = self.spec.in_bounds(rows, cols)
+            flat = self.spec.flat(rows[ok], cols[ok])
+            out.append(flat[self.grid.reshape(-1)[flat] == UNKNOWN])
+        return np.unique(np.concatenate(out))
+
+    def _goal_groups(self, components: Components) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        groups = {}
+        for lab in np.unique(components.goal_labels[components.goal_labels >= 0]):
+            ids = components.node_ids[components.labels == lab]
+            ids = ids[ids >= 0]
+            goal_pts = self.goals_xy[components.goal_labels == lab]
+            groups[int(lab)] = (np.vstack([self.graph.poses[ids, :2], goal_pts]), ids)
+        return groups
+
+    def _component_frontier(self, points: np.ndarray, node_ids: np.ndarray, frontier_flat: np.ndarray) -> np.ndarray:
+        """F(H): frontier cells visible from the component's viewpoints or within the worker's reach of a vertex."""
+        if frontier_flat.size == 0:
+            return frontier_flat
+        fr, fc = np.divmod(frontier_flat, self.spec.cols)
+        fx, fy = self.spec.center_of(fr, fc)
+        d, _ = cKDTree(points).query(np.column_stack([fx, fy]), distance_upper_bound=self.worker_reach_m)
+        near = frontier_flat[np.isfinite(d)]
+        seen = [self.graph.vis[int(i)] for i in node_ids]
+        visible = np.intersect1d(np.concatenate(seen), frontier_flat) if seen else np.empty(0, dtype=np.int64)
+        return np.union1d(near, visible)
+
+    def _homes(self, components: Components, groups: dict) -> np.ndarray:
+        """H(v): v's own component when it is a worker vertex of a goal component, else the nearest goal group."""
+        n = len(self.graph)
+        home = np.full(n, -10**9, dtype=np.int64)
+        keys = sorted(groups)
+        if not keys:
+            return home
+        pts = np.vstack([groups[k][0] for k in keys])
+        owner = np.concatenate([np.full(groups[k][0].shape[0], k) for k in keys])
+        _, idx = cKDTree(pts).query(self.graph.poses[:, :2])
+        home[:] = owner[idx]
+        label_of = dict(zip(components.node_ids.tolist(), components.labels.tolist()))
+        for nid, lab in label_of.items():
+            if 0 <= nid < n and lab in groups:
+                home[nid] = lab
+        return home
+
+    def _count_attempt(self, components: Components) -> bool:
+        """Count a failed reconnection attempt; True when the budget is spent.
+
+        A Phase 2 observation is a failed attempt when it neither reduced the number of goal components nor grew
+        the active ones (our reading of the paper's "failed reconnection attempts"); progress resets the count.
+        """
+        lab = components.goal_labels
+        n_groups = len(set(lab.tolist()))
+        pair = self.active_pair(components)
+        active = {int(lab[i]) for i in pair if lab[i] >= 0} if pair else set()
+        size = int(np.isin(components.labels, list(active)).sum()) if active else 0
+        state = (-n_groups, size)
+        prev = self._p2.last_progress
+        if prev is not None:
+            if state[0] > prev[0] or (state[0] == prev[0] and state[1] > prev[1]):
+                self._p2.failed_attempts = 0
+            else:
+                self._p2.failed_attempts += 1
+        self._p2.last_progress = state if prev is None or state > prev else prev
+        return self._p2.failed_attempts >= self.config.max_reconnect_attempts

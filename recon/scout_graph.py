@@ -1,0 +1,197 @@
+"""The scout graph G_S: viewpoints in observed scout-free space, scout-safe straight edges, what each one sees."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+from scipy import ndimage
+from scipy.spatial import cKDTree
+
+from .footprint import FootprintMasks
+from .grid import FREE, GridSpec, Window
+from .traversability import T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations, classify_segments
+from .visibility import visible_cells
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Range [m], field of view [rad] centred on the heading, and the beams used to predict what a viewpoint sees."""
+
+    range_m: float
+    fov_rad: float
+    beams: int
+
+
+class ScoutGraph:
+    """G_S = (V_S, E_S) with v = (q_v, iota_v, psi_v) and the cells Vis(v) each viewpoint observes.
+
+    Nodes are never deleted once they are scout-free: visited and zero-gain nodes keep the graph's reachability.
+    ``update`` touches only what the changed map window can affect: candidates are sampled near frontier cells of
+    that window, edges are tried from new nodes and retried where a pending (unknown) edge crosses the window, and
+    Vis(v) is recomputed for nodes whose sensor range reaches it.
+    """
+
+    def __init__(self, spec: GridSpec, masks: FootprintMasks, sensor: SensorModel, *, spacing_m: float,
+                 candidates_per_update: int, rng: np.random.Generator):
+        self.spec = spec
+        self.masks = masks
+        self.sensor = sensor
+        self.spacing_m = float(spacing_m)
+        self.edge_radius_m = 3.0 * self.spacing_m
+        self.sample_radius_m = 0.5 * sensor.range_m
+        self.candidates_per_update = int(candidates_per_update)
+        self.rng = rng
+        self.graph = nx.Graph()
+        self.poses = np.empty((0, 3))
+        self.visited = np.empty(0, dtype=bool)
+        self.vis: list[np.ndarray] = []
+        self._pending: set[tuple[int, int]] = set()
+        self._tried: set[tuple[int, int]] = set()
+        self._vis_index: tuple[np.ndarray, np.ndarray] | None = None
+
+    # -- nodes -------------------------------------------------------------------------------------------------
+    def __len__(self) -> int:
+        return self.poses.shape[0]
+
+    def add_node(self, pose, *, visited: bool = False) -> int:
+        """Add a viewpoint and return its id (ids are 0, 1, 2, ... in insertion order)."""
+        nid = len(self)
+        self.poses = np.vstack([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
+        self.visited = np.append(self.visited, visited)
+        self.vis.append(np.empty(0, dtype=np.int64))
+        self.graph.add_node(nid)
+        self._vis_index = None
+        return nid
+
+    def mark_visited(self, nid: int) -> None:
+        self.visited[nid] = True
+
+    def vis_index(self) -> tuple[np.ndarray, np.ndarray]:
+        """All Vis(v) concatenated: (cells, owner node id), for gains computed with one bincount."""
+        if self._vis_index is None:
+            sizes = np.array([v.size for v in self.vis], dtype=np.int64)
+            cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
+            self._vis_index = (cells, np.repeat(np.arange(len(self.vis)), sizes))
+        return self._vis_index
+
+    # -- update ------------------------------------------------------------------------------------------------
+    def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray) -> list[int]:
+        """Bring G_S up to date after the map changed inside ``window``; returns the ids of new nodes."""
+        if window.empty:
+            return []
+        new_ids = self._sample_candidates(grid, clearance, window, frontier)
+        self._connect(grid, clearance, window, new_ids)
+        self._refresh_visibility(grid, window, new_ids)
+        return new_ids
+
+    def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
+        spec = self.spec
+        reach = int(math.ceil(self.sample_radius_m / spec.resolution_m))
+        area = window.padded(reach, spec)
+        front = frontier[area.slices]
+        if not front.any():
+            return []
+        # free cells within the sampling radius of a frontier cell of the changed area
+        dist, (near_r, near_c) = ndimage.distance_transform_edt(~front, return_indices=True)
+        eligible = (grid[area.slices] == FREE) & (dist * spec.resolution_m <= self.sample_radius_m)
+        rows, cols = np.nonzero(eligible)
+        if rows.size == 0:
+            return []
+        pick = self.rng.permutation(rows.size)[: 8 * self.candidates_per_update]
+        rows, cols = rows[pick], cols[pick]
+        x, y = spec.center_of(rows + area.row0, cols + area.col0)
+        ok = classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE
+        x, y, fr, fc = x[ok], y[ok], near_r[rows[ok], cols[ok]], near_c[rows[ok], cols[ok]]
+        fx, fy = spec.center_of(fr + area.row0, fc + area.col0)
+        taken = cKDTree(self.poses[:, :2]) if len(self) else None
+        chosen: list[int] = []
+        kept: list[tuple[float, float]] = []
+        for i in range(x.shape[0]):                      # over at most 8 K candidates, not over cells
+            if len(chosen) >= self.candidates_per_update:
+                break
+            if taken is not None and taken.query_ball_point((x[i], y[i]), self.spacing_m):
+                continue
+            if any(math.hypot(x[i] - a, y[i] - b) < self.spacing_m for a, b in kept):
+                continue
+            kept.append((x[i], y[i]))
+            yaw = math.atan2(fy[i] - y[i], fx[i] - x[i])
+            chosen.append(self.add_node((x[i], y[i], yaw)))
+        return chosen
+
+    def _connect(self, grid, clearance, window: Window, new_ids: list[int]) -> None:
+        if len(self) < 2:
+            return
+        tree = cKDTree(self.poses[:, :2])
+        pairs: set[tuple[int, int]] = set()
+        for nid in new_ids:
+            for other in tree.query_ball_point(self.poses[nid, :2], self.edge_radius_m):
+                if other != nid:
+                    pairs.add((min(nid, other), max(nid, other)))
+        # pending edges whose segment passes the changed area may have become decidable
+        grow = self.masks.reach_m
+        x0, y0 = self.spec.center_of(window.row0, window.col0)
+        x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
+        for u, v in self._pending:
+            (ax, ay), (bx, by) = self.poses[u, :2], self.poses[v, :2]
+            if min(ax, bx) - grow <= x1 and max(ax, bx) + grow >= x0 and min(ay, by) - grow <= y1 and \
+                    max(ay, by) + grow >= y0:
+                pairs.add((u, v))
+        pairs -= {p for p in pairs if p in self._tried and p not in self._pending}
+        if not pairs:
+            return
+        todo = sorted(pairs)
+        ends = np.array(todo)
+        states = classify_segments(grid, self.spec, self.masks, self.poses[ends[:, 0], :2], self.poses[ends[:, 1], :2],
+                                   clearance)
+        for (u, v), state in zip(todo, states):
+            self._tried.add((u, v))
+            if state == T_FREE:
+                self.graph.add_edge(u, v, weight=float(np.hypot(*(self.poses[u, :2] - self.poses[v, :2]))))
+                self._pending.discard((u, v))
+            elif state == T_UNKNOWN:
+                self._pending.add((u, v))
+            else:
+                self._pending.discard((u, v))
+
+    def _refresh_visibility(self, grid, window: Window, new_ids: list[int]) -> None:
+        x0, y0 = self.spec.center_of(window.row0, window.col0)
+        x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
+        r = self.sensor.range_m
+        p = self.poses
+        near = (p[:, 0] >= x0 - r) & (p[:, 0] <= x1 + r) & (p[:, 1] >= y0 - r) & (p[:, 1] <= y1 + r)
+        ids = np.union1d(np.flatnonzero(near), np.asarray(new_ids, dtype=np.int64))
+        if ids.size == 0:
+            return
+        seen = visible_cells(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,
+                             beams=self.sensor.beams)
+        for nid, cells in zip(ids, seen):
+            self.vis[int(nid)] = cells
+        self._vis_index = None
+
+    # -- queries -----------------------------------------------------------------------------------------------
+    def distances_from(self, source: int) -> tuple[dict[int, float], dict[int, list[int]]]:
+        """d*(v) and the node path to every node reachable from ``source`` (one Dijkstra)."""
+        return nx.single_source_dijkstra(self.graph, source, weight="weight")
+
+    def path_poses(self, node_path: list[int]) -> np.ndarray:
+        """Poses (n, 3) of a node path: heading along each segment, the target's own heading at the end."""
+        pts = self.poses[node_path, :2]
+        out = np.zeros((len(node_path), 3))
+        out[:, :2] = pts
+        if len(node_path) > 1:
+            d = np.diff(pts, axis=0)
+            out[:-1, 2] = np.arctan2(d[:, 1], d[:, 0])
+        out[-1, 2] = self.poses[node_path[-1], 2]
+        if len(node_path) > 1:
+            out[0, 2] = out[0, 2]
+        return out
+
+    def edges_array(self) -> np.ndarray:
+        e = np.array(sorted((min(u, v), max(u, v)) for u, v in self.graph.edges()), dtype=np.int64)
+        return e.reshape(-1, 2)
+
+
+__all__ = ["ScoutGraph", "SensorModel", "T_FREE", "T_OBSTRUCTED", "T_UNKNOWN"]

@@ -1,0 +1,45 @@
+"""The worker side of the method (pure): worker map T_w, G_W from G_S, connectivity repair, route extraction."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .footprint import Footprint, FootprintMasks
+from .grid import UNKNOWN, GridSpec, Window
+from .route import RouteResult, extract_route
+from .traversability import ClearanceField, clearance_cap_m
+from .worker_graph import WorkerGraph, WorkerGraphBuilder
+
+
+class WorkerValidator:
+    """Holds the worker's copy of the observed map and answers "which goals are connected, and by what route"."""
+
+    def __init__(self, spec: GridSpec, worker_footprint: Footprint, worker_start_xy, goals_xy, *,
+                 heading_bins: int = 72, attach_radius_m: float, bridge_radius_m: float):
+        self.spec = spec
+        self.masks = FootprintMasks(worker_footprint, spec.resolution_m, heading_bins=heading_bins)
+        self.grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
+        self.clearance = ClearanceField(self.grid, spec, clearance_cap_m(self.masks))
+        goals = np.vstack([np.asarray(worker_start_xy, dtype=float)[:2], np.asarray(goals_xy, dtype=float)])
+        self.builder = WorkerGraphBuilder(spec, self.masks, goals, attach_radius_m, bridge_radius_m)
+        self.last: WorkerGraph | None = None
+
+    def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
+        win = Window(row0, col0, row0 + cells.shape[0], col0 + cells.shape[1])
+        self.grid[win.slices] = cells
+        self.clearance.update(self.grid, win)
+        return win
+
+    def evaluate(self, node_ids: np.ndarray, poses: np.ndarray, edges: np.ndarray) -> WorkerGraph:
+        """G_W for the scout graph (ids, poses (n, 3), edges (e, 2) of ids) on the current worker map."""
+        order = np.argsort(node_ids)
+        ids, poses = node_ids[order], poses[order]
+        self.last = self.builder.build(self.grid, self.clearance, ids, poses, edges)
+        return self.last
+
+    def route(self, wg: WorkerGraph | None = None) -> RouteResult:
+        wg = wg if wg is not None else self.last
+        if wg is None:
+            m = len(self.builder.goals_xy)
+            return RouteResult("unresolved", None, 0.0, [], [(i, i + 1) for i in range(m - 1)])
+        return extract_route(wg, self.grid, self.spec, self.masks, self.clearance)

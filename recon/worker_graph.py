@@ -1,0 +1,231 @@
+"""The worker graph G_W projected from G_S, goal vertices, connectivity repair by a worker planner, components."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+from networkx.utils import UnionFind
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from .footprint import FootprintMasks
+from .grid import GridSpec, Window
+from .traversability import T_FREE, ClearanceField, classify_rotations, classify_segments, path_sweep_state
+
+
+def goal_vertex(i: int) -> int:
+    """Vertex id of goal i in G_W (0 = the worker start): negative, so it never collides with a G_S id."""
+    return -1 - i
+
+
+@dataclass
+class WorkerGraph:
+    """G_W: networkx graph (edge attrs ``weight`` [m] and ``path`` (k, 2) waypoints [m]), vertex positions,
+    the union-find of its components, and which goals are worker vertices."""
+
+    graph: nx.Graph
+    positions: dict[int, tuple[float, float]]
+    components: UnionFind
+    goal_ok: np.ndarray
+    bridges: int = 0
+    bridge_attempts: int = 0
+
+    def label_of(self, vertex: int) -> int:
+        """A stable component label: the smallest vertex id of the component, shifted to be >= 0."""
+        return self._labels()[vertex]
+
+    def _labels(self) -> dict[int, int]:
+        labels: dict[int, int] = {}
+        for comp in self.components.to_sets():
+            lab = min(comp) + len(self.goal_ok)          # goal ids are -1..-(m+1): labels stay >= 0
+            for v in comp:
+                labels[v] = lab
+        return labels
+
+    def goal_labels(self) -> np.ndarray:
+        labels = self._labels()
+        return np.array([labels[goal_vertex(i)] if self.goal_ok[i] else -1 for i in range(len(self.goal_ok))],
+                        dtype=np.int64)
+
+    def all_goals_connected(self) -> bool:
+        lab = self.goal_labels()
+        return bool(self.goal_ok.all()) and bool((lab == lab[0]).all())
+
+    def goal_components(self) -> list[set[int]]:
+        """H: vertex sets of the components that contain at least one goal vertex, in goal order."""
+        seen, out = set(), []
+        for i in range(len(self.goal_ok)):
+            if not self.goal_ok[i]:
+                continue
+            root = self.components[goal_vertex(i)]
+            if root in seen:
+                continue
+            seen.add(root)
+            out.append({v for v in self.graph.nodes if self.components[v] == root})
+        return out
+
+
+@dataclass
+class WorkerGraphBuilder:
+    """Builds G_W on the worker's observed map: vertices worker-free (turning in place included), edges whose
+    swept worker footprint is free, goal vertices attached with the same check, then connectivity repair."""
+
+    spec: GridSpec
+    masks: FootprintMasks
+    goals_xy: np.ndarray                    # (m+1, 2): worker start first
+    attach_radius_m: float
+    bridge_radius_m: float
+    max_bridges_per_build: int = 12
+    _edge_cache: dict = field(default_factory=dict)
+
+    def build(self, grid: np.ndarray, clearance: ClearanceField, node_ids: np.ndarray, poses: np.ndarray,
+              edges: np.ndarray) -> WorkerGraph:
+        g = nx.Graph()
+        positions: dict[int, tuple[float, float]] = {}
+        ok = classify_rotations(grid, self.spec, self.masks, poses[:, 0], poses[:, 1], clearance) == T_FREE
+        ids = node_ids[ok]
+        for nid, (x, y) in zip(ids.tolist(), poses[ok, :2].tolist()):
+            g.add_node(nid)
+            positions[nid] = (x, y)
+        goal_ok = classify_rotations(grid, self.spec, self.masks, self.goals_xy[:, 0], self.goals_xy[:, 1],
+                                     clearance) == T_FREE
+        for i in np.flatnonzero(goal_ok):
+            g.add_node(goal_vertex(int(i)))
+            positions[goal_vertex(int(i))] = tuple(self.goals_xy[i])
+        # G_S edges between worker vertices, then goal attachments to nearby worker vertices
+        pairs = [(int(u), int(v)) for u, v in edges if u in positions and v in positions]
+        if len(ids):
+            tree = cKDTree(poses[ok, :2])
+            for i in np.flatnonzero(goal_ok):
+                for j in tree.query_ball_point(self.goals_xy[i], self.attach_radius_m):
+                    pairs.append((goal_vertex(int(i)), int(ids[j])))
+        for i in np.flatnonzero(goal_ok):                  # goals may see each other directly
+            for j in np.flatnonzero(goal_ok):
+                if i < j and np.hypot(*(self.goals_xy[i] - self.goals_xy[j])) <= self.attach_radius_m:
+                    pairs.append((goal_vertex(int(i)), goal_vertex(int(j))))
+        self._add_checked_edges(g, positions, pairs, grid, clearance)
+        uf = UnionFind(g.nodes)
+        for u, v in g.edges:
+            uf.union(u, v)
+        wg = WorkerGraph(g, positions, uf, goal_ok)
+        self._repair(wg, grid, clearance)
+        return wg
+
+    def _add_checked_edges(self, g, positions, pairs, grid, clearance) -> None:
+        todo = [p for p in pairs if self._edge_cache.get(p) != T_FREE]
+        if todo:
+            a = np.array([positions[u] for u, _ in todo])
+            b = np.array([positions[v] for _, v in todo])
+            for p, s in zip(todo, classify_segments(grid, self.spec, self.masks, a, b, clearance)):
+                self._edge_cache[p] = s            # free stays free: cells only ever become better known
+        for u, v in pairs:
+            if self._edge_cache.get((u, v)) == T_FREE:
+                pu, pv = np.array(positions[u]), np.array(positions[v])
+                g.add_edge(u, v, weight=float(np.hypot(*(pu - pv))), path=np.vstack([pu, pv]))
+
+    def _repair(self, wg: WorkerGraph, grid, clearance) -> None:
+        """Bridge nearby components with a worker planner on the observed map (connectivity repair).
+
+        Only pairs that involve a goal-containing component are tried, nearest first, at most
+        ``max_bridges_per_build`` per build; a successful bridge is a worker edge carrying its waypoints.
+        """
+        for _ in range(self.max_bridges_per_build):
+            pair = self._closest_goal_pair(wg)
+            if pair is None:
+                return
+            u, v = pair
+            wg.bridge_attempts += 1
+            path = self.plan(grid, clearance, np.array(wg.positions[u]), np.array(wg.positions[v]))
+            key = ("bridge", min(u, v), max(u, v))
+            if path is None:
+                self._edge_cache[key] = "failed"
+                continue
+            length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+            wg.graph.add_edge(u, v, weight=length, path=path if u < v else path[::-1].copy(), bridge=True)
+            wg.components.union(u, v)
+            wg.bridges += 1
+
+    def _closest_goal_pair(self, wg: WorkerGraph) -> tuple[int, int] | None:
+        sets = list(wg.components.to_sets())
+        if len(sets) < 2:
+            return None
+        goal_roots = {wg.components[goal_vertex(i)] for i in np.flatnonzero(wg.goal_ok)}
+        best = None
+        trees = [(s, np.array(sorted(s)), cKDTree(np.array([wg.positions[v] for v in sorted(s)]))) for s in sets]
+        for i, (si, vi, ti) in enumerate(trees):
+            if wg.components[next(iter(si))] not in goal_roots:
+                continue
+            for j, (sj, vj, tj) in enumerate(trees):
+                if j == i or (j < i and wg.components[next(iter(sj))] in goal_roots):
+                    continue
+                d, k = ti.query(tj.data, distance_upper_bound=self.bridge_radius_m)
+                finite = np.isfinite(d)
+                for jj in np.flatnonzero(finite)[np.argsort(d[finite])]:
+                    u, v = int(vi[k[jj]]), int(vj[jj])
+                    if self._edge_cache.get(("bridge", min(u, v), max(u, v))) == "failed":
+                        continue
+                    if best is None or d[jj] < best[0]:
+                        best = (float(d[jj]), u, v)
+                    break
+        return None if best is None else (best[1], best[2])
+
+    def plan(self, grid, clearance, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
+        """Worker local planner: shortest 8-connected path through cells where the worker can turn in place,
+        in a window around the two ends (Dijkstra of scipy = A* with a zero heuristic), simplified by
+        line-of-sight shortcuts and certified by the swept check. Returns waypoints (k, 2) [m] or None."""
+        spec = self.spec
+        (r0, r1), (c0, c1) = spec.cell_of(np.array([start_xy[0], goal_xy[0]]), np.array([start_xy[1], goal_xy[1]]))
+        pad = int(math.ceil(0.5 * self.bridge_radius_m / spec.resolution_m))
+        win = Window(min(r0, r1), min(c0, c1), max(r0, r1) + 1, max(c0, c1) + 1).padded(pad, spec)
+        rows, cols = np.mgrid[win.row0:win.row1, win.col0:win.col1]
+        x, y = spec.center_of(rows.ravel(), cols.ravel())
+        ok = (classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE).reshape(rows.shape)
+        h, w = ok.shape
+        idx = np.arange(h * w).reshape(h, w)
+        src_list, dst_list, wts = [], [], []
+        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            c_lo, c_hi = max(0, -dc), w - max(0, dc)          # cells (r, c) whose neighbour (r+dr, c+dc) exists
+            a, ia = ok[: h - dr, c_lo:c_hi], idx[: h - dr, c_lo:c_hi]
+            b, ib = ok[dr:, c_lo + dc:c_hi + dc], idx[dr:, c_lo + dc:c_hi + dc]
+            both = a & b
+            src_list.append(ia[both])
+            dst_list.append(ib[both])
+            wts.append(np.full(int(both.sum()), math.hypot(dr, dc) * spec.resolution_m))
+        src, dst, wt = np.concatenate(src_list), np.concatenate(dst_list), np.concatenate(wts)
+        graph = coo_matrix((wt, (src, dst)), shape=(h * w, h * w)).tocsr()
+        s = (r0 - win.row0) * w + (c0 - win.col0)
+        t = (r1 - win.row0) * w + (c1 - win.col0)
+        if not (ok.ravel()[s] and ok.ravel()[t]):
+            return None
+        _, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
+        if pred[t] < 0 and s != t:
+            return None
+        chain = [t]
+        while chain[-1] != s:
+            chain.append(int(pred[chain[-1]]))
+        cells = np.array(chain[::-1])
+        cx, cy = spec.center_of(cells // w + win.row0, cells % w + win.col0)
+        pts = np.column_stack([cx, cy])
+        pts[0], pts[-1] = start_xy, goal_xy
+        path = self._shortcut(grid, clearance, pts)
+        segs, turns = path_sweep_state(grid, spec, self.masks, path, clearance)
+        if (segs != T_FREE).any() or (turns != T_FREE).any():
+            return None
+        return path
+
+    def _shortcut(self, grid, clearance, pts: np.ndarray) -> np.ndarray:
+        """Greedy line-of-sight simplification: from each kept point jump to the farthest point with a free sweep."""
+        keep = [0]
+        n = pts.shape[0]
+        while keep[-1] < n - 1:
+            i = keep[-1]
+            cand = np.arange(i + 1, n)
+            states = classify_segments(grid, self.spec, self.masks, np.repeat(pts[i:i + 1], cand.size, axis=0),
+                                       pts[cand], clearance)
+            free = cand[states == T_FREE]
+            keep.append(int(free.max()) if free.size else i + 1)
+        return pts[keep]

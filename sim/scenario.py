@@ -1,0 +1,363 @@
+"""Scenario files: parse and validate the mission YAML (DESIGN.md section 4) into frozen specs."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import MapLoadError, ScenarioError
+from .maps import MOVINGAI_SUFFIXES, WorldMap, load_world
+
+log = logging.getLogger(__name__)
+
+FOOTPRINT_KINDS = ("disk", "rectangle")
+_TOP_KEYS = ("name", "world", "map_resolution", "scout", "worker", "goals", "planner")
+_FOOTPRINT_KEYS = {"disk": ("type", "radius"), "rectangle": ("type", "length", "width")}
+_SENSOR_KEYS = ("range", "fov_deg", "fov_rad", "beams")
+
+
+@dataclass(frozen=True)
+class FootprintSpec:
+    """A robot footprint: ``disk`` of ``radius_m`` [m], or ``rectangle`` of ``length_m`` (along the
+    heading) by ``width_m`` [m], centred on the robot's reference point."""
+
+    kind: str
+    radius_m: float | None = None
+    length_m: float | None = None
+    width_m: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario-file form, ``{type: disk, radius: R}`` or ``{type: rectangle, length, width}``."""
+        if self.kind == "disk":
+            return {"type": "disk", "radius": self.radius_m}
+        return {"type": "rectangle", "length": self.length_m, "width": self.width_m}
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """The scout's range sensor: ``range_m`` [m], angular field of view ``fov_rad`` [rad] centred
+    on the heading (0 < fov <= 2 pi), and ``beams`` rays spread over it."""
+
+    range_m: float
+    fov_rad: float
+    beams: int
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Planner tuning (paper, section Method). ``bridge_radius_m`` 0.0 means 2 x the sensor range
+    (resolved by the planner); ``candidate_spacing_m`` [m] is the viewpoint sampling spacing."""
+
+    eta: float = 5.0
+    beta: float = 1.0
+    gamma: float = 0.7
+    coverage_threshold: float = 0.98
+    max_reconnect_attempts: int = 8
+    max_iterations: int = 300
+    heading_bins: int = 72
+    candidate_spacing_m: float = 1.0
+    candidates_per_update: int = 24
+    bridge_radius_m: float = 0.0
+    planning_beams: int = 120
+
+
+# name -> (lower bound, lower bound inclusive, upper bound or None); ints are all >= 1.
+_PLANNER_BOUNDS = {
+    "eta": (0.0, True, None),
+    "beta": (0.0, False, None),
+    "gamma": (0.0, False, None),
+    "coverage_threshold": (0.0, False, 1.0),
+    "candidate_spacing_m": (0.0, False, None),
+    "bridge_radius_m": (0.0, True, None),
+}
+_PLANNER_FIELDS = {f.name: type(f.default) for f in dataclasses.fields(PlannerParams)}
+
+Pose2D = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated mission: the ground-truth world, both robots, the ordered goals and the planner
+    parameters. Poses are ``(x_m, y_m, yaw_rad)`` and goals ``(x_m, y_m)`` in the map frame;
+    ``map_resolution_m`` is the mapper's grid [m]; ``path`` is the scenario file."""
+
+    name: str
+    path: Path
+    world: WorldMap
+    map_resolution_m: float
+    scout_starts: tuple[Pose2D, ...]
+    scout_footprint: FootprintSpec
+    sensor: SensorSpec
+    worker_start: Pose2D
+    worker_footprint: FootprintSpec
+    goals: tuple[tuple[float, float], ...]
+    planner: PlannerParams
+
+    def scout_start(self, index: int = 0) -> Pose2D:
+        """The scout start pose number ``index`` (``--start-index``); ScenarioError if out of range."""
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(self.scout_starts):
+            raise ScenarioError(
+                str(self.path), "scout.starts",
+                f"start index {index!r} is out of range: the scenario has {len(self.scout_starts)} start(s)",
+            )
+        return self.scout_starts[index]
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain (JSON/msgpack-able) scenario dict; ``scenario_from_dict`` rebuilds an equal Scenario.
+
+        The world map is referred to by its absolute path; the field of view is given as ``fov_rad``
+        so the round trip is exact.
+        """
+        if not self.world.source:
+            raise ScenarioError(str(self.path), "world.map", "the world was built in memory: no map file to refer to")
+        world: dict[str, Any] = {"map": self.world.source}
+        if Path(self.world.source).suffix.lower() in MOVINGAI_SUFFIXES:
+            world["resolution"] = self.world.resolution_m
+        return {
+            "name": self.name,
+            "world": world,
+            "map_resolution": self.map_resolution_m,
+            "scout": {
+                "starts": [list(pose) for pose in self.scout_starts],
+                "footprint": self.scout_footprint.to_dict(),
+                "sensor": {"range": self.sensor.range_m, "fov_rad": self.sensor.fov_rad, "beams": self.sensor.beams},
+            },
+            "worker": {"start": list(self.worker_start), "footprint": self.worker_footprint.to_dict()},
+            "goals": [list(goal) for goal in self.goals],
+            "planner": dataclasses.asdict(self.planner),
+        }
+
+
+class _Parser:
+    """Field readers that raise ``ScenarioError(label, field, reason)`` on the first bad value."""
+
+    def __init__(self, label: str):
+        self.label = label
+
+    def fail(self, field: str, reason: str) -> ScenarioError:
+        return ScenarioError(self.label, field, reason)
+
+    def mapping(self, value: Any, field: str, known: tuple[str, ...]) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(field, f"must be a mapping, got {_kind(value)}")
+        for key in value:
+            if key not in known:
+                prefix = f"{field}." if field else ""
+                raise self.fail(f"{prefix}{key}", f"unknown key (known: {', '.join(known)})")
+        return value
+
+    def required(self, block: dict, key: str, field: str) -> Any:
+        if key not in block or block[key] is None:
+            raise self.fail(field, "required field is missing")
+        return block[key]
+
+    def number(self, value: Any, field: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(field, f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise self.fail(field, f"must be finite, got {value!r}")
+        return float(value)
+
+    def positive(self, value: Any, field: str) -> float:
+        number = self.number(value, field)
+        if number <= 0:
+            raise self.fail(field, f"must be positive, got {value!r}")
+        return number
+
+    def integer(self, value: Any, field: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(field, f"must be an integer, got {value!r}")
+        return value
+
+    def vector(self, value: Any, field: str, form: str) -> tuple[float, ...]:
+        size = form.count(",") + 1
+        if (
+            not isinstance(value, (list, tuple))
+            or len(value) != size
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
+        ):
+            raise self.fail(field, f"must be {size} numbers {form}, got {value!r}")
+        for v in value:
+            if not math.isfinite(v):
+                raise self.fail(field, f"must be finite numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def footprint(self, value: Any, field: str) -> FootprintSpec:
+        if not isinstance(value, dict):
+            raise self.fail(field, f"must be a mapping, got {_kind(value)}")
+        kind = self.required(value, "type", f"{field}.type")
+        if kind not in FOOTPRINT_KINDS:
+            raise self.fail(f"{field}.type", f"must be one of {', '.join(FOOTPRINT_KINDS)}, got {kind!r}")
+        self.mapping(value, field, _FOOTPRINT_KEYS[kind])
+        sizes = {
+            key: self.positive(self.required(value, key, f"{field}.{key}"), f"{field}.{key}")
+            for key in _FOOTPRINT_KEYS[kind][1:]
+        }
+        if kind == "disk":
+            return FootprintSpec("disk", radius_m=sizes["radius"])
+        return FootprintSpec("rectangle", length_m=sizes["length"], width_m=sizes["width"])
+
+    def sensor(self, value: Any, field: str) -> SensorSpec:
+        block = self.mapping(value, field, _SENSOR_KEYS)
+        range_m = self.positive(self.required(block, "range", f"{field}.range"), f"{field}.range")
+        beams = self.integer(self.required(block, "beams", f"{field}.beams"), f"{field}.beams")
+        if beams < 1:
+            raise self.fail(f"{field}.beams", f"must be a positive integer, got {beams!r}")
+        if "fov_deg" in block and "fov_rad" in block:
+            raise self.fail(field, "give either fov_deg or fov_rad, not both")
+        if "fov_rad" in block:
+            fov_rad = self.number(block["fov_rad"], f"{field}.fov_rad")
+            if not 0.0 < fov_rad <= 2.0 * math.pi:
+                raise self.fail(f"{field}.fov_rad", f"must be in (0, 2 pi] radians, got {block['fov_rad']!r}")
+        else:
+            fov_deg = self.number(block.get("fov_deg", 360.0), f"{field}.fov_deg")
+            if not 0.0 < fov_deg <= 360.0:
+                raise self.fail(f"{field}.fov_deg", f"must be in (0, 360] degrees, got {block['fov_deg']!r}")
+            fov_rad = math.radians(fov_deg)
+        return SensorSpec(range_m=range_m, fov_rad=fov_rad, beams=beams)
+
+    def planner(self, value: Any, field: str) -> PlannerParams:
+        block = self.mapping({} if value is None else value, field, tuple(_PLANNER_FIELDS))
+        params = {}
+        for key, raw in block.items():
+            name = f"{field}.{key}"
+            if _PLANNER_FIELDS[key] is int:
+                number = self.integer(raw, name)
+                if number < 1:
+                    raise self.fail(name, f"must be >= 1, got {raw!r}")
+            else:
+                number = self.number(raw, name)
+                low, inclusive, high = _PLANNER_BOUNDS[key]
+                if high is not None and not (low < number <= high):
+                    raise self.fail(name, f"must be in ({low:g}, {high:g}], got {raw!r}")
+                if number < low or (number == low and not inclusive):
+                    raise self.fail(name, f"must be {'>=' if inclusive else '>'} {low:g}, got {raw!r}")
+            params[key] = number
+        return PlannerParams(**params)
+
+    def world(self, value: Any, base_dir: Path) -> WorldMap:
+        block = self.mapping(value, "world", ("map", "resolution"))
+        name = self.required(block, "map", "world.map")
+        if not isinstance(name, str) or not name:
+            raise self.fail("world.map", f"must be a path to a map file, got {name!r}")
+        if Path(name).suffix.lower() in MOVINGAI_SUFFIXES:
+            self.positive(self.required(block, "resolution", "world.resolution"), "world.resolution")
+        elif "resolution" in block:
+            raise self.fail("world.resolution", "only for MovingAI maps: a map_server YAML sets its own resolution")
+        try:
+            return load_world(block, base_dir)
+        except MapLoadError as exc:
+            raise self.fail("world.map", str(exc)) from exc
+
+    def placed(self, world: WorldMap, xy: tuple[float, ...], field: str) -> None:
+        """Check that a start or goal lies on a free cell of the ground truth."""
+        x, y = xy[0], xy[1]
+        if not world.contains(x, y):
+            raise self.fail(field, f"position ({x!r}, {y!r}) m lies outside the map")
+        row, col = world.cell_of(x, y)
+        if world.obstacles[row, col]:
+            raise self.fail(field, f"position ({x!r}, {y!r}) m is on an obstacle cell (row {row}, col {col})")
+
+
+def _kind(value: Any) -> str:
+    return "nothing" if value is None else type(value).__name__
+
+
+def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
+    p = _Parser(label)
+    if not isinstance(doc, dict):
+        raise p.fail("<root>", f"must be a mapping, got {_kind(doc)}")
+    top = p.mapping(doc, "", _TOP_KEYS)
+    name = p.required(top, "name", "name")
+    if not isinstance(name, str) or not name:
+        raise p.fail("name", f"must be a non-empty string, got {name!r}")
+
+    world = p.world(p.required(top, "world", "world"), base_dir)
+    if top.get("map_resolution") is None:
+        map_resolution_m = world.resolution_m
+    else:
+        map_resolution_m = p.positive(top["map_resolution"], "map_resolution")
+
+    scout = p.mapping(p.required(top, "scout", "scout"), "scout", ("start", "starts", "footprint", "sensor"))
+    if "start" in scout and "starts" in scout:
+        raise p.fail("scout", "give either start or starts, not both")
+    if "starts" in scout:
+        starts = scout["starts"]
+        if not isinstance(starts, list) or not starts:
+            raise p.fail("scout.starts", f"must be a non-empty list of [x, y, yaw], got {starts!r}")
+        start_fields = [f"scout.starts[{i}]" for i in range(len(starts))]
+    else:
+        starts = [p.required(scout, "start", "scout.start")]
+        start_fields = ["scout.start"]
+    scout_starts = tuple(p.vector(s, f, "[x, y, yaw]") for s, f in zip(starts, start_fields))
+    scout_footprint = p.footprint(p.required(scout, "footprint", "scout.footprint"), "scout.footprint")
+    sensor = p.sensor(p.required(scout, "sensor", "scout.sensor"), "scout.sensor")
+
+    worker = p.mapping(p.required(top, "worker", "worker"), "worker", ("start", "footprint"))
+    worker_start = p.vector(p.required(worker, "start", "worker.start"), "worker.start", "[x, y, yaw]")
+    worker_footprint = p.footprint(p.required(worker, "footprint", "worker.footprint"), "worker.footprint")
+    if worker_footprint.kind != "rectangle":
+        reason = f"the worker footprint must be a rectangle, got {worker_footprint.kind!r}"
+        raise p.fail("worker.footprint.type", reason)
+
+    goals_raw = p.required(top, "goals", "goals")
+    if not isinstance(goals_raw, list) or not goals_raw:
+        raise p.fail("goals", f"must be a non-empty list of [x, y], got {goals_raw!r}")
+    goals = tuple(p.vector(g, f"goals[{i}]", "[x, y]") for i, g in enumerate(goals_raw))
+    planner = p.planner(top.get("planner"), "planner")
+
+    for pose, field in zip(scout_starts, start_fields):
+        p.placed(world, pose, field)
+    p.placed(world, worker_start, "worker.start")
+    for i, goal in enumerate(goals):
+        p.placed(world, goal, f"goals[{i}]")
+
+    return Scenario(
+        name=name, path=path, world=world, map_resolution_m=map_resolution_m,
+        scout_starts=scout_starts, scout_footprint=scout_footprint, sensor=sensor,
+        worker_start=worker_start, worker_footprint=worker_footprint,
+        goals=goals, planner=planner,
+    )  # fmt: skip
+
+
+def scenario_from_dict(d: dict, base_dir: Path, path_label: str) -> Scenario:
+    """Validate a scenario dict (the YAML schema, or ``Scenario.to_dict()``) into a Scenario.
+
+    Relative map paths are resolved against ``base_dir``; errors name ``path_label``, and the
+    Scenario's ``path`` is ``base_dir / path_label``. Raises ``ScenarioError``.
+    """
+    base_dir = Path(base_dir)
+    return _build(d, base_dir, str(path_label), base_dir / path_label)
+
+
+def load_scenario(path) -> Scenario:
+    """Load and validate a scenario YAML file; paths inside it are relative to the file.
+
+    Errors name the file as given, e.g. ``single_passage.yaml: scout.footprint.radius: must be
+    positive, got -0.3``. Raises ``ScenarioError``.
+    """
+    path = Path(path)
+    label = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError as exc:
+        raise ScenarioError(label, "<file>", "no such file") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(label, "<file>", f"cannot read: {getattr(exc, 'strerror', None) or exc}") from exc
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
+        raise ScenarioError(label, "<file>", f"not valid YAML: {where}{problem}") from exc
+    scenario = _build(doc, path.parent, label, path.resolve())
+    log.debug("loaded scenario %r from %s: %d goal(s), %d scout start(s)",
+              scenario.name, path, len(scenario.goals), len(scenario.scout_starts))
+    return scenario

@@ -1,0 +1,76 @@
+"""SimpleSim: the ground-truth world, the scout's lidar and its motion, refusing motions that collide."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from recon.footprint import FootprintMasks, footprint_from_spec
+from recon.grid import GridSpec
+from recon.mapping import beam_angles, scan_ranges
+from recon.traversability import T_FREE, ClearanceField, clearance_cap_m, path_sweep_state
+
+from .errors import MotionError
+from .scenario import FootprintSpec, Scenario, SensorSpec
+
+
+def footprint_of(spec: FootprintSpec):
+    """The core footprint of a scenario footprint block."""
+    return footprint_from_spec(spec.kind, radius_m=spec.radius_m, length_m=spec.length_m, width_m=spec.width_m)
+
+
+class SimpleSim:
+    """A 2-D occupancy-grid world with one scout.
+
+    Ground truth: every map cell that is not free (occupied, unknown, scale values) is an obstacle, and so is
+    everything beyond the map edge. The scout follows piecewise-straight paths with its heading along each
+    segment and turns in place at waypoints; a path whose swept footprint touches an obstacle raises
+    :class:`MotionError` and the scout stays where it was. Travel distance accumulates in ``distance_m``.
+    """
+
+    def __init__(self, scenario: Scenario, start_index: int = 0):
+        world = scenario.world
+        if world.origin_yaw_rad != 0.0:
+            raise MotionError(f"{world.source}: a rotated map origin (yaw {world.origin_yaw_rad}) is not supported")
+        self.spec = GridSpec(world.shape[0], world.shape[1], world.resolution_m, tuple(world.origin_xy_m))
+        self.obstacles = world.obstacles
+        self.sensor: SensorSpec = scenario.sensor
+        self.masks = FootprintMasks(footprint_of(scenario.scout_footprint), world.resolution_m,
+                                    heading_bins=scenario.planner.heading_bins)
+        truth = np.where(self.obstacles, np.int8(100), np.int8(0))
+        self._truth = truth
+        self._clearance = ClearanceField(truth, self.spec, clearance_cap_m(self.masks))
+        self.pose = tuple(float(v) for v in scenario.scout_start(start_index))
+        self.distance_m = 0.0
+        self.path_xy = [self.pose[:2]]
+
+    def scan(self) -> tuple[np.ndarray, np.ndarray]:
+        """(beam angles [rad] in the map frame, ranges [m], inf where nothing is within range) at the pose."""
+        angles = beam_angles(self.pose[2], self.sensor.fov_rad, self.sensor.beams)
+        return angles, scan_ranges(self.obstacles, self.spec, self.pose, angles, self.sensor.range_m)
+
+    def check_path(self, path: np.ndarray) -> None:
+        """Raise MotionError unless the swept footprint along ``path`` (n, 3) is free on the ground truth."""
+        pts = np.vstack([np.asarray(self.pose[:2]), np.asarray(path, dtype=float)[:, :2]])
+        segs, turns = path_sweep_state(self._truth, self.spec, self.masks, pts, self._clearance)
+        if (segs != T_FREE).any():
+            k = int(np.flatnonzero(segs != T_FREE)[0])
+            raise MotionError(f"segment {k} from {pts[k].round(3).tolist()} to {pts[k + 1].round(3).tolist()} "
+                              "collides with the world")
+        if (turns != T_FREE).any():
+            k = int(np.flatnonzero(turns != T_FREE)[0])
+            raise MotionError(f"turning in place at {pts[k + 1].round(3).tolist()} collides with the world")
+
+    def move(self, path: np.ndarray) -> float:
+        """Drive ``path`` (n, 3) from the current pose; returns the distance driven [m]."""
+        path = np.asarray(path, dtype=float).reshape(-1, 3)
+        if path.shape[0] == 0:
+            return 0.0
+        self.check_path(path)
+        pts = np.vstack([np.asarray(self.pose[:2]), path[:, :2]])
+        step = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+        self.distance_m += step
+        self.path_xy.extend(map(tuple, path[:, :2]))
+        self.pose = (float(path[-1, 0]), float(path[-1, 1]), float(path[-1, 2]))
+        return step
