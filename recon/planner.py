@@ -78,11 +78,12 @@ class ScoutPlanner:
 
     def __init__(self, spec: GridSpec, scout_footprint: Footprint, sensor: SensorModel, worker_footprint: Footprint,
                  worker_start_xy, goals_xy, scout_start, config: PlannerConfig, policy: ViewpointPolicy,
-                 seed: int = 0):
+                 seed: int = 0, explore_all: bool = False):
         self.spec = spec
         self.config = config
         self.policy = policy
         self.sensor = sensor
+        self.explore_all = explore_all              # full exploration: coverage-driven, until no frontier is left
         self.masks = FootprintMasks(scout_footprint, spec.resolution_m, heading_bins=config.heading_bins)
         self.grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
         self.clearance = ClearanceField(self.grid, spec, clearance_cap_m(self.masks))
@@ -132,6 +133,13 @@ class ScoutPlanner:
         """The next decision of the online policy pi_k (see the class docstring)."""
         if self.iterations >= self.config.max_iterations:
             return Decision("finish", reason="iteration_cap")
+        if self.phase == 1 and self.explore_all:
+            self.coverage = self.corridor.coverage(self.grid)
+            choice = self._select(self._exploration_gains())
+            if choice is not None:
+                return choice
+            self.phase = 2
+            return Decision("components")
         if self.phase == 1:
             targets = self.corridor.targets(self.grid)
             self.coverage = self.corridor.coverage(self.grid, targets)
@@ -146,7 +154,7 @@ class ScoutPlanner:
             return Decision("components")
         if components.all_connected:
             return Decision("finish", reason="validated")
-        if not self.config.phase2:
+        if not self.config.phase2 or self.explore_all:
             return Decision("finish", reason="no_positive_gain_viewpoint")
         if self._count_attempt(components):
             return Decision("finish", reason="reconnection_attempts_exhausted")
@@ -158,6 +166,17 @@ class ScoutPlanner:
         self.current = node_id
         self.graph.mark_visited(node_id)
         self.iterations += 1
+
+    def refuse(self, node_id: int) -> None:
+        """The robot could not reach ``node_id``: never choose it again (it stays in G_S for reachability)."""
+        self.graph.mark_visited(node_id)
+        self.iterations += 1
+
+    def _exploration_gains(self) -> np.ndarray:
+        """Full exploration (APN-style): psi_v = |Vis(v) ∩ unknown|."""
+        from .baselines import exploration_gains
+        cells, owner = self.graph.vis_index()
+        return exploration_gains(self.grid, cells, owner, len(self.graph))
 
     def _select(self, gains: np.ndarray) -> Decision | None:
         self.last_gains = gains

@@ -1,0 +1,158 @@
+"""Strict msgpack codec for protocol messages; numpy arrays travel as (dtype, shape, bytes).
+
+Wire format of one message: a msgpack map with ``"_type"`` (the versioned tag, e.g.
+``"sw.ScoutScan/1"``) and one entry per dataclass field. Tuples travel as lists; arrays as maps
+``{"dtype": "float32", "shape": [360], "data": <bytes>}`` holding the little-endian, C-order
+buffer. Decoding accepts exactly that and nothing else: any deviation raises
+:class:`~protocol.errors.DecodeError` naming the tag, the field and the reason.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, TypeVar
+
+import msgpack
+import numpy as np
+
+from protocol.errors import DecodeError, FieldError
+from protocol.messages import MESSAGE_TYPES, FieldSpec, Message, message_fields
+
+__all__ = ["ENCODING", "MCAP_ENCODING", "encode", "decode", "type_tag"]
+
+#: Zenoh encoding string of every payload.
+ENCODING = "application/msgpack"
+#: MCAP channel ``message_encoding`` (foxglove's well-known ``MessageEncoding.MessagePack``).
+MCAP_ENCODING = "msgpack"
+
+_ARRAY_KEYS = frozenset(("dtype", "shape", "data"))
+M = TypeVar("M", bound=Message)
+
+# Unversioned name -> the tag this build reads, to tell "unsupported version" from "unknown".
+_KNOWN_NAMES = {tag.rpartition("/")[0]: tag for tag in MESSAGE_TYPES}
+
+
+def type_tag(msg_or_cls: Message | type[Message]) -> str:
+    """Return the versioned type tag (``"sw.ScoutScan/1"``) of a message or message class."""
+    cls = msg_or_cls if isinstance(msg_or_cls, type) else type(msg_or_cls)
+    if not issubclass(cls, Message) or not cls.TYPE:
+        raise TypeError(f"{cls.__name__} is not a protocol message type")
+    return cls.TYPE
+
+
+def _kind_name(value: Any) -> str:
+    return "None" if value is None else type(value).__name__
+
+
+def _encode_array(arr: np.ndarray) -> dict[str, Any]:
+    little = arr.astype(arr.dtype.newbyteorder("<"), copy=False)
+    return {"dtype": arr.dtype.name, "shape": list(arr.shape), "data": little.tobytes(order="C")}
+
+
+def encode(msg: Message) -> bytes:
+    """Serialise ``msg`` to msgpack bytes.
+
+    Raises
+    ------
+    TypeError
+        If ``msg`` is not a protocol message.
+    """
+    tag = type_tag(msg)
+    payload: dict[str, Any] = {"_type": tag}
+    for spec in message_fields(type(msg)):
+        value = getattr(msg, spec.name)
+        if spec.kind == "array":
+            value = _encode_array(value)
+        elif spec.kind == "tuple":
+            value = list(value)
+        payload[spec.name] = value
+    return msgpack.packb(payload, use_bin_type=True)
+
+
+def _decode_array(tag: str, spec: FieldSpec, value: Any) -> np.ndarray:
+    want = f"expected ndarray {spec.dtype} {spec.ndim}-D"
+    if not isinstance(value, dict):
+        raise DecodeError(tag, spec.name, f"{want}, got {_kind_name(value)}")
+    if value.keys() != _ARRAY_KEYS:
+        keys = sorted(str(k) for k in value)
+        raise DecodeError(tag, spec.name, f"{want}, got a map with keys {keys}")
+    dtype, shape, data = value["dtype"], value["shape"], value["data"]
+    if not (isinstance(dtype, str) and isinstance(shape, list) and isinstance(data, bytes)
+            and all(type(d) is int and d >= 0 for d in shape)):
+        raise DecodeError(tag, spec.name, "malformed array: dtype must be str, "
+                                          "shape a list of ints >= 0, data bytes")
+    if dtype != spec.dtype or len(shape) != spec.ndim:
+        raise DecodeError(tag, spec.name, f"{want}, got {dtype} {len(shape)}-D")
+    wire = np.dtype(spec.dtype).newbyteorder("<")
+    need = math.prod(shape) * wire.itemsize
+    if len(data) != need:
+        raise DecodeError(tag, spec.name, f"data is {len(data)} bytes, but shape {shape} of "
+                                          f"{dtype} needs {need}")
+    if wire.kind == "b" and data and np.frombuffer(data, np.uint8).max() > 1:
+        raise DecodeError(tag, spec.name, "bool data bytes must be 0 or 1")
+    # Read-only view on the payload buffer; no copy on little-endian hosts.
+    return np.frombuffer(data, dtype=wire).reshape(shape).astype(spec.dtype, copy=False)
+
+
+def _resolve(obj: Any) -> type[Message]:
+    if not isinstance(obj, dict):
+        raise DecodeError(None, None, f"expected a msgpack map, got {_kind_name(obj)}")
+    if "_type" not in obj:
+        raise DecodeError(None, "_type", "missing")
+    tag = obj["_type"]
+    if not isinstance(tag, str):
+        raise DecodeError(None, "_type", f"expected str, got {_kind_name(tag)}")
+    cls = MESSAGE_TYPES.get(tag)
+    if cls is None:
+        known = _KNOWN_NAMES.get(tag.rpartition("/")[0])
+        if known is not None:
+            raise DecodeError(tag, None, f"unsupported version (this build reads {known})")
+        raise DecodeError(tag, None, "unknown message type")
+    return cls
+
+
+def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
+    """Deserialise msgpack bytes into a message, strictly.
+
+    Parameters
+    ----------
+    data
+        One payload as produced by :func:`encode`.
+    expected
+        If given, the payload must be of exactly this message class.
+
+    Raises
+    ------
+    DecodeError
+        If ``data`` is not msgpack, not a map, has a missing, unknown or unsupported ``_type``,
+        is not of type ``expected``, misses a field or has an extra one, holds a value of the
+        wrong type, an array of the wrong dtype/ndim or whose data length disagrees with its
+        shape, or fails the message's own validation.
+    """
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise TypeError(f"decode expects bytes, got {type(data).__name__}")
+    try:
+        obj = msgpack.unpackb(data, raw=False)
+    except Exception as exc:  # msgpack raises ValueError subclasses, UnicodeDecodeError, ...
+        detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        raise DecodeError(None, None, f"not valid msgpack ({detail})") from exc
+    cls = _resolve(obj)
+    tag = cls.TYPE
+    if expected is not None and cls is not expected:
+        raise DecodeError(tag, None, f"expected {type_tag(expected)}")
+    specs = message_fields(cls)
+    names = {spec.name for spec in specs}
+    for spec in specs:
+        if spec.name not in obj:
+            raise DecodeError(tag, spec.name, "missing")
+    for key in obj:
+        if key != "_type" and key not in names:
+            raise DecodeError(tag, str(key), "unexpected field")
+    kwargs = {spec.name: _decode_array(tag, spec, obj[spec.name]) if spec.kind == "array"
+              else obj[spec.name] for spec in specs}
+    try:
+        return cls(**kwargs)
+    except FieldError as exc:  # the field normalisers also check scalar types
+        raise DecodeError(tag, exc.field, exc.reason) from exc
+    except (TypeError, ValueError) as exc:
+        raise DecodeError(tag, None, str(exc)) from exc

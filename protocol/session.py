@@ -1,0 +1,188 @@
+"""Zenoh session configuration from command-line flags, shared by every process shell.
+
+Mirrors zenoh-python's ``examples/common.py``: ``--mode``, ``--connect``, ``--listen`` and
+``--config`` map onto the Zenoh configuration tree. Unlike the upstream examples, multicast
+scouting is *off* by default (robots on shared Wi-Fi must not discover strangers); pass
+``--multicast-scouting`` to turn it on. The flag always overrides the config file's
+``scouting/multicast/enabled``. Every problem with the configuration is raised as one
+:class:`ConfigError` with a one-line message; the shells turn it into exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+from typing import Sequence
+
+import zenoh
+
+from protocol.errors import ProtocolError
+
+__all__ = [
+    "ConfigError",
+    "MODES",
+    "add_zenoh_arguments",
+    "config_from_args",
+    "make_config",
+    "validate_endpoint",
+]
+
+#: Zenoh session modes accepted by ``--mode``.
+MODES = ("peer", "client", "router")
+
+# <protocol>/<address>[?<metadata>][#<config>], as Zenoh's endpoint grammar.
+_ENDPOINT_RE = re.compile(r"^(?P<proto>[A-Za-z][A-Za-z0-9+-]*)/(?P<addr>[^?#]+)(\?[^#]*)?(#.*)?$")
+# Transports whose address is <host>:<port> (host may be a bracketed IPv6 literal).
+_HOST_PORT_PROTOCOLS = frozenset({"tcp", "udp", "tls", "quic", "ws"})
+_HOST_PORT_RE = re.compile(r"^(?P<host>\[[0-9A-Fa-f:.]+\]|[^:\[\]]+):(?P<port>[0-9]+)$")
+# Rust source locations Zenoh appends to its error strings ("... at /root/.cargo/...rs:86.").
+_RUST_LOCATION_RE = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
+
+
+class ConfigError(ProtocolError):
+    """The Zenoh configuration (file, flag or endpoint) is invalid."""
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the Zenoh session flags to ``parser`` (in their own argument group) and return it."""
+    group = parser.add_argument_group("zenoh")
+    group.add_argument(
+        "--mode", "-m", choices=MODES, default=None, help="Zenoh session mode (default: peer)."
+    )
+    group.add_argument(
+        "--connect",
+        "-e",
+        metavar="ENDPOINT",
+        action="append",
+        default=None,
+        help="Endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable).",
+    )
+    group.add_argument(
+        "--listen",
+        "-l",
+        metavar="ENDPOINT",
+        action="append",
+        default=None,
+        help="Endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable).",
+    )
+    group.add_argument(
+        "--config", "-c", metavar="FILE.json5", default=None, help="Zenoh configuration file."
+    )
+    scouting = group.add_mutually_exclusive_group()
+    scouting.add_argument(
+        "--multicast-scouting",
+        dest="multicast_scouting",
+        action="store_true",
+        default=False,
+        help="Enable multicast scouting (off by default: use explicit endpoints).",
+    )
+    scouting.add_argument(
+        "--no-multicast-scouting",
+        dest="multicast_scouting",
+        action="store_false",
+        help="Disable multicast scouting (the default).",
+    )
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> zenoh.Config:
+    """Build a :class:`zenoh.Config` from flags added by :func:`add_zenoh_arguments`.
+
+    Raises
+    ------
+    ConfigError
+        If the config file is missing or does not parse, or an endpoint is malformed.
+    """
+    return make_config(
+        mode=getattr(args, "mode", None),
+        connect=getattr(args, "connect", None),
+        listen=getattr(args, "listen", None),
+        config_file=getattr(args, "config", None),
+        multicast_scouting=bool(getattr(args, "multicast_scouting", False)),
+    )
+
+
+def make_config(
+    *,
+    mode: str | None = None,
+    connect: Sequence[str] | None = None,
+    listen: Sequence[str] | None = None,
+    config_file: str | Path | None = None,
+    multicast_scouting: bool = False,
+) -> zenoh.Config:
+    """Build a :class:`zenoh.Config` from plain values (the programmatic twin of the flags).
+
+    ``connect`` / ``listen`` of ``None`` keep the file's (or Zenoh's default) endpoints; an
+    explicit list replaces them.
+    """
+    conf = _load_file(config_file) if config_file is not None else zenoh.Config()
+    if mode is not None:
+        if mode not in MODES:
+            raise ConfigError(f"invalid zenoh mode {mode!r}: expected one of {', '.join(MODES)}")
+        _insert(conf, "mode", mode)
+    if connect is not None:
+        _insert(conf, "connect/endpoints", [validate_endpoint(e, "connect") for e in connect])
+    if listen is not None:
+        _insert(conf, "listen/endpoints", [validate_endpoint(e, "listen") for e in listen])
+    _insert(conf, "scouting/multicast/enabled", bool(multicast_scouting))
+    return conf
+
+
+def validate_endpoint(endpoint: str, role: str = "connect") -> str:
+    """Return ``endpoint`` if it is a well-formed Zenoh locator, else raise :class:`ConfigError`.
+
+    Checks the ``<protocol>/<address>`` shape and, for IP transports (tcp, udp, tls, quic,
+    ws), a ``<host>:<port>`` address with a port in 0..65535 (0 only for ``listen``).
+    """
+    match = _ENDPOINT_RE.match(endpoint.strip()) if isinstance(endpoint, str) else None
+    if match is None:
+        raise ConfigError(
+            f"invalid --{role} endpoint {endpoint!r}: "
+            "expected <protocol>/<address>[?<metadata>][#<config>], e.g. tcp/127.0.0.1:7447"
+        )
+    proto, addr = match.group("proto").lower(), match.group("addr")
+    if proto in _HOST_PORT_PROTOCOLS:
+        host_port = _HOST_PORT_RE.match(addr)
+        if host_port is None:
+            raise ConfigError(
+                f"invalid --{role} endpoint {endpoint!r}: {proto} address must be <host>:<port>"
+            )
+        port = int(host_port.group("port"))
+        lowest = 0 if role == "listen" else 1
+        if not lowest <= port <= 65535:
+            raise ConfigError(
+                f"invalid --{role} endpoint {endpoint!r}: port {port} not in {lowest}..65535"
+            )
+    return endpoint.strip()
+
+
+def _load_file(path: str | Path) -> zenoh.Config:
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"zenoh config file not found: {path}")
+    try:
+        return zenoh.Config.from_file(str(path))
+    except zenoh.ZError as exc:
+        raise ConfigError(f"cannot parse zenoh config {path}: {_one_line(exc)}") from exc
+
+
+def _insert(conf: zenoh.Config, key: str, value: object) -> None:
+    try:
+        conf.insert_json5(key, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise ConfigError(f"invalid zenoh config value {key}={value!r}: {_one_line(exc)}") from exc
+
+
+def _one_line(exc: BaseException) -> str:
+    """Condense a (possibly multi-line, Rust-flavoured) Zenoh error into one readable line."""
+    text = _RUST_LOCATION_RE.sub("", str(exc))
+    lines = [line.strip(" |") for line in text.splitlines()]
+    lines = [line for line in lines if line and not line.startswith("^")]
+    # json5 parse errors: " --> 3:5", "3 | bad text", "= expected ...": keep position + reason.
+    position = next((ln[3:].strip() for ln in lines if ln.startswith("-->")), None)
+    reason = next((ln[1:].strip() for ln in lines if ln.startswith("=")), None)
+    if reason is not None:
+        return f"line:column {position}: {reason}" if position else reason
+    return " ".join(lines) or type(exc).__name__

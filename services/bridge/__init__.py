@@ -1,0 +1,1 @@
+"""The bridge service: owns the (simulated) robot, publishes scans, executes the planner's goals."""

@@ -1,0 +1,97 @@
+"""What every service derives from the mission: the scenario, the map grid, robot models and the method."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from protocol.messages import MissionSpec
+from recon.grid import GridSpec
+from recon.planner import PlannerConfig
+from recon.scout_graph import SensorModel
+from sim.scenario import Scenario, scenario_from_dict
+from sim.world import footprint_of
+
+#: The viewpoint-selection methods a mission can run (the paper's method and its baselines).
+METHODS = ("ours", "greedy", "nsga2", "worker-as-scout", "full")
+
+
+def now_ns() -> int:
+    """Wall-clock stamp [ns] for message headers."""
+    return time.time_ns()
+
+
+def scenario_of(spec: MissionSpec) -> Scenario:
+    """The scenario carried by a MissionSpec (map paths in it are absolute)."""
+    return scenario_from_dict(spec.scenario, Path("/"), spec.scenario.get("name", "mission"))
+
+
+def map_grid(scenario: Scenario) -> GridSpec:
+    """The mapper's grid: the world's extent at the scenario's ``map_resolution`` (origin at the world's)."""
+    world = scenario.world
+    res = scenario.map_resolution_m
+    width, height = world.size_m
+    rows = int(math.ceil(height / res - 1e-9))
+    cols = int(math.ceil(width / res - 1e-9))
+    return GridSpec(rows, cols, res, tuple(world.origin_xy_m))
+
+
+def sensor_model(scenario: Scenario) -> SensorModel:
+    s = scenario.sensor
+    return SensorModel(s.range_m, s.fov_rad, s.beams)
+
+
+def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
+    """PlannerConfig from the scenario's planner block; ``full`` exploration skips the route phases' Phase 2."""
+    p = scenario.planner
+    return PlannerConfig(eta=p.eta, beta=p.beta, gamma=p.gamma, coverage_threshold=p.coverage_threshold,
+                         max_reconnect_attempts=p.max_reconnect_attempts, max_iterations=p.max_iterations,
+                         heading_bins=p.heading_bins, candidate_spacing_m=p.candidate_spacing_m,
+                         candidates_per_update=p.candidates_per_update, planning_beams=p.planning_beams)
+
+
+def bridge_radius_m(scenario: Scenario) -> float:
+    """How far apart two worker components may be for the validator to try a bridge [m] (0 = 2 x sensor range)."""
+    return scenario.planner.bridge_radius_m or 2.0 * scenario.sensor.range_m
+
+
+@dataclass(frozen=True)
+class RobotModels:
+    """The footprints a method plans with: worker-as-scout gives the explorer the worker's footprint."""
+
+    scout: object
+    worker: object
+
+
+def robot_models(scenario: Scenario, method: str) -> RobotModels:
+    worker = footprint_of(scenario.worker_footprint)
+    scout = worker if method == "worker-as-scout" else footprint_of(scenario.scout_footprint)
+    return RobotModels(scout, worker)
+
+
+class MapMirror:
+    """A service's copy of the mapper's grid, kept by applying patches in version order.
+
+    A gap in versions (a lost or late patch, a late join) is repaired by asking the mapper for a snapshot.
+    """
+
+    def __init__(self, bus, keys, apply):
+        self.bus, self.keys = bus, keys
+        self._apply = apply               # apply(row0, col0, cells) -> Window
+        self.version = 0
+
+    def on_patch(self, patch):
+        """Apply a patch; returns the changed window, or None when it was stale."""
+        from recon.grid import Window
+        if patch.version <= self.version:
+            return None
+        if patch.version != self.version + 1:
+            snap = self.bus.get(self.keys.map_snapshot)
+            if snap is not None and snap.version >= patch.version:
+                self.version = snap.version
+                self._apply(0, 0, snap.cells)
+                return Window(0, 0, snap.cells.shape[0], snap.cells.shape[1])
+        self.version = patch.version
+        return self._apply(patch.row0, patch.col0, patch.cells)

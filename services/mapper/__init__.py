@@ -1,0 +1,1 @@
+"""The mapper service: integrates scans into the ternary occupancy grid and publishes map patches."""

@@ -1,0 +1,56 @@
+"""MapperNode: scans in, patches of the changed window out; answers snapshot queries for late joiners."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from protocol.bus import Bus
+from protocol.keys import MissionKeys
+from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
+from recon.grid import UNKNOWN
+from recon.mapping import integrate_scan
+from services.common import map_grid, now_ns, scenario_of
+from sim.errors import SimError
+
+log = logging.getLogger(__name__)
+
+
+class MapperNode:
+    def __init__(self, bus: Bus, keys: MissionKeys):
+        self.bus, self.keys = bus, keys
+        self.spec = None
+        self.grid: np.ndarray | None = None
+        self.version = 0
+        self._last_seq = -1
+        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
+                      bus.declare_queryable(keys.map_snapshot, self.snapshot)]
+
+    def _on_mission(self, key: str, spec: MissionSpec) -> None:
+        if self.grid is not None:
+            return
+        try:
+            self.spec = map_grid(scenario_of(spec))
+        except SimError as exc:
+            log.error("cannot read the mission: %s", exc)
+            return
+        self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
+
+    def _on_scan(self, key: str, scan: ScoutScan) -> None:
+        if self.grid is None or scan.seq <= self._last_seq:
+            return
+        self._last_seq = scan.seq
+        win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
+                             scan.ranges_m.astype(float), scan.range_max_m)
+        self.version += 1
+        self.bus.publish(self.keys.map_patch, MapPatch(
+            mission=self.keys.name, stamp_ns=now_ns(), seq=scan.seq, version=self.version, row0=win.row0,
+            col0=win.col0, cells=self.grid[win.slices].copy(), rows=self.spec.rows, cols=self.spec.cols,
+            resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m))
+
+    def snapshot(self) -> MapSnapshot | None:
+        if self.grid is None:
+            return None
+        return MapSnapshot(mission=self.keys.name, stamp_ns=now_ns(), version=self.version, cells=self.grid.copy(),
+                           resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)

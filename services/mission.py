@@ -1,0 +1,152 @@
+"""A whole mission: the collector that turns the bus traffic into the result, and the in-process runner."""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from protocol.bus import Bus, InProcessBus
+from protocol.keys import MissionKeys
+from protocol.messages import MissionSpec, MissionStatus, RouteStatus, ScoutGraph, WorkerComponents
+from services.common import now_ns
+from sim.scenario import Scenario
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class MissionCollector:
+    """Listens to status, graph, components and route; knows when the mission is over and what it gave."""
+
+    bus: Bus
+    keys: MissionKeys
+    on_status: object = None                     # callable(MissionStatus) for progress displays
+    status: MissionStatus | None = None
+    route: RouteStatus | None = None
+    graph: ScoutGraph | None = None
+    components: WorkerComponents | None = None
+    decision_ms: list[float] = field(default_factory=list)
+    failed: str = ""
+
+    def __post_init__(self):
+        self._subs = [self.bus.subscribe(self.keys.status, self._on_status),
+                      self.bus.subscribe(self.keys.worker_route, self._on_route),
+                      self.bus.subscribe(self.keys.scout_graph, self._on_graph),
+                      self.bus.subscribe(self.keys.worker_components, self._on_components)]
+
+    def _on_status(self, key, msg: MissionStatus) -> None:
+        self.status = msg
+        if msg.state != "failed":
+            self.decision_ms.append(msg.decision_ms)
+        else:
+            self.failed = msg.error_msg
+        if self.on_status is not None:
+            self.on_status(msg)
+
+    def _on_route(self, key, msg: RouteStatus) -> None:
+        if msg.final:
+            self.route = msg
+
+    def _on_graph(self, key, msg: ScoutGraph) -> None:
+        self.graph = msg
+
+    def _on_components(self, key, msg: WorkerComponents) -> None:
+        self.components = msg
+
+    @property
+    def done(self) -> bool:
+        return bool(self.failed) or (self.route is not None and self.status is not None
+                                     and self.status.state == "finished")
+
+    def result(self, scenario: Scenario, method: str, seed: int, wall_s: float) -> dict:
+        """The result JSON object of DESIGN.md section 4 (field names are a public contract)."""
+        st, rt = self.status, self.route
+        validated = rt is not None and rt.status == "validated"
+        ms = np.array(self.decision_ms) if self.decision_ms else np.zeros(1)
+        return {
+            "scenario": scenario.name,
+            "method": method,
+            "seed": seed,
+            "status": "validated" if validated else "unresolved",
+            "scout_distance_m": round(float(st.scout_distance_m), 6),
+            "phase1_distance_m": round(float(st.phase1_distance_m), 6),
+            "iterations": int(st.iterations),
+            "coverage": round(float(st.coverage), 6),
+            "route": rt.route.round(6).tolist() if validated else None,
+            "route_length_m": round(float(rt.route_length_m), 6) if validated else None,
+            "goal_indices_on_route": rt.goal_indices_on_route.tolist() if validated else [],
+            "unresolved": rt.unresolved.tolist() if rt is not None else [],
+            "termination": st.reason,
+            "scout_path": st.scout_path.round(6).tolist(),
+            "timing_ms": {"decision_p50": round(float(np.percentile(ms, 50)), 3),
+                          "decision_p95": round(float(np.percentile(ms, 95)), 3),
+                          "total_wall": round(wall_s * 1e3, 1)},
+        }
+
+
+class MissionFailed(RuntimeError):
+    """A service reported that it could not run the mission (an internal failure, not a user error)."""
+
+
+def mission_spec(scenario: Scenario, keys: MissionKeys, *, method: str, seed: int, start_index: int) -> MissionSpec:
+    scenario.scout_start(start_index)                            # ScenarioError when out of range
+    return MissionSpec(mission=keys.name, stamp_ns=now_ns(), seed=seed, method=method,
+                       scout_start_index=start_index, scenario=scenario.to_dict())
+
+
+@dataclass
+class MissionRun:
+    result: dict
+    collector: MissionCollector
+    nodes: dict
+    bus: Bus
+
+
+def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
+                on_status=None, mission: str = "default", max_messages: int = 2_000_000) -> MissionRun:
+    """Run bridge, mapper, planner and validator nodes on the in-process bus until the mission ends."""
+    from services.bridge.node import BridgeNode
+    from services.mapper.node import MapperNode
+    from services.planner.node import PlannerNode
+    from services.validator.node import ValidatorNode
+
+    keys = MissionKeys(mission)
+    bus = InProcessBus()
+    nodes = {"bridge": BridgeNode(bus, keys), "mapper": MapperNode(bus, keys),
+             "planner": PlannerNode(bus, keys), "validator": ValidatorNode(bus, keys)}
+    collector = MissionCollector(bus, keys, on_status=on_status)
+    t0 = time.perf_counter()
+    bus.publish(keys.mission, mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index))
+    bus.spin(max_messages)
+    wall = time.perf_counter() - t0
+    if collector.failed:
+        raise MissionFailed(collector.failed)
+    if not collector.done:
+        raise MissionFailed("the mission stopped without a final route status (a service dropped out)")
+    return MissionRun(collector.result(scenario, method, seed, wall), collector, nodes, bus)
+
+
+def figure_record(run: MissionRun, scenario: Scenario) -> dict:
+    """The data of the mission picture (services.figure.draw_mission) from a finished in-process run."""
+    planner = run.nodes["planner"].planner
+    world = scenario.world
+    c, g, r = run.collector.components, run.collector.graph, run.result
+    return {
+        "scenario": scenario.name, "method": r["method"], "status": r["status"],
+        "scout_distance_m": r["scout_distance_m"],
+        "truth": {"obstacles": world.obstacles, "resolution_m": world.resolution_m,
+                  "origin_xy_m": tuple(world.origin_xy_m)},
+        "map": {"cells": planner.grid, "resolution_m": planner.spec.resolution_m,
+                "origin_xy_m": planner.spec.origin_xy_m},
+        "scout_path": np.array(r["scout_path"]), "scout_start": scenario.scout_start(0),
+        "worker_start": scenario.worker_start, "goals": np.array(scenario.goals),
+        "scout_graph": {"poses": g.poses, "edges": g.edges, "visited": g.visited} if g is not None else None,
+        "worker_components": {"node_ids": c.node_ids, "labels": c.labels, "edges": c.edges} if c is not None else None,
+        "preferred_route": planner.route_xy,
+        "route": np.array(r["route"]) if r["route"] is not None else None,
+        "unresolved": np.array(r["unresolved"]).reshape(-1, 2),
+    }

@@ -1,0 +1,1 @@
+"""The planner service (scout side): scout traversability, G_S, gains, NBV selection, the phases."""

@@ -1,0 +1,150 @@
+"""PlannerNode: scan k + map patch k in, scout goal k (and graph, status) out; asks the validator in Phase 2."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from protocol.bus import Bus
+from protocol.keys import MissionKeys
+from protocol.messages import MapPatch, MissionSpec, MissionStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents
+from recon.errors import ReconError
+from recon.planner import REASONS, Components, ScoutPlanner
+from services.common import MapMirror, now_ns, planner_config, robot_models, scenario_of, sensor_model, map_grid
+from services.policy import make_policy
+from sim.errors import SimError
+
+log = logging.getLogger(__name__)
+
+#: error_code of a planner that could not run (Nav2 style: stable code + text).
+PLANNER_FAILED = 100
+
+
+class PlannerNode:
+    def __init__(self, bus: Bus, keys: MissionKeys):
+        self.bus, self.keys = bus, keys
+        self.planner: ScoutPlanner | None = None
+        self.mirror: MapMirror | None = None
+        self.scans: dict[int, ScoutScan] = {}
+        self.windows: dict[int, object] = {}
+        self.seq = 0                       # the iteration being decided
+        self.goal_node: int | None = None
+        self.waiting_components = False
+        self.done = False
+        self.phase1_distance_m = None
+        self.distance_m = 0.0
+        self.path_xy: list[tuple[float, float]] = []
+        self._decision_ms = 0.0
+        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
+                      bus.subscribe(keys.map_patch, self._on_patch),
+                      bus.subscribe(keys.worker_components, self._on_components)]
+
+    # -- inputs ------------------------------------------------------------------------------------------------
+    def _on_mission(self, key: str, spec: MissionSpec) -> None:
+        if self.planner is not None:
+            return
+        try:
+            sc = scenario_of(spec)
+            models = robot_models(sc, spec.method)
+            config = planner_config(sc, spec.method)
+            policy = make_policy(spec.method, eta=config.eta, seed=spec.seed)
+            self.planner = ScoutPlanner(map_grid(sc), models.scout, sensor_model(sc), models.worker,
+                                        sc.worker_start[:2], sc.goals, sc.scout_start(spec.scout_start_index),
+                                        config, policy, seed=spec.seed, explore_all=spec.method == "full")
+        except (SimError, ReconError, ValueError) as exc:
+            self._fail(f"cannot start the planner: {exc}")
+            return
+        self.mirror = MapMirror(self.bus, self.keys, self.planner.apply_patch)
+
+    def _on_scan(self, key: str, scan: ScoutScan) -> None:
+        if self.planner is None or self.done or scan.seq < self.seq:
+            return
+        self.scans[scan.seq] = scan
+        self._step()
+
+    def _on_patch(self, key: str, patch: MapPatch) -> None:
+        if self.mirror is None or self.done:
+            return
+        win = self.mirror.on_patch(patch)
+        if win is not None:
+            self.windows[patch.seq] = win
+        self._step()
+
+    def _on_components(self, key: str, comp: WorkerComponents) -> None:
+        if self.done or not self.waiting_components or comp.seq != self.seq:
+            return
+        self.waiting_components = False
+        t0 = time.perf_counter()
+        decision = self.planner.decide(Components(comp.node_ids, comp.labels, comp.goal_labels, comp.all_connected))
+        self._decision_ms += (time.perf_counter() - t0) * 1e3
+        self._act(decision)
+
+    # -- the step ------------------------------------------------------------------------------------------------
+    def _step(self) -> None:
+        k = self.seq
+        if self.waiting_components or k not in self.scans or k not in self.windows:
+            return
+        scan, win = self.scans.pop(k), self.windows.pop(k)
+        p = self.planner
+        self.distance_m = scan.scout_distance_m
+        self.path_xy.append((scan.pose[0], scan.pose[1]))
+        if self.goal_node is not None:
+            if scan.motion_ok:
+                p.arrive(self.goal_node)
+            else:
+                p.refuse(self.goal_node)
+            self.goal_node = None
+        t0 = time.perf_counter()
+        p.observe(win)
+        decision = p.decide()
+        self._decision_ms = (time.perf_counter() - t0) * 1e3
+        self._act(decision)
+
+    def _act(self, decision) -> None:
+        p = self.planner
+        if p.phase == 2 and self.phase1_distance_m is None:
+            self.phase1_distance_m = self.distance_m
+        if decision.kind == "components":
+            self.waiting_components = True
+            self._publish_graph("components")
+            return
+        if decision.kind == "finish":
+            self.done = True
+            self._publish_graph("final")
+            self._publish_status("finished", decision.reason, REASONS[decision.reason], "")
+            return
+        self.goal_node = decision.node_id
+        self.bus.publish(self.keys.scout_goal, ScoutGoal(mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq,
+                                                         node_id=decision.node_id, path=decision.path))
+        self._publish_graph("")
+        self._publish_status("running", "", 0, "")
+        self.seq += 1
+
+    # -- outputs -------------------------------------------------------------------------------------------------
+    def _publish_graph(self, request: str) -> None:
+        g = self.planner.graph
+        n = len(g)
+        gains = np.zeros(n)
+        gains[: len(self.planner.last_gains)] = self.planner.last_gains[:n]
+        self.bus.publish(self.keys.scout_graph, ScoutGraph(
+            mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, map_version=self.mirror.version,
+            phase=self.planner.phase, node_ids=np.arange(n, dtype=np.int64), poses=g.poses.copy(),
+            visited=g.visited.copy(), gains=gains, edges=g.edges_array(), request=request,
+            scout_pose=tuple(float(v) for v in g.poses[self.planner.current])))
+
+    def _publish_status(self, state: str, reason: str, code: int, msg: str) -> None:
+        p = self.planner
+        self.bus.publish(self.keys.status, MissionStatus(
+            mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, phase=p.phase if p else 0, state=state,
+            reason=reason, error_code=code, error_msg=msg, coverage=float(p.coverage) if p else 0.0,
+            scout_distance_m=self.distance_m,
+            phase1_distance_m=self.phase1_distance_m if self.phase1_distance_m is not None else self.distance_m,
+            iterations=p.iterations if p else 0, decision_ms=self._decision_ms,
+            scout_path=np.array(self.path_xy, dtype=float).reshape(-1, 2)))
+
+    def _fail(self, msg: str) -> None:
+        log.error("%s", msg)
+        self.done = True
+        self._publish_status("failed", "planner_failed", PLANNER_FAILED, msg)

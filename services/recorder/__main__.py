@@ -1,0 +1,189 @@
+"""Recorder command line: ``record`` (the default), ``info``, ``replay`` and ``recover``.
+
+Examples
+--------
+``python -m services.recorder -o run.mcap --mission demo --connect tcp/127.0.0.1:7447``
+``python -m services.recorder info run.mcap``
+``python -m services.recorder replay run.mcap --rate 2 --connect tcp/127.0.0.1:7447``
+``python -m services.recorder recover killed.mcap fixed.mcap``
+
+Exit status: 0 success, 1 runtime failure (I/O, unreadable recording), 2 bad usage or Zenoh
+configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from typing import Sequence
+
+import zenoh
+
+from protocol.errors import KeyExprError
+from protocol.keys import DEFAULT_MISSION, MissionKeys
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from protocol.zenoh_bus import ZenohBus
+from services.recorder.info import format_info, info
+from services.recorder.record import Recorder, RecorderError, recording_files
+from services.recorder.recover import recover
+from services.recorder.replay import replay
+
+logger = logging.getLogger("services.recorder")
+
+SUBCOMMANDS = ("record", "info", "replay", "recover")
+#: Receive timeout of one spin of the record loop, seconds (bounds the reaction to signals).
+SPIN_PERIOD_S = 0.1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with its four subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="python -m services.recorder",
+        description="Record scoutworker traffic to MCAP, and inspect, replay or repair files.")
+    parser.add_argument("--log-level", default="INFO",
+                        choices=("DEBUG", "INFO", "WARNING", "ERROR"), help="Logging level.")
+    sub = parser.add_subparsers(dest="command", metavar="{record,info,replay,recover}")
+
+    rec = sub.add_parser("record", help="Record key expressions to MCAP (default command).")
+    rec.add_argument("-o", "--output", required=True, metavar="FILE", help="Output .mcap file.")
+    rec.add_argument("--keys", nargs="+", metavar="EXPR",
+                     help="Key expressions to record (default: sw/<mission>/**).")
+    rec.add_argument("--mission", default=DEFAULT_MISSION, help="Mission name.")
+    rec.add_argument("--max-size", type=float, metavar="MB",
+                     help="Split into FILE_0.mcap, FILE_1.mcap... at this size (10^6 bytes).")
+    rec.add_argument("--max-duration", type=float, metavar="S",
+                     help="Split when a file spans this many seconds.")
+    rec.add_argument("--overwrite", action="store_true", help="Replace existing output files.")
+    add_zenoh_arguments(rec)
+
+    inf = sub.add_parser("info", help="Describe recordings.")
+    inf.add_argument("paths", nargs="+", metavar="FILE", help="Recording files or split stems.")
+    inf.add_argument("--json", action="store_true", help="Print JSON instead of text.")
+
+    rep = sub.add_parser("replay", help="Republish a recording over Zenoh.")
+    rep.add_argument("path", metavar="FILE", help="Recording file or split stem.")
+    rep.add_argument("--rate", type=float, default=1.0, help="Time scale; 0 = as fast as possible.")
+    rep.add_argument("--keys", nargs="+", metavar="EXPR", help="Only replay matching keys.")
+    rep.add_argument("--loop", action="store_true", help="Start over at the end.")
+    rep.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                     help="Skip the first S seconds.")
+    rep.add_argument("--delay", type=float, default=0.5, metavar="S",
+                     help="Wait S seconds after connecting so subscribers are discovered.")
+    add_zenoh_arguments(rep)
+
+    rcv = sub.add_parser("recover", help="Rebuild a file whose recorder was killed.")
+    rcv.add_argument("src", metavar="SRC", help="Damaged recording.")
+    rcv.add_argument("dst", metavar="DST", help="New, complete recording.")
+    rcv.add_argument("--overwrite", action="store_true", help="Replace DST if it exists.")
+    return parser
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+
+    def handler(signum: int, _frame: object) -> None:
+        logger.info("received %s, stopping", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop
+
+
+def run_record(args: argparse.Namespace) -> int:
+    """Record until SIGINT/SIGTERM; the liveliness token is declared once subscribed."""
+    conf = config_from_args(args)
+    mission = MissionKeys(args.mission)
+    keys = args.keys or [mission.all]
+    stop = _stop_on_signals()
+    with zenoh.open(conf) as session:
+        recorder = Recorder(session, args.output, keys=keys, max_size_mb=args.max_size,
+                            max_duration_s=args.max_duration, overwrite=args.overwrite)
+        try:
+            recorder.bus.declare_token(mission.alive("recorder"))
+            while not stop.is_set():
+                recorder.spin_once(SPIN_PERIOD_S)
+        finally:
+            summary = recorder.close()
+    for key, count in sorted(summary.per_key.items()):
+        logger.info("  %s: %d messages", key, count)
+    return 0
+
+
+def run_info(args: argparse.Namespace) -> int:
+    """Print :func:`format_info` (or JSON) for every file of every recording given."""
+    reports = [info(file) for path in args.paths for file in recording_files(path)]
+    if args.json:
+        print(json.dumps(reports, indent=2))
+    else:
+        print("\n\n".join(format_info(report) for report in reports))
+    return 0
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    """Replay a recording on a Zenoh session; SIGINT/SIGTERM end it early."""
+    conf = config_from_args(args)
+    recording_files(args.path)  # fail before connecting if there is nothing to replay
+    stop = _stop_on_signals()
+    with zenoh.open(conf) as session:
+        bus = ZenohBus(session)
+        try:
+            if args.delay > 0:
+                stop.wait(args.delay)
+            started = time.monotonic()
+            count = replay(args.path, bus, rate=args.rate, keys=args.keys, loop=args.loop,
+                           start_offset_s=args.start_offset, stop=stop)
+            logger.info("replayed %d messages in %.3f s", count, time.monotonic() - started)
+        finally:
+            bus.close()
+    return 0
+
+
+def run_recover(args: argparse.Namespace) -> int:
+    """Rebuild ``dst`` from ``src`` and print what was recovered."""
+    counts = recover(args.src, args.dst, overwrite=args.overwrite)
+    print(json.dumps(dataclasses.asdict(counts)))
+    return 0
+
+
+_RUNNERS = {"record": run_record, "info": run_info, "replay": run_replay,
+            "recover": run_recover}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # ``record`` is the default: ``-o FILE ...`` without a subcommand records.
+    first = _first_non_global(argv)
+    if first == len(argv) or argv[first] not in (*SUBCOMMANDS, "-h", "--help"):
+        argv.insert(first, "record")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=args.log_level,
+                        format="[%(asctime)s] [%(levelname)s] [%(name)s]: %(message)s")
+    try:
+        return _RUNNERS[args.command](args)
+    except (ConfigError, KeyExprError) as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    except (RecorderError, OSError) as exc:
+        logger.error("%s", exc)
+        return 1
+    return 0
+
+
+def _first_non_global(argv: list[str]) -> int:
+    """Index after the global options (``--log-level X``) at the front of ``argv``."""
+    i = 0
+    while i < len(argv) and argv[i].startswith("--log-level"):
+        i += 1 if "=" in argv[i] else 2
+    return min(i, len(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The validator service (worker side): T_w, G_W, connectivity repair, components, route extraction."""

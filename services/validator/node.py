@@ -1,0 +1,76 @@
+"""ValidatorNode: map patches and scout graphs in; worker components and the route status out."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from protocol.bus import Bus
+from protocol.keys import MissionKeys
+from protocol.messages import MapPatch, MissionSpec, RouteStatus, ScoutGraph, WorkerComponents
+from recon.errors import ReconError
+from recon.validator import WorkerValidator
+from services.common import MapMirror, bridge_radius_m, map_grid, now_ns, robot_models, scenario_of
+from sim.errors import SimError
+
+log = logging.getLogger(__name__)
+
+
+class ValidatorNode:
+    def __init__(self, bus: Bus, keys: MissionKeys):
+        self.bus, self.keys = bus, keys
+        self.validator: WorkerValidator | None = None
+        self.mirror: MapMirror | None = None
+        self._pending: ScoutGraph | None = None
+        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.map_patch, self._on_patch),
+                      bus.subscribe(keys.scout_graph, self._on_graph)]
+
+    def _on_mission(self, key: str, spec: MissionSpec) -> None:
+        if self.validator is not None:
+            return
+        try:
+            sc = scenario_of(spec)
+            models = robot_models(sc, spec.method)
+            self.validator = WorkerValidator(map_grid(sc), models.worker, sc.worker_start[:2], sc.goals,
+                                             heading_bins=sc.planner.heading_bins,
+                                             attach_radius_m=3.0 * sc.planner.candidate_spacing_m,
+                                             bridge_radius_m=bridge_radius_m(sc))
+        except (SimError, ReconError, ValueError) as exc:
+            log.error("cannot start the validator: %s", exc)
+            return
+        self.mirror = MapMirror(self.bus, self.keys, self.validator.apply_patch)
+
+    def _on_patch(self, key: str, patch: MapPatch) -> None:
+        if self.mirror is not None:
+            self.mirror.on_patch(patch)
+            self._serve()
+
+    def _on_graph(self, key: str, graph: ScoutGraph) -> None:
+        if self.validator is None or not graph.request:
+            return
+        self._pending = graph
+        self._serve()
+
+    def _serve(self) -> None:
+        graph = self._pending
+        if graph is None or self.mirror.version < graph.map_version:
+            return                                   # wait for the map the planner decided on
+        self._pending = None
+        v = self.validator
+        wg = v.evaluate(graph.node_ids, graph.poses, graph.edges)
+        labels = wg._labels()
+        ids = np.array(sorted(n for n in wg.graph.nodes if n >= 0), dtype=np.int64)
+        edges = np.array(sorted((min(a, b), max(a, b)) for a, b in wg.graph.edges), dtype=np.int64).reshape(-1, 2)
+        self.bus.publish(self.keys.worker_components, WorkerComponents(
+            mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, map_version=graph.map_version, node_ids=ids,
+            labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,
+            bridges=wg.bridges, all_connected=wg.all_goals_connected()))
+        final = graph.request == "final"
+        if final or wg.all_goals_connected():
+            r = v.route(wg)
+            route = r.route if r.route is not None else np.empty((0, 2))
+            self.bus.publish(self.keys.worker_route, RouteStatus(
+                mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, status=r.status, route=route,
+                route_length_m=r.route_length_m, goal_indices_on_route=np.array(r.goal_indices_on_route, np.int64),
+                unresolved=np.array(r.unresolved, dtype=np.int64).reshape(-1, 2), final=final))

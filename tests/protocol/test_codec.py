@@ -1,0 +1,305 @@
+"""Tests of protocol.codec: wire format, round trips of every message type, strict decoding."""
+
+from __future__ import annotations
+
+import re
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
+from protocol.errors import DecodeError
+from protocol.messages import (MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
+                               RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
+
+# ---------------------------------------------------------------- hypothesis strategies
+
+common = {"mission": st.text(min_size=1, max_size=8), "stamp_ns": st.integers(0, 2**63 - 1)}
+real = st.floats(-1e6, 1e6)
+non_neg = st.floats(0, 1e6)
+pose = st.tuples(real, real, st.floats(-np.pi, np.pi))
+sizes = st.integers(0, 6)
+ids = st.lists(st.integers(0, 2**40), unique=True, max_size=6)
+
+
+def floats_2d(columns: int, min_rows: int = 0):
+    return st.integers(min_rows, 6).flatmap(lambda n: hnp.arrays(np.float64, (n, columns),
+                                                                 elements=real))
+
+
+def int_array(values, shape):
+    return hnp.arrays(np.int64, shape, elements=values)
+
+
+@st.composite
+def scout_scans(draw):
+    n = draw(sizes)
+    ranges = st.one_of(st.floats(0, 100, width=32), st.just(np.inf))
+    return ScoutScan(**{k: draw(v) for k, v in common.items()}, seq=draw(st.integers(0, 10**6)),
+                     pose=draw(pose),
+                     angles_rad=draw(hnp.arrays(np.float32, n, elements=st.floats(
+                         -4, 4, width=32))),
+                     ranges_m=draw(hnp.arrays(np.float32, n, elements=ranges)),
+                     range_max_m=draw(st.floats(0.1, 100)), scout_distance_m=draw(non_neg),
+                     motion_ok=draw(st.booleans()), error=draw(st.text(max_size=10)))
+
+
+def ternary(shape):
+    return hnp.arrays(np.int8, shape, elements=st.sampled_from([-1, 0, 100]))
+
+
+@st.composite
+def map_patches(draw):
+    rows, cols = draw(st.integers(1, 8)), draw(st.integers(1, 8))
+    h, w = draw(st.integers(0, rows)), draw(st.integers(0, cols))
+    return MapPatch(**{k: draw(v) for k, v in common.items()}, seq=draw(st.integers(0, 99)),
+                    version=draw(st.integers(0, 99)), row0=draw(st.integers(0, rows - h)),
+                    col0=draw(st.integers(0, cols - w)), cells=draw(ternary((h, w))), rows=rows,
+                    cols=cols, resolution_m=draw(st.floats(0.01, 1.0)),
+                    origin_xy_m=draw(st.tuples(real, real)))
+
+
+map_snapshots = st.builds(MapSnapshot, **common, version=st.integers(0, 99),
+                          cells=st.tuples(sizes, sizes).flatmap(ternary),
+                          resolution_m=st.floats(0.01, 1.0), origin_xy_m=st.tuples(real, real))
+scout_goals = st.builds(ScoutGoal, **common, seq=st.integers(0, 99),
+                        node_id=st.integers(-2**63, 2**63 - 1), path=floats_2d(3))
+mission_statuses = st.builds(
+    MissionStatus, **common, seq=st.integers(0, 99), phase=st.integers(0, 2),
+    state=st.sampled_from(MissionStatus.STATES), reason=st.text(max_size=10),
+    error_code=st.integers(-2**63, 2**63 - 1), error_msg=st.text(max_size=10),
+    coverage=st.floats(0, 1), scout_distance_m=non_neg, phase1_distance_m=non_neg,
+    iterations=st.integers(0, 10**6), decision_ms=non_neg, scout_path=floats_2d(2))
+plain = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**63, 2**63 - 1) | real | st.text(max_size=5),
+    lambda children: st.lists(children, max_size=3)
+    | st.dictionaries(st.text(max_size=5), children, max_size=3), max_leaves=10)
+mission_specs = st.builds(MissionSpec, **common, seed=st.integers(0, 2**32),
+                          method=st.text(min_size=1, max_size=8), scout_start_index=sizes,
+                          scenario=st.dictionaries(st.text(max_size=5), plain, max_size=4))
+
+
+def pairs_of(values: list[int]):
+    if not values:
+        return st.just(np.zeros((0, 2), np.int64))
+    return st.integers(0, 6).flatmap(lambda e: int_array(st.sampled_from(values), (e, 2)))
+
+
+@st.composite
+def scout_graphs(draw):
+    node_ids = draw(ids)
+    n = len(node_ids)
+    return ScoutGraph(**{k: draw(v) for k, v in common.items()}, seq=draw(sizes),
+                      map_version=draw(sizes), phase=draw(st.sampled_from([1, 2])),
+                      node_ids=node_ids, poses=draw(hnp.arrays(np.float64, (n, 3), elements=real)),
+                      visited=draw(hnp.arrays(np.bool_, n)),
+                      gains=draw(hnp.arrays(np.float64, n)),  # NaN and inf included
+                      edges=draw(pairs_of(node_ids)),
+                      request=draw(st.sampled_from(ScoutGraph.REQUESTS)), scout_pose=draw(pose))
+
+
+@st.composite
+def worker_components(draw):
+    node_ids = draw(ids)
+    goals = draw(st.integers(0, 4))
+    return WorkerComponents(
+        **{k: draw(v) for k, v in common.items()}, seq=draw(sizes), map_version=draw(sizes),
+        node_ids=node_ids, labels=draw(int_array(st.integers(0, 9), len(node_ids))),
+        goal_labels=draw(int_array(st.integers(-1, 9), goals)),
+        edges=draw(pairs_of(node_ids + [-1 - i for i in range(goals)])),
+        bridges=draw(sizes), all_connected=draw(st.booleans()))
+
+
+@st.composite
+def route_statuses(draw):
+    status = draw(st.sampled_from(RouteStatus.STATUSES))
+    route = draw(floats_2d(2, min_rows=1 if status == "validated" else 0))
+    n = len(route)
+    indices = int_array(st.integers(0, n - 1), draw(sizes)) if n else st.just([])
+    unresolved = st.just([]) if status == "validated" else int_array(st.integers(0, 5), (
+        draw(sizes), 2))
+    return RouteStatus(**{k: draw(v) for k, v in common.items()}, seq=draw(sizes), status=status,
+                       route=route, route_length_m=draw(st.floats(0, np.inf)),
+                       goal_indices_on_route=draw(indices), unresolved=draw(unresolved),
+                       final=draw(st.booleans()))
+
+
+STRATEGIES = {MissionSpec: mission_specs, ScoutScan: scout_scans(), MapPatch: map_patches(),
+              MapSnapshot: map_snapshots, ScoutGoal: scout_goals, ScoutGraph: scout_graphs(),
+              WorkerComponents: worker_components(), RouteStatus: route_statuses(),
+              MissionStatus: mission_statuses}
+
+
+def test_a_strategy_for_every_message_type():
+    assert set(STRATEGIES) == set(MESSAGE_TYPES.values())
+
+
+@pytest.mark.parametrize("cls", list(STRATEGIES), ids=lambda c: c.__name__)
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_round_trip(cls, data):
+    msg = data.draw(STRATEGIES[cls])
+    back = decode(encode(msg), expected=cls)
+    assert type(back) is cls
+    assert back == msg
+    assert encode(back) == encode(msg)
+
+
+def test_round_trip_of_samples(samples):
+    for cls, msg in samples.items():
+        back = decode(encode(msg))
+        assert back == msg, cls
+        for spec in cls.ARRAYS:
+            assert not getattr(back, spec).flags.writeable
+
+
+# ---------------------------------------------------------------- wire format
+
+
+def wire(msg) -> dict:
+    return msgpack.unpackb(encode(msg), raw=False)
+
+
+def test_constants_and_type_tag(samples):
+    assert ENCODING == "application/msgpack" and MCAP_ENCODING == "msgpack"
+    assert type_tag(samples[ScoutScan]) == "sw.ScoutScan/1"
+    assert type_tag(MapPatch) == "sw.MapPatch/1"
+    with pytest.raises(TypeError, match="^dict is not a protocol message type$"):
+        type_tag({})
+    with pytest.raises(TypeError, match="^int is not a protocol message type$"):
+        encode(3)
+
+
+def test_wire_layout_of_a_scan(samples):
+    obj = wire(samples[ScoutScan])
+    assert list(obj) == ["_type", "mission", "stamp_ns", "seq", "pose", "angles_rad", "ranges_m",
+                         "range_max_m", "scout_distance_m", "motion_ok", "error"]
+    assert obj["_type"] == "sw.ScoutScan/1"
+    assert obj["pose"] == [1.5, -2.0, 0.25]
+    assert obj["ranges_m"] == {"dtype": "float32", "shape": [3],
+                               "data": np.array([1.25, np.inf, 4.5], "<f4").tobytes()}
+
+
+def test_arrays_travel_little_endian_c_order():
+    cells = np.asfortranarray(np.array([[0, 100, -1], [-1, 0, 0]], np.int8))
+    path = np.array([[1.0, 2.0, 3.0]], dtype=">f8")
+    snap = MapSnapshot(mission="m", stamp_ns=0, version=1, cells=cells[:, ::-1],
+                       resolution_m=0.5, origin_xy_m=(0.0, 0.0))
+    goal = ScoutGoal(mission="m", stamp_ns=0, seq=0, node_id=2, path=path)
+    assert wire(snap)["cells"] == {"dtype": "int8", "shape": [2, 3],
+                                   "data": bytes([0xFF, 100, 0, 0, 0, 0xFF])}
+    assert wire(goal)["path"]["data"] == np.array([1.0, 2.0, 3.0], "<f8").tobytes()
+    assert decode(encode(goal)) == goal
+
+
+# ---------------------------------------------------------------- strict decoding
+
+
+def tampered(msg, **changes) -> bytes:
+    obj = wire(msg)
+    for key, value in changes.items():
+        if value is KeyError:
+            del obj[key]
+        else:
+            obj[key] = value
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def array_wire(dtype: str, shape: list[int], data: bytes) -> dict:
+    return {"dtype": dtype, "shape": shape, "data": data}
+
+
+def expect(message: str):
+    return pytest.raises(DecodeError, match=f"^{re.escape(message)}$")
+
+
+@pytest.mark.parametrize("data, tag, message", [
+    (b"\xc1", None, "payload: not valid msgpack (FormatError)"),
+    (b"\x01\x02", None, "payload: not valid msgpack (ExtraData: unpack(b) received extra data.)"),
+    (b"", None, "payload: not valid msgpack (ValueError: Unpack failed: incomplete input)"),
+    (msgpack.packb([1, 2]), None, "payload: expected a msgpack map, got list"),
+    (msgpack.packb({"seq": 1}), None, "payload: field '_type': missing"),
+    (msgpack.packb({"_type": 1}), None, "payload: field '_type': expected str, got int"),
+    (msgpack.packb({"_type": "sw.Nope/1"}), "sw.Nope/1", "sw.Nope/1: unknown message type"),
+    (msgpack.packb({"_type": "ScoutScan"}), "ScoutScan", "ScoutScan: unknown message type"),
+    (msgpack.packb({"_type": "sw.ScoutScan/2"}), "sw.ScoutScan/2",
+     "sw.ScoutScan/2: unsupported version (this build reads sw.ScoutScan/1)"),
+])
+def test_undecodable_envelopes(data, tag, message):
+    with expect(message) as info:
+        decode(data)
+    assert info.value.type_tag == tag
+
+
+def test_decode_error_fields(samples):
+    with expect("sw.MapPatch/1: field 'seq': missing") as info:
+        decode(tampered(samples[MapPatch], seq=KeyError))
+    assert (info.value.type_tag, info.value.field, info.value.reason) == (
+        "sw.MapPatch/1", "seq", "missing")
+
+
+@pytest.mark.parametrize("cls, changes, message", [
+    (MapPatch, {"extra": 1}, "sw.MapPatch/1: field 'extra': unexpected field"),
+    (MapPatch, {"rows": "5"}, "sw.MapPatch/1: field 'rows': expected int, got str"),
+    (MapPatch, {"rows": 5.0}, "sw.MapPatch/1: field 'rows': expected int, got float"),
+    (MapPatch, {"resolution_m": None},
+     "sw.MapPatch/1: field 'resolution_m': expected float, got None"),
+    (MapPatch, {"origin_xy_m": [1.0]},
+     "sw.MapPatch/1: field 'origin_xy_m': expected 2 floats, got length 1"),
+    (MapPatch, {"cells": array_wire("float32", [4], bytes(16))},
+     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got float32 1-D"),
+    (MapPatch, {"cells": array_wire("int8", [6], bytes(6))},
+     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got int8 1-D"),
+    (MapPatch, {"cells": [[0, 0]]},
+     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got list"),
+    (MapPatch, {"cells": {"dtype": "int8", "shape": [1, 1]}},
+     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got a map with keys "
+     "['dtype', 'shape']"),
+    (MapPatch, {"cells": array_wire("int8", [1, -1], b"")},
+     "sw.MapPatch/1: field 'cells': malformed array: dtype must be str, shape a list of "
+     "ints >= 0, data bytes"),
+    (MapPatch, {"cells": array_wire("int8", [2, 3], bytes(5))},
+     "sw.MapPatch/1: field 'cells': data is 5 bytes, but shape [2, 3] of int8 needs 6"),
+    (MapPatch, {"cells": array_wire("int8", [2, 3], bytes([0, 1, 0, 0, 0, 0]))},
+     "sw.MapPatch/1: field 'cells': values must be in (-1, 0, 100) (unknown/free/occupied)"),
+    (MapPatch, {"row0": 4}, "sw.MapPatch/1: field 'cells': window at (4, 2) of shape (2, 3) "
+                            "exceeds grid shape (5, 6)"),
+    (ScoutScan, {"ranges_m": array_wire("float32", [2], bytes(8))},
+     "sw.ScoutScan/1: field 'ranges_m': length 2 does not match angles_rad length 3"),
+    (ScoutScan, {"ranges_m": array_wire("float64", [3], bytes(24))},
+     "sw.ScoutScan/1: field 'ranges_m': expected ndarray float32 1-D, got float64 1-D"),
+    (ScoutScan, {"motion_ok": 1}, "sw.ScoutScan/1: field 'motion_ok': expected bool, got int"),
+    (ScoutScan, {"pose": {"x": 1}}, "sw.ScoutScan/1: field 'pose': expected 3 floats, got dict"),
+    (ScoutGraph, {"visited": array_wire("bool", [3], bytes([1, 0, 2]))},
+     "sw.ScoutGraph/1: field 'visited': bool data bytes must be 0 or 1"),
+    (MissionSpec, {"scenario": "corridor.yaml"},
+     "sw.MissionSpec/1: field 'scenario': expected dict, got str"),
+    (MissionSpec, {"scenario": {"name": b"raw"}},
+     "sw.MissionSpec/1: field 'scenario': value at name has unsupported type bytes (plain "
+     "str/int/float/bool/None/list/dict only)"),
+])
+def test_strict_field_decoding(samples, cls, changes, message):
+    with expect(message):
+        decode(tampered(samples[cls], **changes))
+
+
+def test_float_fields_accept_wire_ints(samples):
+    back = decode(tampered(samples[MapPatch], resolution_m=1, origin_xy_m=[0, 1]))
+    assert type(back.resolution_m) is float and back.resolution_m == 1.0
+    assert back.origin_xy_m == (0.0, 1.0)
+
+
+def test_expected_type_is_enforced(samples):
+    data = encode(samples[ScoutGoal])
+    assert decode(data, expected=ScoutGoal) == samples[ScoutGoal]
+    with expect("sw.ScoutGoal/1: expected sw.ScoutScan/1"):
+        decode(data, expected=ScoutScan)
+
+
+def test_decode_rejects_non_bytes():
+    with pytest.raises(TypeError, match="^decode expects bytes, got str$"):
+        decode("{}")
