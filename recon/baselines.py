@@ -113,8 +113,7 @@ class NSGA2Policy:
         front = self.pareto_front(candidates)
         gain = np.array([f[0] for f in front])
         travel = np.array([f[1] for f in front])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rate = np.where(travel > 0, gain / np.where(travel > 0, travel, 1.0), np.where(gain > 0, np.inf, 0.0))
+        rate = np.where(travel > 0, gain / np.where(travel > 0, travel, 1.0), np.where(gain > 0, np.inf, 0.0))
         # ``front`` is sorted by (travel, -gain, tour), so the first maximum of (rate, gain) breaks ties as documented
         best = max(range(len(front)), key=lambda i: (rate[i], gain[i], -i))
         logger.debug("nsga2: front of %d tours, executing %s (gain %.3f, %.2f m)", len(front), front[best][2],
@@ -132,8 +131,8 @@ class NSGA2Policy:
             return []
         subset = np.lexsort((candidates.ids, -candidates.gains))[:self.max_candidates]
         gains = np.asarray(candidates.gains, dtype=float)[subset]
-        if k_all == 1:
-            return [(float(gains[0]), float(candidates.distances_m[0]), (0,))]
+        if subset.size == 1:                                       # one viewpoint: the only tour, no search
+            return [(float(gains[0]), float(candidates.distances_m[subset[0]]), (int(subset[0]),))]
         matrix = self._pairwise(candidates)[np.ix_(np.r_[0, subset + 1], np.r_[0, subset + 1])]
         budget_m = self.budget_factor * float(matrix[0, 1:].max())
         final = self._evolve(matrix, gains, budget_m)

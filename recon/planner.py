@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .corridor import CorridorTargets, preferred_route, route_corridor
@@ -188,12 +190,22 @@ class ScoutPlanner:
         cand = np.flatnonzero(~self.graph.visited & (gains > 0) & np.isfinite(d))
         if cand.size == 0:
             return None
-        c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand])
+        c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
+                       pairwise_m=lambda: self._pairwise(cand))
         pick = self.policy.select(c)
         if pick is None:
             return None
         nid = int(cand[pick])
         return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
+
+    def _pairwise(self, cand: np.ndarray) -> np.ndarray:
+        """G_S shortest distances [m] among the scout's node (index 0) and the candidates, for tour planners."""
+        nodes = np.r_[self.current, cand]
+        n = len(self.graph)
+        e = self.graph.edges_array()
+        w = np.hypot(*(self.graph.poses[e[:, 0], :2] - self.graph.poses[e[:, 1], :2]).T)
+        csg = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+        return dijkstra(csg, directed=False, indices=nodes)[:, nodes]
 
     def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> np.ndarray:
         cells, owner = self.graph.vis_index()
