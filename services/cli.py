@@ -88,10 +88,25 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
     sub = parser.add_subparsers(dest="command", required=True)
     _mission_parser(sub)
+    for register in _extensions():
+        register(sub, COMMANDS)
     return parser
 
 
 COMMANDS = {"mission": cmd_mission}
+
+
+def _extensions():
+    """Sub-command groups that live in their own modules: each has ``register(subparsers, commands)``."""
+    import importlib
+    for name in ("services.cli_services", "services.bench"):
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
+            continue
+        yield module.register
 
 
 def main(argv: list[str] | None = None) -> int:
