@@ -45,20 +45,24 @@ DECODE_WARNING_PERIOD_S = 5.0
 
 
 class _Handle:
-    """Subscriber, raw subscriber or queryable of a :class:`ZenohBus`."""
+    """Subscriber, raw subscriber, queryable or liveliness token of a :class:`ZenohBus`."""
 
     __slots__ = ("key_expr", "target", "raw", "active", "entity", "_bus")
 
-    def __init__(self, bus: ZenohBus, key_expr: str, target: Callable, *, raw: bool = False):
+    def __init__(self, bus: ZenohBus, key_expr: str, target: Callable | None, *,
+                 raw: bool = False) -> None:
         self.key_expr = key_expr
         self.target = target
         self.raw = raw
         self.active = True
-        self.entity: Any = None  # the zenoh Subscriber / Queryable, set once declared
+        self.entity: Any = None  # the zenoh Subscriber / Queryable / token, set once declared
         self._bus = bus
 
     def undeclare(self) -> None:
-        """Stop delivery (events already queued for this handle are discarded); idempotent."""
+        """Stop delivery (events queued for this handle are discarded) or withdraw the token.
+
+        Idempotent.
+        """
         if not self.active:
             return
         self.active = False
@@ -73,28 +77,6 @@ class _Handle:
         state = "active" if self.active else "undeclared"
         kind = "raw " if self.raw else ""
         return f"<ZenohBus {kind}handle {self.key_expr!r} {state}>"
-
-
-class _Token:
-    """A liveliness token declared through the bus."""
-
-    __slots__ = ("key", "_token", "_bus")
-
-    def __init__(self, bus: ZenohBus, key: str, token: zenoh.LivelinessToken) -> None:
-        self.key = key
-        self._token = token
-        self._bus = bus
-
-    def undeclare(self) -> None:
-        """Withdraw the token (remote liveliness subscribers see it disappear); idempotent."""
-        if self._token is None:
-            return
-        token, self._token = self._token, None
-        self._bus._tokens.discard(self)
-        try:
-            token.undeclare()
-        except zenoh.ZError as exc:
-            logger.debug("undeclare token %s: %s", self.key, exc)
 
 
 @dataclass(frozen=True)
@@ -153,7 +135,7 @@ class ZenohBus(Bus):
         False: best effort and DROP (only for lossy telemetry experiments).
 
     Not thread-safe apart from the Zenoh callbacks: publish, subscribe, get and spin from one
-    thread.
+    thread. The inbox is unbounded (BLOCK end to end): spin regularly.
     """
 
     def __init__(self, session: zenoh.Session, *, reliable_block: bool = True) -> None:
@@ -169,7 +151,6 @@ class ZenohBus(Bus):
         self._encoding = zenoh.Encoding(ENCODING)
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._handles: list[_Handle] = []
-        self._tokens: set[_Token] = set()
         self._inbox: queue.SimpleQueue[_Event] = queue.SimpleQueue()
         self._deferred: list[_Event] = []  # taken out by get() while waiting, for spin_once
         self._get_ids = itertools.count(1)
@@ -359,9 +340,10 @@ class ZenohBus(Bus):
         """Declare a liveliness token on ``key``; it vanishes on undeclare, close or crash."""
         self._check_open()
         check_key(key, concrete=True)
-        token = _Token(self, key, self._session.liveliness().declare_token(key))
-        self._tokens.add(token)
-        return token
+        handle = _Handle(self, key, None)
+        handle.entity = self._session.liveliness().declare_token(key)
+        self._handles.append(handle)
+        return handle
 
     def alive(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
         """Keys of the liveliness tokens currently matching ``key_expr``, sorted."""
@@ -387,8 +369,11 @@ class ZenohBus(Bus):
         self._check_open()
         done = 0
         deferred, self._deferred = self._deferred, []
-        for event in deferred:
+        for i, event in enumerate(deferred):
             done += self._dispatch(event)
+            if self._deferred:  # a callback called get(): older events stay in front
+                self._deferred[:0] = deferred[i + 1:]
+                return done
         budget = self._inbox.qsize()
         deadline = time.monotonic() + max(0.0, timeout_s)
         while True:
@@ -407,6 +392,8 @@ class ZenohBus(Bus):
             else:
                 break
             done += self._dispatch(event)
+            if self._deferred:  # a callback called get(): keep arrival order, resume next spin
+                break
         return done
 
     def _dispatch(self, event: _Event) -> int:
@@ -454,8 +441,6 @@ class ZenohBus(Bus):
         self._closed = True
         for handle in list(self._handles):
             handle.undeclare()
-        for token in list(self._tokens):
-            token.undeclare()
         for publisher in self._publishers.values():
             try:
                 publisher.undeclare()

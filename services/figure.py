@@ -28,6 +28,7 @@ from matplotlib.lines import Line2D
 from matplotlib.path import Path as MplPath
 
 logger = logging.getLogger(__name__)
+Extent = tuple[float, float, float, float]   # x0, x1, y0, y1 in metres, as imshow's extent
 
 FIGURE_WIDTH_IN = 8.0
 DPI = 150
@@ -49,7 +50,6 @@ ROUTE_COLOUR = "#D81B60"
 UNRESOLVED_COLOUR = "#E41A1C"
 SCOUT_START_COLOUR = "#009E73"
 WORKER_START_COLOUR = "#E69F00"
-
 
 # tab10 / tab20 indices used for worker components: orange, green, purple, brown, olive, cyan.
 _TAB10_COMPONENTS = np.array([1, 2, 4, 5, 8, 9])
@@ -122,8 +122,7 @@ def draw_mission(record: dict[str, Any], path: str | Path, *, title: str | None 
         If the record has neither ``truth`` nor ``map``, or an array has the wrong shape.
     """
     path = Path(path)
-    extent = _world_extent(record)
-    x0, x1, y0, y1 = extent
+    x0, x1, y0, y1 = _world_extent(record)
     style = _Style.for_span(max(x1 - x0, y1 - y0))
     fig = Figure(figsize=figure_size_in(x1 - x0, y1 - y0), dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
@@ -138,11 +137,7 @@ def draw_mission(record: dict[str, Any], path: str | Path, *, title: str | None 
     handles += _draw_paths(ax, record, goal_xy, style)
     handles += _draw_markers(ax, record, goal_xy)
 
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set(xlim=(x0, x1), ylim=(y0, y1), aspect="equal", xlabel="x [m]", ylabel="y [m]")
     ax.tick_params(labelsize=8)
     ax.set_title(_title_text(record, title), fontsize=10)
     if handles:
@@ -151,9 +146,6 @@ def draw_mission(record: dict[str, Any], path: str | Path, *, title: str | None 
     fig.savefig(path, dpi=DPI, format="png")
     logger.info("wrote mission figure %s (%s)", path, record.get("scenario", "?"))
     return path
-
-
-Extent = tuple[float, float, float, float]
 
 
 def _grid_spec(grid: dict[str, Any], key: str, array_key: str) -> tuple[np.ndarray, Extent]:
@@ -259,7 +251,7 @@ def _dart(yaw_rad: float) -> MplPath:
 
 
 def _draw_scout_graph(ax: Axes, graph: dict[str, Any] | None, style: _Style) -> list[Any]:
-    """G_S: edges as thin lines, nodes as small dots, visited nodes as larger dark dots."""
+    """G_S: edges as thin lines, nodes as small dots, visited nodes ringed."""
     if graph is None:
         return []
     poses = _xy_array(graph.get("poses"), "scout_graph.poses", cols=3)
@@ -334,15 +326,12 @@ def _draw_components(ax: Axes, comps: dict[str, Any] | None, graph: dict[str, An
                        int((~placed).sum()))
     edges = _edge_array(comps.get("edges"), "worker_components.edges")
     if edges.size:
+        # An edge takes the colour of its first endpoint listed in node_ids (grey if neither is).
         order = np.argsort(ids)
-        sorted_ids = ids[order]
-        # Colour an edge by the component of an endpoint listed in node_ids (goal vertices may not be).
-        pos = np.clip(np.searchsorted(sorted_ids, edges), 0, len(ids) - 1)
-        listed = sorted_ids[pos] == edges
-        which = np.where(listed[:, 0], 0, 1)
-        rows = np.arange(len(edges))
-        colour_idx = order[pos[rows, which]]
-        edge_rgba = np.where(listed[rows, which][:, None], colours[colour_idx], to_rgba("0.5"))
+        pos = np.clip(np.searchsorted(ids[order], edges), 0, len(ids) - 1)
+        listed = ids[order][pos] == edges
+        end = np.where(listed[:, 0], pos[:, 0], pos[:, 1])
+        edge_rgba = np.where(listed.any(axis=1)[:, None], colours[order[end]], to_rgba("0.5"))
         exy, eok = _vertex_xy(edges.ravel(), poses, goal_xy)
         eok = eok.reshape(-1, 2).all(axis=1)
         ax.add_collection(LineCollection(exy.reshape(-1, 2, 2)[eok], colors=edge_rgba[eok],
@@ -393,7 +382,7 @@ def _draw_paths(ax: Axes, record: dict[str, Any], goal_xy: np.ndarray | None, st
 
 
 def _draw_markers(ax: Axes, record: dict[str, Any], goal_xy: np.ndarray | None) -> list[Any]:
-    """Scout start (triangle along its yaw), worker start 'S' and goals numbered 1..m."""
+    """Scout start (arrowhead along its yaw), worker start 'S' and goals numbered 1..m."""
     handles: list[Any] = []
     text = dict(ha="center", va="center", fontsize=6.5, fontweight="bold", zorder=9.5)
     start = record.get("scout_start")
@@ -426,14 +415,12 @@ def _title_text(record: dict[str, Any], title: str | None) -> str:
     """Two lines: scenario and method (or ``title``), then status, scout distance and route length."""
     heading = title or " · ".join(str(record[k]) for k in ("scenario", "method") if record.get(k))
     status = record.get("status")
-    parts: list[str] = []
+    parts = [str(status)] if status and status != "unresolved" else []
     if status == "unresolved":
         pairs = _edge_array(record.get("unresolved"), "unresolved")
-        listing = ", ".join(f"{'S' if a == 0 else a}–{'S' if b == 0 else b}" for a, b in pairs[:6])
-        parts.append(f"UNRESOLVED ({len(pairs)} goal pair{'s' if len(pairs) != 1 else ''}"
-                     + (f": {listing}{', …' if len(pairs) > 6 else ''})" if len(pairs) else ")"))
-    elif status:
-        parts.append(str(status))
+        names = ", ".join(f"{'S' if a == 0 else a}–{'S' if b == 0 else b}" for a, b in pairs[:6])
+        more = ", …" if len(pairs) > 6 else ""
+        parts.append(f"UNRESOLVED goal pairs {names}{more}" if names else "UNRESOLVED")
     if record.get("scout_distance_m") is not None:
         parts.append(f"scout distance {float(record['scout_distance_m']):.1f} m")
     route = _xy_array(record.get("route"), "route")

@@ -50,6 +50,21 @@ class SimpleSim:
         angles = beam_angles(self.pose[2], self.sensor.fov_rad, self.sensor.beams)
         return angles, scan_ranges(self.obstacles, self.spec, self.pose, angles, self.sensor.range_m)
 
+    def scan_around(self) -> tuple[np.ndarray, np.ndarray]:
+        """A look-around at the start: scans at headings yaw + k fov until the full circle is covered, merged.
+
+        A scout whose sensor sees less than a full circle turns in place once at its (safe) start, so that the
+        cells around its own footprint are known and it can plan its first motion. With a 360 degree sensor this
+        is the plain scan.
+        """
+        fov = self.sensor.fov_rad
+        if fov >= 2 * math.pi - 1e-9:
+            return self.scan()
+        turns = int(math.ceil(2 * math.pi / fov - 1e-9))
+        parts = [beam_angles(self.pose[2] + k * fov, fov, self.sensor.beams) for k in range(turns)]
+        angles = np.concatenate(parts)
+        return angles, scan_ranges(self.obstacles, self.spec, self.pose, angles, self.sensor.range_m)
+
     def check_path(self, path: np.ndarray) -> None:
         """Raise MotionError unless the swept footprint along ``path`` (n, 3) is free on the ground truth."""
         pts = np.vstack([np.asarray(self.pose[:2]), np.asarray(path, dtype=float)[:, :2]])

@@ -57,7 +57,7 @@ class BridgeNode:
             self.finished = True
 
     def _publish_scan(self, ok: bool, err: str) -> None:
-        angles, ranges = self.sim.scan()
+        angles, ranges = self.sim.scan_around() if self.seq == 0 else self.sim.scan()
         self.bus.publish(self.keys.scan, ScoutScan(
             mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, pose=self.sim.pose,
             angles_rad=np.asarray(angles, dtype=np.float32), ranges_m=np.asarray(ranges, dtype=np.float32),

@@ -160,17 +160,25 @@ def test_queryable_answered_by_remote_spin(pair):
     spec = MissionSpec(mission="zt", stamp_ns=STAMP_NS, seed=3, method="nbv",
                        scout_start_index=0, scenario={"name": "corridor"})
     calls = []
-    a.declare_queryable(K.mission, lambda: calls.append(1) or spec)
+    a.declare_queryable(K.mission, lambda: calls.append(threading.get_ident()) or spec)
     stop = threading.Event()
-    spinner = threading.Thread(target=lambda: [a.spin_once(0.02) for _ in iter(stop.is_set, True)])
+
+    def spin_a() -> None:
+        while not stop.is_set():
+            a.spin_once(0.02)
+
+    spinner = threading.Thread(target=spin_a)
     spinner.start()
     try:
-        time.sleep(0.1)  # let the queryable declaration reach b
-        assert b.get(K.mission, timeout_s=2.0) == spec
+        deadline = time.monotonic() + 3.0
+        reply = None
+        while reply is None and time.monotonic() < deadline:  # until the declaration arrives
+            reply = b.get(K.mission, timeout_s=1.0)
     finally:
         stop.set()
         spinner.join()
-    assert calls == [1]
+    assert reply == spec
+    assert calls == [spinner.ident]  # the handler ran on a's spinning thread
 
 
 def test_get_answers_own_queryable_without_spinning(pair):
@@ -199,6 +207,24 @@ def test_samples_received_during_get_are_kept_for_spin(pair):
     assert a.get(K.mission, timeout_s=2.0) == goal(9)
     assert got == []
     spin_until(a, lambda: got == [goal(1)])
+
+
+def test_get_from_a_callback_keeps_delivery_order(pair):
+    a, _ = pair
+    got, replies = [], []
+
+    def on_goal(key, msg):
+        got.append(msg.seq)
+        if msg.seq == 0:
+            replies.append(a.get(K.mission, timeout_s=2.0))
+
+    a.subscribe(K.scout_goal, on_goal)
+    a.declare_queryable(K.mission, lambda: goal(9))
+    for seq in range(4):
+        a.publish(K.scout_goal, goal(seq))
+    spin_until(a, lambda: len(got) == 4)
+    assert got == [0, 1, 2, 3]
+    assert replies == [goal(9)]
 
 
 def test_liveliness_token_visible_to_other_session(pair):

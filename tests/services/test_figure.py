@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from services.figure import DPI, ROUTE_COLOUR, UNRESOLVED_COLOUR, FigureRecordError, draw_mission, figure_size_in
+from services.figure import (DPI, ROUTE_COLOUR, UNRESOLVED_COLOUR, FigureRecordError, _dart, _title_text,
+                             draw_mission, figure_size_in)
 
 RES_M = 0.5
 
@@ -72,6 +73,7 @@ def test_validated_mission_renders_route_at_the_expected_size(tmp_path):
     assert len(np.unique(px.reshape(-1, 3), axis=0)) > 50
     assert _count(px, ROUTE_COLOUR) > 500                   # thick route, exact colour inside the stroke
     assert _count(px, UNRESOLVED_COLOUR) == 0
+    assert _count(px, "#ff7f0e") > 20 and _count(px, "#2ca02c") > 20   # tab10 orange, green vertices
 
 
 def test_unresolved_mission_draws_red_pairs_and_no_route(tmp_path):
@@ -80,6 +82,19 @@ def test_unresolved_mission_draws_red_pairs_and_no_route(tmp_path):
     px = _pixels(draw_mission(rec, tmp_path / "unresolved.png", title="wall gap, run 3"))
     assert _count(px, ROUTE_COLOUR) == 0
     assert _count(px, UNRESOLVED_COLOUR) > 100
+
+
+def test_title_states_status_distance_and_route_length():
+    rec = _record()
+    assert _title_text(rec, None) == "wall_gap · scoutworker\nvalidated, scout distance 61.2 m, route 61.3 m"
+    rec.update(status="unresolved", route=None, unresolved=np.array([[0, 1], [1, 2]]))
+    assert _title_text(rec, "run 3") == "run 3\nUNRESOLVED goal pairs S–1, 1–2, scout distance 61.2 m"
+
+
+def test_scout_start_marker_points_along_the_yaw():
+    tip = _dart(np.pi / 2).vertices[0]
+    assert tip == pytest.approx([0.0, 1.0], abs=1e-12)
+    assert _dart(np.pi).vertices[0] == pytest.approx([-1.0, 0.0], abs=1e-12)
 
 
 def test_record_without_graphs_or_truth_still_renders(tmp_path):

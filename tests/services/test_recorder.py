@@ -196,7 +196,7 @@ def test_replay_rate0_republishes_identical_payloads_in_order(pair, tmp_path):
 
 def test_replay_filters_offset_and_timing(tmp_path):
     path = tmp_path / "fix.mcap"
-    rows = write_fixture(path)
+    write_fixture(path)
     bus = InProcessBus()
     got = []
     bus.subscribe(K.all, lambda key, msg: got.append((key, time.monotonic())))
@@ -216,7 +216,6 @@ def test_replay_filters_offset_and_timing(tmp_path):
         replay(path, bus, rate=-1)
     with pytest.raises(RecordingNotFoundError):
         replay(tmp_path / "missing.mcap", bus)
-    assert len(rows) == 5
 
 
 def test_info_fields_exact(tmp_path):
