@@ -113,11 +113,13 @@ class FootprintMasks:
 
     @cached_property
     def rotation(self) -> "FootprintMasks":
-        """Masks of turning in place: the union of the footprint over every heading is the circumscribed disk."""
+        """Masks of turning in place: the union of the footprint over every heading is its circumscribed disk."""
         if not self.footprint.heading_dependent:
             return self
-        return FootprintMasks(Disk(self.footprint.circumscribed_radius_m), self.resolution_m,
-                              subcells=self.subcells, margin_m=self.margin_m)
+        # the disk must hold the heading masks, which are grown by the heading sweep: use the grown rectangle
+        grow = self.heading_inflation_m
+        radius = math.hypot(0.5 * self.footprint.length_m + grow, 0.5 * self.footprint.width_m + grow)
+        return FootprintMasks(Disk(radius), self.resolution_m, subcells=self.subcells, margin_m=self.margin_m)
 
     @cached_property
     def reach_m(self) -> float:
