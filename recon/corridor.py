@@ -6,7 +6,7 @@ import numpy as np
 from scipy import ndimage
 
 from .footprint import FootprintMasks
-from .grid import FREE, UNKNOWN, GridSpec, Window
+from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
 from .traversability import segment_samples
 
 
@@ -39,6 +39,11 @@ def sealed_unknown(grid: np.ndarray, window: Window) -> np.ndarray:
     near_free = ndimage.binary_dilation(free, structure=ndimage.generate_binary_structure(2, 1))
     open_label = np.zeros(n + 1, dtype=bool)
     open_label[np.unique(labels[near_free & unknown])] = True
+    # a region is sealed only when something encloses it: one with no occupied neighbour is simply unexplored
+    near_occupied = ndimage.binary_dilation(block == OCCUPIED, structure=ndimage.generate_binary_structure(2, 1))
+    enclosed = np.zeros(n + 1, dtype=bool)
+    enclosed[np.unique(labels[near_occupied & unknown])] = True
+    open_label |= ~enclosed
     rows, cols = grid.shape
     edge = np.zeros(block.shape, dtype=bool)
     if window.row0 > 0:

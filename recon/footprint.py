@@ -126,7 +126,14 @@ class FootprintMasks:
         """The farthest a covered cell's centre can be from the pose [m] (bounds every mask)."""
         res = self.resolution_m
         grow = self.margin_m + self.heading_inflation_m
-        return self.footprint.circumscribed_radius_m + grow + res / self.subcells + res * math.sqrt(0.5)
+        fp = self.footprint
+        if isinstance(fp, Disk):
+            grown = fp.radius_m + grow
+        else:                                            # the grown rectangle's corner
+            grown = math.hypot(0.5 * fp.length_m + grow, 0.5 * fp.width_m + grow)
+        # a covered cell's square (grown by half a subcell bin) meets the grown footprint at the bin centre, and
+        # the pose lies within half a subcell diagonal of that centre
+        return grown + (res / 2 + res / (2 * self.subcells)) * math.sqrt(2) + res / self.subcells * math.sqrt(0.5)
 
     @cached_property
     def heading_inflation_m(self) -> float:

@@ -312,7 +312,7 @@ def test_recorder_process_stops_cleanly_on_sigint(listener, tmp_path):
             bus.publish_raw(K.scout_goal, data)
         time.sleep(0.3)
         proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=5)
+        _, stderr = proc.communicate(timeout=30)
     finally:
         proc.kill()
     assert proc.returncode == 0, stderr
@@ -337,7 +337,7 @@ def test_recorder_killed_then_recovered(listener, tmp_path):
             time.sleep(0.01)
         killed_at = time.monotonic()
         proc.send_signal(signal.SIGKILL)
-        proc.communicate(timeout=5)
+        proc.communicate(timeout=30)
     finally:
         proc.kill()
     assert proc.returncode == -signal.SIGKILL

@@ -1,0 +1,181 @@
+"""Tests of recon.scout_graph: G_S nodes and bookkeeping, incremental update, scout-safe edges and Vis(v)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from recon.footprint import Disk, FootprintMasks
+from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
+from recon.scout_graph import ScoutGraph, SensorModel
+from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations,
+                                  classify_segments, clearance_cap_m)
+
+SPEC = GridSpec(30, 30, 0.2)                              # 6 x 6 m
+MASKS = FootprintMasks(Disk(0.3), 0.2)
+SENSOR = SensorModel(range_m=3.0, fov_rad=2 * math.pi, beams=90)
+SPACING_M = 0.8
+
+
+def _graph(seed: int = 0, per_update: int = 6) -> ScoutGraph:
+    return ScoutGraph(SPEC, MASKS, SENSOR, spacing_m=SPACING_M, candidates_per_update=per_update,
+                      rng=np.random.default_rng(seed))
+
+
+def _half_open() -> np.ndarray:
+    """x < 3 m free (cols 0-14), the rest unknown: the frontier is column 14."""
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    grid[:, :15] = FREE
+    return grid
+
+
+def _update(sg: ScoutGraph, grid: np.ndarray, window=Window(0, 0, 30, 30)) -> list[int]:
+    field = ClearanceField(grid, SPEC, clearance_cap_m(MASKS))
+    return sg.update(grid, field, window, frontier_mask(grid))
+
+
+def _edge_set(sg: ScoutGraph) -> set[tuple[int, int]]:
+    return {tuple(e) for e in sg.edges_array().tolist()}
+
+
+def test_add_node_and_mark_visited():
+    sg = _graph()
+    assert len(sg) == 0
+    assert sg.add_node((1.0, 2.0, 0.5), visited=True) == 0
+    assert sg.add_node(np.array([3.0, 2.0, -1.0])) == 1
+    assert len(sg) == 2
+    np.testing.assert_array_equal(sg.poses, [[1.0, 2.0, 0.5], [3.0, 2.0, -1.0]])
+    np.testing.assert_array_equal(sg.visited, [True, False])
+    sg.mark_visited(1)
+    np.testing.assert_array_equal(sg.visited, [True, True])
+    assert sorted(sg.graph.nodes) == [0, 1]
+    assert sg.vis[0].size == 0 and sg.edges_array().shape == (0, 2)
+
+
+def test_vis_index_of_nodes_that_see_nothing_yet():
+    sg = _graph()
+    cells, owner = sg.vis_index()
+    assert cells.size == 0 and owner.size == 0
+    sg.add_node((1.0, 1.0, 0.0))
+    sg.add_node((2.0, 1.0, 0.0))
+    cells, owner = sg.vis_index()                # recomputed after add_node
+    assert cells.size == 0 and owner.size == 0
+
+
+def test_distances_and_path_poses():
+    sg = _graph()
+    for p in [(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (3.0, 4.0, 0.0), (9.0, 9.0, 2.0)]:
+        sg.add_node(p)
+    sg.graph.add_edge(0, 1, weight=3.0)
+    sg.graph.add_edge(1, 2, weight=4.0)
+    sg.graph.add_edge(0, 2, weight=8.0)
+    dist, paths = sg.distances_from(0)
+    assert dist == {0: 0.0, 1: 3.0, 2: 7.0}                  # node 3 is unreachable
+    assert paths[2] == [0, 1, 2]
+    poses = sg.path_poses([0, 1, 2])
+    np.testing.assert_allclose(poses, [[0, 0, 0], [3, 0, math.pi / 2], [3, 4, 0]])
+    np.testing.assert_array_equal(sg.path_poses([3]), [[9.0, 9.0, 2.0]])
+    np.testing.assert_array_equal(sg.edges_array(), [[0, 1], [0, 2], [1, 2]])
+
+
+def test_update_with_an_empty_window_does_nothing():
+    sg = _graph()
+    sg.add_node((1.5, 3.0, 0.0), visited=True)
+    assert _update(sg, _half_open(), Window(4, 4, 4, 9)) == []
+    assert len(sg) == 1
+
+
+def test_update_without_frontier_adds_no_node():
+    sg = _graph()
+    sg.add_node((1.5, 3.0, 0.0), visited=True)
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    assert _update(sg, grid) == []
+
+
+def test_update_on_an_open_map():
+    grid = _half_open()
+    sg = _graph()
+    sg.add_node((1.5, 3.0, 0.0), visited=True)
+    new = _update(sg, grid)
+    assert new == list(range(1, len(sg))) and 1 <= len(new) <= 6
+    xy = sg.poses[:, :2]
+    # in free space only, and where the scout can turn in place
+    r, c = SPEC.cell_of(xy[new, 0], xy[new, 1])
+    assert (grid[r, c] == FREE).all()
+    np.testing.assert_array_equal(classify_rotations(grid, SPEC, MASKS, xy[new, 0], xy[new, 1]), T_FREE)
+    # at least the spacing apart, the start node included
+    d = np.hypot(*(xy[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))
+    assert d[np.triu_indices(len(sg), 1)].min() >= SPACING_M
+    # within the sampling radius of the frontier, facing it (the frontier lies due east)
+    fr, fc = np.nonzero(frontier_mask(grid))
+    fx, fy = SPEC.center_of(fr, fc)
+    near, _ = cKDTree(np.column_stack([fx, fy])).query(xy[new])
+    assert (near <= 0.5 * SENSOR.range_m + 1e-9).all()
+    np.testing.assert_allclose(sg.poses[new, 2], 0.0)
+    assert not sg.visited[new].any()
+
+
+def test_update_edges_are_exactly_the_scout_safe_pairs_in_range():
+    grid = _half_open()
+    grid[14:17, 5:8] = OCCUPIED                       # a pillar in the free half
+    sg = _graph(seed=3, per_update=10)
+    sg.add_node((0.5, 0.5, 0.0), visited=True)
+    _update(sg, grid)
+    xy = sg.poses[:, :2]
+    pairs = [(u, v) for u, v in itertools.combinations(range(len(sg)), 2)
+             if math.hypot(*(xy[u] - xy[v])) <= sg.edge_radius_m]
+    ends = np.array(pairs)
+    states = classify_segments(grid, SPEC, MASKS, xy[ends[:, 0]], xy[ends[:, 1]])
+    assert _edge_set(sg) == {p for p, s in zip(pairs, states) if s == T_FREE}
+    assert (states == T_OBSTRUCTED).any()             # the pillar blocks some pairs: the check is not vacuous
+    for u, v in sg.graph.edges:
+        assert sg.graph.edges[u, v]["weight"] == pytest.approx(math.hypot(*(xy[u] - xy[v])))
+    assert sg.edge_radius_m == pytest.approx(3 * SPACING_M)
+
+
+def test_every_node_sees_something_and_only_within_range():
+    grid = _half_open()
+    sg = _graph()
+    sg.add_node((1.5, 3.0, 0.0), visited=True)
+    _update(sg, grid)
+    for nid in range(len(sg)):
+        cells = sg.vis[nid]
+        assert cells.size > 0
+        r, c = np.divmod(cells, SPEC.cols)
+        x, y = SPEC.center_of(r, c)
+        # a cell is seen when the beam enters it within range: its centre lies within range + half a diagonal
+        assert (np.hypot(x - sg.poses[nid, 0], y - sg.poses[nid, 1]) <= SENSOR.range_m + 0.2 * math.sqrt(0.5)).all()
+        # each node sees its own cell
+        own = SPEC.flat(*SPEC.cell_of(sg.poses[nid, 0], sg.poses[nid, 1]))
+        assert own in set(cells.tolist())
+    cells, owner = sg.vis_index()
+    np.testing.assert_array_equal(cells, np.concatenate(sg.vis))
+    np.testing.assert_array_equal(owner, np.repeat(np.arange(len(sg)), [v.size for v in sg.vis]))
+
+
+def test_pending_edges_are_retried_when_their_area_is_observed():
+    grid = _half_open()
+    grid[12:18, 4:9] = UNKNOWN                        # an unobserved blob inside the free half
+    sg = _graph(seed=1, per_update=12)
+    sg.add_node((0.5, 0.5, 0.0), visited=True)
+    _update(sg, grid)
+    xy = sg.poses[:, :2]
+    pairs = [(u, v) for u, v in itertools.combinations(range(len(sg)), 2)
+             if math.hypot(*(xy[u] - xy[v])) <= sg.edge_radius_m]
+    ends = np.array(pairs)
+    before = classify_segments(grid, SPEC, MASKS, xy[ends[:, 0]], xy[ends[:, 1]])
+    unknown_pairs = {p for p, s in zip(pairs, before) if s == T_UNKNOWN}
+    assert unknown_pairs and not unknown_pairs & _edge_set(sg)
+    # the blob turns out free: only its window changed, and its pending edges become edges
+    n_before = len(sg)
+    grid[12:18, 4:9] = FREE
+    new = _update(sg, grid, Window(12, 4, 18, 9))
+    after = classify_segments(grid, SPEC, MASKS, xy[ends[:, 0]], xy[ends[:, 1]])
+    now_free = {p for p, s in zip(pairs, after) if s == T_FREE}
+    assert unknown_pairs & now_free == unknown_pairs          # the blob was the only unknown on those segments
+    assert unknown_pairs <= _edge_set(sg)
+    assert new == list(range(n_before, len(sg)))

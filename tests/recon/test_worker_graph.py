@@ -1,0 +1,186 @@
+"""Tests of recon.worker_graph: G_W from hand-placed G_S poses and edges, goal vertices, components, repair."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from recon.footprint import Disk, FootprintMasks, Rectangle
+from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from recon.traversability import (T_FREE, T_OBSTRUCTED, ClearanceField, classify_segments, clearance_cap_m,
+                                  path_sweep_state)
+from recon.worker_graph import WorkerGraphBuilder, goal_vertex
+
+RES = 0.2
+SPEC = GridSpec(45, 60, RES)                       # 12 x 9 m
+SCOUT = FootprintMasks(Disk(0.3), RES)
+WORKER = FootprintMasks(Rectangle(1.6, 1.0), RES)  # circumscribed radius 0.94 m
+
+# G_S: 0 and 1 either side of the wide door, 2 and 3 either side of the narrow door (too close to the wall for the
+# worker to turn in place), 4 in the right room
+IDS = np.array([0, 1, 2, 3, 4])
+POSES = np.array([[4.0, 5.9, 0.0], [8.0, 5.9, 0.0], [5.0, 1.5, 0.0], [7.0, 1.5, 0.0], [10.0, 3.5, 0.0]])
+EDGES = np.array([[0, 1], [1, 4], [2, 3], [0, 2], [3, 4]])
+GOALS = np.array([[2.0, 5.9], [10.0, 1.5]])        # g0 = worker start (left room), g1 (right room)
+
+
+def two_rooms(wide_door: bool = True) -> np.ndarray:
+    """Two rooms split by a wall x in [5.8, 6.2) (cols 29-30), joined by a narrow door y in [1.0, 2.0) (rows 5-9,
+    scout only) and, when open, a wide door y in [4.6, 7.2) (rows 23-35)."""
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[:, 29:31] = OCCUPIED
+    grid[5:10, 29:31] = FREE
+    if wide_door:
+        grid[23:36, 29:31] = FREE
+    return grid
+
+
+def _build(grid, ids=IDS, poses=POSES, edges=EDGES, goals=GOALS, **kw):
+    builder = WorkerGraphBuilder(SPEC, WORKER, goals, attach_radius_m=kw.pop("attach_radius_m", 3.0),
+                                 bridge_radius_m=kw.pop("bridge_radius_m", 6.0), **kw)
+    field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+    return builder, builder.build(grid, field, ids, poses, edges)
+
+
+def _edges(wg) -> set[tuple[int, int]]:
+    return {(min(u, v), max(u, v)) for u, v in wg.graph.edges}
+
+
+def test_goal_vertex_ids_are_negative():
+    assert [goal_vertex(i) for i in range(3)] == [-1, -2, -3]
+
+
+def test_doors_are_scout_only_and_worker_wide():
+    grid = two_rooms()
+    narrow = (POSES[[2], :2], POSES[[3], :2])
+    wide = (POSES[[0], :2], POSES[[1], :2])
+    assert classify_segments(grid, SPEC, SCOUT, *narrow)[0] == T_FREE
+    assert classify_segments(grid, SPEC, WORKER, *narrow)[0] == T_OBSTRUCTED
+    assert classify_segments(grid, SPEC, WORKER, *wide)[0] == T_FREE
+
+
+def test_worker_graph_with_both_doors():
+    _, wg = _build(two_rooms())
+    # 2 and 3 cannot turn in place next to the wall: not worker vertices, so the narrow-door edge is gone
+    assert sorted(wg.graph.nodes) == [-2, -1, 0, 1, 4]
+    assert _edges(wg) == {(-1, 0), (0, 1), (1, 4), (-2, 4)}
+    assert wg.positions[-1] == (2.0, 5.9) and wg.positions[0] == (4.0, 5.9)
+    np.testing.assert_array_equal(wg.goal_ok, [True, True])
+    assert wg.graph.edges[0, 1]["weight"] == pytest.approx(4.0)
+    np.testing.assert_array_equal(wg.graph.edges[0, 1]["path"], [[4.0, 5.9], [8.0, 5.9]])
+    assert wg.all_goals_connected()
+    assert [sorted(c) for c in wg.goal_components()] == [[-2, -1, 0, 1, 4]]
+    assert (wg.bridges, wg.bridge_attempts) == (0, 0)
+
+
+def test_worker_graph_components_with_the_wide_door_closed():
+    _, wg = _build(two_rooms(wide_door=False))
+    assert _edges(wg) == {(-1, 0), (1, 4), (-2, 4)}
+    assert not wg.all_goals_connected()
+    assert [sorted(c) for c in wg.goal_components()] == [[-1, 0], [-2, 1, 4]]
+    labels = wg.goal_labels()
+    # labels: smallest vertex id of the component shifted by the number of goals (2)
+    np.testing.assert_array_equal(labels, [-1 + 2, -2 + 2])
+    assert wg.label_of(0) == wg.label_of(-1) == 1 and wg.label_of(4) == wg.label_of(1) == 0
+    # repair tried the nearest pair across the wall, and the worker planner found no way round
+    assert (wg.bridges, wg.bridge_attempts) == (0, 1)
+
+
+def test_goal_that_is_not_a_worker_vertex():
+    grid = two_rooms()
+    goals = np.array([[2.0, 5.9], [7.0, 1.5]])          # 0.8 m from the wall: the worker cannot turn there
+    _, wg = _build(grid, goals=goals)
+    np.testing.assert_array_equal(wg.goal_ok, [True, False])
+    assert -2 not in wg.graph
+    np.testing.assert_array_equal(wg.goal_labels()[1], -1)
+    assert not wg.all_goals_connected()
+    assert [sorted(c) for c in wg.goal_components()] == [[-1, 0, 1, 4]]
+
+
+def test_goal_in_unknown_space_is_not_a_worker_vertex():
+    grid = two_rooms()
+    grid[5:10, 48:53] = UNKNOWN                          # around g1 = (10.0, 1.5): cell (7, 50)
+    _, wg = _build(grid)
+    np.testing.assert_array_equal(wg.goal_ok, [True, False])
+
+
+def test_goals_close_together_are_joined_directly():
+    goals = np.array([[2.0, 5.9], [2.0, 3.4]])           # 2.5 m apart, nearer than the attach radius
+    _, wg = _build(two_rooms(), goals=goals)
+    assert (-2, -1) in _edges(wg)
+    np.testing.assert_array_equal(wg.graph.edges[-1, -2]["path"], [[2.0, 5.9], [2.0, 3.4]])
+
+
+def test_attachment_needs_a_free_sweep():
+    # g1 is 3.0 m from node 3 (not a worker vertex) and 2.0 m from node 4: attached to 4 only
+    _, wg = _build(two_rooms())
+    assert set(wg.graph.neighbors(-2)) == {4}
+    # node 4 moved up to (10, 5) behind a wall y in [3.0, 3.2), x in [8.8, 12): the attachment is refused
+    grid = two_rooms()
+    grid[15:16, 44:60] = OCCUPIED
+    poses = POSES.copy()
+    poses[4] = (10.0, 5.0, 0.0)
+    _, wg = _build(grid, poses=poses, attach_radius_m=4.0, max_bridges_per_build=0)
+    assert -2 in wg.graph and set(wg.graph.neighbors(-2)) == set()
+    assert not wg.all_goals_connected()
+    # connectivity repair finds the way round the wall's end
+    _, wg = _build(grid, poses=poses, attach_radius_m=4.0)
+    assert set(wg.graph.neighbors(-2)) == {4} and wg.graph.edges[-2, 4]["bridge"]
+    assert wg.bridges == 1 and wg.all_goals_connected()
+
+
+# the bridge test: nodes offset below the wide door, so the straight line between them crosses the wall
+BRIDGE_POSES = np.array([[4.0, 3.2, 0.0], [8.0, 3.2, 0.0], [10.0, 3.5, 0.0]])
+BRIDGE_GOALS = np.array([[2.0, 3.2], [10.0, 1.5]])
+
+
+def _bridge(grid, **kw):
+    return _build(grid, ids=np.array([0, 1, 4]), poses=BRIDGE_POSES, edges=np.array([[0, 1], [1, 4]]),
+                  goals=BRIDGE_GOALS, **kw)
+
+
+def test_bridging_across_a_gap_with_no_scout_edge():
+    grid = two_rooms()
+    _, wg = _bridge(grid)
+    assert (wg.bridges, wg.bridge_attempts) == (1, 1)
+    assert wg.all_goals_connected()
+    edge = wg.graph.edges[0, 1]
+    assert edge["bridge"] is True
+    path = edge["path"]
+    np.testing.assert_array_equal(path[0], [4.0, 3.2])    # stored from the lower id to the higher
+    np.testing.assert_array_equal(path[-1], [8.0, 3.2])
+    assert path.shape[0] >= 3                             # a detour through the wide door, not the straight line
+    assert edge["weight"] == pytest.approx(np.hypot(*np.diff(path, axis=0).T).sum())
+    # every waypoint between the ends lies in the door's rows, where the worker can pass the wall
+    inner = path[1:-1]
+    crosses = (inner[:, 0] > 5.0) & (inner[:, 0] < 7.0)
+    assert ((inner[crosses, 1] > 4.6) & (inner[crosses, 1] < 7.2)).all()
+    segs, turns = path_sweep_state(grid, SPEC, WORKER, path)
+    assert (segs == T_FREE).all() and (turns == T_FREE).all()
+
+
+def test_no_bridge_without_a_worker_way_through():
+    _, wg = _bridge(two_rooms(wide_door=False))
+    assert (wg.bridges, wg.bridge_attempts) == (0, 1)
+    assert not wg.all_goals_connected()
+    assert [sorted(c) for c in wg.goal_components()] == [[-1, 0], [-2, 1, 4]]
+
+
+def test_no_bridge_beyond_the_bridge_radius_or_budget():
+    _, wg = _bridge(two_rooms(), bridge_radius_m=3.9)     # the components are 4.0 m apart
+    assert (wg.bridges, wg.bridge_attempts) == (0, 0)
+    _, wg = _bridge(two_rooms(), max_bridges_per_build=0)
+    assert (wg.bridges, wg.bridge_attempts) == (0, 0)
+    assert not wg.all_goals_connected()
+
+
+def test_worker_planner_directly():
+    grid = two_rooms()
+    builder, _ = _bridge(grid)
+    field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+    path = builder.plan(grid, field, np.array([4.0, 3.2]), np.array([8.0, 3.2]))
+    np.testing.assert_array_equal(path[[0, -1]], [[4.0, 3.2], [8.0, 3.2]])
+    assert builder.plan(grid, field, np.array([4.0, 3.2]), np.array([5.4, 3.2])) is None    # the end cannot turn
+    closed = two_rooms(wide_door=False)
+    field = ClearanceField(closed, SPEC, clearance_cap_m(WORKER))
+    assert builder.plan(closed, field, np.array([4.0, 3.2]), np.array([8.0, 3.2])) is None
