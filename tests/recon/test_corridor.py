@@ -134,8 +134,12 @@ def test_corridor_coverage_with_given_targets():
 
 
 def test_corridor_coverage_of_an_unobserved_map_when_the_window_is_the_whole_map():
+    """Regression: an unknown region with no free neighbour used to count as sealed even with no occupied cell
+    around it, so a never-observed corridor had coverage 1.0."""
     spec = GridSpec(8, 10, 0.5)
     targets = CorridorTargets(spec, np.array([20, 21, 22]), pad_cells=10)
     assert targets.window == Window(0, 0, 8, 10)
     grid = np.full((8, 10), UNKNOWN, dtype=np.int8)
     assert targets.coverage(grid) == 0.0
+    np.testing.assert_array_equal(targets.targets(grid), [20, 21, 22])
+    assert not sealed_unknown(grid, Window(0, 0, 8, 10)).any()

@@ -174,17 +174,22 @@ def test_rotation_masks_cover_every_heading(x, y):
 
 
 def test_reach_bounds_the_mask_cells_of_a_disk():
+    """Regression: reach_m used to be 0.5164 m, below the 0.5315 m from this pose to its covered cell (2, 2)."""
     m = FootprintMasks(Disk(0.3), 0.2)
-    rows, cols = m.cells(0.15, 0.1, 0.0)              # subcell bin (sy, sx) = (2, 3) of cell (0, 0)
+    x, y = 0.1500001, 0.1                             # the far corner of subcell bin (sy, sx) = (2, 3) of cell (0, 0)
+    assert tuple(int(v) for v in m.bins(x, y, 0.0)[3:]) == (2, 3)
+    rows, cols = m.cells(x, y, 0.0)
+    assert (2, 2) in set(zip(rows[0].tolist(), cols[0].tolist()))
     cx, cy = GridSpec(1, 1, 0.2).center_of(rows[0], cols[0])
-    assert np.hypot(cx - 0.15, cy - 0.1).max() <= m.reach_m
+    assert np.hypot(cx - x, cy - y).max() == pytest.approx(math.hypot(0.35, 0.4), abs=1e-6)
+    assert np.hypot(cx - x, cy - y).max() <= m.reach_m
 
 
-@pytest.mark.parametrize("fp", [Disk(0.3), Rectangle(1.6, 1.0)])
-def test_reach_bounds_mask_cells_up_to_half_a_cell_diagonal(fp):
-    """What the clearance shortcut relies on with the default 72 heading bins: covered cell centres lie within
-    reach_m + res/sqrt(2) of any pose of the bin."""
-    m = FootprintMasks(fp, 0.2)
+@pytest.mark.parametrize("bins", [8, 72])
+@pytest.mark.parametrize("fp", [Disk(0.3), Rectangle(1.6, 1.0), Rectangle(4.85, 2.2)])
+def test_reach_bounds_every_mask_cell(fp, bins):
+    """reach_m bounds the distance from any pose of a bin to the centre of every cell of its mask."""
+    m = FootprintMasks(fp, 0.2, heading_bins=bins)
     res, n = m.resolution_m, m.subcells
     for h in range(m.heading_bins):
         for sy in range(n):
@@ -195,4 +200,4 @@ def test_reach_bounds_mask_cells_up_to_half_a_cell_diagonal(fp):
                 lo_x, lo_y = sx * res / n - res / 2, sy * res / n - res / 2
                 far_x = np.maximum(np.abs(dc * res - lo_x), np.abs(dc * res - lo_x - res / n))
                 far_y = np.maximum(np.abs(dr * res - lo_y), np.abs(dr * res - lo_y - res / n))
-                assert np.hypot(far_x, far_y).max() <= m.reach_m + res * math.sqrt(0.5)
+                assert np.hypot(far_x, far_y).max() <= m.reach_m

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
 

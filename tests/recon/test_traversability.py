@@ -189,12 +189,12 @@ _FOOTPRINTS = st.sampled_from([Disk(0.3), Disk(0.55), Rectangle(1.0, 0.6), Recta
 _GRIDS = st.tuples(st.integers(0, 2**31), st.sampled_from([0.0, 0.005, 0.02, 0.1, 0.4]), st.floats(0.0, 1.0))
 
 
-@settings(max_examples=60, deadline=None)
-@given(fp=_FOOTPRINTS, grid_args=_GRIDS, pose_seed=st.integers(0, 2**31))
-def test_clearance_field_gives_the_same_classes(fp, grid_args, pose_seed):
+@settings(max_examples=80, deadline=None)
+@given(fp=_FOOTPRINTS, bins=st.sampled_from([8, 72]), grid_args=_GRIDS, pose_seed=st.integers(0, 2**31))
+def test_clearance_field_gives_the_same_classes(fp, bins, grid_args, pose_seed):
     grid = _random_grid(*grid_args)
     spec = GridSpec(*grid.shape, RES)
-    m = masks(fp)
+    m = masks(fp, bins)
     field = ClearanceField(grid, spec, clearance_cap_m(m))
     rng = np.random.default_rng(pose_seed)
     x, y = rng.uniform(-0.5, 5.3, 200), rng.uniform(-0.5, 5.3, 200)
@@ -209,6 +209,8 @@ def test_clearance_field_gives_the_same_classes(fp, grid_args, pose_seed):
 
 
 def test_clearance_field_same_classes_with_coarse_heading_bins():
+    """Regression: the shortcut called this pose free while the exact masks call it obstructed, because reach_m
+    underestimated the grown rectangle's corners."""
     spec = GridSpec(80, 80, RES)
     m = masks(Rectangle(4.85, 2.2), heading_bins=8)
     grid = np.full(spec.shape, FREE, dtype=np.int8)
@@ -216,7 +218,7 @@ def test_clearance_field_same_classes_with_coarse_heading_bins():
     field = ClearanceField(grid, spec, clearance_cap_m(m))
     pose = (8.025, 8.025, 0.0)         # cell (40, 40), subcell bin (0, 0)
     assert classify_poses(grid, spec, m, *pose)[0] == T_OBSTRUCTED
-    assert classify_poses(grid, spec, m, *pose, clearance=field)[0] == T_OBSTRUCTED     # got T_FREE
+    assert classify_poses(grid, spec, m, *pose, clearance=field)[0] == T_OBSTRUCTED
 
 
 @settings(max_examples=40, deadline=None)
