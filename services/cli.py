@@ -111,6 +111,11 @@ def _extensions():
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # `scoutworker mission start S.yaml` publishes to running services; `scoutworker mission S.yaml` runs in-process
+    i = next((k for k, a in enumerate(argv) if not a.startswith("-")), len(argv))
+    if argv[i:i + 2] == ["mission", "start"]:
+        argv[i:i + 2] = ["start"]
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")

@@ -1,0 +1,263 @@
+"""``scoutworker launch``: start a manifest's processes, prefix their logs, respawn the dead, stop all on Ctrl-C."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import IO, Sequence
+
+from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest
+from protocol.session import ConfigError, add_zenoh_arguments, validate_endpoint
+
+__all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "wait_for_port"]
+
+log = logging.getLogger(__name__)
+
+#: Router endpoint when neither ``--listen`` nor the manifest names one.
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: Grace period between SIGINT to the children and SIGKILL [s].
+STOP_GRACE_S = 5.0
+#: How long the router may take to accept connections [s].
+ROUTER_READY_S = 10.0
+
+
+class LaunchError(RuntimeError):
+    """A process of the manifest could not be started (e.g. the router never listened)."""
+
+
+def wait_for_port(endpoint: str, timeout_s: float) -> bool:
+    """Poll until a TCP ``tcp/HOST:PORT`` endpoint accepts connections; True if it did (other transports: True)."""
+    proto, _, addr = endpoint.partition("/")
+    if proto != "tcp":
+        return True
+    host, _, port = addr.split("#")[0].split("?")[0].rpartition(":")
+    host = host.strip("[]")
+    if host in ("0.0.0.0", "::"):
+        host = "127.0.0.1"
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.2):
+                return True
+        except OSError:
+            time.sleep(0.05)
+    return False
+
+
+@dataclass
+class _Child:
+    spec: ProcessSpec
+    argv: list[str]
+    proc: subprocess.Popen | None = None
+    respawns: int = 0
+    finished: bool = False                   # exited for good (no respawn left)
+    reader: threading.Thread | None = field(default=None, repr=False)
+
+
+class Launcher:
+    """Runs the processes of a manifest as subprocesses of this one.
+
+    Parameters
+    ----------
+    manifest
+        The validated manifest.
+    endpoint
+        Router endpoint: the router process listens on it, every other process connects to it.
+    mission
+        Mission name passed as ``--mission`` to the services.
+    record
+        MCAP output of the recorder; None leaves out processes marked ``optional``.
+    hosts
+        Host groups to start (default: all of the manifest).
+    output
+        Stream the prefixed child log lines go to (default: ``sys.stderr``).
+    """
+
+    def __init__(self, manifest: Manifest, *, endpoint: str, mission: str = "default", record: str | None = None,
+                 hosts: Sequence[str] | None = None, output: IO[str] | None = None) -> None:
+        self.manifest = manifest
+        self.endpoint = endpoint
+        self.output = output if output is not None else sys.stderr
+        self._lock = threading.Lock()
+        self.children: list[_Child] = []
+        for spec in manifest.processes.values():
+            if hosts is not None and spec.host not in hosts:
+                continue
+            if spec.optional and not (spec.name == "recorder" and record):
+                continue
+            self.children.append(_Child(spec, self._argv(spec, mission, record)))
+        self._stopping = False
+
+    def _argv(self, spec: ProcessSpec, mission: str, record: str | None) -> list[str]:
+        argv = [sys.executable, "-m", spec.module, *spec.arguments()]
+        if spec.name == "router":
+            argv += ["--listen", self.endpoint]
+        else:
+            if spec.name == "recorder":
+                argv += ["-o", str(record), "--overwrite"]
+            argv += ["--mission", mission, "--mode", "client", "--connect", self.endpoint]
+        if self.manifest.zenoh.get("config"):
+            argv += ["--config", self.manifest.zenoh["config"]]
+        return argv
+
+    @property
+    def names(self) -> list[str]:
+        """Service names of the processes this launcher runs, in start order."""
+        return [c.spec.name for c in self.children]
+
+    def start(self) -> None:
+        """Start the router (and wait until it listens), then every other process."""
+        for child in self.children:
+            self._spawn(child)
+            if child.spec.name == "router" and not wait_for_port(self.endpoint, ROUTER_READY_S):
+                self.stop()
+                raise LaunchError(f"the router did not listen on {self.endpoint} within {ROUTER_READY_S:.0f} s")
+
+    def _spawn(self, child: _Child) -> None:
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        # Own session: Ctrl-C reaches the launcher only, which stops the children in order.
+        child.proc = subprocess.Popen(child.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                      env=env, start_new_session=True)
+        log.info("started %s (pid %d): %s", child.spec.name, child.proc.pid, " ".join(child.argv[1:]))
+        child.reader = threading.Thread(target=self._pump, args=(child.spec.name, child.proc.stdout),
+                                        name=f"log-{child.spec.name}", daemon=True)
+        child.reader.start()
+
+    def _pump(self, name: str, stream: IO[str]) -> None:
+        """Copy a child's output to ``self.output``, each line prefixed with ``[name]``."""
+        for line in stream:
+            with self._lock:
+                self.output.write(f"[{name}] {line}" if line.endswith("\n") else f"[{name}] {line}\n")
+                self.output.flush()
+        stream.close()
+
+    def poll(self) -> list[str]:
+        """Respawn processes that died (within their limit); return the names of those gone for good."""
+        gone = []
+        for child in self.children:
+            if child.finished or child.proc is None or self._stopping:
+                continue
+            code = child.proc.poll()
+            if code is None:
+                continue
+            if child.spec.respawn and child.respawns < child.spec.respawn_limit:
+                child.respawns += 1
+                log.warning("%s exited with status %d; respawning (%d of %d)", child.spec.name, code,
+                            child.respawns, child.spec.respawn_limit)
+                if child.reader is not None:
+                    child.reader.join(timeout=1.0)
+                self._spawn(child)
+            else:
+                child.finished = True
+                log.error("%s exited with status %d%s", child.spec.name, code,
+                          "; respawn limit reached" if child.spec.respawn else "")
+                gone.append(child.spec.name)
+        return gone
+
+    def stop(self, grace_s: float = STOP_GRACE_S) -> dict[str, int | None]:
+        """SIGINT every running child (router last), wait ``grace_s``, SIGKILL the rest; name -> exit status."""
+        self._stopping = True
+        running = [c for c in reversed(self.children) if c.proc is not None and c.proc.poll() is None]
+        routers = [c for c in running if c.spec.name == "router"]
+        for group in ([c for c in running if c.spec.name != "router"], routers):
+            for child in group:
+                child.proc.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + grace_s
+            for child in group:
+                try:
+                    child.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    log.warning("%s did not stop within %.1f s; killing it", child.spec.name, grace_s)
+                    child.proc.kill()
+                    child.proc.wait()
+        for child in self.children:
+            if child.reader is not None:
+                child.reader.join(timeout=1.0)
+        return {c.spec.name: (c.proc.returncode if c.proc is not None else None) for c in self.children}
+
+    def __enter__(self) -> Launcher:
+        self.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
+
+def add_launch_arguments(p: argparse.ArgumentParser) -> None:
+    """Flags of ``scoutworker launch``."""
+    from services.cli_services import add_mission_arguments
+    p.add_argument("manifest", help="launch manifest YAML (e.g. deploy/local.yaml)")
+    p.add_argument("--scenario", help="publish this scenario's mission, wait for it to end, then stop")
+    p.add_argument("--record", metavar="FILE.mcap", help="start the recorder, writing this file")
+    p.add_argument("--hosts", nargs="+", choices=("robot", "base"), help="only start these host groups")
+    p.add_argument("--endpoint", metavar="ENDPOINT",
+                   help="router endpoint to connect to (default: the manifest's, else " + DEFAULT_ENDPOINT + ")")
+    p.add_argument("--listen", metavar="ENDPOINT", help="where our router listens (and everything connects)")
+    add_mission_arguments(p)
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    """Run a manifest; with ``--scenario`` until the mission ends, else until SIGINT/SIGTERM."""
+    from services.cli import UserError
+
+    try:
+        manifest = load_manifest(args.manifest)
+        check_edges(manifest)
+        endpoint = args.listen or args.endpoint or (manifest.zenoh.get("connect") or [DEFAULT_ENDPOINT])[0]
+        validate_endpoint(endpoint, "listen" if args.listen else "connect")
+    except (ManifestError, ConfigError) as exc:
+        raise UserError(str(exc)) from None
+    scenario = None
+    if args.scenario:
+        from services.cli_services import _load
+        scenario = _load(args)
+    launcher = Launcher(manifest, endpoint=endpoint, mission=args.mission, record=args.record, hosts=args.hosts)
+    from services.shell import install_stop_handlers
+    stop = install_stop_handlers()
+    try:
+        launcher.start()
+        if scenario is None:
+            while not stop.wait(0.2):
+                launcher.poll()
+            return 0
+        return _launch_mission(args, launcher, scenario, endpoint, stop)
+    finally:
+        codes = launcher.stop()
+        log.info("stopped: %s", ", ".join(f"{n} {c}" for n, c in codes.items()))
+
+
+def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endpoint: str,
+                    stop: threading.Event) -> int:
+    import zenoh
+
+    from protocol.session import make_config
+    from protocol.zenoh_bus import ZenohBus
+    from services.cli_services import MISSION_SERVICES, mission_over_zenoh
+
+    conf = make_config(mode="client", connect=[endpoint], config_file=launcher.manifest.zenoh.get("config"))
+    with zenoh.open(conf) as session:
+        bus = ZenohBus(session)
+        watchdog = threading.Thread(target=_watch, args=(launcher, stop), name="respawn", daemon=True)
+        watchdog.start()
+        try:
+            if "recorder" in launcher.names:
+                from services.cli_services import wait_for_services
+                from protocol.keys import MissionKeys
+                wait_for_services(bus, MissionKeys(args.mission), (*MISSION_SERVICES, "recorder"), args.wait, stop)
+            return mission_over_zenoh(args, scenario, bus, stop)
+        finally:
+            bus.close()
+
+
+def _watch(launcher: Launcher, stop: threading.Event) -> None:
+    """Respawn dead processes while a mission runs on the main thread."""
+    while not stop.wait(0.2) and not launcher._stopping:
+        launcher.poll()

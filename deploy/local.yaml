@@ -1,0 +1,82 @@
+# Everything on this machine: our own Zenoh router on loopback, the four mission services, the recorder.
+# Keys are suffixes after sw/<mission>/ with the protocol message type tag carried there (protocol/keys.py).
+# `queries` of a key (map/snapshot, mission) are listed under subscribes; the queryable side under publishes.
+name: local
+description: all services on one machine, simulated scout (SimpleSim bridge), loopback router
+zenoh:
+  connect: tcp/127.0.0.1:7447          # where every process connects; `scoutworker launch --listen` overrides
+
+operator:                              # scoutworker launch --scenario / scoutworker start
+  publishes:
+    mission: sw.MissionSpec/1
+  subscribes:
+    mission/status: sw.MissionStatus/1
+    worker/route: sw.RouteStatus/1
+    scout/graph: sw.ScoutGraph/1
+    worker/components: sw.WorkerComponents/1
+
+processes:
+  router:
+    host: base
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+
+  bridge:
+    host: robot
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+    publishes:
+      scout/scan: sw.ScoutScan/1
+    subscribes:
+      mission: sw.MissionSpec/1
+      scout/goal: sw.ScoutGoal/1
+      mission/status: sw.MissionStatus/1
+
+  mapper:
+    host: robot
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+    publishes:
+      map/patch: sw.MapPatch/1
+      map/snapshot: sw.MapSnapshot/1   # queryable: late joiners and restarts
+    subscribes:
+      mission: sw.MissionSpec/1
+      scout/scan: sw.ScoutScan/1
+
+  planner:
+    host: robot
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+    publishes:
+      scout/goal: sw.ScoutGoal/1
+      scout/graph: sw.ScoutGraph/1
+      mission/status: sw.MissionStatus/1
+    subscribes:
+      mission: sw.MissionSpec/1
+      scout/scan: sw.ScoutScan/1
+      map/patch: sw.MapPatch/1
+      map/snapshot: sw.MapSnapshot/1
+      worker/components: sw.WorkerComponents/1
+
+  validator:
+    host: base
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+    publishes:
+      worker/components: sw.WorkerComponents/1
+      worker/route: sw.RouteStatus/1
+    subscribes:
+      mission: sw.MissionSpec/1
+      map/patch: sw.MapPatch/1
+      map/snapshot: sw.MapSnapshot/1
+      scout/graph: sw.ScoutGraph/1
+
+  recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
+    host: base
+    optional: true
+    parameters: {log_level: INFO}

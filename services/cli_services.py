@@ -1,0 +1,297 @@
+"""Zenoh sub-commands of ``scoutworker``: ``run`` a service, ``start`` a mission on running services, ``echo``, ``launch``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import threading
+import time
+from pathlib import Path
+
+from protocol.codec import decode
+from protocol.errors import DecodeError, KeyExprError
+from protocol.keys import DEFAULT_MISSION, MissionKeys, check_key
+from protocol.messages import MapPatch, MapSnapshot, Message, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+
+__all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "register", "run_zenoh_mission", "summarize",
+           "wait_for_services"]
+
+log = logging.getLogger(__name__)
+
+#: Services ``scoutworker run`` can start (module ``services.<name>``).
+SERVICES = ("router", "bridge", "mapper", "planner", "validator", "recorder")
+#: Services a mission needs alive before it is published.
+MISSION_SERVICES = ("bridge", "mapper", "planner", "validator")
+
+
+class MissionTimeout(RuntimeError):
+    """The services did not come up, or the mission did not end, within the allowed time."""
+
+
+# -- the mission over Zenoh (shared by ``start`` and ``launch``) --------------------------------------------------
+
+def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout_s: float = 10.0,
+                      stop: threading.Event | None = None) -> None:
+    """Spin ``bus`` until a liveliness token of every service in ``services`` is up.
+
+    Raises
+    ------
+    MissionTimeout
+        Naming the services still missing after ``timeout_s`` seconds.
+    """
+    wanted = {keys.alive(s) for s in services}
+    deadline = time.monotonic() + timeout_s
+    while True:
+        missing = wanted.difference(bus.alive(keys.alive_all, timeout_s=0.5))
+        if not missing:
+            return
+        if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
+            names = sorted(k.rsplit("/", 1)[1] for k in missing)
+            raise MissionTimeout(f"services not alive after {timeout_s:.0f} s: {', '.join(names)}")
+        bus.spin_once(0.1)
+
+
+def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
+                      mission: str = DEFAULT_MISSION, on_status=None, services=MISSION_SERVICES,
+                      wait_s: float = 10.0, timeout_s: float = 600.0,
+                      stop: threading.Event | None = None) -> dict:
+    """Publish a mission to running services, serve it as a queryable, and wait until it ends.
+
+    Waits up to ``wait_s`` seconds for the liveliness tokens of ``services``, then publishes the
+    MissionSpec and spins until the planner reports the end and the validator the final route, or
+    ``timeout_s`` seconds pass. Returns the result JSON object (``MissionCollector.result``).
+
+    Raises
+    ------
+    MissionTimeout
+        Services missing, mission not over in time, or ``stop`` set.
+    services.mission.MissionFailed
+        A service reported a failure.
+    """
+    from services.mission import MissionCollector, MissionFailed, mission_spec
+
+    keys = MissionKeys(mission)
+    spec = mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index)
+    collector = MissionCollector(bus, keys, on_status=on_status)
+    # Serve the spec only once every service is up: a service catching up by query while others still
+    # start would run ahead (the bridge's first scan reaching a planner that has no mission yet).
+    wait_for_services(bus, keys, services, wait_s, stop)
+    queryable = bus.declare_queryable(keys.mission, lambda: spec)
+    try:
+        t0 = time.perf_counter()
+        bus.publish(keys.mission, spec)
+        log.info("published mission %r (%s, method %s, seed %d)", keys.name, scenario.name, method, seed)
+        deadline = time.monotonic() + timeout_s
+        while not collector.done:
+            if stop is not None and stop.is_set():
+                raise MissionTimeout("interrupted before the mission ended")
+            if time.monotonic() > deadline:
+                raise MissionTimeout(f"the mission did not end within {timeout_s:.0f} s")
+            bus.spin_once(0.05)
+        wall_s = time.perf_counter() - t0
+    finally:
+        queryable.undeclare()
+    if collector.failed:
+        raise MissionFailed(collector.failed)
+    return collector.result(scenario, method, seed, wall_s)
+
+
+def summarize(msg: Message) -> str:
+    """A short, one-line summary of a message for ``echo``."""
+    if isinstance(msg, ScoutScan):
+        return f"pose ({msg.pose[0]:.2f}, {msg.pose[1]:.2f}, {msg.pose[2]:.2f}) beams {len(msg.ranges_m)}"
+    if isinstance(msg, MapPatch):
+        return f"version {msg.version} window {msg.cells.shape[0]}x{msg.cells.shape[1]} at ({msg.row0}, {msg.col0})"
+    if isinstance(msg, MapSnapshot):
+        return f"version {msg.version} grid {msg.cells.shape[0]}x{msg.cells.shape[1]}"
+    if isinstance(msg, ScoutGoal):
+        return f"node {msg.node_id} path {len(msg.path)} poses"
+    if isinstance(msg, MissionStatus):
+        return (f"{msg.state} phase {msg.phase} coverage {msg.coverage:.3f} "
+                f"distance {msg.scout_distance_m:.1f} m {msg.reason}").rstrip()
+    if isinstance(msg, RouteStatus):
+        return f"{msg.status} length {msg.route_length_m:.1f} m final {msg.final}"
+    fields = [f for f in ("method", "seed", "phase", "map_version") if hasattr(msg, f)]
+    return " ".join(f"{f} {getattr(msg, f)}" for f in fields)
+
+
+# -- command functions --------------------------------------------------------------------------------------------
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``scoutworker run SERVICE [flags]``: run one service in this process until SIGINT/SIGTERM."""
+    argv = list(args.service_args)
+    if argv[:1] == ["--"]:
+        argv = argv[1:]
+    if args.service == "router":
+        from services.router import main
+        return main(argv)
+    if args.service == "recorder":
+        from services.recorder.__main__ import main
+        return main(argv)
+    import importlib
+    from services.shell import run_node
+    node_module = importlib.import_module(f"services.{args.service}.node")
+    node_cls = getattr(node_module, f"{args.service.capitalize()}Node")
+    return run_node(node_cls, args.service, argv)
+
+
+def _load(args: argparse.Namespace):
+    from services.common import METHODS
+    from sim.errors import ScenarioError
+    from sim.scenario import load_scenario
+
+    if args.method not in METHODS:
+        from services.cli import UserError
+        raise UserError(f"--method: unknown method {args.method!r} (one of {', '.join(METHODS)})")
+    try:
+        scenario = load_scenario(args.scenario)
+        scenario.scout_start(args.start_index)
+    except ScenarioError as exc:
+        from services.cli import UserError
+        raise UserError(str(exc)) from None
+    return scenario
+
+
+def _zenoh_config(args: argparse.Namespace):
+    from services.cli import UserError
+    try:
+        return config_from_args(args)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
+def report_result(result: dict, path: str | None) -> None:
+    """Write the result JSON (if asked) and print the one-line summary, as ``scoutworker mission`` does."""
+    if path:
+        Path(path).write_text(json.dumps(result, indent=1) + "\n")
+    r = result
+    route = f"route {r['route_length_m']:.1f} m" if r["route"] else f"unresolved pairs {r['unresolved']}"
+    print(f"{r['scenario']} [{r['method']}, seed {r['seed']}]: {r['status']} ({r['termination']}), scout distance "
+          f"{r['scout_distance_m']:.1f} m (phase 1 {r['phase1_distance_m']:.1f} m), {r['iterations']} iterations, "
+          f"{route}, wall {r['timing_ms']['total_wall'] / 1e3:.1f} s")
+    if r["route"]:
+        print("route: " + " ".join(f"({x:.2f}, {y:.2f})" for x, y in r["route"]))
+
+
+def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> int:
+    """Run the mission of ``args`` on ``bus`` with the progress display; the exit status."""
+    from services.cli import EXIT_INTERNAL, EXIT_OK, _progress
+    from services.mission import MissionFailed
+
+    show, end = _progress(getattr(args, "quiet", False))
+    try:
+        result = run_zenoh_mission(bus, scenario, method=args.method, seed=args.seed, start_index=args.start_index,
+                                   mission=args.mission, on_status=show, wait_s=args.wait, timeout_s=args.timeout,
+                                   stop=stop)
+    except (MissionFailed, MissionTimeout) as exc:
+        end()
+        print(f"scoutworker: mission failed: {exc}", file=sys.stderr)
+        return EXIT_INTERNAL
+    end()
+    report_result(result, args.result)
+    return EXIT_OK
+
+
+def cmd_start(args: argparse.Namespace) -> int:
+    """``scoutworker start S.yaml`` (alias ``mission start``): publish a mission to running services."""
+    import zenoh
+
+    from protocol.zenoh_bus import ZenohBus
+    scenario = _load(args)
+    conf = _zenoh_config(args)
+    with zenoh.open(conf) as session:
+        bus = ZenohBus(session)
+        try:
+            return mission_over_zenoh(args, scenario, bus)
+        finally:
+            bus.close()
+
+
+def cmd_echo(args: argparse.Namespace) -> int:
+    """``scoutworker echo EXPR``: print one line per message (key, type tag, seq, summary) until Ctrl-C."""
+    import zenoh
+
+    from protocol.zenoh_bus import ZenohBus
+    from services.cli import UserError
+    try:
+        check_key(args.key_expr)
+    except KeyExprError as exc:
+        raise UserError(str(exc)) from None
+    conf = _zenoh_config(args)
+    count = 0
+
+    def on_sample(key: str, data: bytes, stamp_ns: int) -> None:
+        nonlocal count
+        try:
+            msg = decode(data)
+        except DecodeError as exc:
+            print(f"{key}  <undecodable {len(data)} B: {exc}>", flush=True)
+            return
+        seq = getattr(msg, "seq", "-")
+        print(f"{key}  {msg.TYPE}  seq {seq}  {summarize(msg)}", flush=True)
+        count += 1
+
+    with zenoh.open(conf) as session:
+        bus = ZenohBus(session)
+        bus.subscribe_raw(args.key_expr, on_sample)
+        try:
+            while args.count is None or count < args.count:
+                bus.spin_once(0.1)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            bus.close()
+    return 0
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    """``scoutworker launch MANIFEST``: see :mod:`deploy.launcher`."""
+    from deploy.launcher import cmd_launch as launch
+    return launch(args)
+
+
+# -- argument parsers ---------------------------------------------------------------------------------------------
+
+def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool = True) -> None:
+    """Flags of a mission over Zenoh (shared by ``start`` and ``launch``)."""
+    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | full")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
+    p.add_argument("--result", help="write the result JSON here")
+    p.add_argument("--mission", default=DEFAULT_MISSION, help="mission name (key prefix sw/<mission>)")
+    p.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for the services [s]")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="mission time limit [s]")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+
+
+def register(sub, commands: dict) -> None:
+    """Add ``run``, ``start``, ``echo`` and ``launch`` to the ``scoutworker`` sub-parsers."""
+    p = sub.add_parser("run", help="run one service over Zenoh (like python -m services.<name>)")
+    p.add_argument("service", choices=SERVICES)
+    p.add_argument("service_args", nargs=argparse.REMAINDER, help="the service's own flags (--connect ...)")
+    commands["run"] = cmd_run
+
+    p = sub.add_parser("start", help="publish a mission to running services (alias: mission start)")
+    p.add_argument("scenario", help="scenario YAML")
+    add_mission_arguments(p)
+    add_zenoh_arguments(p)
+    commands["start"] = cmd_start
+
+    p = sub.add_parser("echo", help="decode and print live messages, like ros2 topic echo")
+    p.add_argument("key_expr", nargs="?", default="sw/**", help="key expression (default: sw/**)")
+    p.add_argument("--count", type=int, default=None, help="exit after this many messages")
+    add_zenoh_arguments(p)
+    commands["echo"] = cmd_echo
+
+    try:
+        from deploy.launcher import add_launch_arguments
+    except ModuleNotFoundError as exc:
+        if exc.name != "deploy.launcher":
+            raise
+        return
+    p = sub.add_parser("launch", help="start the processes of a launch manifest")
+    add_launch_arguments(p)
+    commands["launch"] = cmd_launch

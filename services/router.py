@@ -1,0 +1,60 @@
+"""``python -m services.router``: a Zenoh router of our own (session in router mode), so no external zenohd is needed."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from typing import Sequence
+
+import zenoh
+
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from services.shell import LOG_FORMAT, install_stop_handlers
+
+__all__ = ["DEFAULT_LISTEN", "build_parser", "main"]
+
+log = logging.getLogger("services.router")
+
+#: Where the router listens unless ``--listen`` (or the config file) says otherwise.
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Router flags: ``--log-level`` plus the Zenoh session flags (``--mode`` is forced to router)."""
+    parser = argparse.ArgumentParser(prog="python -m services.router",
+                                     description="A Zenoh router for scoutworker services.")
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                        help="Logging level.")
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Route until SIGINT/SIGTERM; 0 clean exit, 1 the session failed (port taken), 2 bad configuration."""
+    parser = build_parser()
+    args = parser.parse_args(None if argv is None else list(argv))
+    logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
+    logging.getLogger().setLevel(args.log_level)
+    args.mode = "router"
+    if args.listen is None and args.config is None:
+        args.listen = [DEFAULT_LISTEN]
+    try:
+        conf = config_from_args(args)
+    except ConfigError as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    stop = install_stop_handlers()
+    try:
+        with zenoh.open(conf) as session:
+            log.info("router %s listening on %s", session.zid(), ", ".join(args.listen or ["(config file)"]))
+            while not stop.wait(0.2):
+                pass
+    except zenoh.ZError as exc:
+        log.error("cannot start the router: %s", exc)
+        return 1
+    log.info("router stopped")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,133 @@
+"""The process shell shared by every service: flags, Zenoh session, liveliness token, spin until a signal."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import threading
+from typing import Callable, Sequence
+
+import zenoh
+
+from protocol.bus import Bus
+from protocol.errors import KeyExprError
+from protocol.keys import DEFAULT_MISSION, MissionKeys
+from protocol.messages import MissionSpec
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from protocol.zenoh_bus import ZenohBus
+
+__all__ = ["SPIN_PERIOD_S", "CATCH_UP_TIMEOUT_S", "LOG_FORMAT", "build_parser", "catch_up", "install_stop_handlers", "run_node", "serve"]
+
+log = logging.getLogger(__name__)
+
+#: Receive timeout of one spin of the service loop [s]; bounds the reaction time to a signal.
+SPIN_PERIOD_S = 0.05
+#: How long a starting service waits for an answer to its MissionSpec query [s].
+CATCH_UP_TIMEOUT_S = 1.0
+#: Log line format of the services (the launcher prefixes the service name).
+LOG_FORMAT = "[%(asctime)s] [%(levelname)s] [%(name)s]: %(message)s"
+
+#: A node class: ``node_cls(bus, keys)`` subscribes on construction.
+NodeFactory = Callable[[Bus, MissionKeys], object]
+
+
+def build_parser(service: str) -> argparse.ArgumentParser:
+    """``--mission`` and ``--log-level`` plus the Zenoh session flags of :mod:`protocol.session`."""
+    parser = argparse.ArgumentParser(prog=f"python -m services.{service}",
+                                     description=f"The scoutworker {service} service over Zenoh.")
+    parser.add_argument("--mission", default=DEFAULT_MISSION, help="Mission name (key prefix sw/<mission>).")
+    parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                        help="Logging level.")
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def install_stop_handlers() -> threading.Event:
+    """An Event set by the first SIGINT or SIGTERM; a second one exits at once with status 128 + signal.
+
+    Call from the main thread before opening the Zenoh session. The signals are blocked in the main
+    thread (and so in Zenoh's threads, started later): a handler interrupting the spin loop's blocking
+    ``queue.SimpleQueue.get(timeout=...)`` can leave it stuck for good. They are taken either by a thread
+    that does not block them (numpy's BLAS workers; the Python handler then runs on the main thread at
+    its next bytecode) or by a ``sigwait`` thread.
+    """
+    stop = threading.Event()
+    signals = {signal.SIGINT, signal.SIGTERM}
+
+    def on_signal(signum: int, frame: object = None) -> None:
+        if stop.is_set():
+            log.warning("received %s again, exiting at once", signal.Signals(signum).name)
+            os._exit(128 + signum)
+        log.info("received %s, shutting down", signal.Signals(signum).name)
+        stop.set()
+
+    for signum in signals:
+        signal.signal(signum, on_signal)
+    signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+
+    def wait_for_signals() -> None:
+        while True:
+            on_signal(signal.sigwait(signals))
+
+    threading.Thread(target=wait_for_signals, name="signals", daemon=True).start()
+    return stop
+
+
+def catch_up(bus: Bus, keys: MissionKeys, node: object, timeout_s: float = CATCH_UP_TIMEOUT_S) -> bool:
+    """Query the MissionSpec and hand it to the node's ``_on_mission`` handler; True if one answered.
+
+    A node ignores a repeated MissionSpec, so a late query answer after a live publication is harmless.
+    """
+    spec = bus.get(keys.mission, timeout_s=timeout_s)
+    if not isinstance(spec, MissionSpec):
+        log.info("no mission published yet on %s; waiting for one", keys.mission)
+        return False
+    handler = getattr(node, "_on_mission", None)
+    if handler is None:
+        return False
+    log.info("caught up with mission %r (method %s, seed %d)", spec.mission, spec.method, spec.seed)
+    handler(keys.mission, spec)
+    return True
+
+
+def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
+          stop: threading.Event) -> object:
+    """Attach ``node_cls`` to ``bus``, catch up, declare the liveliness token, spin until ``stop`` is set."""
+    node = node_cls(bus, keys)
+    catch_up(bus, keys, node)
+    bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
+    logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)
+    while not stop.is_set():
+        bus.spin_once(SPIN_PERIOD_S)
+    return node
+
+
+def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = None) -> int:
+    """Run one service until SIGINT/SIGTERM; returns the exit status (0 clean, 2 bad flags or config)."""
+    parser = build_parser(service)
+    args = parser.parse_args(None if argv is None else list(argv))
+    logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
+    logging.getLogger().setLevel(args.log_level)  # also when a CLI configured logging first
+    try:
+        keys = MissionKeys(args.mission)
+        conf = config_from_args(args)
+    except (ConfigError, KeyExprError) as exc:
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    stop = install_stop_handlers()
+    try:
+        with zenoh.open(conf) as session:
+            bus = ZenohBus(session)
+            try:
+                serve(bus, keys, node_cls, service, stop)
+            finally:
+                bus.close()
+                logging.getLogger(f"services.{service}").info("%s stopped: %d messages published, %d dropped", service,
+                         bus.stats.total("published"), bus.stats.total("dropped"))
+    except zenoh.ZError as exc:
+        log.error("zenoh session failed: %s", exc)
+        return 1
+    return 0
+
+

@@ -1,0 +1,66 @@
+"""The launcher: log prefixes, respawn with a limit, ordered stop of real service processes."""
+
+import io
+import socket
+import time
+
+from deploy.launcher import Launcher, wait_for_port
+from deploy.manifest import parse_manifest
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def wait_until(predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_dead_process_is_respawned_up_to_its_limit():
+    # --mode bogus makes the bridge's argparse exit with status 2 at once, every time.
+    manifest = parse_manifest("processes:\n  bridge:\n    host: robot\n    respawn: true\n    respawn_limit: 2\n"
+                              "    parameters: {log_level: INFO, mode: bogus}\n")
+    out = io.StringIO()
+    launcher = Launcher(manifest, endpoint="tcp/127.0.0.1:1", output=out)
+    launcher.start()
+    gone: list[str] = []
+    try:
+        assert wait_until(lambda: bool(gone.extend(launcher.poll()) or gone), 30.0)
+    finally:
+        codes = launcher.stop()
+    assert gone == ["bridge"]
+    assert launcher.children[0].respawns == 2
+    assert codes == {"bridge": 2}
+    lines = [ln for ln in out.getvalue().splitlines() if "invalid choice" in ln]
+    assert len(lines) == 3 and all(ln.startswith("[bridge] ") for ln in lines)
+
+
+def test_router_and_service_start_prefix_their_logs_and_stop_cleanly():
+    endpoint = free_endpoint()
+    manifest = parse_manifest("processes:\n  router: {host: base}\n  mapper: {host: robot}\n"
+                              "  recorder: {host: base, optional: true}\n")
+    out = io.StringIO()
+    launcher = Launcher(manifest, endpoint=endpoint, mission="t", output=out)
+    assert launcher.names == ["router", "mapper"]              # optional recorder left out without --record
+    assert launcher.children[1].argv[-6:] == ["--mission", "t", "--mode", "client", "--connect", endpoint]
+    with launcher:
+        assert wait_for_port(endpoint, 1.0)
+        assert wait_until(lambda: "mapper ready" in out.getvalue(), 15.0)
+    codes = {c.spec.name: c.proc.returncode for c in launcher.children}
+    assert codes == {"router": 0, "mapper": 0}
+    text = out.getvalue()
+    assert "[mapper] " in text and "[router] " in text
+    assert all(ln.startswith(("[router] ", "[mapper] ")) for ln in text.splitlines())
+
+
+def test_wait_for_port_times_out_on_a_closed_port():
+    endpoint = free_endpoint()
+    assert not wait_for_port(endpoint, 0.3)
+    assert wait_for_port("udp/127.0.0.1:1", 0.1)             # not a TCP endpoint: nothing to probe

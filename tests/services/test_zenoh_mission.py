@@ -1,0 +1,47 @@
+"""A mission over Zenoh processes (scoutworker launch) gives the same result JSON as the in-process bus."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+
+from services.mission import run_mission
+from sim.scenario import load_scenario
+
+DEPLOY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "deploy")
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, tmp_path):
+    path = scenario_path("single_passage")
+    t0 = time.perf_counter()
+    expected = run_mission(load_scenario(path), method="ours", seed=0).result
+    in_process_s = time.perf_counter() - t0
+
+    result = tmp_path / "out.json"
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-m", "services.cli", "launch", os.path.join(DEPLOY, "local.yaml"),
+         "--listen", free_endpoint(), "--scenario", str(path), "--seed", "0", "--method", "ours",
+         "--result", str(result), "--quiet", "--timeout", "80"],
+        capture_output=True, text=True, timeout=90, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    launch_s = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = json.loads(result.read_text())
+    mission_wall_s = got["timing_ms"]["total_wall"] / 1e3
+    print(f"\nsingle_passage wall time: in-process {in_process_s:.2f} s, Zenoh mission {mission_wall_s:.2f} s "
+          f"(whole launch incl. process start/stop {launch_s:.2f} s)")
+    got.pop("timing_ms")
+    expected.pop("timing_ms")
+    assert got == expected
+    assert got["status"] == "validated"
+    assert proc.stdout.splitlines()[0].startswith("single_passage [ours, seed 0]: validated")
+    for service in ("router", "bridge", "mapper", "planner", "validator"):
+        assert f"[{service}] " in proc.stderr
