@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from .footprint import FootprintMasks
-from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
+from .grid import OCCUPIED, UNKNOWN, GridSpec, unique_int
 from .traversability import segment_samples
 
 
@@ -20,70 +19,63 @@ def route_corridor(spec: GridSpec, masks: FootprintMasks, route_xy: np.ndarray) 
     x, y, yaw, _ = segment_samples(route_xy[:-1], route_xy[1:], masks.sample_step_m)
     rows, cols = masks.cells(x, y, yaw, spec.origin_xy_m)
     ok = spec.in_bounds(rows, cols)
-    return np.unique(spec.flat(rows[ok], cols[ok]))
+    return unique_int(spec.flat(rows[ok], cols[ok]))
 
 
-def sealed_unknown(grid: np.ndarray, window: Window) -> np.ndarray:
-    """Unknown cells of ``window`` that can never be observed: 4-connected unknown regions with no free neighbour.
+def turning_cells(spec: GridSpec, masks: FootprintMasks, points_xy: np.ndarray) -> np.ndarray:
+    """Flat indices (sorted, in-map) the worker covers when turning in place at the given points."""
+    pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    rows, cols = masks.rotation.cells(pts[:, 0], pts[:, 1], np.zeros(pts.shape[0]), spec.origin_xy_m)
+    ok = spec.in_bounds(rows, cols)
+    return unique_int(spec.flat(rows[ok], cols[ok]))
 
-    Such a region is enclosed by occupied cells (the inside of a solid obstacle), so no line of sight reaches it.
-    Regions that touch the window's edge inside the map are treated as open (they may continue outside).
-    Returns a boolean array of the window's shape.
-    """
-    block = grid[window.slices]
-    unknown = block == UNKNOWN
-    labels, n = ndimage.label(unknown)
-    if n == 0:
-        return np.zeros(block.shape, dtype=bool)
-    free = block == FREE
-    near_free = ndimage.binary_dilation(free, structure=ndimage.generate_binary_structure(2, 1))
-    open_label = np.zeros(n + 1, dtype=bool)
-    open_label[np.unique(labels[near_free & unknown])] = True
-    # a region is sealed only when something encloses it: one with no occupied neighbour is simply unexplored
-    near_occupied = ndimage.binary_dilation(block == OCCUPIED, structure=ndimage.generate_binary_structure(2, 1))
-    enclosed = np.zeros(n + 1, dtype=bool)
-    enclosed[np.unique(labels[near_occupied & unknown])] = True
-    open_label |= ~enclosed
-    rows, cols = grid.shape
-    edge = np.zeros(block.shape, dtype=bool)
-    if window.row0 > 0:
-        edge[0, :] = True
-    if window.row1 < rows:
-        edge[-1, :] = True
-    if window.col0 > 0:
-        edge[:, 0] = True
-    if window.col1 < cols:
-        edge[:, -1] = True
-    open_label[np.unique(labels[edge & unknown])] = True
-    open_label[0] = True
-    return ~open_label[labels]
+
+def segment_corridors(spec: GridSpec, masks: FootprintMasks, route_xy: np.ndarray) -> list[np.ndarray]:
+    """Per segment sigma_i: Sweep_w(sigma_i) plus the cells of turning in place at both of its goals, as sorted
+    flat indices. The worker turns in place at goal vertices (our motion model), so validating sigma_i needs those
+    cells observed too."""
+    out = []
+    for i in range(route_xy.shape[0] - 1):
+        sweep = route_corridor(spec, masks, route_xy[i:i + 2])
+        out.append(unique_int(np.concatenate([sweep, turning_cells(spec, masks, route_xy[i:i + 2])])))
+    return out
 
 
 class CorridorTargets:
-    """Phase 1 bookkeeping: U_1 (unobserved, observable corridor cells) and the corridor coverage."""
+    """Phase 1 bookkeeping: U_1 and the corridor coverage.
 
-    def __init__(self, spec: GridSpec, corridor_flat: np.ndarray, pad_cells: int):
+    Phase 1 validates the preferred route segment by segment. A segment whose corridor holds an observed occupied
+    cell is refuted: the straight worker sweep along it is obstructed whatever the rest of its corridor holds, so
+    its remaining unknown cells cannot change the verdict and are no longer targets (they count as resolved in
+    the coverage). This is also what keeps cells that can never be observed from holding the phase open: an
+    unknown pocket inside a solid obstacle that the corridor crosses is enclosed by occupied cells, and the
+    corridor band, which starts in free space, must cross that enclosure, so the segment is refuted.
+
+    U_1 = unknown cells of the corridors of the segments not refuted;
+    coverage = 1 - |U_1| / |R_sigma|.
+    """
+
+    def __init__(self, spec: GridSpec, segments: list[np.ndarray]):
         self.spec = spec
-        self.corridor = corridor_flat
-        rows, cols = np.divmod(corridor_flat, spec.cols)
-        self.window = Window.bounding(rows, cols).padded(pad_cells, spec)
+        self.segments = [np.asarray(s, dtype=np.int64) for s in segments]
+        self.corridor = unique_int(np.concatenate(self.segments)) if self.segments else np.empty(0, np.int64)
+
+    def refuted(self, grid: np.ndarray) -> np.ndarray:
+        """Per segment: True when its corridor holds an observed occupied cell."""
+        flat = grid.reshape(-1)
+        return np.array([bool((flat[s] == OCCUPIED).any()) for s in self.segments], dtype=bool)
 
     def targets(self, grid: np.ndarray) -> np.ndarray:
-        """U_1 as flat indices: corridor cells still unknown, minus those sealed inside obstacles."""
-        flat_grid = grid.reshape(-1)
-        unknown = self.corridor[flat_grid[self.corridor] == UNKNOWN]
-        if unknown.size == 0:
-            return unknown
-        sealed = sealed_unknown(grid, self.window)
-        r, c = np.divmod(unknown, self.spec.cols)
-        return unknown[~sealed[r - self.window.row0, c - self.window.col0]]
+        """U_1 as sorted flat indices."""
+        flat = grid.reshape(-1)
+        open_segments = [s for s, r in zip(self.segments, self.refuted(grid)) if not r]
+        if not open_segments:
+            return np.empty(0, dtype=np.int64)
+        cells = unique_int(np.concatenate(open_segments))
+        return cells[flat[cells] == UNKNOWN]
 
     def coverage(self, grid: np.ndarray, targets: np.ndarray | None = None) -> float:
-        """Observed fraction of the observable corridor: 1 - |U_1| / |R_sigma minus sealed cells|."""
+        """Resolved fraction of R_sigma: observed cells and the cells of refuted segments."""
         if targets is None:
             targets = self.targets(grid)
-        flat_grid = grid.reshape(-1)
-        unknown_total = int((flat_grid[self.corridor] == UNKNOWN).sum())
-        sealed = unknown_total - targets.size
-        observable = self.corridor.size - sealed
-        return 1.0 if observable <= 0 else 1.0 - targets.size / observable
+        return 1.0 if self.corridor.size == 0 else 1.0 - targets.size / self.corridor.size

@@ -43,13 +43,15 @@ def tiered_gain(coverage: np.ndarray, frontier: np.ndarray, d_min_m: np.ndarray,
 
 def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis_cells: np.ndarray, vis_owner: np.ndarray, n_nodes: int,
                     node_xy: np.ndarray, frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float,
-                    gamma: float, coverage_tier: bool = True) -> np.ndarray:
+                    gamma: float, coverage_tier: bool = True, with_tier: bool = False):
     """psi(v; U) for every node at once.
 
     ``vis_cells``/``vis_owner`` are every Vis(v) concatenated with the owning node. A node that observes no
     unknown cell and no frontier cell carries no information and gets 0 whatever its distance to U (otherwise the
     Euclidean tier would send the scout to viewpoints that cannot reveal anything). With ``U`` empty every gain
     is 0. ``coverage_tier=False`` disables the route-coverage tier (Phase 2, whose targets are frontier cells).
+    ``with_tier=True`` also returns each node's tier: 3 route coverage, 2 frontier visibility, 1 Euclidean
+    distance, 0 no gain.
     """
     if targets_flat.size == 0 or n_nodes == 0:
         return np.zeros(n_nodes)
@@ -69,5 +71,8 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis_cells: np.ndarray, vis
     tr, tc = np.divmod(targets_flat, spec.cols)
     tx, ty = spec.center_of(tr, tc)
     d_min, _ = cKDTree(np.column_stack([tx, ty])).query(node_xy)
-    psi = tiered_gain(cov, front, d_min, beta=beta, gamma=gamma)
-    return np.where(informative, psi, 0.0)
+    psi = np.where(informative, tiered_gain(cov, front, d_min, beta=beta, gamma=gamma), 0.0)
+    if not with_tier:
+        return psi
+    tier = np.where(cov > 0, 3, np.where(front > 0, 2, 1))
+    return psi, np.where(psi > 0, tier, 0)

@@ -10,10 +10,10 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from .corridor import CorridorTargets, preferred_route, route_corridor
+from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .footprint import Footprint, FootprintMasks
 from .gains import viewpoint_gains
-from .grid import UNKNOWN, GridSpec, Window, frontier_mask
+from .grid import OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, unique_int
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
 from .traversability import ClearanceField, clearance_cap_m
@@ -94,11 +94,11 @@ class ScoutPlanner:
                                 candidates_per_update=config.candidates_per_update,
                                 rng=np.random.default_rng(seed))
         worker_masks = FootprintMasks(worker_footprint, spec.resolution_m, heading_bins=config.heading_bins)
+        self.worker_masks = worker_masks
         self.worker_reach_m = worker_masks.reach_m
         self.route_xy = preferred_route(worker_start_xy, goals_xy)
         self.goals_xy = self.route_xy                       # g0 (worker start), g1..gm
-        self.corridor = CorridorTargets(spec, route_corridor(spec, worker_masks, self.route_xy),
-                                        pad_cells=int(math.ceil(sensor.range_m / spec.resolution_m)))
+        self.corridor = CorridorTargets(spec, segment_corridors(spec, worker_masks, self.route_xy))
         self.current = self.graph.add_node(scout_start, visited=True)
         self.phase = 1
         self.iterations = 0
@@ -107,11 +107,15 @@ class ScoutPlanner:
         self.last_gains = np.zeros(0)
         self._p2 = _Phase2State()
         self._awaiting_components = False
+        self._new_occupied: list[np.ndarray] = []          # cells that became occupied since the last observe
 
     # -- map ---------------------------------------------------------------------------------------------------
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
         """Copy a map patch into the planner's map; returns its window."""
         win = Window(row0, col0, row0 + cells.shape[0], col0 + cells.shape[1])
+        old = self.grid[win.slices]
+        r, c = np.nonzero((cells == OCCUPIED) & (old != OCCUPIED))
+        self._new_occupied.append(self.spec.flat(r + row0, c + col0))
         self.grid[win.slices] = cells
         return win
 
@@ -122,7 +126,9 @@ class ScoutPlanner:
         self.frontier[grown.slices] = frontier_mask(self.grid[grown.slices])
         # frontier_mask on a sub-block treats its border as known: recompute the border rows/cols in context
         self._fix_frontier_border(grown)
-        self.graph.update(self.grid, self.clearance, window, self.frontier)
+        new_occupied = np.concatenate(self._new_occupied) if self._new_occupied else np.empty(0, dtype=np.int64)
+        self._new_occupied = []
+        self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied)
 
     def _fix_frontier_border(self, win: Window) -> None:
         outer = win.padded(1, self.spec)
@@ -137,7 +143,8 @@ class ScoutPlanner:
             return Decision("finish", reason="iteration_cap")
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
-            choice = self._select(self._exploration_gains())
+            gains = self._exploration_gains()
+            choice = self._select(gains, (gains > 0).astype(np.int64))
             if choice is not None:
                 return choice
             self.phase = 2
@@ -146,8 +153,7 @@ class ScoutPlanner:
             targets = self.corridor.targets(self.grid)
             self.coverage = self.corridor.coverage(self.grid, targets)
             if self.coverage < self.config.coverage_threshold:
-                gains = self._gains_for(targets, coverage_tier=True)
-                choice = self._select(gains)
+                choice = self._select(*self._covering_gains(targets))
                 if choice is not None:
                     return choice
             self.phase = 2                                   # transition: project G_S onto G_W
@@ -160,7 +166,7 @@ class ScoutPlanner:
             return Decision("finish", reason="no_positive_gain_viewpoint")
         if self._count_attempt(components):
             return Decision("finish", reason="reconnection_attempts_exhausted")
-        choice = self._select(self._phase2_gains(components))
+        choice = self._select(*self._phase2_gains(components))
         return choice if choice is not None else Decision("finish", reason="no_positive_gain_viewpoint")
 
     def arrive(self, node_id: int) -> None:
@@ -180,7 +186,14 @@ class ScoutPlanner:
         cells, owner = self.graph.vis_index()
         return exploration_gains(self.grid, cells, owner, len(self.graph))
 
-    def _select(self, gains: np.ndarray) -> Decision | None:
+    def _select(self, gains: np.ndarray, tiers: np.ndarray) -> Decision | None:
+        """The policy's pick among the reachable unvisited candidates of the highest gain tier present.
+
+        The three gain attributes are prioritised (paper, eq. gain): we read that as a lexicographic priority,
+        so a candidate that observes targets directly always wins over one that only faces them, and that one
+        over one that is merely near them. Without it, a large d* makes J prefer a nearby viewpoint with a
+        vanishing Euclidean-tier gain, and the scout creeps instead of going where the targets are.
+        """
         self.last_gains = gains
         dist, paths = self.graph.distances_from(self.current)
         n = len(self.graph)
@@ -190,6 +203,7 @@ class ScoutPlanner:
         cand = np.flatnonzero(~self.graph.visited & (gains > 0) & np.isfinite(d))
         if cand.size == 0:
             return None
+        cand = cand[tiers[cand] == tiers[cand].max()]
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
                        pairwise_m=lambda: self._pairwise(cand))
         pick = self.policy.select(c)
@@ -197,6 +211,15 @@ class ScoutPlanner:
             return None
         nid = int(cand[pick])
         return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
+
+    def _covering_gains(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gains for targets that must be observed (U_1, or the cells around a goal): when no unvisited viewpoint
+        observes any of them, viewpoints are first sampled near the targets themselves."""
+        gains, tiers = self._gains_for(targets, coverage_tier=True)
+        if targets.size and not ((tiers == 3) & ~self.graph.visited).any():
+            if self.graph.resample_near(self.grid, self.clearance, targets):
+                gains, tiers = self._gains_for(targets, coverage_tier=True)
+        return gains, tiers
 
     def _pairwise(self, cand: np.ndarray) -> np.ndarray:
         """G_S shortest distances [m] among the scout's node (index 0) and the candidates, for tour planners."""
@@ -209,9 +232,11 @@ class ScoutPlanner:
 
     def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> np.ndarray:
         cells, owner = self.graph.vis_index()
+        if targets.size == 0:
+            return np.zeros(len(self.graph)), np.zeros(len(self.graph), dtype=np.int64)
         return viewpoint_gains(self.grid, self.spec, cells, owner, len(self.graph), self.graph.poses[:, :2],
                                np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta,
-                               gamma=self.config.gamma, coverage_tier=coverage_tier)
+                               gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True)
 
     # -- Phase 2 -----------------------------------------------------------------------------------------------
     def active_pair(self, components: Components) -> tuple[int, int] | None:
@@ -230,41 +255,30 @@ class ScoutPlanner:
         n = len(self.graph)
         pair = self.active_pair(components)
         if pair is None:
-            return np.zeros(n)
+            return np.zeros(n), np.zeros(n, dtype=np.int64)
         missing = [gi for gi in pair if components.goal_labels[gi] < 0]
         if missing:
             # a goal that is not yet a worker vertex: observe the cells its worker footprint needs to turn in place
-            return self._gains_for(self._goal_area_unknown(missing), coverage_tier=True)
+            return self._covering_gains(self._goal_area_unknown(missing))
         groups = self._goal_groups(components)               # label -> vertex positions (k, 2), node ids
         active = list(dict.fromkeys(int(components.goal_labels[gi]) for gi in pair))
         frontier_flat = np.flatnonzero(self.frontier.reshape(-1))
         front_of = {key: self._component_frontier(*groups[key], frontier_flat) for key in active}
         home = self._homes(components, groups)
-        gains = np.zeros(n)
+        gains, tiers = np.zeros(n), np.zeros(n, dtype=np.int64)
         for key in active:
             others = [front_of[k] for k in active if k != key]
-            targets = np.unique(np.concatenate(others)) if others else np.empty(0, dtype=np.int64)
+            targets = unique_int(np.concatenate(others)) if others else np.empty(0, dtype=np.int64)
             mine = home == key
             if targets.size and mine.any():
-                g = self._gains_for(targets, coverage_tier=False)
-                gains[mine] = g[mine]
-        return gains
+                g, t = self._gains_for(targets, coverage_tier=False)
+                gains[mine], tiers[mine] = g[mine], t[mine]
+        return gains, tiers
 
     def _goal_area_unknown(self, goal_indices: list[int]) -> np.ndarray:
-        """Flat indices of unknown cells within the worker's reach of the given goals (g0 = worker start)."""
-        res = self.spec.resolution_m
-        reach = int(math.ceil(self.worker_reach_m / res))
-        d = np.arange(-reach, reach + 1)
-        dr, dc = np.meshgrid(d, d, indexing="ij")
-        disk = np.hypot(dr, dc) * res <= self.worker_reach_m
-        out = []
-        for gi in goal_indices:
-            r, c = self.spec.cell_of(self.goals_xy[gi, 0], self.goals_xy[gi, 1])
-            rows, cols = r + dr[disk], c + dc[disk]
-            ok = self.spec.in_bounds(rows, cols)
-            flat = self.spec.flat(rows[ok], cols[ok])
-            out.append(flat[self.grid.reshape(-1)[flat] == UNKNOWN])
-        return np.unique(np.concatenate(out))
+        """Flat indices of the unknown cells the worker covers turning in place at the given goals (g0 = start)."""
+        cells = turning_cells(self.spec, self.worker_masks, self.goals_xy[goal_indices])
+        return cells[self.grid.reshape(-1)[cells] == UNKNOWN]
 
     def _goal_groups(self, components: Components) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         groups = {}
@@ -284,8 +298,14 @@ class ScoutPlanner:
         d, _ = cKDTree(points).query(np.column_stack([fx, fy]), distance_upper_bound=self.worker_reach_m)
         near = frontier_flat[np.isfinite(d)]
         seen = [self.graph.vis[int(i)] for i in node_ids]
-        visible = np.intersect1d(np.concatenate(seen), frontier_flat) if seen else np.empty(0, dtype=np.int64)
-        return np.union1d(near, visible)
+        if seen:
+            is_frontier = np.zeros(self.spec.rows * self.spec.cols, dtype=bool)
+            is_frontier[frontier_flat] = True
+            cells = np.concatenate(seen)
+            visible = cells[is_frontier[cells]]
+        else:
+            visible = np.empty(0, dtype=np.int64)
+        return unique_int(np.concatenate([near, visible]))
 
     def _homes(self, components: Components, groups: dict) -> np.ndarray:
         """H(v): v's own component when it is a worker vertex of a goal component, else the nearest goal group."""
@@ -307,18 +327,21 @@ class ScoutPlanner:
     def _count_attempt(self, components: Components) -> bool:
         """Count a failed reconnection attempt; True when the budget is spent.
 
-        A Phase 2 observation is a failed attempt when it neither reduced the number of goal components nor grew
-        the active ones (our reading of the paper's "failed reconnection attempts"); progress resets the count.
+        A Phase 2 observation is a failed attempt when it neither reduced the number of goal components, nor grew
+        the active ones, nor observed any of the unknown cells around a goal of the active pair that is not yet a
+        worker vertex (our reading of the paper's "failed reconnection attempts"); progress resets the count.
         """
         lab = components.goal_labels
         n_groups = len(set(lab.tolist()))
         pair = self.active_pair(components)
         active = {int(lab[i]) for i in pair if lab[i] >= 0} if pair else set()
         size = int(np.isin(components.labels, list(active)).sum()) if active else 0
-        state = (-n_groups, size)
+        missing = [gi for gi in pair if lab[gi] < 0] if pair else []
+        unseen = int(self._goal_area_unknown(missing).size) if missing else 0
+        state = (-n_groups, size, -unseen)
         prev = self._p2.last_progress
         if prev is not None:
-            if state[0] > prev[0] or (state[0] == prev[0] and state[1] > prev[1]):
+            if state > prev:
                 self._p2.failed_attempts = 0
             else:
                 self._p2.failed_attempts += 1

@@ -11,7 +11,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
-from .grid import FREE, GridSpec, Window
+from .grid import FREE, GridSpec, Window, unique_int
 from .traversability import T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations, classify_segments
 from .visibility import visible_cells
 
@@ -78,13 +78,37 @@ class ScoutGraph:
         return self._vis_index
 
     # -- update ------------------------------------------------------------------------------------------------
-    def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray) -> list[int]:
-        """Bring G_S up to date after the map changed inside ``window``; returns the ids of new nodes."""
+    def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray,
+               new_occupied: np.ndarray | None = None) -> list[int]:
+        """Bring G_S up to date after the map changed inside ``window``; returns the ids of new nodes.
+
+        ``new_occupied`` (flat indices of cells that became occupied) lets the visibility refresh skip every node
+        whose Vis(v) holds none of them: line of sight is blocked by occupied cells only, so Vis(v) changes only
+        when a cell it sees becomes occupied. Without it every node in sensor range of the window is refreshed.
+        """
         if window.empty:
             return []
         new_ids = self._sample_candidates(grid, clearance, window, frontier)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, window, new_ids)
+        self._refresh_visibility(grid, window, new_ids, new_occupied)
+        return new_ids
+
+    def resample_near(self, grid: np.ndarray, clearance: ClearanceField, seeds_flat: np.ndarray) -> list[int]:
+        """Sample viewpoints near given cells (unresolved targets no candidate observes) and wire them in.
+
+        Sampling near newly exposed frontiers alone can leave a target that every remaining candidate misses (its
+        neighbourhood was sampled before, and the nodes there are visited); this gives such targets their own
+        candidates. Returns the new node ids.
+        """
+        if seeds_flat.size == 0:
+            return []
+        seeds = np.zeros(self.spec.shape, dtype=bool)
+        rows, cols = np.divmod(seeds_flat, self.spec.cols)
+        seeds[rows, cols] = True
+        window = Window.bounding(rows, cols)
+        new_ids = self._sample_candidates(grid, clearance, window, seeds)
+        self._connect(grid, clearance, window, new_ids)
+        self._refresh_visibility(grid, window, new_ids, np.empty(0, dtype=np.int64))
         return new_ids
 
     def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
@@ -156,13 +180,21 @@ class ScoutGraph:
             else:
                 self._pending.discard((u, v))
 
-    def _refresh_visibility(self, grid, window: Window, new_ids: list[int]) -> None:
-        x0, y0 = self.spec.center_of(window.row0, window.col0)
-        x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
+    def _refresh_visibility(self, grid, window: Window, new_ids: list[int], new_occupied=None) -> None:
         r = self.sensor.range_m
         p = self.poses
-        near = (p[:, 0] >= x0 - r) & (p[:, 0] <= x1 + r) & (p[:, 1] >= y0 - r) & (p[:, 1] <= y1 + r)
-        ids = np.union1d(np.flatnonzero(near), np.asarray(new_ids, dtype=np.int64))
+        if new_occupied is not None:
+            cells, owner = self.vis_index()
+            hit = np.zeros(self.spec.rows * self.spec.cols, dtype=bool)
+            hit[new_occupied] = True
+            stale = np.bincount(owner, weights=hit[cells], minlength=len(self)) > 0 if cells.size \
+                else np.zeros(len(self), dtype=bool)
+            near = stale
+        else:
+            x0, y0 = self.spec.center_of(window.row0, window.col0)
+            x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
+            near = (p[:, 0] >= x0 - r) & (p[:, 0] <= x1 + r) & (p[:, 1] >= y0 - r) & (p[:, 1] <= y1 + r)
+        ids = unique_int(np.concatenate([np.flatnonzero(near), np.asarray(new_ids, dtype=np.int64)]))
         if ids.size == 0:
             return
         seen = visible_cells(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,

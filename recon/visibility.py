@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .grid import OCCUPIED, GridSpec
+from .grid import OCCUPIED, GridSpec, unique_int
 from .mapping import beam_angles
 from .raycast import first_hit, traverse
 
@@ -32,7 +32,7 @@ def visible_cells(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_
     keep = cells.inside & (order <= last[:, None])
     owner = np.repeat(np.arange(n), rel.shape[0])[:, None] * np.ones_like(order)
     flat = spec.flat(cells.row[keep], cells.col[keep])
-    key = np.unique(owner[keep] * (spec.rows * spec.cols) + flat)
+    key = unique_int(owner[keep] * (spec.rows * spec.cols) + flat)
     who = key // (spec.rows * spec.cols)
     splits = np.searchsorted(who, np.arange(1, n))
     return np.split(key % (spec.rows * spec.cols), splits)

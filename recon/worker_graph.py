@@ -103,9 +103,12 @@ class WorkerGraphBuilder:
             for i in np.flatnonzero(goal_ok):
                 for j in tree.query_ball_point(self.goals_xy[i], self.attach_radius_m):
                     pairs.append((goal_vertex(int(i)), int(ids[j])))
-        for i in np.flatnonzero(goal_ok):                  # goals may see each other directly
+        for i in np.flatnonzero(goal_ok):
             for j in np.flatnonzero(goal_ok):
-                if i < j and np.hypot(*(self.goals_xy[i] - self.goals_xy[j])) <= self.attach_radius_m:
+                # consecutive goals: the straight segment sigma_i of the preferred route, which Phase 1 observes;
+                # other goal pairs when they are within the attachment radius
+                near = np.hypot(*(self.goals_xy[i] - self.goals_xy[j])) <= self.attach_radius_m
+                if i < j and (j == i + 1 or near):
                     pairs.append((goal_vertex(int(i)), goal_vertex(int(j))))
         self._add_checked_edges(g, positions, pairs, grid, clearance)
         uf = UnionFind(g.nodes)

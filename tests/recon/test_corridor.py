@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from recon.corridor import CorridorTargets, preferred_route, route_corridor, sealed_unknown
+from recon.corridor import CorridorTargets, preferred_route, route_corridor, segment_corridors, turning_cells
 from recon.footprint import Disk, FootprintMasks, Rectangle
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
 
@@ -53,93 +53,59 @@ def test_route_corridor_contains_the_exact_sweep_and_is_clipped_to_the_map():
     assert set(spec.flat(r[ok], c[ok]).tolist()) <= set(got.tolist())
 
 
-def _boxes() -> np.ndarray:
-    """8 x 10: an occupied ring rows 1-4 x cols 5-8 around an unknown 2 x 2 block, an open unknown strip row 6."""
-    grid = np.full((8, 10), FREE, dtype=np.int8)
+def _two_segments() -> tuple[GridSpec, CorridorTargets]:
+    """An 8 x 10 grid; segment 0 is row 2 cols 0-4, segment 1 is row 2 cols 4-9 (cell (2, 4) in both)."""
+    spec = GridSpec(8, 10, 0.5)
+    return spec, CorridorTargets(spec, [np.arange(20, 25), np.arange(24, 30)])
+
+
+def test_corridor_targets_are_the_unknown_cells_of_segments_not_refuted():
+    spec, targets = _two_segments()
+    np.testing.assert_array_equal(targets.corridor, np.arange(20, 30))
+    grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
+    np.testing.assert_array_equal(targets.targets(grid), np.arange(20, 30))
+    assert targets.coverage(grid) == 0.0
+    grid[2, 0:3] = FREE
+    np.testing.assert_array_equal(targets.targets(grid), np.arange(23, 30))
+    assert targets.coverage(grid) == pytest.approx(1 - 7 / 10)
+
+
+def test_an_occupied_corridor_cell_refutes_its_segment_and_resolves_its_unknown_cells():
+    spec, targets = _two_segments()
+    grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
+    grid[2, 7] = OCCUPIED                      # in segment 1 only
+    np.testing.assert_array_equal(targets.refuted(grid), [False, True])
+    # segment 0 still needs all of its cells, the shared cell (2, 4) included
+    np.testing.assert_array_equal(targets.targets(grid), np.arange(20, 25))
+    assert targets.coverage(grid) == pytest.approx(1 - 5 / 10)
+    grid[2, 1] = OCCUPIED
+    assert targets.targets(grid).size == 0 and targets.coverage(grid) == 1.0
+
+
+def test_unknown_pocket_inside_an_obstacle_does_not_hold_the_corridor_open():
+    """A solid block across the corridor: its unknown inside can never be observed, and its occupied rim
+    refutes the segment, so nothing of it is a target."""
+    spec = GridSpec(8, 10, 0.5)
+    targets = CorridorTargets(spec, [np.array([r * 10 + c for r in (2, 3) for c in range(10)])])
+    grid = np.full(spec.shape, FREE, dtype=np.int8)
     grid[1:5, 5:9] = OCCUPIED
     grid[2:4, 6:8] = UNKNOWN
-    grid[6, 0:3] = UNKNOWN
-    return grid
+    assert targets.targets(grid).size == 0 and targets.coverage(grid) == 1.0
 
 
-def test_sealed_unknown_finds_an_enclosed_block_and_not_an_open_one():
-    grid = _boxes()
-    sealed = sealed_unknown(grid, Window(0, 0, 8, 10))
-    assert sealed.shape == (8, 10)
-    assert set(zip(*(a.tolist() for a in np.nonzero(sealed)))) == {(2, 6), (2, 7), (3, 6), (3, 7)}
+def test_corridor_without_segments():
+    targets = CorridorTargets(GridSpec(2, 2, 1.0), [])
+    grid = np.full((2, 2), UNKNOWN, dtype=np.int8)
+    assert targets.targets(grid).size == 0 and targets.coverage(grid) == 1.0
 
 
-def test_sealed_unknown_region_touching_the_map_border_is_still_sealed():
-    grid = np.full((5, 5), FREE, dtype=np.int8)
-    grid[0:2, 0:2] = OCCUPIED
-    grid[0, 0] = UNKNOWN                          # in the corner: the map edge and occupied cells enclose it
-    sealed = sealed_unknown(grid, Window(0, 0, 5, 5))
-    assert set(zip(*(a.tolist() for a in np.nonzero(sealed)))) == {(0, 0)}
-
-
-def test_sealed_unknown_region_at_the_window_edge_inside_the_map_is_open():
-    grid = _boxes()
-    # a window that cuts through the ring: the unknown block touches its edge, which is not the map's edge
-    assert not sealed_unknown(grid, Window(0, 0, 8, 7)).any()
-    assert not sealed_unknown(grid, Window(3, 0, 8, 10)).any()
-    # the same window that holds the whole ring seals it
-    assert sealed_unknown(grid, Window(1, 4, 6, 10)).sum() == 4
-
-
-def test_sealed_unknown_without_unknown_cells():
-    grid = np.full((4, 4), FREE, dtype=np.int8)
-    assert not sealed_unknown(grid, Window(0, 0, 4, 4)).any()
-
-
-def _corridor() -> tuple[GridSpec, np.ndarray]:
-    """Row 2, cols 0-7 (5 free, 1 occupied, 2 sealed unknown) and row 6, cols 0-1 (2 open unknown)."""
-    spec = GridSpec(8, 10, 0.5)
-    cells = [(2, c) for c in range(8)] + [(6, 0), (6, 1)]
-    return spec, np.sort(np.array([r * 10 + c for r, c in cells]))
-
-
-def test_corridor_targets_drop_sealed_cells():
-    spec, corridor = _corridor()
-    targets = CorridorTargets(spec, corridor, pad_cells=2)
-    assert targets.window == Window(0, 0, 8, 10)
-    np.testing.assert_array_equal(targets.targets(_boxes()), [60, 61])
-
-
-def test_corridor_coverage_exact_fraction():
-    spec, corridor = _corridor()
-    targets = CorridorTargets(spec, corridor, pad_cells=2)
-    grid = _boxes()
-    # 10 corridor cells, 2 sealed: 8 observable, 2 of them still unknown
-    assert targets.coverage(grid) == pytest.approx(1 - 2 / 8)
-    grid[6, 0] = FREE
-    assert targets.coverage(grid) == pytest.approx(1 - 1 / 8)
-    grid[6, 1] = OCCUPIED
-    assert targets.coverage(grid) == 1.0
-    assert targets.targets(grid).size == 0
-
-
-def test_corridor_coverage_of_an_unobserved_map_is_zero():
-    spec, corridor = _corridor()
-    targets = CorridorTargets(spec, corridor, pad_cells=1)
-    grid = np.full((8, 10), UNKNOWN, dtype=np.int8)
-    assert targets.coverage(grid) == 0.0
-    np.testing.assert_array_equal(targets.targets(grid), corridor)
-
-
-def test_corridor_coverage_with_given_targets():
-    spec, corridor = _corridor()
-    targets = CorridorTargets(spec, corridor, pad_cells=2)
-    grid = _boxes()
-    assert targets.coverage(grid, targets.targets(grid)) == pytest.approx(0.75)
-
-
-def test_corridor_coverage_of_an_unobserved_map_when_the_window_is_the_whole_map():
-    """Regression: an unknown region with no free neighbour used to count as sealed even with no occupied cell
-    around it, so a never-observed corridor had coverage 1.0."""
-    spec = GridSpec(8, 10, 0.5)
-    targets = CorridorTargets(spec, np.array([20, 21, 22]), pad_cells=10)
-    assert targets.window == Window(0, 0, 8, 10)
-    grid = np.full((8, 10), UNKNOWN, dtype=np.int8)
-    assert targets.coverage(grid) == 0.0
-    np.testing.assert_array_equal(targets.targets(grid), [20, 21, 22])
-    assert not sealed_unknown(grid, Window(0, 0, 8, 10)).any()
+def test_segment_corridors_include_turning_in_place_at_both_goals():
+    spec = GridSpec(40, 40, 0.2)
+    masks = FootprintMasks(Rectangle(1.0, 0.6), 0.2)
+    route = preferred_route((2.0, 4.0), [[6.0, 4.0]])
+    (seg,) = segment_corridors(spec, masks, route)
+    sweep = route_corridor(spec, masks, route)
+    turns = turning_cells(spec, masks, route)
+    np.testing.assert_array_equal(seg, np.union1d(sweep, turns))
+    # the turning disk reaches above the straight sweep at the goals
+    assert np.setdiff1d(turns, sweep).size > 0
