@@ -41,33 +41,30 @@ def tiered_gain(coverage: np.ndarray, frontier: np.ndarray, d_min_m: np.ndarray,
     return np.where(coverage > 0, coverage, np.where(frontier > 0, beta * frontier, euclid))
 
 
-def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis_cells: np.ndarray, vis_owner: np.ndarray, n_nodes: int,
-                    node_xy: np.ndarray, frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float,
-                    gamma: float, coverage_tier: bool = True, with_tier: bool = False):
+def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy: np.ndarray,
+                    frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float, gamma: float,
+                    coverage_tier: bool = True, with_tier: bool = False):
     """psi(v; U) for every node at once.
 
-    ``vis_cells``/``vis_owner`` are every Vis(v) concatenated with the owning node. A node that observes no
-    unknown cell and no frontier cell carries no information and gets 0 whatever its distance to U (otherwise the
-    Euclidean tier would send the scout to viewpoints that cannot reveal anything). With ``U`` empty every gain
-    is 0. ``coverage_tier=False`` disables the route-coverage tier (Phase 2, whose targets are frontier cells).
-    ``with_tier=True`` also returns each node's tier: 3 route coverage, 2 frontier visibility, 1 Euclidean
-    distance, 0 no gain.
+    ``vis`` is the sparse (nodes x cells) matrix of the Vis(v) sets (:meth:`ScoutGraph.vis_matrix`), so every sum
+    over Vis(v) is one sparse product. A node that observes no unknown cell and no frontier cell carries no
+    information and gets 0 whatever its distance to U (otherwise the Euclidean tier would send the scout to
+    viewpoints that cannot reveal anything). With ``U`` empty every gain is 0. ``coverage_tier=False`` disables the
+    route-coverage tier (Phase 2, whose targets are frontier cells). ``with_tier=True`` also returns each node's
+    tier: 3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain.
     """
     if targets_flat.size == 0 or n_nodes == 0:
-        return np.zeros(n_nodes)
+        zero = np.zeros(n_nodes)
+        return (zero, np.zeros(n_nodes, dtype=np.int64)) if with_tier else zero
     size = spec.rows * spec.cols
-    is_target = np.zeros(size, dtype=bool)
-    is_target[targets_flat] = True
-    weight = np.zeros(size)
-    weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat)
-    is_frontier = np.zeros(size, dtype=bool)
-    is_frontier[frontier_flat] = True
-    flat_grid = grid.reshape(-1)
-    informative = np.bincount(vis_owner, weights=(is_frontier[vis_cells] | (flat_grid[vis_cells] == UNKNOWN)),
-                              minlength=n_nodes) > 0
-    cov = np.bincount(vis_owner, weights=is_target[vis_cells], minlength=n_nodes) if coverage_tier \
-        else np.zeros(n_nodes)
-    front = np.bincount(vis_owner, weights=weight[vis_cells], minlength=n_nodes)
+    columns = np.zeros((size, 3))
+    columns[targets_flat, 0] = 1.0                                          # U
+    columns[frontier_flat, 1] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat)
+    columns[grid.reshape(-1) == UNKNOWN, 2] = 1.0                           # informative: unknown ...
+    columns[frontier_flat, 2] = 1.0                                         # ... or frontier
+    sums = vis @ columns
+    cov = sums[:, 0] if coverage_tier else np.zeros(n_nodes)
+    front, informative = sums[:, 1], sums[:, 2] > 0
     tr, tc = np.divmod(targets_flat, spec.cols)
     tx, ty = spec.center_of(tr, tc)
     d_min, _ = cKDTree(np.column_stack([tx, ty])).query(node_xy)

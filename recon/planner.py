@@ -231,10 +231,9 @@ class ScoutPlanner:
         return dijkstra(csg, directed=False, indices=nodes)[:, nodes]
 
     def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> np.ndarray:
-        cells, owner = self.graph.vis_index()
         if targets.size == 0:
             return np.zeros(len(self.graph)), np.zeros(len(self.graph), dtype=np.int64)
-        return viewpoint_gains(self.grid, self.spec, cells, owner, len(self.graph), self.graph.poses[:, :2],
+        return viewpoint_gains(self.grid, self.spec, self.graph.vis_matrix(), len(self.graph), self.graph.poses[:, :2],
                                np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta,
                                gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True)
 

@@ -72,9 +72,7 @@ def extract_route(wg: WorkerGraph, grid: np.ndarray, spec: GridSpec, masks: Foot
 def _expand(wg: WorkerGraph, nodes: list[int]) -> np.ndarray:
     pts = [np.array(wg.positions[nodes[0]], dtype=float).reshape(1, 2)]
     for u, v in zip(nodes[:-1], nodes[1:]):
-        path = wg.graph.edges[u, v]["path"]
-        if not np.allclose(path[0], wg.positions[u]):
-            path = path[::-1]
+        path = wg.edge_path(u, v)
         pts.append(path[1:])
     out = np.vstack(pts)
     keep = np.ones(out.shape[0], dtype=bool)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
@@ -49,8 +50,10 @@ class ScoutGraph:
         self.visited = np.empty(0, dtype=bool)
         self.vis: list[np.ndarray] = []
         self._pending: set[tuple[int, int]] = set()
+        self._edge_list: list[tuple[int, int]] = []
         self._tried: set[tuple[int, int]] = set()
         self._vis_index: tuple[np.ndarray, np.ndarray] | None = None
+        self._vis_matrix: csr_matrix | None = None
 
     # -- nodes -------------------------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -64,7 +67,16 @@ class ScoutGraph:
         self.vis.append(np.empty(0, dtype=np.int64))
         self.graph.add_node(nid)
         self._vis_index = None
+        self._vis_matrix = None
         return nid
+
+    def add_edge(self, u: int, v: int, weight_m: float | None = None) -> None:
+        """Add a scout-safe edge; its weight is the straight distance [m] unless given."""
+        if weight_m is None:
+            weight_m = float(np.hypot(*(self.poses[u, :2] - self.poses[v, :2])))
+        if not self.graph.has_edge(u, v):
+            self._edge_list.append((min(u, v), max(u, v)))
+        self.graph.add_edge(u, v, weight=weight_m)
 
     def mark_visited(self, nid: int) -> None:
         self.visited[nid] = True
@@ -76,6 +88,19 @@ class ScoutGraph:
             cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
             self._vis_index = (cells, np.repeat(np.arange(len(self.vis)), sizes))
         return self._vis_index
+
+    def vis_matrix(self) -> csr_matrix:
+        """Vis as a sparse (nodes x cells) 0/1 matrix: a gain summed over Vis(v) for every v is one product.
+
+        Built without sorting: each Vis(v) is already sorted and unique, so the CSR arrays are the concatenation.
+        """
+        if self._vis_matrix is None:
+            sizes = np.array([v.size for v in self.vis], dtype=np.int64)
+            indptr = np.concatenate([[0], np.cumsum(sizes)])
+            cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
+            self._vis_matrix = csr_matrix((np.ones(cells.size), cells, indptr),
+                                          shape=(len(self.vis), self.spec.rows * self.spec.cols))
+        return self._vis_matrix
 
     # -- update ------------------------------------------------------------------------------------------------
     def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray,
@@ -173,7 +198,7 @@ class ScoutGraph:
         for (u, v), state in zip(todo, states):
             self._tried.add((u, v))
             if state == T_FREE:
-                self.graph.add_edge(u, v, weight=float(np.hypot(*(self.poses[u, :2] - self.poses[v, :2]))))
+                self.add_edge(u, v)
                 self._pending.discard((u, v))
             elif state == T_UNKNOWN:
                 self._pending.add((u, v))
@@ -184,12 +209,9 @@ class ScoutGraph:
         r = self.sensor.range_m
         p = self.poses
         if new_occupied is not None:
-            cells, owner = self.vis_index()
-            hit = np.zeros(self.spec.rows * self.spec.cols, dtype=bool)
-            hit[new_occupied] = True
-            stale = np.bincount(owner, weights=hit[cells], minlength=len(self)) > 0 if cells.size \
-                else np.zeros(len(self), dtype=bool)
-            near = stale
+            hit = np.zeros(self.spec.rows * self.spec.cols)
+            hit[new_occupied] = 1.0
+            near = (self.vis_matrix() @ hit) > 0
         else:
             x0, y0 = self.spec.center_of(window.row0, window.col0)
             x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
@@ -202,6 +224,7 @@ class ScoutGraph:
         for nid, cells in zip(ids, seen):
             self.vis[int(nid)] = cells
         self._vis_index = None
+        self._vis_matrix = None
 
     # -- queries -----------------------------------------------------------------------------------------------
     def distances_from(self, source: int) -> tuple[dict[int, float], dict[int, list[int]]]:
@@ -222,8 +245,8 @@ class ScoutGraph:
         return out
 
     def edges_array(self) -> np.ndarray:
-        e = np.array(sorted((min(u, v), max(u, v)) for u, v in self.graph.edges()), dtype=np.int64)
-        return e.reshape(-1, 2)
+        """E_S as (e, 2) node ids (u < v), in the order the edges were added."""
+        return np.array(self._edge_list, dtype=np.int64).reshape(-1, 2)
 
 
 __all__ = ["ScoutGraph", "SensorModel", "T_FREE", "T_OBSTRUCTED", "T_UNKNOWN"]

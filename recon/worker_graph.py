@@ -17,6 +17,10 @@ from .grid import GridSpec, Window
 from .traversability import T_FREE, ClearanceField, classify_rotations, classify_segments, path_sweep_state
 
 
+#: Edge keys u * _KEY + v; vertex ids lie in (-_KEY/2, _KEY/2).
+_KEY = np.int64(1 << 31)
+
+
 def goal_vertex(i: int) -> int:
     """Vertex id of goal i in G_W (0 = the worker start): negative, so it never collides with a G_S id."""
     return -1 - i
@@ -24,7 +28,7 @@ def goal_vertex(i: int) -> int:
 
 @dataclass
 class WorkerGraph:
-    """G_W: networkx graph (edge attrs ``weight`` [m] and ``path`` (k, 2) waypoints [m]), vertex positions,
+    """G_W: networkx graph (edge attr ``weight`` [m]; bridges also ``path`` (k, 2) waypoints [m]), vertex positions,
     the union-find of its components, and which goals are worker vertices."""
 
     graph: nx.Graph
@@ -33,6 +37,13 @@ class WorkerGraph:
     goal_ok: np.ndarray
     bridges: int = 0
     bridge_attempts: int = 0
+
+    def edge_path(self, u: int, v: int) -> np.ndarray:
+        """Waypoints (k, 2) [m] of edge (u, v) from u to v: a bridge's planned path, else the straight segment."""
+        path = self.graph.edges[u, v].get("path")
+        if path is None:
+            return np.array([self.positions[u], self.positions[v]], dtype=float)
+        return path if np.allclose(path[0], self.positions[u]) else path[::-1]
 
     def label_of(self, vertex: int) -> int:
         """A stable component label: the smallest vertex id of the component, shifted to be >= 0."""
@@ -81,35 +92,45 @@ class WorkerGraphBuilder:
     bridge_radius_m: float
     max_bridges_per_build: int = 12
     _edge_cache: dict = field(default_factory=dict)
+    _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    _free_edges: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
 
     def build(self, grid: np.ndarray, clearance: ClearanceField, node_ids: np.ndarray, poses: np.ndarray,
               edges: np.ndarray) -> WorkerGraph:
-        g = nx.Graph()
-        positions: dict[int, tuple[float, float]] = {}
-        ok = classify_rotations(grid, self.spec, self.masks, poses[:, 0], poses[:, 1], clearance) == T_FREE
-        ids = node_ids[ok]
-        for nid, (x, y) in zip(ids.tolist(), poses[ok, :2].tolist()):
-            g.add_node(nid)
-            positions[nid] = (x, y)
+        """G_W for G_S given as node ids, poses (n, 3) and edges (e, 2) of ids.
+
+        Free stays free (cells only ever become better known), so vertices and edges found free once are cached
+        and only the others are checked again.
+        """
+        node_ids = np.asarray(node_ids, dtype=np.int64)
+        free_v = self._vertex_states(grid, clearance, node_ids, poses)
+        ids, pts = node_ids[free_v], poses[free_v, :2]
+        positions: dict[int, tuple[float, float]] = dict(zip(ids.tolist(), map(tuple, pts.tolist())))
         goal_ok = classify_rotations(grid, self.spec, self.masks, self.goals_xy[:, 0], self.goals_xy[:, 1],
                                      clearance) == T_FREE
         for i in np.flatnonzero(goal_ok):
-            g.add_node(goal_vertex(int(i)))
             positions[goal_vertex(int(i))] = tuple(self.goals_xy[i])
-        # G_S edges between worker vertices, then goal attachments to nearby worker vertices
-        pairs = [(int(u), int(v)) for u, v in edges if u in positions and v in positions]
+        g = nx.Graph()
+        g.add_nodes_from(positions)
+        # G_S edges between worker vertices
+        edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        is_free = np.isin(edges, ids)
+        pairs = edges[is_free[:, 0] & is_free[:, 1]]
+        # goal attachments to nearby worker vertices, consecutive goals (the straight segment sigma_i of the
+        # preferred route, which Phase 1 observes) and other goal pairs within the attachment radius
+        extra = []
         if len(ids):
-            tree = cKDTree(poses[ok, :2])
+            tree = cKDTree(pts)
             for i in np.flatnonzero(goal_ok):
-                for j in tree.query_ball_point(self.goals_xy[i], self.attach_radius_m):
-                    pairs.append((goal_vertex(int(i)), int(ids[j])))
+                extra += [(goal_vertex(int(i)), int(ids[j])) for j in tree.query_ball_point(self.goals_xy[i],
+                                                                                            self.attach_radius_m)]
         for i in np.flatnonzero(goal_ok):
             for j in np.flatnonzero(goal_ok):
-                # consecutive goals: the straight segment sigma_i of the preferred route, which Phase 1 observes;
-                # other goal pairs when they are within the attachment radius
                 near = np.hypot(*(self.goals_xy[i] - self.goals_xy[j])) <= self.attach_radius_m
                 if i < j and (j == i + 1 or near):
-                    pairs.append((goal_vertex(int(i)), goal_vertex(int(j))))
+                    extra.append((goal_vertex(int(i)), goal_vertex(int(j))))
+        if extra:
+            pairs = np.vstack([pairs, np.array(extra, dtype=np.int64)])
         self._add_checked_edges(g, positions, pairs, grid, clearance)
         uf = UnionFind(g.nodes)
         for u, v in g.edges:
@@ -118,17 +139,33 @@ class WorkerGraphBuilder:
         self._repair(wg, grid, clearance)
         return wg
 
-    def _add_checked_edges(self, g, positions, pairs, grid, clearance) -> None:
-        todo = [p for p in pairs if self._edge_cache.get(p) != T_FREE]
-        if todo:
-            a = np.array([positions[u] for u, _ in todo])
-            b = np.array([positions[v] for _, v in todo])
-            for p, s in zip(todo, classify_segments(grid, self.spec, self.masks, a, b, clearance)):
-                self._edge_cache[p] = s            # free stays free: cells only ever become better known
-        for u, v in pairs:
-            if self._edge_cache.get((u, v)) == T_FREE:
-                pu, pv = np.array(positions[u]), np.array(positions[v])
-                g.add_edge(u, v, weight=float(np.hypot(*(pu - pv))), path=np.vstack([pu, pv]))
+    def _vertex_states(self, grid, clearance, node_ids: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """Which G_S nodes are worker vertices (free turning in place); cached by node id once free."""
+        known = np.isin(node_ids, self._free_vertices)
+        todo = np.flatnonzero(~known)
+        if todo.size:
+            ok = classify_rotations(grid, self.spec, self.masks, poses[todo, 0], poses[todo, 1], clearance) == T_FREE
+            known[todo[ok]] = True
+            self._free_vertices = np.union1d(self._free_vertices, node_ids[todo[ok]])
+        return known
+
+    def _add_checked_edges(self, g, positions, pairs: np.ndarray, grid, clearance) -> None:
+        if pairs.shape[0] == 0:
+            return
+        keys = pairs[:, 0] * _KEY + pairs[:, 1]
+        known = np.isin(keys, self._free_edges)
+        todo = np.flatnonzero(~known)
+        if todo.size:
+            a = np.array([positions[int(u)] for u in pairs[todo, 0]])
+            b = np.array([positions[int(v)] for v in pairs[todo, 1]])
+            ok = classify_segments(grid, self.spec, self.masks, a, b, clearance) == T_FREE
+            known[todo[ok]] = True
+            self._free_edges = np.union1d(self._free_edges, keys[todo[ok]])
+        chosen = pairs[known]
+        pu = np.array([positions[int(u)] for u in chosen[:, 0]]).reshape(-1, 2)
+        pv = np.array([positions[int(v)] for v in chosen[:, 1]]).reshape(-1, 2)
+        w = np.hypot(*(pu - pv).T)
+        g.add_edges_from((int(u), int(v), {"weight": float(d)}) for (u, v), d in zip(chosen.tolist(), w))
 
     def _repair(self, wg: WorkerGraph, grid, clearance) -> None:
         """Bridge nearby components with a worker planner on the observed map (connectivity repair).

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.sparse import csr_matrix
 import pytest
 
 from recon.gains import frontier_facing_weights, tiered_gain, viewpoint_gains
@@ -92,7 +93,8 @@ def _gains(**kw) -> np.ndarray:
     np.testing.assert_array_equal(frontier, [3, 10, 17, 24, 31])
     cells = np.concatenate(VIS)
     owner = np.repeat(np.arange(len(VIS)), [v.size for v in VIS])
-    return viewpoint_gains(grid, SPEC, cells, owner, len(VIS), NODE_XY, frontier, kw.pop("targets", TARGETS),
+    vis = csr_matrix((np.ones(cells.size), (owner, cells)), shape=(len(VIS), SPEC.rows * SPEC.cols))
+    return viewpoint_gains(grid, SPEC, vis, len(VIS), NODE_XY, frontier, kw.pop("targets", TARGETS),
                            beta=2.0, gamma=0.7, **kw)
 
 
@@ -123,5 +125,5 @@ def test_viewpoint_gains_with_no_targets_or_nodes():
     np.testing.assert_array_equal(_gains(targets=np.empty(0, dtype=np.int64)), np.zeros(4))
     grid = _half_known()
     empty = np.empty(0, dtype=np.int64)
-    assert viewpoint_gains(grid, SPEC, empty, empty, 0, np.empty((0, 2)), empty, TARGETS,
+    assert viewpoint_gains(grid, SPEC, csr_matrix((0, SPEC.rows * SPEC.cols)), 0, np.empty((0, 2)), empty, TARGETS,
                            beta=1.0, gamma=1.0).shape == (0,)

@@ -70,16 +70,16 @@ def test_distances_and_path_poses():
     sg = _graph()
     for p in [(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (3.0, 4.0, 0.0), (9.0, 9.0, 2.0)]:
         sg.add_node(p)
-    sg.graph.add_edge(0, 1, weight=3.0)
-    sg.graph.add_edge(1, 2, weight=4.0)
-    sg.graph.add_edge(0, 2, weight=8.0)
+    sg.add_edge(0, 1, 3.0)
+    sg.add_edge(1, 2, 4.0)
+    sg.add_edge(0, 2, 8.0)
     dist, paths = sg.distances_from(0)
     assert dist == {0: 0.0, 1: 3.0, 2: 7.0}                  # node 3 is unreachable
     assert paths[2] == [0, 1, 2]
     poses = sg.path_poses([0, 1, 2])
     np.testing.assert_allclose(poses, [[0, 0, 0], [3, 0, math.pi / 2], [3, 4, 0]])
     np.testing.assert_array_equal(sg.path_poses([3]), [[9.0, 9.0, 2.0]])
-    np.testing.assert_array_equal(sg.edges_array(), [[0, 1], [0, 2], [1, 2]])
+    np.testing.assert_array_equal(sg.edges_array(), [[0, 1], [1, 2], [0, 2]])     # in the order added
 
 
 def test_update_with_an_empty_window_does_nothing():

@@ -67,7 +67,7 @@ def test_worker_graph_with_both_doors():
     assert wg.positions[-1] == (2.0, 5.9) and wg.positions[0] == (4.0, 5.9)
     np.testing.assert_array_equal(wg.goal_ok, [True, True])
     assert wg.graph.edges[0, 1]["weight"] == pytest.approx(4.0)
-    np.testing.assert_array_equal(wg.graph.edges[0, 1]["path"], [[4.0, 5.9], [8.0, 5.9]])
+    np.testing.assert_array_equal(wg.edge_path(0, 1), [[4.0, 5.9], [8.0, 5.9]])
     assert wg.all_goals_connected()
     assert [sorted(c) for c in wg.goal_components()] == [[-2, -1, 0, 1, 4]]
     assert (wg.bridges, wg.bridge_attempts) == (0, 0)
@@ -108,7 +108,7 @@ def test_goals_close_together_are_joined_directly():
     goals = np.array([[2.0, 5.9], [2.0, 3.4]])           # 2.5 m apart, nearer than the attach radius
     _, wg = _build(two_rooms(), goals=goals)
     assert (-2, -1) in _edges(wg)
-    np.testing.assert_array_equal(wg.graph.edges[-1, -2]["path"], [[2.0, 5.9], [2.0, 3.4]])
+    np.testing.assert_array_equal(wg.edge_path(-1, -2), [[2.0, 5.9], [2.0, 3.4]])
 
 
 def test_attachment_needs_a_free_sweep():
