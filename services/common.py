@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -45,11 +46,9 @@ def sensor_model(scenario: Scenario) -> SensorModel:
 
 def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
     """PlannerConfig from the scenario's planner block; ``full`` exploration skips the route phases' Phase 2."""
-    p = scenario.planner
-    return PlannerConfig(eta=p.eta, beta=p.beta, gamma=p.gamma, coverage_threshold=p.coverage_threshold,
-                         max_reconnect_attempts=p.max_reconnect_attempts, max_iterations=p.max_iterations,
-                         heading_bins=p.heading_bins, candidate_spacing_m=p.candidate_spacing_m,
-                         candidates_per_update=p.candidates_per_update, planning_beams=p.planning_beams)
+    # the scenario's planner block (sim) and the core's config share their field names; the core cannot import sim
+    shared = {f.name for f in dataclasses.fields(PlannerConfig)} & {f.name for f in dataclasses.fields(scenario.planner)}
+    return PlannerConfig(**{name: getattr(scenario.planner, name) for name in sorted(shared)})
 
 
 def bridge_radius_m(scenario: Scenario) -> float:
