@@ -14,10 +14,11 @@ import time
 from dataclasses import dataclass, field
 from typing import IO, Sequence
 
-from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest
-from protocol.session import ConfigError, add_zenoh_arguments, validate_endpoint
+from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
+from protocol.session import ConfigError, add_zenoh_arguments, make_config, validate_endpoint
 
-__all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "wait_for_port"]
+__all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "loopback_of",
+           "resolve_endpoints", "wait_for_port"]
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +53,41 @@ def wait_for_port(endpoint: str, timeout_s: float) -> bool:
     return False
 
 
+def loopback_of(endpoint: str) -> str:
+    """The endpoint a process on the same host connects to for a listen ``endpoint`` (0.0.0.0 -> 127.0.0.1)."""
+    proto, _, addr = endpoint.partition("/")
+    host, sep, port = addr.rpartition(":")
+    wildcard = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}
+    return f"{proto}/{wildcard[host]}{sep}{port}" if host in wildcard else endpoint
+
+
+def resolve_endpoints(manifest: Manifest, *, listen: str | None = None,
+                      connect: str | None = None) -> tuple[str | None, str | None]:
+    """``(listen, connect)`` endpoints of a launch from the flags and the manifest's ``zenoh`` block.
+
+    ``connect`` (what every non-router process connects to): the flag, else the loopback of the ``--listen``
+    flag, else the manifest's ``connect``, else the loopback of its ``listen``, else None when its Zenoh
+    config file names the endpoints (the robot: the base's address), else :data:`DEFAULT_ENDPOINT`.
+    ``listen`` (where our router listens; None when the manifest runs no router): the flag, else the
+    manifest's, else ``connect``, else :data:`DEFAULT_ENDPOINT`.
+    """
+    zconf = manifest.zenoh
+    m_listen = (zconf.get("listen") or [None])[0]
+    m_connect = (zconf.get("connect") or [None])[0]
+    if connect is None:
+        if listen is not None:
+            connect = loopback_of(listen)
+        elif m_connect is not None:
+            connect = m_connect
+        elif m_listen is not None:
+            connect = loopback_of(m_listen)
+        elif not zconf.get("config"):
+            connect = DEFAULT_ENDPOINT
+    if "router" not in manifest.processes:
+        return None, connect
+    return listen or m_listen or connect or DEFAULT_ENDPOINT, connect
+
+
 @dataclass
 class _Child:
     spec: ProcessSpec
@@ -70,7 +106,10 @@ class Launcher:
     manifest
         The validated manifest.
     endpoint
-        Router endpoint: the router process listens on it, every other process connects to it.
+        Router endpoint every non-router process connects to; None leaves it to the manifest's Zenoh
+        config file.
+    listen
+        Where the router process listens (default: ``endpoint``).
     mission
         Mission name passed as ``--mission`` to the services.
     record
@@ -81,10 +120,12 @@ class Launcher:
         Stream the prefixed child log lines go to (default: ``sys.stderr``).
     """
 
-    def __init__(self, manifest: Manifest, *, endpoint: str, mission: str = "default", record: str | None = None,
-                 hosts: Sequence[str] | None = None, output: IO[str] | None = None) -> None:
+    def __init__(self, manifest: Manifest, *, endpoint: str | None, listen: str | None = None,
+                 mission: str = "default", record: str | None = None, hosts: Sequence[str] | None = None,
+                 output: IO[str] | None = None) -> None:
         self.manifest = manifest
         self.endpoint = endpoint
+        self.listen = listen or endpoint
         self.output = output if output is not None else sys.stderr
         self._lock = threading.Lock()
         self.children: list[_Child] = []
@@ -99,11 +140,15 @@ class Launcher:
     def _argv(self, spec: ProcessSpec, mission: str, record: str | None) -> list[str]:
         argv = [sys.executable, "-m", spec.module, *spec.arguments()]
         if spec.name == "router":
-            argv += ["--listen", self.endpoint]
+            if self.listen is None:
+                raise LaunchError("the router needs a listen endpoint (--listen or the manifest's zenoh.listen)")
+            argv += ["--listen", self.listen]
         else:
             if spec.name == "recorder":
                 argv += ["-o", str(record), "--overwrite"]
-            argv += ["--mission", mission, "--mode", "client", "--connect", self.endpoint]
+            argv += ["--mission", mission, "--mode", "client"]
+            if self.endpoint is not None:
+                argv += ["--connect", self.endpoint]
         if self.manifest.zenoh.get("config"):
             argv += ["--config", self.manifest.zenoh["config"]]
         return argv
@@ -117,9 +162,9 @@ class Launcher:
         """Start the router (and wait until it listens), then every other process."""
         for child in self.children:
             self._spawn(child)
-            if child.spec.name == "router" and not wait_for_port(self.endpoint, ROUTER_READY_S):
+            if child.spec.name == "router" and not wait_for_port(self.listen, ROUTER_READY_S):
                 self.stop()
-                raise LaunchError(f"the router did not listen on {self.endpoint} within {ROUTER_READY_S:.0f} s")
+                raise LaunchError(f"the router did not listen on {self.listen} within {ROUTER_READY_S:.0f} s")
 
     def _spawn(self, child: _Child) -> None:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -198,9 +243,10 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", help="publish this scenario's mission, wait for it to end, then stop")
     p.add_argument("--record", metavar="FILE.mcap", help="start the recorder, writing this file")
     p.add_argument("--hosts", nargs="+", choices=("robot", "base"), help="only start these host groups")
-    p.add_argument("--endpoint", metavar="ENDPOINT",
+    p.add_argument("--endpoint", "--connect", dest="endpoint", metavar="ENDPOINT",
                    help="router endpoint to connect to (default: the manifest's, else " + DEFAULT_ENDPOINT + ")")
-    p.add_argument("--listen", metavar="ENDPOINT", help="where our router listens (and everything connects)")
+    p.add_argument("--listen", metavar="ENDPOINT",
+                   help="where our router listens (local processes connect to it, 0.0.0.0 as 127.0.0.1)")
     add_mission_arguments(p)
 
 
@@ -210,16 +256,22 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
     try:
         manifest = load_manifest(args.manifest)
-        check_edges(manifest)
-        endpoint = args.listen or args.endpoint or (manifest.zenoh.get("connect") or [DEFAULT_ENDPOINT])[0]
-        validate_endpoint(endpoint, "listen" if args.listen else "connect")
+        check_edges([manifest, *load_peers(manifest)])
+        listen, endpoint = resolve_endpoints(manifest, listen=args.listen, connect=args.endpoint)
+        if listen is not None:                                  # only with a router in the manifest
+            validate_endpoint(listen, "listen")
+        if endpoint is not None:
+            validate_endpoint(endpoint, "connect")
+        if manifest.zenoh.get("config"):
+            make_config(config_file=manifest.zenoh["config"])   # a config that does not parse: exit 2 now
     except (ManifestError, ConfigError) as exc:
         raise UserError(str(exc)) from None
     scenario = None
     if args.scenario:
         from services.cli_services import _load
         scenario = _load(args)
-    launcher = Launcher(manifest, endpoint=endpoint, mission=args.mission, record=args.record, hosts=args.hosts)
+    launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
+                        hosts=args.hosts)
     from services.shell import install_stop_handlers
     stop = install_stop_handlers()
     try:
@@ -238,11 +290,11 @@ def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endp
                     stop: threading.Event) -> int:
     import zenoh
 
-    from protocol.session import make_config
     from protocol.zenoh_bus import ZenohBus
     from services.cli_services import MISSION_SERVICES, mission_over_zenoh
 
-    conf = make_config(mode="client", connect=[endpoint], config_file=launcher.manifest.zenoh.get("config"))
+    conf = make_config(mode="client", connect=None if endpoint is None else [endpoint],
+                       config_file=launcher.manifest.zenoh.get("config"))
     with zenoh.open(conf) as session:
         bus = ZenohBus(session)
         watchdog = threading.Thread(target=_watch, args=(launcher, stop), name="respawn", daemon=True)

@@ -12,7 +12,7 @@ import yaml
 from protocol.keys import KEY_TYPES
 
 __all__ = ["HOST_GROUPS", "KNOWN_SERVICES", "Manifest", "ManifestError", "ProcessSpec", "check_edges",
-           "load_manifest", "parse_manifest"]
+           "load_manifest", "load_peers", "parse_manifest"]
 
 log = logging.getLogger(__name__)
 
@@ -24,7 +24,7 @@ KNOWN_SERVICES: Mapping[str, str] = {
 HOST_GROUPS = ("robot", "base")
 _PROCESS_FIELDS = frozenset({"host", "parameters", "publishes", "subscribes", "respawn", "respawn_limit",
                              "optional"})
-_TOP_FIELDS = frozenset({"name", "description", "zenoh", "operator", "processes"})
+_TOP_FIELDS = frozenset({"name", "description", "peers", "zenoh", "operator", "processes"})
 _ZENOH_FIELDS = frozenset({"connect", "listen", "config"})
 
 
@@ -101,6 +101,9 @@ class Manifest:
     zenoh
         Session settings of the manifest's processes: ``connect``/``listen`` endpoint lists, ``config`` file
         (resolved relative to the manifest).
+    peers
+        Manifests of the other host groups of one deployment (robot <-> base), resolved relative to this
+        one; ``scoutworker launch`` checks the edges of this manifest together with its peers.
     """
 
     name: str
@@ -108,6 +111,7 @@ class Manifest:
     processes: Mapping[str, ProcessSpec]
     operator: Mapping[str, Mapping[str, str]]
     zenoh: Mapping[str, Any]
+    peers: tuple[Path, ...] = ()
 
     def hosts(self) -> set[str]:
         """The host groups of this manifest's processes."""
@@ -122,6 +126,11 @@ def load_manifest(path: str | Path) -> Manifest:
     except OSError as exc:
         raise ManifestError(f"cannot read manifest {path}: {exc.strerror}") from None
     return parse_manifest(text, path)
+
+
+def load_peers(manifest: Manifest) -> list[Manifest]:
+    """Load the ``peers`` of ``manifest`` (their own peers are not followed)."""
+    return [load_manifest(p) for p in manifest.peers]
 
 
 def parse_manifest(text: str, path: Path | None = None) -> Manifest:
@@ -157,7 +166,12 @@ def parse_manifest(text: str, path: Path | None = None) -> Manifest:
     if zenoh_block.get("config"):
         base = path.parent if path is not None else Path.cwd()
         zenoh_conf["config"] = str((base / str(zenoh_block["config"])).resolve())
-    return Manifest(str(doc.get("name") or (path.stem if path else "manifest")), path, processes, op, zenoh_conf)
+    peers = doc.get("peers") or []
+    if not isinstance(peers, list) or not all(isinstance(p, str) and p for p in peers):
+        raise ManifestError(f"{where}: peers: must be a list of manifest paths")
+    base = path.parent if path is not None else Path.cwd()
+    return Manifest(str(doc.get("name") or (path.stem if path else "manifest")), path, processes, op, zenoh_conf,
+                    tuple((base / p).resolve() for p in peers))
 
 
 def check_edges(manifests: Manifest | Iterable[Manifest]) -> None:

@@ -16,7 +16,7 @@ from typing import Callable, Protocol, Union
 
 from protocol.codec import decode, encode
 from protocol.errors import BusClosedError, DecodeError
-from protocol.keys import check_key, key_matches
+from protocol.keys import check_key, key_matches, message_type_for
 from protocol.messages import Message
 
 __all__ = ["Subscription", "Bus", "BusStats", "InProcessBus", "Callback", "QueryHandler"]
@@ -274,7 +274,7 @@ class InProcessBus(Bus):
             msg = payload
         else:
             try:
-                msg = decode(payload)
+                msg = decode(payload, message_type_for(key))
             except DecodeError as exc:
                 logger.warning("dropping message on %s: %s", key, exc)
                 self.stats.record_dropped(key)

@@ -30,7 +30,7 @@ import zenoh
 from protocol.bus import Bus, BusStats, Callback, QueryHandler, Subscription
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import BusClosedError, DecodeError
-from protocol.keys import check_key
+from protocol.keys import check_key, message_type_for
 from protocol.messages import Message
 
 __all__ = ["RawCallback", "ZenohBus"]
@@ -109,7 +109,7 @@ class _WarningLimiter:
         self.period_s = period_s
         self._last: dict[str, tuple[float, int]] = {}
 
-    def warn(self, key: str, fmt: str, *args: object) -> None:
+    def warn(self, key: object, fmt: str, *args: object) -> None:
         now = time.monotonic()
         last, suppressed = self._last.get(key, (None, 0))
         if last is not None and now - last < self.period_s:
@@ -412,10 +412,12 @@ class ZenohBus(Bus):
                 handle.target(event.key, event.data, event.stamp_ns)
             else:
                 try:
-                    msg = decode(event.data)
+                    msg = decode(event.data, message_type_for(event.key))
                 except DecodeError as exc:
                     self.stats.record_dropped(event.key)
-                    self._warnings.warn(event.key, "dropping message on %s: %s", event.key, exc)
+                    # one warning per key and kind of fault per period: every distinct reason is logged
+                    self._warnings.warn((event.key, exc.type_tag, exc.field), "dropping message on %s: %s",
+                                        event.key, exc)
                     return 0
                 handle.target(event.key, msg)
         except Exception:

@@ -99,7 +99,7 @@ COMMANDS = {"mission": cmd_mission}
 def _extensions():
     """Sub-command groups that live in their own modules: each has ``register(subparsers, commands)``."""
     import importlib
-    for name in ("services.cli_services", "services.bench"):
+    for name in ("services.cli_services", "services.bench", "services.cli_recording"):
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -132,4 +132,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run as `python -m services.cli`: use the importable module, so exception classes are the ones others import
+    from services.cli import main as _main
+    sys.exit(_main())

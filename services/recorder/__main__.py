@@ -85,15 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-
-    def handler(signum: int, _frame: object) -> None:
-        logger.info("received %s, stopping", signal.Signals(signum).name)
-        stop.set()
-
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
-    return stop
+    """The services' stop handling (signals taken off the spinning thread; see services.shell)."""
+    from services.shell import install_stop_handlers
+    return install_stop_handlers()
 
 
 def run_record(args: argparse.Namespace) -> int:

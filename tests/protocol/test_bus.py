@@ -137,14 +137,16 @@ def test_garbage_is_dropped_logged_and_counted(bus, samples, caplog):
     log: list = []
     bus.subscribe(K.all, Recorder(log, "all"))
     bus.publish_raw(K.scan, b"\x92\x01\x02")
-    bus.publish_raw(K.scout_goal, encode(samples[ScoutScan]))  # decodes; type not checked here
+    bus.publish_raw(K.scout_goal, encode(samples[ScoutScan]))  # a valid message of the wrong type for the key
     bus.publish(K.scan, samples[ScoutScan])
     with caplog.at_level(logging.WARNING, logger="protocol.bus"):
-        assert bus.spin() == 2
-    assert [key for _, key, _ in log] == [K.scout_goal, K.scan]
-    assert bus.stats.dropped == {K.scan: 1}
-    assert [r.getMessage() for r in caplog.records] == [
-        f"dropping message on {K.scan}: payload: expected a msgpack map, got list"]
+        assert bus.spin() == 1
+    assert [key for _, key, _ in log] == [K.scan]
+    assert bus.stats.dropped == {K.scan: 1, K.scout_goal: 1}
+    messages = [r.getMessage() for r in caplog.records]
+    assert messages[0] == f"dropping message on {K.scan}: payload: expected a msgpack map, got list"
+    assert messages[1].startswith(f"dropping message on {K.scout_goal}: sw.ScoutScan/1")
+    assert "sw.ScoutGoal/1" in messages[1] and len(messages) == 2
 
 
 def test_garbage_without_subscriber_is_not_decoded(bus):

@@ -1,0 +1,194 @@
+"""Robot and base station in two network namespaces joined by a veth pair: the mission crosses the link.
+
+Needs root and iproute2 (``ip netns``); skipped otherwise. The namespaces ``swtest-base-<pid>`` and
+``swtest-robot-<pid>`` and their addresses (10.213.<x>.1/30 base, .2/30 robot) are created here and always
+removed, with every process left in them, by the fixture.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from services.mission import run_mission
+from sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+DEPLOY = ROOT / "deploy"
+SCENARIO = ROOT / "sim" / "scenarios" / "single_passage.yaml"
+ROUTER_PORT = 7447                      # base.yaml's default listen port; free in a fresh namespace
+STOP_TIMEOUT_S = 10.0                   # the launcher's grace: 5 s for the services, 5 s for the router
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+# Runs inside a namespace: print the liveliness tokens of the mission, one per line.
+ALIVE_SCRIPT = """
+import sys, zenoh
+from protocol.keys import MissionKeys
+from protocol.session import make_config
+from protocol.zenoh_bus import ZenohBus
+with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
+    bus = ZenohBus(session)
+    print("\\n".join(bus.alive(MissionKeys("default").alive_all, timeout_s=2.0)))
+    bus.close()
+"""
+
+
+def _skip_reason() -> str | None:
+    if sys.platform != "linux":
+        return "network namespaces need Linux"
+    if os.geteuid() != 0:
+        return "creating network namespaces needs root (ip netns add)"
+    if shutil.which("ip") is None:
+        return "iproute2 ('ip') is not installed"
+    return None
+
+
+pytestmark = pytest.mark.skipif(_skip_reason() is not None, reason=_skip_reason() or "")
+
+
+@dataclass(frozen=True)
+class NetnsPair:
+    """Two namespaces joined by a veth pair; addresses are dotted quads without prefix length."""
+
+    base: str
+    robot: str
+    base_ip: str
+    robot_ip: str
+
+    def exec(self, ns: str, *argv: str) -> list[str]:
+        return ["ip", "netns", "exec", ns, *argv]
+
+
+def _ip(*argv: str) -> None:
+    proc = subprocess.run(["ip", *argv], capture_output=True, text=True, timeout=10)
+    if proc.returncode != 0:
+        raise RuntimeError(f"ip {' '.join(argv)}: {proc.stderr.strip()}")
+
+
+def _pids_in(ns: str) -> list[int]:
+    proc = subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True, timeout=10)
+    return [int(p) for p in proc.stdout.split()] if proc.returncode == 0 else []
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def _modules_in(ns: str) -> set[str]:
+    """The ``python -m services.X`` modules of the processes in ``ns``."""
+    found = set()
+    for pid in _pids_in(ns):
+        argv = _cmdline(pid).split()
+        if "-m" in argv[:-1]:
+            found.add(argv[argv.index("-m") + 1])
+    return found
+
+
+def _teardown(pair: NetnsPair, veth: str) -> None:
+    for ns in (pair.base, pair.robot):
+        for pid in _pids_in(ns):                   # only our own processes live in our namespaces
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=10)
+    subprocess.run(["ip", "link", "del", veth], capture_output=True, timeout=10)  # if never moved
+
+
+@pytest.fixture
+def netns_pair():
+    pid = os.getpid()
+    x = pid % 250 + 1
+    pair = NetnsPair(f"swtest-base-{pid}", f"swtest-robot-{pid}", f"10.213.{x}.1", f"10.213.{x}.2")
+    veth_base, veth_robot = f"swb{pid}", f"swr{pid}"         # interface names: at most 15 characters
+    try:
+        try:
+            _ip("netns", "add", pair.base)
+            _ip("netns", "add", pair.robot)
+        except RuntimeError as exc:
+            pytest.skip(f"cannot create network namespaces here: {exc}")
+        _ip("link", "add", veth_base, "type", "veth", "peer", "name", veth_robot)
+        for ns, dev, addr in ((pair.base, veth_base, pair.base_ip), (pair.robot, veth_robot, pair.robot_ip)):
+            _ip("link", "set", dev, "netns", ns)
+            _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
+            _ip("-n", ns, "link", "set", dev, "up")
+            _ip("-n", ns, "link", "set", "lo", "up")
+        yield pair
+    finally:
+        _teardown(pair, veth_base)
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    """SIGINT a launcher, wait for it, return its output."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=STOP_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    return out
+
+
+def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
+    pair = netns_pair
+    path = SCENARIO
+    expected = run_mission(load_scenario(path), method="ours", seed=0).result
+    base_endpoint = f"tcp/{pair.base_ip}:{ROUTER_PORT}"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cli = [sys.executable, "-m", "services.cli"]
+    recording, result = tmp_path / "session.mcap", tmp_path / "out.json"
+
+    def launch(ns: str, *argv: str) -> subprocess.Popen:
+        return subprocess.Popen(pair.exec(ns, *cli, "launch", *argv), cwd=ROOT, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+    # The base uses base.yaml's defaults (router on tcp/0.0.0.0:7447); the robot is told where the base is.
+    base = launch(pair.base, str(DEPLOY / "base.yaml"), "--record", str(recording))
+    robot = launch(pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
+    base_out = robot_out = ""
+    try:
+        operator = subprocess.run(
+            # The base's own config: a client of the local router, waiting for it to come up.
+            pair.exec(pair.base, *cli, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
+                      "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "30"),
+            cwd=ROOT, env=env, capture_output=True, text=True, timeout=50)
+        # While everything still runs: which namespace holds which service, and which tokens are alive.
+        base_modules, robot_modules = _modules_in(pair.base), _modules_in(pair.robot)
+        alive = subprocess.run(pair.exec(pair.robot, sys.executable, "-c", ALIVE_SCRIPT, base_endpoint),
+                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=10)
+    finally:
+        robot_out, base_out = _stop(robot), _stop(base)
+    logs = f"--- operator\n{operator.stderr[-2000:]}\n--- base\n{base_out[-3000:]}\n--- robot\n{robot_out[-3000:]}"
+    assert operator.returncode == 0, logs
+    got = json.loads(result.read_text())
+    got.pop("timing_ms")
+    expected.pop("timing_ms")
+    assert got == expected
+    assert got["status"] == "validated"
+
+    assert {"services.router", "services.validator", "services.recorder"} <= base_modules
+    assert base_modules.isdisjoint({"services.bridge", "services.mapper", "services.planner"})
+    assert {"services.bridge", "services.mapper", "services.planner"} <= robot_modules
+    assert robot_modules.isdisjoint({"services.router", "services.validator", "services.recorder"})
+    assert alive.returncode == 0, alive.stderr[-2000:]
+    assert alive.stdout.split() == [f"sw/default/alive/{s}"
+                                    for s in ("bridge", "mapper", "planner", "recorder", "validator")]
+
+    assert recording.read_bytes()[:len(MCAP_MAGIC)] == MCAP_MAGIC
+    for service in ("router", "validator", "recorder"):
+        assert f"[{service}] " in base_out
+    for service in ("bridge", "mapper", "planner"):
+        assert f"[{service}] " in robot_out

@@ -1,0 +1,165 @@
+"""Bad input: garbage on every key during a Zenoh mission is logged, counted and dropped; bad launch files exit 2."""
+
+from __future__ import annotations
+
+import io
+import re
+import socket
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+import zenoh
+
+from deploy.launcher import Launcher
+from deploy.manifest import load_manifest
+from protocol.codec import encode
+from protocol.keys import MissionKeys
+from protocol.messages import MapPatch
+from protocol.session import make_config
+from protocol.zenoh_bus import ZenohBus
+from services.cli import main
+from services.cli_services import run_zenoh_mission
+from services.mission import run_mission
+from sim.scenario import load_scenario
+
+MISSION = "badinput"
+KEYS = MissionKeys(MISSION)
+DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
+
+# The four kinds of garbage, and the reason each one is dropped with (as the services log it).
+_PATCH = msgpack.unpackb(encode(MapPatch(
+    mission=MISSION, stamp_ns=1, seq=0, version=1, row0=0, col0=0, cells=np.zeros((4, 4), np.int8), rows=150,
+    cols=250, resolution_m=0.2, origin_xy_m=(0.0, 0.0))))
+GARBAGE = {
+    # 0xc1 is the one byte msgpack never uses: the rest is random, the payload is never valid msgpack.
+    "random bytes": (b"\xc1" + np.random.default_rng(7).bytes(63),
+                     "payload: not valid msgpack (FormatError)"),
+    "unknown type tag": (msgpack.packb({"_type": "sw.Teleport/1", "mission": MISSION, "stamp_ns": 1}),
+                         "sw.Teleport/1: unknown message type"),
+    "wrong schema version": (msgpack.packb({"_type": "sw.ScoutScan/2", "mission": MISSION, "stamp_ns": 1}),
+                             "sw.ScoutScan/2: unsupported version (this build reads sw.ScoutScan/1)"),
+    "window exceeds the grid": (msgpack.packb(dict(_PATCH, row0=148)),
+                                "sw.MapPatch/1: field 'cells': window at (148, 0) of shape (4, 4) exceeds grid "
+                                "shape (150, 250)"),
+}
+KINDS = list(GARBAGE)
+#: Key -> the garbage kind sent first on it. A bus logs one decode warning per key per
+#: DECODE_WARNING_PERIOD_S (and counts the rest), so rotating the order shows every reason in the logs.
+FIRST_KIND = {key: KINDS[i % len(KINDS)] for i, key in enumerate(KEYS.typed())}
+#: What each mission service subscribes to: its manifest block, less map/snapshot (only ever queried).
+SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes if suffix != "map/snapshot"]
+              for service, spec in load_manifest(DEPLOY_LOCAL).processes.items() if spec.subscribes}
+_STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped$", re.M)
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def test_garbage_payloads_decode_to_the_documented_reasons():
+    from protocol.codec import decode
+    from protocol.errors import DecodeError
+    for payload, reason in GARBAGE.values():
+        with pytest.raises(DecodeError) as err:
+            decode(payload)
+        assert str(err.value) == reason
+
+
+def test_garbage_on_every_key_during_a_mission_is_dropped_and_the_mission_completes(scenario_path):
+    scenario = load_scenario(scenario_path("single_passage"))
+    expected = run_mission(scenario, method="ours", seed=0).result
+    endpoint = free_endpoint()
+    out = io.StringIO()
+    launcher = Launcher(load_manifest(DEPLOY_LOCAL), endpoint=endpoint, mission=MISSION, output=out)
+    sent: list[str] = []
+    with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+        publishers = {key: session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                                     reliability=zenoh.Reliability.RELIABLE)
+                      for key in KEYS.typed()}
+        bus = ZenohBus(session)
+
+        def inject(status) -> None:                    # on the first MissionStatus: mid-mission
+            if sent:
+                return
+            for key, publisher in publishers.items():
+                start = KINDS.index(FIRST_KIND[key])
+                for kind in KINDS[start:] + KINDS[:start]:
+                    publisher.put(GARBAGE[kind][0])
+                    sent.append(key)
+
+        try:
+            result = run_zenoh_mission(bus, scenario, mission=MISSION, on_status=inject, wait_s=20.0,
+                                       timeout_s=60.0)
+        finally:
+            bus.close()
+            for publisher in publishers.values():
+                publisher.undeclare()
+        operator_dropped = dict(bus.stats.dropped)
+    logs = out.getvalue()
+    assert len(sent) == 4 * len(KEYS.typed())
+    result.pop("timing_ms")
+    expected.pop("timing_ms")
+    assert result == expected, logs[-3000:]
+
+    # Every service kept running to the end, and dropped exactly the garbage sent to its keys.
+    stopped = {m[0]: int(m[3]) for m in _STOPPED.findall(logs) if m[0] == m[1]}
+    assert stopped == {service: 4 * len(keys) for service, keys in SUBSCRIBED.items()}, logs[-3000:]
+    # ... logging the key and the reason (the first garbage on each key; the rest are counted).
+    for service, keys in SUBSCRIBED.items():
+        for key in keys:
+            line = f"[WARNING] [protocol.zenoh_bus]: dropping message on {key}: {GARBAGE[FIRST_KIND[key]][1]}"
+            assert any(ln.startswith(f"[{service}] ") and ln.endswith(line) for ln in logs.splitlines()), \
+                f"{service} did not log: {line}"
+    # The operator's own collector dropped the garbage on the four keys it listens to.
+    assert operator_dropped == {key: 4 for key in (KEYS.status, KEYS.worker_route, KEYS.scout_graph,
+                                                   KEYS.worker_components)}
+
+
+def _launch(tmp_path, capsys, manifest: str, config: str | None = None, *flags: str) -> list[str]:
+    path = tmp_path / "m.yaml"
+    path.write_text(manifest)
+    if config is not None:
+        (tmp_path / "z.json5").write_text(config)
+    assert main(["launch", str(path), *flags]) == 2
+    return capsys.readouterr().err.strip().splitlines()
+
+
+GOOD = "zenoh: {config: z.json5}\nprocesses:\n  router: {host: base}\n"
+
+
+def test_launch_of_a_manifest_that_does_not_parse_exits_2(tmp_path, capsys):
+    err = _launch(tmp_path, capsys, "processes: {router: [\n")
+    assert err == [f"scoutworker: {tmp_path / 'm.yaml'}: not valid YAML at line 2, column 1: "
+                   "expected the node content, but found '<stream end>'"]
+
+
+def test_launch_of_a_manifest_naming_an_unknown_service_exits_2(tmp_path, capsys):
+    err = _launch(tmp_path, capsys, "processes: {teleporter: {host: robot}}\n")
+    assert err == [f"scoutworker: {tmp_path / 'm.yaml'}: unknown service 'teleporter' "
+                   "(one of router, bridge, mapper, planner, validator, recorder)"]
+
+
+def test_launch_with_a_zenoh_config_that_does_not_parse_exits_2(tmp_path, capsys):
+    err = _launch(tmp_path, capsys, GOOD, "{ mode: 'client', connect: { endpoints: [ }\n")
+    assert len(err) == 1
+    assert err[0].startswith(f"scoutworker: cannot parse zenoh config {tmp_path / 'z.json5'}: ")
+
+
+def test_launch_with_a_missing_zenoh_config_exits_2(tmp_path, capsys):
+    err = _launch(tmp_path, capsys, GOOD)
+    assert err == [f"scoutworker: zenoh config file not found: {tmp_path / 'z.json5'}"]
+
+
+def test_launch_with_a_bad_listen_endpoint_exits_2(tmp_path, capsys):
+    err = _launch(tmp_path, capsys, GOOD, "{}", "--listen", "tcp/localhost")
+    assert err == ["scoutworker: invalid --listen endpoint 'tcp/localhost': tcp address must be <host>:<port>"]
+
+
+def test_launch_of_the_robot_with_a_bad_connect_endpoint_exits_2(capsys):
+    assert main(["launch", str(DEPLOY_LOCAL.with_name("robot.yaml")), "--connect", "tcp/base"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "scoutworker: invalid --connect endpoint 'tcp/base': tcp address must be <host>:<port>"]
