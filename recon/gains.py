@@ -57,14 +57,14 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
         zero = np.zeros(n_nodes)
         return (zero, np.zeros(n_nodes, dtype=np.int64)) if with_tier else zero
     size = spec.rows * spec.cols
-    columns = np.zeros((size, 3))
-    columns[targets_flat, 0] = 1.0                                          # U
-    columns[frontier_flat, 1] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat)
-    columns[grid.reshape(-1) == UNKNOWN, 2] = 1.0                           # informative: unknown ...
-    columns[frontier_flat, 2] = 1.0                                         # ... or frontier
-    sums = vis @ columns
-    cov = sums[:, 0] if coverage_tier else np.zeros(n_nodes)
-    front, informative = sums[:, 1], sums[:, 2] > 0
+    is_target = np.zeros(size, dtype=np.float32)
+    is_target[targets_flat] = 1.0                                           # U
+    weight = np.zeros(size, dtype=np.float32)
+    weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat)
+    informative_cell = (grid.reshape(-1) == UNKNOWN).astype(np.float32)     # informative: unknown ...
+    informative_cell[frontier_flat] = 1.0                                   # ... or frontier
+    cov = vis @ is_target if coverage_tier else np.zeros(n_nodes)
+    front, informative = vis @ weight, (vis @ informative_cell) > 0
     tr, tc = np.divmod(targets_flat, spec.cols)
     tx, ty = spec.center_of(tr, tc)
     d_min, _ = cKDTree(np.column_stack([tx, ty])).query(node_xy)

@@ -217,7 +217,14 @@ class ScoutPlanner:
         observes any of them, viewpoints are first sampled near the targets themselves."""
         gains, tiers = self._gains_for(targets, coverage_tier=True)
         if targets.size and not ((tiers == 3) & ~self.graph.visited).any():
-            if self.graph.resample_near(self.grid, self.clearance, targets):
+            # only targets within sensor range of where the scout has been: far ones get candidates from the
+            # frontiers the scout exposes on its way
+            visited = self.graph.poses[self.graph.visited, :2]
+            tr, tc = np.divmod(targets, self.spec.cols)
+            d, _ = cKDTree(visited).query(np.column_stack(self.spec.center_of(tr, tc)),
+                                          distance_upper_bound=self.sensor.range_m)
+            seeds = targets[np.isfinite(d)]
+            if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds):
                 gains, tiers = self._gains_for(targets, coverage_tier=True)
         return gains, tiers
 

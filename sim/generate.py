@@ -324,9 +324,11 @@ def _urban_large() -> GeneratedScenario:
     scout = {"start": _pose(start[0] - 8.0, start[1], 0.0), "footprint": _rectangle(4.85, 2.2),
              "sensor": {"range": 20.0, "fov_deg": 90, "beams": 90}}
     worker = {"start": _pose(*start, 0.0), "footprint": _rectangle(6.0, 2.5)}
+    doc = _scenario("urban_large", canvas, "movingai", scout, worker, goals)
+    # viewpoints spaced for a 4.85 m car with a 20 m sensor (the 1 m default suits the 0.6 m scout's 5 m lidar)
+    doc["planner"]["candidate_spacing_m"] = 4.0
     return GeneratedScenario("urban_large", "City grid: 40-60 m blocks, 10-14 m streets, road works, 7 goals.",
-                             canvas, "movingai", _scenario("urban_large", canvas, "movingai", scout, worker, goals),
-                             feats)
+                             canvas, "movingai", doc, feats)
 
 
 _BUILDERS: dict[str, Callable[[], GeneratedScenario]] = {
