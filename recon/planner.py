@@ -41,6 +41,7 @@ class PlannerConfig:
     candidate_spacing_m: float = 1.0
     candidates_per_update: int = 24
     planning_beams: int = 120
+    bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
     phase2: bool = True
 
 
@@ -143,8 +144,8 @@ class ScoutPlanner:
             return Decision("finish", reason="iteration_cap")
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
-            gains = self._exploration_gains()
-            choice = self._select(gains, (gains > 0).astype(np.int64))
+            choice = self._select_with_resampling(
+                lambda: (lambda g: (g, (g > 0).astype(np.int64)))(self._exploration_gains()))
             if choice is not None:
                 return choice
             self.phase = 2
@@ -153,7 +154,7 @@ class ScoutPlanner:
             targets = self.corridor.targets(self.grid)
             self.coverage = self.corridor.coverage(self.grid, targets)
             if self.coverage < self.config.coverage_threshold:
-                choice = self._select(*self._covering_gains(targets))
+                choice = self._select_with_resampling(lambda: self._covering_gains(targets))
                 if choice is not None:
                     return choice
             self.phase = 2                                   # transition: project G_S onto G_W
@@ -166,7 +167,7 @@ class ScoutPlanner:
             return Decision("finish", reason="no_positive_gain_viewpoint")
         if self._count_attempt(components):
             return Decision("finish", reason="reconnection_attempts_exhausted")
-        choice = self._select(*self._phase2_gains(components))
+        choice = self._select_with_resampling(lambda: self._phase2_gains(components))
         return choice if choice is not None else Decision("finish", reason="no_positive_gain_viewpoint")
 
     def arrive(self, node_id: int) -> None:
@@ -185,6 +186,20 @@ class ScoutPlanner:
         from .baselines import exploration_gains
         cells, owner = self.graph.vis_index()
         return exploration_gains(self.grid, cells, owner, len(self.graph))
+
+    def _select_with_resampling(self, gains_fn) -> Decision | None:
+        """Select; when no candidate is left, first sample viewpoints near every frontier cell and try again.
+
+        Candidates are sampled near the frontiers a scan exposes. A frontier whose candidates were all visited,
+        refused or never reachable when it appeared would otherwise be orphaned, and the phase would end while
+        there is still something to observe. Returns None only when even the resampled graph has no candidate.
+        """
+        choice = self._select(*gains_fn())
+        if choice is None:
+            frontier = np.flatnonzero(self.frontier.reshape(-1))
+            if frontier.size and self.graph.resample_near(self.grid, self.clearance, frontier):
+                choice = self._select(*gains_fn())
+        return choice
 
     def _select(self, gains: np.ndarray, tiers: np.ndarray) -> Decision | None:
         """The policy's pick among the reachable unvisited candidates of the highest gain tier present.
@@ -330,12 +345,26 @@ class ScoutPlanner:
                 home[nid] = lab
         return home
 
+    def _active_within_reach(self, components: Components, pair) -> bool:
+        """True when both goals of the active pair are worker vertices whose components come within bridging reach."""
+        if pair is None or (components.goal_labels[list(pair)] < 0).any():
+            return False
+        groups = self._goal_groups(components)
+        a, b = (groups[int(components.goal_labels[i])][0] for i in pair)
+        reach = self.config.bridge_radius_m or 2.0 * self.sensor.range_m
+        d, _ = cKDTree(a).query(b, distance_upper_bound=reach)
+        return bool(np.isfinite(d).any())
+
     def _count_attempt(self, components: Components) -> bool:
         """Count a failed reconnection attempt; True when the budget is spent.
 
-        A Phase 2 observation is a failed attempt when it neither reduced the number of goal components, nor grew
-        the active ones, nor observed any of the unknown cells around a goal of the active pair that is not yet a
-        worker vertex (our reading of the paper's "failed reconnection attempts"); progress resets the count.
+        A Phase 2 observation is a failed reconnection attempt (our reading of the paper) when the two components
+        of the active connection are within the validator's bridging reach, so that its worker planner tried to
+        join them and could not, and the observation made no progress: it neither reduced the number of goal
+        components, nor grew the active ones, nor observed any of the unknown cells around a goal of the active
+        pair that is not yet a worker vertex. Progress resets the count. While the components are farther apart
+        the scout is still searching for a detour, which is not an attempt; that search ends when no
+        positive-gain viewpoint remains.
         """
         lab = components.goal_labels
         n_groups = len(set(lab.tolist()))
@@ -349,7 +378,7 @@ class ScoutPlanner:
         if prev is not None:
             if state > prev:
                 self._p2.failed_attempts = 0
-            else:
+            elif self._active_within_reach(components, pair):
                 self._p2.failed_attempts += 1
         self._p2.last_progress = state if prev is None or state > prev else prev
         return self._p2.failed_attempts >= self.config.max_reconnect_attempts

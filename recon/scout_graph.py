@@ -149,20 +149,21 @@ class ScoutGraph:
         rows, cols = np.nonzero(eligible)
         if rows.size == 0:
             return []
-        pick = self.rng.permutation(rows.size)[: 8 * self.candidates_per_update]
-        rows, cols = rows[pick], cols[pick]
         x, y = spec.center_of(rows + area.row0, cols + area.col0)
+        if len(self):                                    # redundant: within the spacing of an existing node
+            d, _ = cKDTree(self.poses[:, :2]).query(np.column_stack([x, y]), distance_upper_bound=self.spacing_m)
+            far = ~np.isfinite(d)
+            rows, cols, x, y = rows[far], cols[far], x[far], y[far]
+        pick = self.rng.permutation(rows.size)[: 8 * self.candidates_per_update]
+        rows, cols, x, y = rows[pick], cols[pick], x[pick], y[pick]
         ok = classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE
         x, y, fr, fc = x[ok], y[ok], near_r[rows[ok], cols[ok]], near_c[rows[ok], cols[ok]]
         fx, fy = spec.center_of(fr + area.row0, fc + area.col0)
-        taken = cKDTree(self.poses[:, :2]) if len(self) else None
         chosen: list[int] = []
         kept: list[tuple[float, float]] = []
         for i in range(x.shape[0]):                      # over at most 8 K candidates, not over cells
             if len(chosen) >= self.candidates_per_update:
                 break
-            if taken is not None and taken.query_ball_point((x[i], y[i]), self.spacing_m):
-                continue
             if any(math.hypot(x[i] - a, y[i] - b) < self.spacing_m for a, b in kept):
                 continue
             kept.append((x[i], y[i]))
