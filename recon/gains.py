@@ -9,8 +9,11 @@ from .grid import UNKNOWN, GridSpec
 
 
 def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.ndarray,
-                            targets_flat: np.ndarray) -> np.ndarray:
+                            targets_flat: np.ndarray, *, max_distance_m: float = np.inf) -> np.ndarray:
     """Weight 1/(1+d_f)^2 of each frontier cell that faces U, 0 for the others; d_f in metres.
+
+    A frontier farther than ``max_distance_m`` (the sensor range) from every target faces nothing: looking past
+    it cannot reveal a target from there.
 
     "Facing" is our reading of the paper: a frontier cell f faces its nearest target u when the unknown space
     behind f opens towards u, i.e. the outward normal of f (the sum of unit vectors to its unknown 4-neighbours)
@@ -28,8 +31,8 @@ def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.
     nr = pad[fr + 2, fc + 1].astype(float) - pad[fr, fc + 1]     # +row neighbour unknown minus -row neighbour
     nc = pad[fr + 1, fc + 2].astype(float) - pad[fr + 1, fc]
     dot = nr * (tr[nearest] - fr) + nc * (tc[nearest] - fc)
-    faces = (dot > 0) | (d_cells <= 1.5)
     d_m = d_cells * spec.resolution_m
+    faces = ((dot > 0) | (d_cells <= 1.5)) & (d_m <= max_distance_m)
     out[faces] = 1.0 / (1.0 + d_m[faces]) ** 2
     return out
 
@@ -43,7 +46,7 @@ def tiered_gain(coverage: np.ndarray, frontier: np.ndarray, d_min_m: np.ndarray,
 
 def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy: np.ndarray,
                     frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float, gamma: float,
-                    coverage_tier: bool = True, with_tier: bool = False):
+                    coverage_tier: bool = True, with_tier: bool = False, facing_range_m: float = np.inf):
     """psi(v; U) for every node at once.
 
     ``vis`` is the sparse (nodes x cells) matrix of the Vis(v) sets (:meth:`ScoutGraph.vis_matrix`), so every sum
@@ -51,7 +54,8 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     information and gets 0 whatever its distance to U (otherwise the Euclidean tier would send the scout to
     viewpoints that cannot reveal anything). With ``U`` empty every gain is 0. ``coverage_tier=False`` disables the
     route-coverage tier (Phase 2, whose targets are frontier cells). ``with_tier=True`` also returns each node's
-    tier: 3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain.
+    tier: 3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain. ``facing_range_m`` bounds
+    how far a frontier may be from a target to face it.
     """
     if targets_flat.size == 0 or n_nodes == 0:
         zero = np.zeros(n_nodes)
@@ -60,7 +64,8 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     is_target = np.zeros(size, dtype=np.float32)
     is_target[targets_flat] = 1.0                                           # U
     weight = np.zeros(size, dtype=np.float32)
-    weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat)
+    weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat,
+                                                    max_distance_m=facing_range_m)
     informative_cell = (grid.reshape(-1) == UNKNOWN).astype(np.float32)     # informative: unknown ...
     informative_cell[frontier_flat] = 1.0                                   # ... or frontier
     cov = vis @ is_target if coverage_tier else np.zeros(n_nodes)

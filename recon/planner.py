@@ -145,7 +145,7 @@ class ScoutPlanner:
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
             choice = self._select_with_resampling(
-                lambda: (lambda g: (g, (g > 0).astype(np.int64)))(self._exploration_gains()))
+                lambda: (lambda g: (g, 3 * (g > 0).astype(np.int64)))(self._exploration_gains()))
             if choice is not None:
                 return choice
             self.phase = 2
@@ -208,6 +208,12 @@ class ScoutPlanner:
         so a candidate that observes targets directly always wins over one that only faces them, and that one
         over one that is merely near them. Without it, a large d* makes J prefer a nearby viewpoint with a
         vanishing Euclidean-tier gain, and the scout creeps instead of going where the targets are.
+
+        When only Euclidean-tier candidates are left (the targets are beyond every viewpoint's sight), psi_D =
+        gamma / (1 + d_min)^2 is tiny for all of them and J = d* / (1 + eta psi) degenerates to d*: nearest-first
+        exploration that never heads for distant targets (it explored a whole park on urban_large). For that tier
+        the pick is the candidate with the least d*(v) + d_min(v), the estimated way to the targets through v,
+        for every method alike.
         """
         self.last_gains = gains
         dist, paths = self.graph.distances_from(self.current)
@@ -219,6 +225,10 @@ class ScoutPlanner:
         if cand.size == 0:
             return None
         cand = cand[tiers[cand] == tiers[cand].max()]
+        if tiers[cand[0]] == 1:
+            d_min = np.sqrt(self.config.gamma / gains[cand]) - 1.0       # inverts psi_D
+            nid = int(cand[np.lexsort((cand, d[cand] + d_min))[0]])
+            return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
                        pairwise_m=lambda: self._pairwise(cand))
         pick = self.policy.select(c)
@@ -257,7 +267,8 @@ class ScoutPlanner:
             return np.zeros(len(self.graph)), np.zeros(len(self.graph), dtype=np.int64)
         return viewpoint_gains(self.grid, self.spec, self.graph.vis_matrix(), len(self.graph), self.graph.poses[:, :2],
                                np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta,
-                               gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True)
+                               gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True,
+                               facing_range_m=self.sensor.range_m)
 
     # -- Phase 2 -----------------------------------------------------------------------------------------------
     def active_pair(self, components: Components) -> tuple[int, int] | None:

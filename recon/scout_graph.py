@@ -150,26 +150,37 @@ class ScoutGraph:
         if rows.size == 0:
             return []
         x, y = spec.center_of(rows + area.row0, cols + area.col0)
-        if len(self):                                    # redundant: within the spacing of an existing node
-            d, _ = cKDTree(self.poses[:, :2]).query(np.column_stack([x, y]), distance_upper_bound=self.spacing_m)
-            far = ~np.isfinite(d)
-            rows, cols, x, y = rows[far], cols[far], x[far], y[far]
+        fx, fy = spec.center_of(near_r[rows, cols] + area.row0, near_c[rows, cols] + area.col0)
+        yaw = np.arctan2(fy - y, fx - x)                 # a viewpoint looks at its nearest frontier cell
+        keep = ~self._redundant(x, y, yaw)
+        rows, cols, x, y, fx, fy, yaw = (a[keep] for a in (rows, cols, x, y, fx, fy, yaw))
         pick = self.rng.permutation(rows.size)[: 8 * self.candidates_per_update]
-        rows, cols, x, y = rows[pick], cols[pick], x[pick], y[pick]
+        rows, cols, x, y, fx, fy, yaw = (a[pick] for a in (rows, cols, x, y, fx, fy, yaw))
         ok = classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE
-        x, y, fr, fc = x[ok], y[ok], near_r[rows[ok], cols[ok]], near_c[rows[ok], cols[ok]]
-        fx, fy = spec.center_of(fr + area.row0, fc + area.col0)
+        x, y, fx, fy, yaw = x[ok], y[ok], fx[ok], fy[ok], yaw[ok]
         chosen: list[int] = []
-        kept: list[tuple[float, float]] = []
+        kept: list[tuple[float, float, float]] = []
         for i in range(x.shape[0]):                      # over at most 8 K candidates, not over cells
             if len(chosen) >= self.candidates_per_update:
                 break
-            if any(math.hypot(x[i] - a, y[i] - b) < self.spacing_m for a, b in kept):
+            if any(math.hypot(x[i] - a, y[i] - b) < self.spacing_m and _angle(yaw[i] - c) < self.sensor.fov_rad / 2
+                   for a, b, c in kept):
                 continue
-            kept.append((x[i], y[i]))
-            yaw = math.atan2(fy[i] - y[i], fx[i] - x[i])
-            chosen.append(self.add_node((x[i], y[i], yaw)))
+            kept.append((x[i], y[i], yaw[i]))
+            chosen.append(self.add_node((x[i], y[i], yaw[i])))
         return chosen
+
+    def _redundant(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """A candidate within the spacing of an existing viewpoint that looks the same way (within half the field
+        of view; any way for a full-circle sensor) would observe nothing new."""
+        if not len(self) or x.size == 0:
+            return np.zeros(x.shape[0], dtype=bool)
+        k = min(8, len(self))
+        d, idx = cKDTree(self.poses[:, :2]).query(np.column_stack([x, y]), k=k, distance_upper_bound=self.spacing_m)
+        d, idx = d.reshape(x.shape[0], k), idx.reshape(x.shape[0], k)
+        near = np.isfinite(d)
+        other = self.poses[np.minimum(idx, len(self) - 1), 2]
+        return (near & (_angle(yaw[:, None] - other) < self.sensor.fov_rad / 2)).any(axis=1)
 
     def _connect(self, grid, clearance, window: Window, new_ids: list[int]) -> None:
         if len(self) < 2:
@@ -248,6 +259,11 @@ class ScoutGraph:
     def edges_array(self) -> np.ndarray:
         """E_S as (e, 2) node ids (u < v), in the order the edges were added."""
         return np.array(self._edge_list, dtype=np.int64).reshape(-1, 2)
+
+
+def _angle(delta):
+    """Absolute angle difference folded into [0, pi]."""
+    return np.abs((np.asarray(delta) + np.pi) % (2 * np.pi) - np.pi)
 
 
 __all__ = ["ScoutGraph", "SensorModel", "T_FREE", "T_OBSTRUCTED", "T_UNKNOWN"]
