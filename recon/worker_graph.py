@@ -13,8 +13,9 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
-from .grid import GridSpec, Window
-from .traversability import T_FREE, ClearanceField, classify_rotations, classify_segments, path_sweep_state
+from .grid import FREE, GridSpec, Window
+from .traversability import (T_FREE, ClearanceField, classify_poses, classify_rotations, classify_segments,
+                             path_sweep_state)
 
 
 #: Edge keys u * _KEY + v; vertex ids lie in (-_KEY/2, _KEY/2).
@@ -214,44 +215,75 @@ class WorkerGraphBuilder:
         return None if best is None else (best[1], best[2])
 
     def plan(self, grid, clearance, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
-        """Worker local planner: shortest 8-connected path through cells where the worker can turn in place,
-        in a window around the two ends (Dijkstra of scipy = A* with a zero heuristic), simplified by
-        line-of-sight shortcuts and certified by the swept check. Returns waypoints (k, 2) [m] or None."""
+        """Worker local planner on a heading lattice in a window around the two ends.
+
+        States are (cell, heading) for 8 headings (the grid's 8 neighbour directions). The worker drives straight
+        to the neighbour cell its heading points at where its footprint at that heading is free in both cells,
+        and turns in place only at cells where turning is free (its circumscribed disk). So it can pass a door
+        narrower than its turning disk, straight. The shortest path (Dijkstra of scipy: A* with a zero heuristic)
+        is simplified by line-of-sight shortcuts and certified by the exact swept check. Both ends must be cells
+        where the worker can turn (they are G_W vertices). Returns waypoints (k, 2) [m] or None.
+        """
         spec = self.spec
         (r0, r1), (c0, c1) = spec.cell_of(np.array([start_xy[0], goal_xy[0]]), np.array([start_xy[1], goal_xy[1]]))
-        pad = int(math.ceil(0.5 * self.bridge_radius_m / spec.resolution_m))
+        # room for a detour: half the gap, at least two footprint reaches, at most half the bridging radius
+        gap = float(np.hypot(*(np.asarray(goal_xy) - np.asarray(start_xy))))
+        pad_m = min(0.5 * self.bridge_radius_m, max(2.0 * self.masks.reach_m, 0.5 * gap))
+        pad = int(math.ceil(pad_m / spec.resolution_m))
         win = Window(min(r0, r1), min(c0, c1), max(r0, r1) + 1, max(c0, c1) + 1).padded(pad, spec)
         rows, cols = np.mgrid[win.row0:win.row1, win.col0:win.col1]
+        h, w = rows.shape
         x, y = spec.center_of(rows.ravel(), cols.ravel())
-        ok = (classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE).reshape(rows.shape)
-        h, w = ok.shape
-        idx = np.arange(h * w).reshape(h, w)
-        src_list, dst_list, wts = [], [], []
-        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-            c_lo, c_hi = max(0, -dc), w - max(0, dc)          # cells (r, c) whose neighbour (r+dr, c+dc) exists
-            a, ia = ok[: h - dr, c_lo:c_hi], idx[: h - dr, c_lo:c_hi]
-            b, ib = ok[dr:, c_lo + dc:c_hi + dc], idx[dr:, c_lo + dc:c_hi + dc]
-            both = a & b
-            src_list.append(ia[both])
-            dst_list.append(ib[both])
+        turn_ok = classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE
+        moves = [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)]   # heading k * 45 deg
+        n = h * w
+        free = np.repeat(turn_ok[None, :], 8, axis=0)
+        # only cells that are free themselves and where the worker cannot turn need the heading masks
+        todo = np.flatnonzero(~turn_ok & (grid[rows.ravel(), cols.ravel()] == FREE))
+        for k in range(8):
+            free[k, todo] = classify_poses(grid, spec, self.masks, x[todo], y[todo],
+                                           np.full(todo.size, k * math.pi / 4), clearance) == T_FREE
+        idx = np.arange(n).reshape(h, w)
+        src, dst, wts = [], [], []
+        for k, (dr, dc) in enumerate(moves):
+            r_lo, r_hi = max(0, -dr), h - max(0, dr)
+            c_lo, c_hi = max(0, -dc), w - max(0, dc)
+            a = idx[r_lo:r_hi, c_lo:c_hi].ravel()
+            b = idx[r_lo + dr:r_hi + dr, c_lo + dc:c_hi + dc].ravel()
+            both = free[k, a] & free[k, b]
+            src.append(k * n + a[both])
+            dst.append(k * n + b[both])
             wts.append(np.full(int(both.sum()), math.hypot(dr, dc) * spec.resolution_m))
-        src, dst, wt = np.concatenate(src_list), np.concatenate(dst_list), np.concatenate(wts)
-        graph = coo_matrix((wt, (src, dst)), shape=(h * w, h * w)).tocsr()
+        spots = np.flatnonzero(turn_ok)                   # turning in place: between all headings, for free
+        for k in range(8):
+            for k2 in range(k + 1, 8):
+                src.append(k * n + spots)
+                dst.append(k2 * n + spots)
+                wts.append(np.full(spots.size, 1e-6))
+        src, dst, wt = np.concatenate(src), np.concatenate(dst), np.concatenate(wts)
+        graph = coo_matrix((wt, (src, dst)), shape=(8 * n, 8 * n)).tocsr()
         s = (r0 - win.row0) * w + (c0 - win.col0)
         t = (r1 - win.row0) * w + (c1 - win.col0)
-        if not (ok.ravel()[s] and ok.ravel()[t]):
+        if not (turn_ok[s] and turn_ok[t]):
             return None
-        _, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
-        if pred[t] < 0 and s != t:
+        dist, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
+        if not np.isfinite(dist[t]):
             return None
         chain = [t]
         while chain[-1] != s:
             chain.append(int(pred[chain[-1]]))
-        cells = np.array(chain[::-1])
+        cells = np.array(chain[::-1]) % n
+        keep = np.ones(cells.size, dtype=bool)
+        keep[1:] = cells[1:] != cells[:-1]                # turns in place repeat the cell
+        cells = cells[keep]
         cx, cy = spec.center_of(cells // w + win.row0, cells % w + win.col0)
         pts = np.column_stack([cx, cy])
         pts[0], pts[-1] = start_xy, goal_xy
-        path = self._shortcut(grid, clearance, pts)
+        # keep the ends of straight runs only, then shortcut across them
+        step = np.diff(pts, axis=0)
+        bend = np.ones(pts.shape[0], dtype=bool)
+        bend[1:-1] = np.any(np.abs(step[1:] - step[:-1]) > 1e-9, axis=1)
+        path = self._shortcut(grid, clearance, pts[bend])
         segs, turns = path_sweep_state(grid, spec, self.masks, path, clearance)
         if (segs != T_FREE).any() or (turns != T_FREE).any():
             return None
