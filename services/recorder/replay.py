@@ -10,6 +10,7 @@ from typing import Iterator, Sequence
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 from mcap.records import Channel, Message
 
 from protocol.bus import Bus
@@ -40,6 +41,16 @@ def iter_recorded(path: str | Path) -> Iterator[tuple[Channel, Message]]:
                 reader = make_reader(stream)
             except McapError as exc:
                 raise CorruptRecordingError(file, str(exc)) from exc
+            try:
+                summary = reader.get_summary()
+            except (McapError, *READ_ERRORS):              # no footer: the tail is torn
+                summary = None
+            if summary is None:                          # writer killed: read the records in file order
+                logger.warning("%s has no summary (its writer was killed); reading what is readable, "
+                               "run 'recover' to repair it", file)
+                stream.seek(0)
+                yield from sorted(_stream_messages(stream, file), key=lambda cm: cm[1].log_time)
+                continue
             messages = reader.iter_messages(log_time_order=True)
             while True:
                 try:
@@ -51,6 +62,24 @@ def iter_recorded(path: str | Path) -> Iterator[tuple[Channel, Message]]:
                                    "run 'recover' to repair it", file, exc or type(exc).__name__)
                     break
                 yield channel, message
+
+
+def _stream_messages(stream, file) -> Iterator[tuple[Channel, Message]]:
+    """(channel, message) of every complete record in file order, stopping at a truncated one."""
+    channels: dict[int, Channel] = {}
+    records = StreamReader(stream, validate_crcs=True).records
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except READ_ERRORS as exc:
+            logger.info("%s: stopped at a truncated record (%s)", file, exc or type(exc).__name__)
+            return
+        if isinstance(record, Channel):
+            channels.setdefault(record.id, record)
+        elif isinstance(record, Message) and record.channel_id in channels:
+            yield channels[record.channel_id], record
 
 
 def replay(

@@ -370,3 +370,18 @@ def test_cli_info_recover_and_config_error(tmp_path, capsys):
         main(["-o", str(tmp_path / "x.mcap"), "--connect", "bogus"])
     assert exit_info.value.code == 2
     assert "invalid --connect endpoint 'bogus'" in capsys.readouterr().err
+
+
+def test_iter_recorded_reads_a_file_whose_writer_was_killed(tmp_path):
+    """Without a summary the indexed reader yields nothing; replay and plot stream the records instead."""
+    from services.recorder.replay import iter_recorded
+
+    path = tmp_path / "fix.mcap"
+    rows = write_fixture(path)
+    (chunk,) = read_all(path)[0].chunk_indexes
+    torn = tmp_path / "torn.mcap"
+    torn.write_bytes(path.read_bytes()[:chunk.chunk_start_offset + chunk.chunk_length])
+    got = [(c.topic, m.data, m.log_time) for c, m in iter_recorded(torn)]
+    assert got == rows
+    torn.write_bytes(path.read_bytes()[:chunk.chunk_start_offset + chunk.chunk_length // 2])   # torn chunk
+    assert list(iter_recorded(torn)) == []
