@@ -327,6 +327,8 @@ def _urban_large() -> GeneratedScenario:
     doc = _scenario("urban_large", canvas, "movingai", scout, worker, goals)
     # viewpoints spaced for a 4.85 m car with a 20 m sensor (the 1 m default suits the 0.6 m scout's 5 m lidar)
     doc["planner"]["candidate_spacing_m"] = 4.0
+    # seven goals across a 365 m city take more decisions than the default cap of 300 allows (every method)
+    doc["planner"]["max_iterations"] = 600
     return GeneratedScenario("urban_large", "City grid: 40-60 m blocks, 10-14 m streets, road works, 7 goals.",
                              canvas, "movingai", doc, feats)
 

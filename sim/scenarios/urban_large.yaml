@@ -11,4 +11,4 @@ worker:
   start: [21.85, 64.88, 0.0]
   footprint: {type: rectangle, length: 6.0, width: 2.5}
 goals: [[117.875, 186.765], [237.58, 93.645], [308.095, 64.88], [272.955, 247.1], [172.63, 302.395], [50.67, 216.665], [172.63, 186.765]]
-planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8, candidate_spacing_m: 4.0}
+planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8, candidate_spacing_m: 4.0, max_iterations: 600}

@@ -199,7 +199,8 @@ def test_scenario_file_layout(name):
     assert doc["name"] == name
     paper = {"eta": 5.0, "beta": 1.0, "gamma": 0.7, "coverage_threshold": 0.98, "max_reconnect_attempts": 8}
     # the paper's parameters everywhere; the car-scale scenario also spaces its viewpoints for the car
-    assert doc["planner"] == (dict(paper, candidate_spacing_m=4.0) if name == "urban_large" else paper)
+    urban = dict(paper, candidate_spacing_m=4.0, max_iterations=600)
+    assert doc["planner"] == (urban if name == "urban_large" else paper)
     if name == "urban_large":
         assert doc["world"] == {"map": "urban_large.map", "resolution": 0.3}
     else:
