@@ -11,9 +11,8 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Schema
 from mcap.records import Message as McapMessage
-from mcap.stream_reader import StreamReader
 
-from services.recorder.record import (READ_ERRORS, UNKNOWN_TYPE, CorruptRecordingError,
+from services.recorder.record import (READ_ERRORS, RecordStream, UNKNOWN_TYPE, CorruptRecordingError,
                                       RecordingNotFoundError)
 
 __all__ = ["format_info", "info"]
@@ -106,15 +105,8 @@ def _scan(stream, path: Path):
     counts: dict[int, int] = {}
     total = 0
     start_ns = end_ns = None
-    records = StreamReader(stream, validate_crcs=True).records
-    while True:
-        try:
-            record = next(records)
-        except StopIteration:
-            break
-        except READ_ERRORS as exc:
-            logger.info("%s: stopped at a truncated record (%s)", path, exc or type(exc).__name__)
-            break
+    records = RecordStream(stream)
+    for record in records:
         if isinstance(record, Schema):
             schemas.setdefault(record.id, record)
         elif isinstance(record, Channel):
@@ -125,6 +117,8 @@ def _scan(stream, path: Path):
             t = record.log_time
             start_ns = t if start_ns is None else min(start_ns, t)
             end_ns = t if end_ns is None else max(end_ns, t)
+    if records.truncated:
+        logger.info("%s: stopped at a truncated record (%s)", path, records.reason)
     return channels, schemas, counts, total, start_ns, end_ns
 
 

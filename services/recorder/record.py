@@ -30,6 +30,7 @@ from typing import IO, Any, Sequence
 
 import zenoh
 import zstandard
+from mcap.stream_reader import StreamReader
 from mcap.exceptions import McapError
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType, Writer
@@ -49,6 +50,7 @@ __all__ = [
     "RecordingNotFoundError",
     "RecordingSummary",
     "READ_ERRORS",
+    "RecordStream",
     "UNKNOWN_TYPE",
     "recording_files",
     "split_path",
@@ -66,6 +68,30 @@ LIBRARY = "scoutworker-recorder"
 #: chunk that fails its CRC or does not decompress).
 READ_ERRORS = (McapError, struct.error, EOFError, ValueError, zstandard.ZstdError)
 _BYTES_PER_MB = 1_000_000
+
+
+class RecordStream:
+    """Every complete record of an MCAP stream, in file order, stopping at the first truncated one.
+
+    For files whose writer was killed (no summary): ``truncated`` and ``reason`` say whether and why the
+    iteration stopped early. Chunks are validated by CRC, so a torn last chunk is dropped whole.
+    """
+
+    def __init__(self, stream):
+        self._records = StreamReader(stream, validate_crcs=True).records
+        self.truncated = False
+        self.reason = ""
+
+    def __iter__(self):
+        while True:
+            try:
+                record = next(self._records)
+            except StopIteration:
+                return
+            except READ_ERRORS as exc:
+                self.truncated, self.reason = True, str(exc) or type(exc).__name__
+                return
+            yield record
 # Message record framing inside a chunk: opcode + length + channel id + sequence + 2 times.
 _MESSAGE_OVERHEAD_BYTES = 1 + 8 + 2 + 4 + 8 + 8
 

@@ -7,10 +7,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from services.recorder.record import (LIBRARY, READ_ERRORS, CorruptRecordingError,
+from services.recorder.record import (LIBRARY, READ_ERRORS, RecordStream, CorruptRecordingError,
                                       RecordingExistsError, RecordingNotFoundError)
 
 __all__ = ["RecoverCounts", "recover"]
@@ -70,19 +69,11 @@ def recover(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> Rec
     schema_ids: dict[int, int] = {}  # source id -> destination id
     channel_ids: dict[int, int] = {}
     n_messages = n_metadata = n_attachments = orphans = 0
-    truncated, reason = False, ""
     with open(src, "rb") as source, open(dst, "wb") as sink:
-        records = StreamReader(source, validate_crcs=True).records
+        records = RecordStream(source)
         writer = Writer(sink, compression=CompressionType.ZSTD)
         writer.start(profile="", library=LIBRARY)
-        while True:
-            try:
-                record = next(records)
-            except StopIteration:
-                break
-            except READ_ERRORS as exc:
-                truncated, reason = True, str(exc) or type(exc).__name__
-                break
+        for record in records:
             if isinstance(record, Schema):
                 if record.id not in schema_ids:
                     schema_ids[record.id] = writer.register_schema(
@@ -114,10 +105,10 @@ def recover(src: str | Path, dst: str | Path, *, overwrite: bool = False) -> Rec
         writer.finish()
     counts = RecoverCounts(schemas=len(schema_ids), channels=len(channel_ids),
                            messages=n_messages, metadata=n_metadata, attachments=n_attachments,
-                           orphans=orphans, truncated=truncated, reason=reason)
-    if truncated:
+                           orphans=orphans, truncated=records.truncated, reason=records.reason)
+    if counts.truncated:
         logger.info("recovered %d messages on %d channels from %s into %s (source truncated: %s)",
-                    n_messages, len(channel_ids), src, dst, reason)
+                    n_messages, len(channel_ids), src, dst, counts.reason)
     else:
         logger.info("copied %d messages on %d channels from %s into %s (source was complete)",
                     n_messages, len(channel_ids), src, dst)

@@ -10,12 +10,11 @@ from typing import Iterator, Sequence
 
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
 from mcap.records import Channel, Message
 
 from protocol.bus import Bus
 from protocol.keys import check_key, key_matches
-from services.recorder.record import READ_ERRORS, CorruptRecordingError, recording_files
+from services.recorder.record import READ_ERRORS, CorruptRecordingError, RecordStream, recording_files
 
 __all__ = ["iter_recorded", "replay"]
 
@@ -67,19 +66,14 @@ def iter_recorded(path: str | Path) -> Iterator[tuple[Channel, Message]]:
 def _stream_messages(stream, file) -> Iterator[tuple[Channel, Message]]:
     """(channel, message) of every complete record in file order, stopping at a truncated one."""
     channels: dict[int, Channel] = {}
-    records = StreamReader(stream, validate_crcs=True).records
-    while True:
-        try:
-            record = next(records)
-        except StopIteration:
-            return
-        except READ_ERRORS as exc:
-            logger.info("%s: stopped at a truncated record (%s)", file, exc or type(exc).__name__)
-            return
+    records = RecordStream(stream)
+    for record in records:
         if isinstance(record, Channel):
             channels.setdefault(record.id, record)
         elif isinstance(record, Message) and record.channel_id in channels:
             yield channels[record.channel_id], record
+    if records.truncated:
+        logger.info("%s: stopped at a truncated record (%s)", file, records.reason)
 
 
 def replay(
