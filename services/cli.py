@@ -48,9 +48,9 @@ def _progress(quiet: bool):
     return show, live.stop
 
 
-def cmd_mission(args) -> int:
+def scenario_from_args(args):
+    """The scenario of ``args.scenario`` checked against ``args.method`` and ``args.start_index``; UserError."""
     from services.common import METHODS
-    from services.mission import MissionFailed, figure_record, run_mission
     from sim.errors import ScenarioError
     from sim.scenario import load_scenario
 
@@ -61,6 +61,13 @@ def cmd_mission(args) -> int:
         scenario.scout_start(args.start_index)
     except ScenarioError as exc:
         raise UserError(str(exc)) from None
+    return scenario
+
+
+def cmd_mission(args) -> int:
+    from services.mission import MissionFailed, figure_record, run_mission
+
+    scenario = scenario_from_args(args)
     show, stop = _progress(args.quiet)
     try:
         run = run_mission(scenario, method=args.method, seed=args.seed, start_index=args.start_index,

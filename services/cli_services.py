@@ -139,20 +139,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _load(args: argparse.Namespace):
-    from services.common import METHODS
-    from sim.errors import ScenarioError
-    from sim.scenario import load_scenario
-
-    if args.method not in METHODS:
-        from services.cli import UserError
-        raise UserError(f"--method: unknown method {args.method!r} (one of {', '.join(METHODS)})")
-    try:
-        scenario = load_scenario(args.scenario)
-        scenario.scout_start(args.start_index)
-    except ScenarioError as exc:
-        from services.cli import UserError
-        raise UserError(str(exc)) from None
-    return scenario
+    from services.cli import scenario_from_args
+    return scenario_from_args(args)
 
 
 def _zenoh_config(args: argparse.Namespace):
