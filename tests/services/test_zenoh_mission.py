@@ -7,6 +7,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from services.mission import run_mission
 from sim.scenario import load_scenario
 
@@ -45,3 +47,22 @@ def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, t
     assert proc.stdout.splitlines()[0].startswith("single_passage [ours, seed 0]: validated")
     for service in ("router", "bridge", "mapper", "planner", "validator"):
         assert f"[{service}] " in proc.stderr
+
+
+
+@pytest.mark.parametrize("name, seed, start", [("infeasible", 0, 0), ("multi_start", 3, 2), ("double_passage", 1, 0)])
+def test_other_scenarios_over_zenoh_match_in_process(name, seed, start, scenario_path, tmp_path):
+    """Lock-step makes the Zenoh mission reproduce the in-process result, whatever the scenario and seed."""
+    path = scenario_path(name)
+    expected = run_mission(load_scenario(path), method="ours", seed=seed, start_index=start).result
+    result = tmp_path / "out.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "services.cli", "launch", os.path.join(DEPLOY, "local.yaml"),
+         "--listen", free_endpoint(), "--scenario", str(path), "--seed", str(seed), "--start-index", str(start),
+         "--method", "ours", "--result", str(result), "--quiet", "--timeout", "150"],
+        capture_output=True, text=True, timeout=170, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = json.loads(result.read_text())
+    got.pop("timing_ms")
+    expected.pop("timing_ms")
+    assert got == expected
