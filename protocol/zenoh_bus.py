@@ -182,6 +182,11 @@ class ZenohBus(Bus):
         self._publisher(key).put(data)
         self.stats.record_published(key, len(data))
 
+    def declare_publishers(self, keys) -> None:
+        """Declare the publishers of ``keys`` now rather than on their first message (keeps that message fast)."""
+        for key in keys:
+            self._publisher(key)
+
     def _publisher(self, key: str) -> zenoh.Publisher:
         publisher = self._publishers.get(key)
         if publisher is None:

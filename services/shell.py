@@ -96,6 +96,7 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
           stop: threading.Event) -> object:
     """Attach ``node_cls`` to ``bus``, catch up, declare the liveliness token, spin until ``stop`` is set."""
     node = node_cls(bus, keys)
+    bus.declare_publishers(k for k in keys.typed() if k != keys.map_snapshot)   # the snapshot is a queryable
     catch_up(bus, keys, node)
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
     logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)
