@@ -186,3 +186,11 @@ def _one_line(exc: BaseException) -> str:
     if reason is not None:
         return f"line:column {position}: {reason}" if position else reason
     return " ".join(lines) or type(exc).__name__
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A Zenoh TCP endpoint ``tcp/HOST:PORT`` on a port the OS reports free now (for tests and local runs)."""
+    import socket
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return f"tcp/{host}:{s.getsockname()[1]}"

@@ -54,12 +54,12 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     information and gets 0 whatever its distance to U (otherwise the Euclidean tier would send the scout to
     viewpoints that cannot reveal anything). With ``U`` empty every gain is 0. ``coverage_tier=False`` disables the
     route-coverage tier (Phase 2, whose targets are frontier cells). ``with_tier=True`` also returns each node's
-    tier: 3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain. ``facing_range_m`` bounds
+    tier (3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain) and d_min [m]. ``facing_range_m`` bounds
     how far a frontier may be from a target to face it.
     """
     if targets_flat.size == 0 or n_nodes == 0:
         zero = np.zeros(n_nodes)
-        return (zero, np.zeros(n_nodes, dtype=np.int64)) if with_tier else zero
+        return (zero, np.zeros(n_nodes, dtype=np.int64), np.full(n_nodes, np.inf)) if with_tier else zero
     size = spec.rows * spec.cols
     is_target = np.zeros(size, dtype=np.float32)
     is_target[targets_flat] = 1.0                                           # U
@@ -77,4 +77,4 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     if not with_tier:
         return psi
     tier = np.where(cov > 0, 3, np.where(front > 0, 2, 1))
-    return psi, np.where(psi > 0, tier, 0)
+    return psi, np.where(psi > 0, tier, 0), d_min

@@ -145,7 +145,8 @@ class ScoutPlanner:
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
             choice = self._select_with_resampling(
-                lambda: (lambda g: (g, 3 * (g > 0).astype(np.int64)))(self._exploration_gains()))
+                lambda: (lambda g: (g, 3 * (g > 0).astype(np.int64), np.full(g.shape, np.inf)))(
+                    self._exploration_gains()))
             if choice is not None:
                 return choice
             self.phase = 2
@@ -201,7 +202,7 @@ class ScoutPlanner:
                 choice = self._select(*gains_fn())
         return choice
 
-    def _select(self, gains: np.ndarray, tiers: np.ndarray) -> Decision | None:
+    def _select(self, gains: np.ndarray, tiers: np.ndarray, d_min_m: np.ndarray) -> Decision | None:
         """The policy's pick among the reachable unvisited candidates of the highest gain tier present.
 
         The three gain attributes are prioritised (paper, eq. gain): we read that as a lexicographic priority,
@@ -226,8 +227,7 @@ class ScoutPlanner:
             return None
         cand = cand[tiers[cand] == tiers[cand].max()]
         if tiers[cand[0]] == 1:
-            d_min = np.sqrt(self.config.gamma / gains[cand]) - 1.0       # inverts psi_D
-            nid = int(cand[np.lexsort((cand, d[cand] + d_min))[0]])
+            nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
             return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
                        pairwise_m=lambda: self._pairwise(cand))
@@ -237,11 +237,11 @@ class ScoutPlanner:
         nid = int(cand[pick])
         return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
 
-    def _covering_gains(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _covering_gains(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gains for targets that must be observed (U_1, or the cells around a goal): when no unvisited viewpoint
         observes any of them, viewpoints are first sampled near the targets themselves."""
-        gains, tiers = self._gains_for(targets, coverage_tier=True)
-        if targets.size and not ((tiers == 3) & ~self.graph.visited).any():
+        scored = self._gains_for(targets, coverage_tier=True)
+        if targets.size and not ((scored[1] == 3) & ~self.graph.visited).any():
             # only targets within sensor range of where the scout has been: far ones get candidates from the
             # frontiers the scout exposes on its way
             visited = self.graph.poses[self.graph.visited, :2]
@@ -250,8 +250,8 @@ class ScoutPlanner:
                                           distance_upper_bound=self.sensor.range_m)
             seeds = targets[np.isfinite(d)]
             if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds):
-                gains, tiers = self._gains_for(targets, coverage_tier=True)
-        return gains, tiers
+                scored = self._gains_for(targets, coverage_tier=True)
+        return scored
 
     def _pairwise(self, cand: np.ndarray) -> np.ndarray:
         """G_S shortest distances [m] among the scout's node (index 0) and the candidates, for tour planners."""
@@ -262,9 +262,11 @@ class ScoutPlanner:
         csg = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
         return dijkstra(csg, directed=False, indices=nodes)[:, nodes]
 
-    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> np.ndarray:
+    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(psi, tier, d_min [m]) of every node for targets U."""
         if targets.size == 0:
-            return np.zeros(len(self.graph)), np.zeros(len(self.graph), dtype=np.int64)
+            n = len(self.graph)
+            return np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
         return viewpoint_gains(self.grid, self.spec, self.graph.vis_matrix(), len(self.graph), self.graph.poses[:, :2],
                                np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta,
                                gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True,
@@ -279,7 +281,7 @@ class ScoutPlanner:
                 return i, i + 1
         return None
 
-    def _phase2_gains(self, components: Components) -> np.ndarray:
+    def _phase2_gains(self, components: Components) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """psi(v; U_2(v)): targets are frontier cells adjacent to or visible from the active goal components
         other than v's home component H(v); candidates homed on a component outside the active connection
         search get 0. While a goal of the active pair is not yet a worker vertex (its surroundings are unobserved),
@@ -287,7 +289,7 @@ class ScoutPlanner:
         n = len(self.graph)
         pair = self.active_pair(components)
         if pair is None:
-            return np.zeros(n), np.zeros(n, dtype=np.int64)
+            return np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
         missing = [gi for gi in pair if components.goal_labels[gi] < 0]
         if missing:
             # a goal that is not yet a worker vertex: observe the cells its worker footprint needs to turn in place
@@ -297,15 +299,15 @@ class ScoutPlanner:
         frontier_flat = np.flatnonzero(self.frontier.reshape(-1))
         front_of = {key: self._component_frontier(*groups[key], frontier_flat) for key in active}
         home = self._homes(components, groups)
-        gains, tiers = np.zeros(n), np.zeros(n, dtype=np.int64)
+        gains, tiers, d_min = np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
         for key in active:
             others = [front_of[k] for k in active if k != key]
             targets = unique_int(np.concatenate(others)) if others else np.empty(0, dtype=np.int64)
             mine = home == key
             if targets.size and mine.any():
-                g, t = self._gains_for(targets, coverage_tier=False)
-                gains[mine], tiers[mine] = g[mine], t[mine]
-        return gains, tiers
+                g, t, dm = self._gains_for(targets, coverage_tier=False)
+                gains[mine], tiers[mine], d_min[mine] = g[mine], t[mine], dm[mine]
+        return gains, tiers, d_min
 
     def _goal_area_unknown(self, goal_indices: list[int]) -> np.ndarray:
         """Flat indices of the unknown cells the worker covers turning in place at the given goals (g0 = start)."""

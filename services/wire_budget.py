@@ -41,7 +41,6 @@ import io
 import json
 import logging
 import os
-import socket
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -49,6 +48,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from protocol.session import free_tcp_endpoint
 
 __all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WALL_BUDGET_RATIO", "Sample", "WireReport", "format_report", "latencies",
            "main", "measure", "traffic"]
@@ -160,10 +160,6 @@ def latencies(samples: Sequence[Sample]) -> dict[str, dict[str, float]]:
     }
 
 
-def _free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
 def _zenoh_mission(scenario, *, method: str, seed: int, endpoint: str,
@@ -204,7 +200,7 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
     expected = run_mission(scenario, method=method, seed=seed, mission=MISSION).result
     log.info("in process: %.2f s (%.2f s with setup)", expected["timing_ms"]["total_wall"] / 1e3,
              time.perf_counter() - t0)
-    result, samples = _zenoh_mission(scenario, method=method, seed=seed, endpoint=endpoint or _free_endpoint(),
+    result, samples = _zenoh_mission(scenario, method=method, seed=seed, endpoint=endpoint or free_tcp_endpoint(),
                                      logs=logs if logs is not None else io.StringIO())
     same = {k: v for k, v in result.items() if k != "timing_ms"} == \
         {k: v for k, v in expected.items() if k != "timing_ms"}

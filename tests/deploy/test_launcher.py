@@ -1,17 +1,14 @@
 """The launcher: log prefixes, respawn with a limit, ordered stop of real service processes."""
 
 import io
-import socket
 import time
 
 from deploy.launcher import Launcher, wait_for_port
 from deploy.manifest import parse_manifest
+from protocol.session import free_tcp_endpoint
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+free_endpoint = free_tcp_endpoint
 
 
 def wait_until(predicate, timeout_s: float) -> bool:

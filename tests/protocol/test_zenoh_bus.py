@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import socket
 import threading
 import time
 
@@ -18,15 +17,14 @@ from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MissionSpec, ScoutGoal
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, make_config
 from protocol.zenoh_bus import ZenohBus
+from protocol.session import free_tcp_endpoint
 
 K = MissionKeys("zt")
 STAMP_NS = 1_700_000_000_000_000_000
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return int(free_tcp_endpoint().rsplit(":", 1)[1])
 
 
 @pytest.fixture

@@ -127,3 +127,16 @@ def test_viewpoint_gains_with_no_targets_or_nodes():
     empty = np.empty(0, dtype=np.int64)
     assert viewpoint_gains(grid, SPEC, csr_matrix((0, SPEC.rows * SPEC.cols)), 0, np.empty((0, 2)), empty, TARGETS,
                            beta=1.0, gamma=1.0).shape == (0,)
+
+
+def test_viewpoint_gains_with_tier_reports_tiers_and_target_distance():
+    grid = _half_known()
+    frontier = np.flatnonzero(frontier_mask(grid).reshape(-1))
+    cells = np.concatenate(VIS)
+    owner = np.repeat(np.arange(len(VIS)), [v.size for v in VIS])
+    vis = csr_matrix((np.ones(cells.size), (owner, cells)), shape=(len(VIS), SPEC.rows * SPEC.cols))
+    psi, tier, d_min = viewpoint_gains(grid, SPEC, vis, len(VIS), NODE_XY, frontier, TARGETS, beta=2.0, gamma=0.7,
+                                       with_tier=True)
+    np.testing.assert_array_equal(tier, [3, 2, 0, 1])            # coverage, frontier, uninformative, Euclidean
+    assert d_min[3] == pytest.approx(1.0) and d_min[0] == pytest.approx(1.0)
+    assert psi[3] == pytest.approx(0.7 / (1 + d_min[3]) ** 2)

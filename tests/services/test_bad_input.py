@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import io
 import re
-import socket
 from pathlib import Path
 
 import msgpack
@@ -23,6 +22,7 @@ from services.cli import main
 from services.cli_services import run_zenoh_mission
 from services.mission import run_mission
 from sim.scenario import load_scenario
+from protocol.session import free_tcp_endpoint
 
 MISSION = "badinput"
 KEYS = MissionKeys(MISSION)
@@ -54,10 +54,7 @@ SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes 
 _STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped$", re.M)
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+free_endpoint = free_tcp_endpoint
 
 
 def test_garbage_payloads_decode_to_the_documented_reasons():

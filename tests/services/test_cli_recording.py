@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -32,6 +31,7 @@ from services.recorder import Recorder
 from services.recording_plot import RecordingContentError, figure_record_from_mcap
 from services.validator.node import ValidatorNode
 from sim.scenario import load_scenario
+from protocol.session import free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
@@ -115,10 +115,7 @@ def write_tiny(path: Path) -> None:
     recorder.close()
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+free_endpoint = free_tcp_endpoint
 
 
 @pytest.fixture

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -26,6 +25,7 @@ from services.recorder import (RecordingExistsError, RecordingNotFoundError, for
                                recover, replay)
 from services.recorder.__main__ import main
 from services.recorder.record import READ_ERRORS, Recorder, recording_files, split_path
+from protocol.session import free_tcp_endpoint
 
 K = MissionKeys("rt")
 STAMP_NS = 1_700_000_000_000_000_000
@@ -34,9 +34,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return int(free_tcp_endpoint().rsplit(":", 1)[1])
 
 
 def goal(seq: int, points: int = 2) -> ScoutGoal:

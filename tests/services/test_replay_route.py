@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -32,6 +31,7 @@ from services.mission import MissionCollector
 from services.recorder import Recorder, iter_recorded, replay
 from services.recording_plot import figure_record_from_mcap
 from sim.scenario import load_scenario
+from protocol.session import free_tcp_endpoint
 
 K = MissionKeys("replay")
 REPO = Path(__file__).resolve().parents[2]
@@ -59,10 +59,7 @@ class LockStepBus:
         self.bus.publish_raw(key, data)
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+free_endpoint = free_tcp_endpoint
 
 
 def spawn(*argv: str) -> subprocess.Popen:

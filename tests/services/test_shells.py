@@ -2,7 +2,6 @@
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,6 +16,7 @@ from protocol.session import make_config
 from protocol.zenoh_bus import ZenohBus
 from services.cli_services import summarize
 from services.shell import catch_up
+from protocol.session import free_tcp_endpoint
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1")
 
@@ -47,10 +47,7 @@ def test_summarize_goal():
     assert summarize(goal) == "node 12 path 4 poses"
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+free_endpoint = free_tcp_endpoint
 
 
 def spawn(*argv: str) -> subprocess.Popen:

@@ -2,7 +2,6 @@
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -11,14 +10,12 @@ import pytest
 
 from services.mission import run_mission
 from sim.scenario import load_scenario
+from protocol.session import free_tcp_endpoint
 
 DEPLOY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "deploy")
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+free_endpoint = free_tcp_endpoint
 
 
 def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, tmp_path):
