@@ -6,14 +6,13 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .footprint import Footprint, FootprintMasks
 from .gains import viewpoint_gains
-from .grid import OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, unique_int
+from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, unique_int
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
 from .traversability import ClearanceField, clearance_cap_m
@@ -109,14 +108,18 @@ class ScoutPlanner:
         self._p2 = _Phase2State()
         self._awaiting_components = False
         self._new_occupied: list[np.ndarray] = []          # cells that became occupied since the last observe
+        self._occupied_from_free: list[np.ndarray] = []    # ... of which were known free before
 
     # -- map ---------------------------------------------------------------------------------------------------
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
         """Copy a map patch into the planner's map; returns its window."""
         win = Window(row0, col0, row0 + cells.shape[0], col0 + cells.shape[1])
         old = self.grid[win.slices]
-        r, c = np.nonzero((cells == OCCUPIED) & (old != OCCUPIED))
+        became = (cells == OCCUPIED) & (old != OCCUPIED)
+        r, c = np.nonzero(became)
         self._new_occupied.append(self.spec.flat(r + row0, c + col0))
+        r, c = np.nonzero(became & (old == FREE))
+        self._occupied_from_free.append(self.spec.flat(r + row0, c + col0))
         self.grid[win.slices] = cells
         return win
 
@@ -128,8 +131,9 @@ class ScoutPlanner:
         # frontier_mask on a sub-block treats its border as known: recompute the border rows/cols in context
         self._fix_frontier_border(grown)
         new_occupied = np.concatenate(self._new_occupied) if self._new_occupied else np.empty(0, dtype=np.int64)
-        self._new_occupied = []
-        self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied)
+        from_free = np.concatenate(self._occupied_from_free) if self._occupied_from_free else np.empty(0, np.int64)
+        self._new_occupied, self._occupied_from_free = [], []
+        self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free)
 
     def _fix_frontier_border(self, win: Window) -> None:
         outer = win.padded(1, self.spec)
@@ -198,7 +202,7 @@ class ScoutPlanner:
         choice = self._select(*gains_fn())
         if choice is None:
             frontier = np.flatnonzero(self.frontier.reshape(-1))
-            if frontier.size and self.graph.resample_near(self.grid, self.clearance, frontier):
+            if frontier.size and self.graph.resample_near(self.grid, self.clearance, frontier, self.frontier):
                 choice = self._select(*gains_fn())
         return choice
 
@@ -217,25 +221,21 @@ class ScoutPlanner:
         for every method alike.
         """
         self.last_gains = gains
-        dist, paths = self.graph.distances_from(self.current)
-        n = len(self.graph)
-        d = np.full(n, np.inf)
-        reach = np.fromiter(dist.keys(), dtype=np.int64, count=len(dist))
-        d[reach] = np.fromiter(dist.values(), dtype=float, count=len(dist))
+        d, pred = self.graph.distances_from(self.current)
         cand = np.flatnonzero(~self.graph.visited & (gains > 0) & np.isfinite(d))
         if cand.size == 0:
             return None
         cand = cand[tiers[cand] == tiers[cand].max()]
         if tiers[cand[0]] == 1:
             nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
-            return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
+            return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
                        pairwise_m=lambda: self._pairwise(cand))
         pick = self.policy.select(c)
         if pick is None:
             return None
         nid = int(cand[pick])
-        return Decision("goal", node_id=nid, path=self.graph.path_poses(paths[nid]))
+        return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
 
     def _covering_gains(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gains for targets that must be observed (U_1, or the cells around a goal): when no unvisited viewpoint
@@ -249,18 +249,14 @@ class ScoutPlanner:
             d, _ = cKDTree(visited).query(np.column_stack(self.spec.center_of(tr, tc)),
                                           distance_upper_bound=self.sensor.range_m)
             seeds = targets[np.isfinite(d)]
-            if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds):
+            if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds, self.frontier):
                 scored = self._gains_for(targets, coverage_tier=True)
         return scored
 
     def _pairwise(self, cand: np.ndarray) -> np.ndarray:
         """G_S shortest distances [m] among the scout's node (index 0) and the candidates, for tour planners."""
         nodes = np.r_[self.current, cand]
-        n = len(self.graph)
-        e = self.graph.edges_array()
-        w = np.hypot(*(self.graph.poses[e[:, 0], :2] - self.graph.poses[e[:, 1], :2]).T)
-        csg = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
-        return dijkstra(csg, directed=False, indices=nodes)[:, nodes]
+        return dijkstra(self.graph.adjacency(), directed=False, indices=nodes)[:, nodes]
 
     def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(psi, tier, d_min [m]) of every node for targets U."""

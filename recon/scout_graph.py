@@ -9,10 +9,11 @@ import networkx as nx
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
-from .grid import FREE, GridSpec, Window, unique_int
+from .grid import FREE, UNKNOWN, GridSpec, Window, unique_int
 from .traversability import T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations, classify_segments
 from .visibility import visible_cells
 
@@ -32,7 +33,13 @@ class ScoutGraph:
     Nodes are never deleted once they are scout-free: visited and zero-gain nodes keep the graph's reachability.
     ``update`` touches only what the changed map window can affect: candidates are sampled near frontier cells of
     that window, edges are tried from new nodes and retried where a pending (unknown) edge crosses the window, and
-    Vis(v) is recomputed for nodes whose sensor range reaches it.
+    Vis(v) is recomputed for nodes whose line of sight a newly occupied cell may block.
+
+    ``vis[v]`` keeps the informative part of Vis(v): the cells that were unknown or frontier when it was computed.
+    Every gain weighs only cells that are unknown or frontier now (targets, facing frontiers, the informative
+    test), and such a cell was unknown or frontier then too (a known cell never becomes unknown again, and a cell
+    with an unknown neighbour now had it then), so the gains are exactly those of the whole Vis(v) while the
+    sparse products run over a fraction of the cells.
     """
 
     def __init__(self, spec: GridSpec, masks: FootprintMasks, sensor: SensorModel, *, spacing_m: float,
@@ -51,6 +58,8 @@ class ScoutGraph:
         self.vis: list[np.ndarray] = []
         self._pending: set[tuple[int, int]] = set()
         self._edge_list: list[tuple[int, int]] = []
+        self._edge_w: list[float] = []
+        self._adjacency: csr_matrix | None = None
         self._tried: set[tuple[int, int]] = set()
         self._vis_index: tuple[np.ndarray, np.ndarray] | None = None
         self._vis_matrix: csr_matrix | None = None
@@ -66,6 +75,7 @@ class ScoutGraph:
         self.visited = np.append(self.visited, visited)
         self.vis.append(np.empty(0, dtype=np.int64))
         self.graph.add_node(nid)
+        self._adjacency = None
         self._vis_index = None
         self._vis_matrix = None
         return nid
@@ -74,9 +84,13 @@ class ScoutGraph:
         """Add a scout-safe edge; its weight is the straight distance [m] unless given."""
         if weight_m is None:
             weight_m = float(np.hypot(*(self.poses[u, :2] - self.poses[v, :2])))
-        if not self.graph.has_edge(u, v):
+        if self.graph.has_edge(u, v):
+            self._edge_w[self._edge_list.index((min(u, v), max(u, v)))] = weight_m
+        else:
             self._edge_list.append((min(u, v), max(u, v)))
+            self._edge_w.append(weight_m)
         self.graph.add_edge(u, v, weight=weight_m)
+        self._adjacency = None
 
     def mark_visited(self, nid: int) -> None:
         self.visited[nid] = True
@@ -98,27 +112,30 @@ class ScoutGraph:
             sizes = np.array([v.size for v in self.vis], dtype=np.int64)
             indptr = np.concatenate([[0], np.cumsum(sizes)])
             cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
-            self._vis_matrix = csr_matrix((np.ones(cells.size), cells, indptr),
+            self._vis_matrix = csr_matrix((np.ones(cells.size, dtype=np.float32), cells, indptr),
                                           shape=(len(self.vis), self.spec.rows * self.spec.cols))
         return self._vis_matrix
 
     # -- update ------------------------------------------------------------------------------------------------
     def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray,
-               new_occupied: np.ndarray | None = None) -> list[int]:
+               new_occupied: np.ndarray | None = None, occupied_from_free: np.ndarray | None = None) -> list[int]:
         """Bring G_S up to date after the map changed inside ``window``; returns the ids of new nodes.
 
         ``new_occupied`` (flat indices of cells that became occupied) lets the visibility refresh skip every node
         whose Vis(v) holds none of them: line of sight is blocked by occupied cells only, so Vis(v) changes only
         when a cell it sees becomes occupied. Without it every node in sensor range of the window is refreshed.
+        A cell that was known free before it became occupied (``occupied_from_free``, a subset) may be missing
+        from the informative part we keep, so every node within sensor range of one is refreshed.
         """
         if window.empty:
             return []
         new_ids = self._sample_candidates(grid, clearance, window, frontier)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, window, new_ids, new_occupied)
+        self._refresh_visibility(grid, frontier, window, new_ids, new_occupied, occupied_from_free)
         return new_ids
 
-    def resample_near(self, grid: np.ndarray, clearance: ClearanceField, seeds_flat: np.ndarray) -> list[int]:
+    def resample_near(self, grid: np.ndarray, clearance: ClearanceField, seeds_flat: np.ndarray,
+                      frontier: np.ndarray) -> list[int]:
         """Sample viewpoints near given cells (unresolved targets no candidate observes) and wire them in.
 
         Sampling near newly exposed frontiers alone can leave a target that every remaining candidate misses (its
@@ -133,7 +150,7 @@ class ScoutGraph:
         window = Window.bounding(rows, cols)
         new_ids = self._sample_candidates(grid, clearance, window, seeds)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, window, new_ids, np.empty(0, dtype=np.int64))
+        self._refresh_visibility(grid, frontier, window, new_ids, np.empty(0, dtype=np.int64))
         return new_ids
 
     def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
@@ -217,13 +234,18 @@ class ScoutGraph:
             else:
                 self._pending.discard((u, v))
 
-    def _refresh_visibility(self, grid, window: Window, new_ids: list[int], new_occupied=None) -> None:
+    def _refresh_visibility(self, grid, frontier, window: Window, new_ids: list[int], new_occupied=None,
+                            occupied_from_free=None) -> None:
         r = self.sensor.range_m
         p = self.poses
         if new_occupied is not None:
-            hit = np.zeros(self.spec.rows * self.spec.cols)
+            hit = np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32)
             hit[new_occupied] = 1.0
             near = (self.vis_matrix() @ hit) > 0
+            if occupied_from_free is not None and occupied_from_free.size:
+                fr, fc = np.divmod(occupied_from_free, self.spec.cols)
+                d, _ = cKDTree(np.column_stack(self.spec.center_of(fr, fc))).query(p[:, :2], distance_upper_bound=r)
+                near |= np.isfinite(d)
         else:
             x0, y0 = self.spec.center_of(window.row0, window.col0)
             x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
@@ -233,15 +255,36 @@ class ScoutGraph:
             return
         seen = visible_cells(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,
                              beams=self.sensor.beams)
+        informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
         for nid, cells in zip(ids, seen):
-            self.vis[int(nid)] = cells
+            self.vis[int(nid)] = cells[informative[cells]]
         self._vis_index = None
         self._vis_matrix = None
 
     # -- queries -----------------------------------------------------------------------------------------------
-    def distances_from(self, source: int) -> tuple[dict[int, float], dict[int, list[int]]]:
-        """d*(v) and the node path to every node reachable from ``source`` (one Dijkstra)."""
-        return nx.single_source_dijkstra(self.graph, source, weight="weight")
+    def distances_from(self, source: int) -> tuple[np.ndarray, np.ndarray]:
+        """d*(v) [m] of every node from ``source`` (inf where unreachable) and the shortest-path predecessors
+        (-9999 at the source and unreachable nodes): one Dijkstra over the CSR adjacency (scipy.sparse.csgraph)."""
+        dist, pred = dijkstra(self.adjacency(), directed=False, indices=source, return_predecessors=True)
+        return dist, pred
+
+    @staticmethod
+    def path_to(pred: np.ndarray, target: int) -> list[int]:
+        """The node path from the Dijkstra source to ``target`` through the predecessors of :meth:`distances_from`."""
+        path = [int(target)]
+        while pred[path[-1]] >= 0:                     # over the path's nodes, not cells
+            path.append(int(pred[path[-1]]))
+        return path[::-1]
+
+    def adjacency(self) -> csr_matrix:
+        """E_S as a symmetric sparse matrix of edge lengths [m] (cached until the graph changes)."""
+        if self._adjacency is None:
+            n = len(self)
+            e = self.edges_array()
+            w = np.asarray(self._edge_w, dtype=float)
+            self._adjacency = csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                                         shape=(n, n))
+        return self._adjacency
 
     def path_poses(self, node_path: list[int]) -> np.ndarray:
         """Poses (n, 3) of a node path: heading along each segment, the target's own heading at the end."""

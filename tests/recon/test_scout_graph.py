@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 from recon.footprint import Disk, FootprintMasks
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
 from recon.scout_graph import ScoutGraph, SensorModel
+from recon.visibility import visible_cells
 from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations,
                                   classify_segments, clearance_cap_m)
 
@@ -73,13 +74,19 @@ def test_distances_and_path_poses():
     sg.add_edge(0, 1, 3.0)
     sg.add_edge(1, 2, 4.0)
     sg.add_edge(0, 2, 8.0)
-    dist, paths = sg.distances_from(0)
-    assert dist == {0: 0.0, 1: 3.0, 2: 7.0}                  # node 3 is unreachable
-    assert paths[2] == [0, 1, 2]
+    dist, pred = sg.distances_from(0)
+    np.testing.assert_array_equal(dist, [0.0, 3.0, 7.0, np.inf])     # node 3 is unreachable
+    assert sg.path_to(pred, 2) == [0, 1, 2]
+    assert sg.path_to(pred, 0) == [0]
+    sg.add_edge(2, 3, 1.0)                                   # the cached adjacency follows a new edge
+    assert sg.distances_from(0)[0][3] == 8.0
+    sg.add_edge(0, 2, 6.0)                                   # and a re-weighted one
+    dist, pred = sg.distances_from(0)
+    assert dist[2] == 6.0 and sg.path_to(pred, 3) == [0, 2, 3]
     poses = sg.path_poses([0, 1, 2])
     np.testing.assert_allclose(poses, [[0, 0, 0], [3, 0, math.pi / 2], [3, 4, 0]])
     np.testing.assert_array_equal(sg.path_poses([3]), [[9.0, 9.0, 2.0]])
-    np.testing.assert_array_equal(sg.edges_array(), [[0, 1], [1, 2], [0, 2]])     # in the order added
+    np.testing.assert_array_equal(sg.edges_array(), [[0, 1], [1, 2], [0, 2], [2, 3]])     # in the order added
 
 
 def test_update_with_an_empty_window_does_nothing():
@@ -137,24 +144,49 @@ def test_update_edges_are_exactly_the_scout_safe_pairs_in_range():
     assert sg.edge_radius_m == pytest.approx(3 * SPACING_M)
 
 
-def test_every_node_sees_something_and_only_within_range():
+def test_every_node_keeps_the_informative_part_of_what_it_sees():
     grid = _half_open()
     sg = _graph()
     sg.add_node((1.5, 3.0, 0.0), visited=True)
     _update(sg, grid)
+    informative = ((grid == UNKNOWN) | frontier_mask(grid)).reshape(-1)
+    full = visible_cells(grid, SPEC, sg.poses, range_m=SENSOR.range_m, fov_rad=SENSOR.fov_rad, beams=SENSOR.beams)
     for nid in range(len(sg)):
         cells = sg.vis[nid]
         assert cells.size > 0
+        np.testing.assert_array_equal(cells, full[nid][informative[full[nid]]])
+        assert full[nid].size > cells.size                # the known free interior is left out
         r, c = np.divmod(cells, SPEC.cols)
         x, y = SPEC.center_of(r, c)
         # a cell is seen when the beam enters it within range: its centre lies within range + half a diagonal
         assert (np.hypot(x - sg.poses[nid, 0], y - sg.poses[nid, 1]) <= SENSOR.range_m + 0.2 * math.sqrt(0.5)).all()
-        # each node sees its own cell
-        own = SPEC.flat(*SPEC.cell_of(sg.poses[nid, 0], sg.poses[nid, 1]))
-        assert own in set(cells.tolist())
     cells, owner = sg.vis_index()
     np.testing.assert_array_equal(cells, np.concatenate(sg.vis))
     np.testing.assert_array_equal(owner, np.repeat(np.arange(len(sg)), [v.size for v in sg.vis]))
+
+
+def test_a_free_cell_turning_occupied_refreshes_the_nodes_in_range():
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[:, 18:] = UNKNOWN                            # x >= 3.6 m unknown
+    sg = _graph()
+    a = sg.add_node((1.5, 5.1, 0.0), visited=True)
+    far = sg.add_node((3.3, 0.5, 0.0), visited=True)
+    _update(sg, grid)
+    before = sg.vis[a].copy()
+    assert before.size
+    grid[25, 10:13] = OCCUPIED                        # known-free cells east of node a turn out to be a wall
+    wall = SPEC.flat(np.full(3, 25), np.arange(10, 13))
+    far_before = sg.vis[far].copy()
+    field = ClearanceField(grid, SPEC, clearance_cap_m(MASKS))
+    sg.update(grid, field, Window(25, 10, 26, 13), frontier_mask(grid), wall, wall)
+    # the wall shadows part of the unknown band for node a; node far (> range from the wall) keeps its set
+    informative = ((grid == UNKNOWN) | frontier_mask(grid)).reshape(-1)
+    now = visible_cells(grid, SPEC, sg.poses[[a]], range_m=SENSOR.range_m, fov_rad=SENSOR.fov_rad,
+                        beams=SENSOR.beams)[0]
+    np.testing.assert_array_equal(sg.vis[a], now[informative[now]])
+    assert sg.vis[a].size < before.size
+    assert far_before.size
+    np.testing.assert_array_equal(sg.vis[far], far_before)
 
 
 def test_pending_edges_are_retried_when_their_area_is_observed():

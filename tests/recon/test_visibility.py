@@ -5,9 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.visibility import visible_cells
+from recon.mapping import beam_angles
+from recon.raycast import first_hit, traverse
+from recon.visibility import directions_for, visible_cells
 
 SPEC = GridSpec(rows=5, cols=7, resolution_m=1.0)
 
@@ -81,3 +84,57 @@ def test_several_poses_get_one_sorted_array_each():
     for arr in got:
         np.testing.assert_array_equal(arr, np.unique(arr))
     assert visible_cells(grid, SPEC, np.empty((0, 3)), range_m=1.0, fov_rad=1.0, beams=3) == []
+
+
+def _exact(grid, spec, pose, angles, range_m):
+    """Reference: an exact traversal of every beam from the pose, stopped at the first occupied cell."""
+    cells = traverse(spec, np.asarray(pose[:2], dtype=float), angles, range_m)
+    hit_idx, has = first_hit(cells, grid == OCCUPIED)
+    last = np.where(has, hit_idx, cells.row.shape[1])
+    keep = cells.inside & (np.arange(cells.row.shape[1])[None, :] <= last[:, None])
+    return np.unique(spec.flat(cells.row[keep], cells.col[keep]))
+
+
+@pytest.mark.parametrize("fov_deg, beams", [(360, 360), (180, 180), (90, 45)])
+def test_table_prediction_equals_an_exact_traversal_from_the_cell_centre(fov_deg, beams):
+    rng = np.random.default_rng(fov_deg + beams)
+    spec = GridSpec(60, 70, 0.1, (-1.0, 2.0))
+    grid = rng.choice(np.array([FREE, UNKNOWN, OCCUPIED], dtype=np.int8), size=spec.shape, p=[0.7, 0.2, 0.1])
+    fov = math.radians(fov_deg)
+    step = 2 * math.pi / directions_for(fov, beams)
+    rows, cols = rng.integers(0, spec.rows, 12), rng.integers(0, spec.cols, 12)
+    x, y = spec.center_of(rows, cols)
+    yaw = rng.integers(0, 10_000, 12) * step                     # headings on table directions
+    poses = np.column_stack([x, y, yaw])
+    got = visible_cells(grid, spec, poses, range_m=2.5, fov_rad=fov, beams=beams)
+    for pose, cells in zip(poses, got):
+        angles = np.rint(beam_angles(pose[2], fov, beams) / step) * step
+        np.testing.assert_array_equal(cells, _exact(grid, spec, pose, angles, 2.5))
+
+
+def test_off_centre_pose_and_heading_are_rounded_to_the_table():
+    rng = np.random.default_rng(7)
+    spec = GridSpec(40, 40, 0.1)
+    grid = rng.choice(np.array([FREE, OCCUPIED], dtype=np.int8), size=spec.shape, p=[0.93, 0.07])
+    fov, beams = math.pi, 90
+    step = 2 * math.pi / directions_for(fov, beams)
+    assert step <= (fov / (beams - 1)) / 4 + 1e-12                # at least four table directions per beam spacing
+    pose = np.array([2.037, 1.962, 0.3141])                       # inside cell (19, 20), heading off the table
+    got = visible_cells(grid, spec, pose[None, :], range_m=1.5, fov_rad=fov, beams=beams)[0]
+    centre = np.array([*spec.center_of(19, 20), 0.0])
+    angles = np.rint(beam_angles(pose[2], fov, beams) / step) * step
+    np.testing.assert_array_equal(got, _exact(grid, spec, centre, angles, 1.5))
+
+
+def test_many_poses_are_batched_without_changing_the_answer(monkeypatch):
+    import recon.visibility as vis
+
+    rng = np.random.default_rng(3)
+    spec = GridSpec(50, 50, 0.2)
+    grid = rng.choice(np.array([FREE, OCCUPIED], dtype=np.int8), size=spec.shape, p=[0.9, 0.1])
+    r, c = rng.integers(0, 50, 30), rng.integers(0, 50, 30)
+    poses = np.column_stack([*spec.center_of(r, c), rng.uniform(-3, 3, 30)])
+    whole = visible_cells(grid, spec, poses, range_m=3.0, fov_rad=2.0, beams=40)
+    monkeypatch.setattr(vis, "_BATCH_ELEMENTS", 1)                # one pose per batch
+    for a, b in zip(whole, visible_cells(grid, spec, poses, range_m=3.0, fov_rad=2.0, beams=40)):
+        np.testing.assert_array_equal(a, b)

@@ -57,9 +57,7 @@ def test_full_exploration_ends_with_no_reachable_frontier(single_passage):
     planner = run.nodes["planner"].planner
     assert run.result["termination"] in ("no_positive_gain_viewpoint", "validated")
     graph = planner.graph
-    dist, _ = graph.distances_from(planner.current)
-    reachable = np.zeros(len(graph), dtype=bool)
-    reachable[list(dist)] = True
+    reachable = np.isfinite(graph.distances_from(planner.current)[0])
     unknown = (planner.grid.reshape(-1) == -1).astype(float)
     sees_unknown = (graph.vis_matrix() @ unknown) > 0
     assert not (reachable & ~graph.visited & sees_unknown).any()
