@@ -8,8 +8,16 @@ from scipy.spatial import cKDTree
 from .grid import UNKNOWN, GridSpec
 
 
+def target_tree(spec: GridSpec, targets_flat: np.ndarray) -> cKDTree:
+    """A k-d tree of the target cells in (row, col) cell units. Built unbalanced: a fresh target set every
+    decision makes the build, not the queries, the cost, and this build is about twice as fast."""
+    tr, tc = np.divmod(targets_flat, spec.cols)
+    return cKDTree(np.column_stack([tr, tc]).astype(float), balanced_tree=False, compact_nodes=False)
+
+
 def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.ndarray,
-                            targets_flat: np.ndarray, *, max_distance_m: float = np.inf) -> np.ndarray:
+                            targets_flat: np.ndarray, *, max_distance_m: float = np.inf,
+                            tree: cKDTree | None = None) -> np.ndarray:
     """Weight 1/(1+d_f)^2 of each frontier cell that faces U, 0 for the others; d_f in metres.
 
     A frontier farther than ``max_distance_m`` (the sensor range) from every target faces nothing: looking past
@@ -25,15 +33,23 @@ def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.
         return out
     fr, fc = np.divmod(frontier_flat, spec.cols)
     tr, tc = np.divmod(targets_flat, spec.cols)
-    tree = cKDTree(np.column_stack([tr, tc]))
-    d_cells, nearest = tree.query(np.column_stack([fr, fc]))
-    pad = np.pad(grid == UNKNOWN, 1, constant_values=False)
-    nr = pad[fr + 2, fc + 1].astype(float) - pad[fr, fc + 1]     # +row neighbour unknown minus -row neighbour
-    nc = pad[fr + 1, fc + 2].astype(float) - pad[fr + 1, fc]
+    tree = target_tree(spec, targets_flat) if tree is None else tree
+    bound = max_distance_m / spec.resolution_m * (1 + 1e-9) if np.isfinite(max_distance_m) else np.inf
+    d_cells, nearest = tree.query(np.column_stack([fr, fc]), distance_upper_bound=bound)   # inf beyond range
+    near = np.flatnonzero(np.isfinite(d_cells))
+    fr, fc, d_cells, nearest = fr[near], fc[near], d_cells[near], nearest[near]
+    unknown = grid == UNKNOWN
+
+    def unknown_at(r, c):                                        # beyond the grid edge counts as known
+        inside = (r >= 0) & (r < spec.rows) & (c >= 0) & (c < spec.cols)
+        return inside & unknown[np.clip(r, 0, spec.rows - 1), np.clip(c, 0, spec.cols - 1)]
+
+    nr = unknown_at(fr + 1, fc).astype(float) - unknown_at(fr - 1, fc)   # +row neighbour unknown minus -row one
+    nc = unknown_at(fr, fc + 1).astype(float) - unknown_at(fr, fc - 1)
     dot = nr * (tr[nearest] - fr) + nc * (tc[nearest] - fc)
     d_m = d_cells * spec.resolution_m
     faces = ((dot > 0) | (d_cells <= 1.5)) & (d_m <= max_distance_m)
-    out[faces] = 1.0 / (1.0 + d_m[faces]) ** 2
+    out[near[faces]] = 1.0 / (1.0 + d_m[faces]) ** 2
     return out
 
 
@@ -63,16 +79,19 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     size = spec.rows * spec.cols
     is_target = np.zeros(size, dtype=np.float32)
     is_target[targets_flat] = 1.0                                           # U
+    tree = target_tree(spec, targets_flat)
     weight = np.zeros(size, dtype=np.float32)
     weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat,
-                                                    max_distance_m=facing_range_m)
+                                                    max_distance_m=facing_range_m, tree=tree)
     informative_cell = (grid.reshape(-1) == UNKNOWN).astype(np.float32)     # informative: unknown ...
     informative_cell[frontier_flat] = 1.0                                   # ... or frontier
     cov = vis @ is_target if coverage_tier else np.zeros(n_nodes)
     front, informative = vis @ weight, (vis @ informative_cell) > 0
-    tr, tc = np.divmod(targets_flat, spec.cols)
-    tx, ty = spec.center_of(tr, tc)
-    d_min, _ = cKDTree(np.column_stack([tx, ty])).query(node_xy)
+    # d_min [m] from each node to its nearest target: the tree is in cell units with cell centres at integers
+    ox, oy = spec.origin_xy_m
+    node_rc = np.column_stack([(node_xy[:, 1] - oy) / spec.resolution_m - 0.5,
+                               (node_xy[:, 0] - ox) / spec.resolution_m - 0.5])
+    d_min = tree.query(node_rc)[0] * spec.resolution_m
     psi = np.where(informative, tiered_gain(cov, front, d_min, beta=beta, gamma=gamma), 0.0)
     if not with_tier:
         return psi

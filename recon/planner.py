@@ -258,15 +258,23 @@ class ScoutPlanner:
         nodes = np.r_[self.current, cand]
         return dijkstra(self.graph.adjacency(), directed=False, indices=nodes)[:, nodes]
 
-    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(psi, tier, d_min [m]) of every node for targets U."""
-        if targets.size == 0:
-            n = len(self.graph)
-            return np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
-        return viewpoint_gains(self.grid, self.spec, self.graph.vis_matrix(), len(self.graph), self.graph.poses[:, :2],
-                               np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta,
-                               gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True,
-                               facing_range_m=self.sensor.range_m)
+    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool,
+                   rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(psi, tier, d_min [m]) of every node for targets U.
+
+        Only ``rows`` (default: the unvisited nodes, the only ones a policy may pick) are scored; the others get
+        psi 0, tier 0 and d_min inf, which is what the selection and the published graph read for them.
+        """
+        n = len(self.graph)
+        psi, tier, d_min = np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
+        rows = np.flatnonzero(~self.graph.visited) if rows is None else rows
+        if targets.size == 0 or rows.size == 0:
+            return psi, tier, d_min
+        psi[rows], tier[rows], d_min[rows] = viewpoint_gains(
+            self.grid, self.spec, self.graph.vis_matrix()[rows], rows.size, self.graph.poses[rows, :2],
+            np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta, gamma=self.config.gamma,
+            coverage_tier=coverage_tier, with_tier=True, facing_range_m=self.sensor.range_m)
+        return psi, tier, d_min
 
     # -- Phase 2 -----------------------------------------------------------------------------------------------
     def active_pair(self, components: Components) -> tuple[int, int] | None:
@@ -299,9 +307,9 @@ class ScoutPlanner:
         for key in active:
             others = [front_of[k] for k in active if k != key]
             targets = unique_int(np.concatenate(others)) if others else np.empty(0, dtype=np.int64)
-            mine = home == key
-            if targets.size and mine.any():
-                g, t, dm = self._gains_for(targets, coverage_tier=False)
+            mine = np.flatnonzero((home == key) & ~self.graph.visited)
+            if targets.size and mine.size:
+                g, t, dm = self._gains_for(targets, coverage_tier=False, rows=mine)
                 gains[mine], tiers[mine], d_min[mine] = g[mine], t[mine], dm[mine]
         return gains, tiers, d_min
 

@@ -57,9 +57,11 @@ class ScoutGraph:
         self.visited = np.empty(0, dtype=bool)
         self.vis: list[np.ndarray] = []
         self._pending: set[tuple[int, int]] = set()
-        self._edge_list: list[tuple[int, int]] = []
-        self._edge_w: list[float] = []
+        self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), rows [: _n_edges]
+        self._edge_w = np.empty(0)                         # their lengths [m]
+        self._edge_row: dict[tuple[int, int], int] = {}
         self._adjacency: csr_matrix | None = None
+        self._kdtree: cKDTree | None = None
         self._tried: set[tuple[int, int]] = set()
         self._vis_index: tuple[np.ndarray, np.ndarray] | None = None
         self._vis_matrix: csr_matrix | None = None
@@ -77,18 +79,21 @@ class ScoutGraph:
         self.graph.add_node(nid)
         self._adjacency = None
         self._vis_index = None
-        self._vis_matrix = None
         return nid
 
     def add_edge(self, u: int, v: int, weight_m: float | None = None) -> None:
         """Add a scout-safe edge; its weight is the straight distance [m] unless given."""
         if weight_m is None:
             weight_m = float(np.hypot(*(self.poses[u, :2] - self.poses[v, :2])))
-        if self.graph.has_edge(u, v):
-            self._edge_w[self._edge_list.index((min(u, v), max(u, v)))] = weight_m
-        else:
-            self._edge_list.append((min(u, v), max(u, v)))
-            self._edge_w.append(weight_m)
+        key = (min(u, v), max(u, v))
+        row = self._edge_row.get(key)
+        if row is None:
+            row = self._edge_row[key] = len(self._edge_row)
+            if row == self._edges.shape[0]:              # grow by doubling: amortised O(1) per edge
+                self._edges = np.resize(self._edges, (max(16, 2 * row), 2))
+                self._edge_w = np.resize(self._edge_w, max(16, 2 * row))
+            self._edges[row] = key
+        self._edge_w[row] = weight_m
         self.graph.add_edge(u, v, weight=weight_m)
         self._adjacency = None
 
@@ -108,7 +113,7 @@ class ScoutGraph:
 
         Built without sorting: each Vis(v) is already sorted and unique, so the CSR arrays are the concatenation.
         """
-        if self._vis_matrix is None:
+        if self._vis_matrix is None or self._vis_matrix.shape[0] != len(self.vis):
             sizes = np.array([v.size for v in self.vis], dtype=np.int64)
             indptr = np.concatenate([[0], np.cumsum(sizes)])
             cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
@@ -169,23 +174,38 @@ class ScoutGraph:
         x, y = spec.center_of(rows + area.row0, cols + area.col0)
         fx, fy = spec.center_of(near_r[rows, cols] + area.row0, near_c[rows, cols] + area.col0)
         yaw = np.arctan2(fy - y, fx - x)                 # a viewpoint looks at its nearest frontier cell
-        keep = ~self._redundant(x, y, yaw)
-        rows, cols, x, y, fx, fy, yaw = (a[keep] for a in (rows, cols, x, y, fx, fy, yaw))
-        pick = self.rng.permutation(rows.size)[: 8 * self.candidates_per_update]
+        pick = self._first_not_redundant(x, y, yaw, self.rng.permutation(rows.size), 8 * self.candidates_per_update)
         rows, cols, x, y, fx, fy, yaw = (a[pick] for a in (rows, cols, x, y, fx, fy, yaw))
         ok = classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE
         x, y, fx, fy, yaw = x[ok], y[ok], fx[ok], fy[ok], yaw[ok]
+        # greedy thinning in random order: a candidate conflicts with an earlier kept one it would duplicate
+        conflict = (np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :]) < self.spacing_m) & \
+            (_angle(yaw[:, None] - yaw[None, :]) < self.sensor.fov_rad / 2)
+        blocked = np.zeros(x.shape[0], dtype=bool)
         chosen: list[int] = []
-        kept: list[tuple[float, float, float]] = []
         for i in range(x.shape[0]):                      # over at most 8 K candidates, not over cells
             if len(chosen) >= self.candidates_per_update:
                 break
-            if any(math.hypot(x[i] - a, y[i] - b) < self.spacing_m and _angle(yaw[i] - c) < self.sensor.fov_rad / 2
-                   for a, b, c in kept):
+            if blocked[i]:
                 continue
-            kept.append((x[i], y[i], yaw[i]))
+            blocked |= conflict[i]
             chosen.append(self.add_node((x[i], y[i], yaw[i])))
         return chosen
+
+    def _first_not_redundant(self, x, y, yaw, order: np.ndarray, count: int) -> np.ndarray:
+        """The first ``count`` entries of ``order`` (a random permutation) whose candidate is not redundant: a
+        uniform sample of the non-redundant candidates, tested in chunks that double in size, so a large area
+        costs a few small queries instead of one over every eligible cell."""
+        picked: list[np.ndarray] = []
+        have, start, chunk = 0, 0, max(count, 1)
+        while have < count and start < order.size:      # over chunks, O(log(cells)) of them
+            part = order[start:start + chunk]
+            part = part[~self._redundant(x[part], y[part], yaw[part])][: count - have]
+            picked.append(part)
+            have += part.size
+            start += chunk
+            chunk *= 2
+        return np.concatenate(picked) if picked else np.empty(0, dtype=np.int64)
 
     def _redundant(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """A candidate within the spacing of an existing viewpoint that looks the same way (within half the field
@@ -193,16 +213,22 @@ class ScoutGraph:
         if not len(self) or x.size == 0:
             return np.zeros(x.shape[0], dtype=bool)
         k = min(8, len(self))
-        d, idx = cKDTree(self.poses[:, :2]).query(np.column_stack([x, y]), k=k, distance_upper_bound=self.spacing_m)
+        d, idx = self._tree().query(np.column_stack([x, y]), k=k, distance_upper_bound=self.spacing_m)
         d, idx = d.reshape(x.shape[0], k), idx.reshape(x.shape[0], k)
         near = np.isfinite(d)
         other = self.poses[np.minimum(idx, len(self) - 1), 2]
         return (near & (_angle(yaw[:, None] - other) < self.sensor.fov_rad / 2)).any(axis=1)
 
+    def _tree(self) -> cKDTree:
+        """A k-d tree of the node positions, rebuilt only after nodes were added."""
+        if self._kdtree is None or self._kdtree.n != len(self):
+            self._kdtree = cKDTree(self.poses[:, :2])
+        return self._kdtree
+
     def _connect(self, grid, clearance, window: Window, new_ids: list[int]) -> None:
         if len(self) < 2:
             return
-        tree = cKDTree(self.poses[:, :2])
+        tree = self._tree()
         pairs: set[tuple[int, int]] = set()
         for nid in new_ids:
             for other in tree.query_ball_point(self.poses[nid, :2], self.edge_radius_m):
@@ -241,7 +267,10 @@ class ScoutGraph:
         if new_occupied is not None:
             hit = np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32)
             hit[new_occupied] = 1.0
-            near = (self.vis_matrix() @ hit) > 0
+            # nodes added since the matrix was built have an empty Vis yet (and are refreshed as new anyway)
+            held = self._vis_matrix if self._vis_matrix is not None else self.vis_matrix()
+            near = np.zeros(len(self), dtype=bool)
+            near[: held.shape[0]] = (held @ hit) > 0
             if occupied_from_free is not None and occupied_from_free.size:
                 fr, fc = np.divmod(occupied_from_free, self.spec.cols)
                 d, _ = cKDTree(np.column_stack(self.spec.center_of(fr, fc))).query(p[:, :2], distance_upper_bound=r)
@@ -281,7 +310,7 @@ class ScoutGraph:
         if self._adjacency is None:
             n = len(self)
             e = self.edges_array()
-            w = np.asarray(self._edge_w, dtype=float)
+            w = self._edge_w[: len(self._edge_row)]
             self._adjacency = csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
                                          shape=(n, n))
         return self._adjacency
@@ -301,7 +330,7 @@ class ScoutGraph:
 
     def edges_array(self) -> np.ndarray:
         """E_S as (e, 2) node ids (u < v), in the order the edges were added."""
-        return np.array(self._edge_list, dtype=np.int64).reshape(-1, 2)
+        return self._edges[: len(self._edge_row)].copy()
 
 
 def _angle(delta):
