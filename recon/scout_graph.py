@@ -35,7 +35,8 @@ class ScoutGraph:
     that window, edges are tried from new nodes and retried where a pending (unknown) edge crosses the window, and
     Vis(v) is recomputed for nodes whose line of sight a newly occupied cell may block.
 
-    ``vis[v]`` keeps the informative part of Vis(v): the cells that were unknown or frontier when it was computed.
+    ``vis[v]`` (sorted int32 flat indices) keeps the informative part of Vis(v): the cells that were unknown or
+    frontier when it was computed.
     Every gain weighs only cells that are unknown or frontier now (targets, facing frontiers, the informative
     test), and such a cell was unknown or frontier then too (a known cell never becomes unknown again, and a cell
     with an unknown neighbour now had it then), so the gains are exactly those of the whole Vis(v) while the
@@ -75,7 +76,7 @@ class ScoutGraph:
         nid = len(self)
         self.poses = np.vstack([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
         self.visited = np.append(self.visited, visited)
-        self.vis.append(np.empty(0, dtype=np.int64))
+        self.vis.append(np.empty(0, dtype=np.int32))
         self.graph.add_node(nid)
         self._adjacency = None
         self._vis_index = None
@@ -114,9 +115,10 @@ class ScoutGraph:
         Built without sorting: each Vis(v) is already sorted and unique, so the CSR arrays are the concatenation.
         """
         if self._vis_matrix is None or self._vis_matrix.shape[0] != len(self.vis):
-            sizes = np.array([v.size for v in self.vis], dtype=np.int64)
-            indptr = np.concatenate([[0], np.cumsum(sizes)])
-            cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
+            sizes = np.fromiter((v.size for v in self.vis), dtype=np.int64, count=len(self.vis))
+            indptr = np.zeros(len(self.vis) + 1, dtype=np.int32)        # int32 indices: scipy needs no copy
+            np.cumsum(sizes, out=indptr[1:])
+            cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int32)
             self._vis_matrix = csr_matrix((np.ones(cells.size, dtype=np.float32), cells, indptr),
                                           shape=(len(self.vis), self.spec.rows * self.spec.cols))
         return self._vis_matrix
@@ -197,7 +199,7 @@ class ScoutGraph:
         uniform sample of the non-redundant candidates, tested in chunks that double in size, so a large area
         costs a few small queries instead of one over every eligible cell."""
         picked: list[np.ndarray] = []
-        have, start, chunk = 0, 0, max(count, 1)
+        have, start, chunk = 0, 0, 4 * max(count, 1)
         while have < count and start < order.size:      # over chunks, O(log(cells)) of them
             part = order[start:start + chunk]
             part = part[~self._redundant(x[part], y[part], yaw[part])][: count - have]
@@ -209,15 +211,16 @@ class ScoutGraph:
 
     def _redundant(self, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """A candidate within the spacing of an existing viewpoint that looks the same way (within half the field
-        of view; any way for a full-circle sensor) would observe nothing new."""
+        of view; any way for a full-circle sensor) would observe nothing new. Every node within the spacing is
+        checked, by one pair query between two k-d trees."""
+        out = np.zeros(x.shape[0], dtype=bool)
         if not len(self) or x.size == 0:
-            return np.zeros(x.shape[0], dtype=bool)
-        k = min(8, len(self))
-        d, idx = self._tree().query(np.column_stack([x, y]), k=k, distance_upper_bound=self.spacing_m)
-        d, idx = d.reshape(x.shape[0], k), idx.reshape(x.shape[0], k)
-        near = np.isfinite(d)
-        other = self.poses[np.minimum(idx, len(self) - 1), 2]
-        return (near & (_angle(yaw[:, None] - other) < self.sensor.fov_rad / 2)).any(axis=1)
+            return out
+        cand = cKDTree(np.column_stack([x, y]), balanced_tree=False, compact_nodes=False)
+        pairs = cand.sparse_distance_matrix(self._tree(), self.spacing_m * (1 - 1e-12), output_type="ndarray")
+        same_way = _angle(yaw[pairs["i"]] - self.poses[pairs["j"], 2]) < self.sensor.fov_rad / 2
+        out[pairs["i"][same_way]] = True
+        return out
 
     def _tree(self) -> cKDTree:
         """A k-d tree of the node positions, rebuilt only after nodes were added."""
@@ -286,7 +289,7 @@ class ScoutGraph:
                              beams=self.sensor.beams)
         informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
         for nid, cells in zip(ids, seen):
-            self.vis[int(nid)] = cells[informative[cells]]
+            self.vis[int(nid)] = cells[informative[cells]].astype(np.int32)   # flat indices < 2**31 cells
         self._vis_index = None
         self._vis_matrix = None
 
