@@ -34,11 +34,13 @@ processes:
     publishes:
       worker/components: sw.WorkerComponents/1
       worker/route: sw.RouteStatus/1
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1
       scout/graph: sw.ScoutGraph/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
     host: base

@@ -29,10 +29,12 @@ processes:
     respawn_limit: 3
     publishes:
       scout/scan: sw.ScoutScan/1
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       scout/goal: sw.ScoutGoal/1
       mission/status: sw.MissionStatus/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   mapper:
     host: robot
@@ -42,9 +44,11 @@ processes:
     publishes:
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1   # queryable: late joiners and restarts
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       scout/scan: sw.ScoutScan/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   planner:
     host: robot
@@ -55,12 +59,14 @@ processes:
       scout/goal: sw.ScoutGoal/1
       scout/graph: sw.ScoutGraph/1
       mission/status: sw.MissionStatus/1
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       scout/scan: sw.ScoutScan/1
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1
       worker/components: sw.WorkerComponents/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   validator:
     host: base
@@ -70,11 +76,13 @@ processes:
     publishes:
       worker/components: sw.WorkerComponents/1
       worker/route: sw.RouteStatus/1
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1
       scout/graph: sw.ScoutGraph/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
     host: base

@@ -17,10 +17,12 @@ processes:
     respawn_limit: 3
     publishes:
       scout/scan: sw.ScoutScan/1
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       scout/goal: sw.ScoutGoal/1
       mission/status: sw.MissionStatus/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   mapper:
     host: robot
@@ -30,9 +32,11 @@ processes:
     publishes:
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1   # queryable: late joiners and restarts
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       scout/scan: sw.ScoutScan/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active
 
   planner:
     host: robot
@@ -43,9 +47,11 @@ processes:
       scout/goal: sw.ScoutGoal/1
       scout/graph: sw.ScoutGraph/1
       mission/status: sw.MissionStatus/1
+      node/state: sw.NodeState/1        # lifecycle: active once set up
     subscribes:
       mission: sw.MissionSpec/1
       scout/scan: sw.ScoutScan/1
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1
       worker/components: sw.WorkerComponents/1
+      node/state: sw.NodeState/1        # waiting (bridge) / active

@@ -15,7 +15,7 @@ from typing import Mapping
 import zenoh
 
 from protocol.errors import KeyExprError, UnknownKeyError
-from protocol.messages import (MapPatch, MapSnapshot, Message, MissionSpec, MissionStatus,
+from protocol.messages import (MapPatch, MapSnapshot, Message, MissionSpec, MissionStatus, NodeState,
                                RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
 
 __all__ = ["DEFAULT_MISSION", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "key_matches",
@@ -39,6 +39,7 @@ KEY_TYPES: Mapping[str, type[Message]] = MappingProxyType({
     "worker/components": WorkerComponents,
     "worker/route": RouteStatus,
     "mission/status": MissionStatus,
+    "node/state": NodeState,
 })
 
 
@@ -64,7 +65,7 @@ class MissionKeys:
 
     __slots__ = ("name", "prefix", "all", "mission", "scan", "map_patch", "map_snapshot",
                  "scout_goal", "scout_graph", "worker_components", "worker_route", "status",
-                 "alive_all")
+                 "node_state", "alive_all")
 
     def __init__(self, mission: str) -> None:
         _check_chunk("mission name", mission)
@@ -82,6 +83,7 @@ class MissionKeys:
         self.worker_components = f"{p}/worker/components"
         self.worker_route = f"{p}/worker/route"
         self.status = f"{p}/mission/status"
+        self.node_state = f"{p}/node/state"  # NodeState: services active for the mission (lifecycle)
         self.alive_all = f"{p}/{_ALIVE}/*"
 
     def alive(self, service: str) -> str:

@@ -31,7 +31,7 @@ from protocol.errors import FieldError
 
 __all__ = [
     "Message", "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
-    "WorkerComponents", "RouteStatus", "MissionStatus", "MESSAGE_TYPES", "FieldSpec",
+    "WorkerComponents", "RouteStatus", "MissionStatus", "NodeState", "MESSAGE_TYPES", "FieldSpec",
     "message_fields", "messages_equal", "OCCUPANCY_VALUES",
 ]
 
@@ -505,7 +505,25 @@ class MissionStatus(Message):
         self._finite("scout_distance_m", "phase1_distance_m", "decision_ms", "scout_path")
 
 
+@_message
+class NodeState(Message):
+    """A service's state for the mission, like a ROS 2 lifecycle transition: ``active`` once it has built
+    everything the mission needs (maps, masks, models), ``waiting`` from the bridge while it holds the first scan
+    until the services it needs are active. Every active service answers a ``waiting`` by publishing its state
+    again, so a bridge that starts late still learns who is up."""
+
+    TYPE: ClassVar[str] = "sw.NodeState/1"
+    STATES: ClassVar[tuple[str, ...]] = ("waiting", "active")
+
+    service: str
+    state: str
+
+    def _validate(self) -> None:
+        self._require("service", self.service != "", "must be non-empty")
+        self._one_of("state", self.STATES)
+
+
 #: Type tag -> message class, for every message defined here.
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.TYPE: cls for cls in (MissionSpec, ScoutScan, MapPatch, MapSnapshot, ScoutGoal,
-                              ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)}
+                              ScoutGraph, WorkerComponents, RouteStatus, MissionStatus, NodeState)}

@@ -8,7 +8,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocol.messages import MissionSpec
+from protocol.messages import MissionSpec, NodeState
 from recon.grid import GridSpec
 from recon.planner import PlannerConfig
 from recon.scout_graph import SensorModel
@@ -94,3 +94,29 @@ class MapMirror:
                 return Window(0, 0, snap.cells.shape[0], snap.cells.shape[1])
         self.version = patch.version
         return self._apply(patch.row0, patch.col0, patch.cells)
+
+
+class Lifecycle:
+    """A service's :class:`NodeState` for the mission, as ROS 2 lifecycle nodes report theirs.
+
+    :meth:`activate` publishes ``active`` once the service has built everything the mission needs; after that
+    every ``waiting`` from a bridge is answered by publishing it again, so a bridge that started late (or
+    restarted) still learns which services are up.
+    """
+
+    def __init__(self, bus, keys, service: str):
+        self.bus, self.keys, self.service = bus, keys, service
+        self.active = False
+        self._sub = bus.subscribe(keys.node_state, self._on_state)
+
+    def activate(self) -> None:
+        self.active = True
+        self._publish()
+
+    def _on_state(self, key: str, msg: NodeState) -> None:
+        if self.active and msg.state == "waiting":
+            self._publish()
+
+    def _publish(self) -> None:
+        self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
+                                                         service=self.service, state="active"))

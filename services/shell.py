@@ -100,8 +100,11 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     catch_up(bus, keys, node)
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
     logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)
+    tick = getattr(node, "tick", None)             # periodic work of a node (timeouts), if it has any
     while not stop.is_set():
         bus.spin_once(SPIN_PERIOD_S)
+        if tick is not None:
+            tick()
     return node
 
 

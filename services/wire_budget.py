@@ -19,6 +19,9 @@ stamps of different processes compare directly. What is printed:
     sends scan k, it crosses the router to the mapper, the mapper integrates it and sends patch k, which crosses
     the router to a subscriber. This process stands in for the planner: it is a client of the same router, so
     the patch takes the planner's path (mapper -> router -> subscriber). Includes the mapper's scan integration.
+``scan -> patch at planner, iterations >= 4``
+    The same without the first four iterations, which carry one-off costs of each process's first transfers;
+    for information, the budget applies to the line above.
 ``scan -> patch sent``
     ``MapPatch[k].stamp_ns - ScoutScan[k].stamp_ns``: scan transit to the mapper plus its integration.
 ``patch hop``
@@ -50,7 +53,7 @@ from typing import Sequence
 import numpy as np
 from protocol.session import free_tcp_endpoint
 
-__all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WALL_BUDGET_RATIO", "Sample", "WireReport", "format_report", "latencies",
+__all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WARM_ITERATIONS", "WALL_BUDGET_RATIO", "Sample", "WireReport", "format_report", "latencies",
            "main", "measure", "traffic"]
 
 log = logging.getLogger(__name__)
@@ -65,6 +68,8 @@ LATENCY_BUDGET_P99_MS = 10.0
 #: The latency figure the budget applies to.
 BUDGET_LATENCY = "scan -> patch at planner"
 MISSION = "wirebudget"
+#: Also reported apart (not a budget): the latency once the first iterations' one-off costs are paid.
+WARM_ITERATIONS = 4
 
 
 @dataclass(frozen=True)
@@ -152,6 +157,8 @@ def latencies(samples: Sequence[Sample]) -> dict[str, dict[str, float]]:
     both = [k for k in patches if k in scans]
     return {
         BUDGET_LATENCY: _stats([(patches[k][1] - scans[k]) / 1e6 for k in both]),
+        f"{BUDGET_LATENCY}, iterations >= {WARM_ITERATIONS}": _stats([(patches[k][1] - scans[k]) / 1e6 for k in both
+                                                                      if k >= WARM_ITERATIONS]),
         "scan -> patch sent": _stats([(patches[k][0] - scans[k]) / 1e6 for k in both]),
         "patch hop": _stats([(rx - tx) / 1e6 for tx, rx in patches.values()]),
         "scan -> goal less decision": _stats([v for k, v in pipeline.items() if k not in waited]),

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Iterable
 
 import numpy as np
 
 from protocol.bus import Bus
 from protocol.keys import MissionKeys
-from protocol.messages import MissionSpec, MissionStatus, ScoutGoal, ScoutScan
+from protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
 from services.common import now_ns, scenario_of
 from sim.errors import MotionError, SimError
 from sim.world import SimpleSim
@@ -16,17 +18,35 @@ from sim.world import SimpleSim
 log = logging.getLogger(__name__)
 
 
+#: The services whose work the first scan starts; the bridge holds it until they are active.
+MISSION_SERVICES = ("mapper", "planner", "validator")
+#: After this long [s] without them the bridge starts anyway (and says which are missing).
+READY_TIMEOUT_S = 10.0
+
+
 class BridgeNode:
     """Publishes ``ScoutScan`` k after executing ``ScoutGoal`` k-1; a refused motion is reported in the scan
-    (``motion_ok`` false, ``error``) and the scout stays put."""
+    (``motion_ok`` false, ``error``) and the scout stays put.
 
-    def __init__(self, bus: Bus, keys: MissionKeys):
+    Scan 0 waits until every service of ``wait_for`` has reported ``active`` for the mission (``NodeState``):
+    otherwise the first scans race the others' set-up (footprint masks, clearance fields) for the CPU, and the
+    first iterations run late. The bridge says ``waiting`` so services that were already active announce
+    themselves again; :meth:`tick` (called by the service shell) starts anyway after ``ready_timeout_s``.
+    """
+
+    def __init__(self, bus: Bus, keys: MissionKeys, wait_for: Iterable[str] = MISSION_SERVICES,
+                 ready_timeout_s: float = READY_TIMEOUT_S):
         self.bus, self.keys = bus, keys
         self.sim: SimpleSim | None = None
         self.seq = 0
         self.finished = False
+        self.started = False
+        self.wait_for = frozenset(wait_for)
+        self.active: set[str] = set()
+        self.ready_timeout_s = float(ready_timeout_s)
+        self._waiting_since = 0.0
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scout_goal, self._on_goal),
-                      bus.subscribe(keys.status, self._on_status)]
+                      bus.subscribe(keys.status, self._on_status), bus.subscribe(keys.node_state, self._on_state)]
 
     def _on_mission(self, key: str, spec: MissionSpec) -> None:
         if self.sim is not None:
@@ -38,7 +58,32 @@ class BridgeNode:
             log.error("cannot start the simulator: %s", exc)
             return
         self.mission = spec.mission
+        self._waiting_since = time.monotonic()
+        if not self._start_if_ready():
+            log.info("holding the first scan until %s are active", ", ".join(sorted(self.wait_for - self.active)))
+            self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
+                                                             service="bridge", state="waiting"))
+
+    def _on_state(self, key: str, state: NodeState) -> None:
+        if state.state == "active":
+            self.active.add(state.service)
+            self._start_if_ready()
+
+    def tick(self) -> None:
+        """Start without the missing services once the ready timeout has passed."""
+        if self.sim is None or self.started or time.monotonic() - self._waiting_since < self.ready_timeout_s:
+            return
+        log.warning("%s not active after %.0f s; starting the mission without waiting for them",
+                    ", ".join(sorted(self.wait_for - self.active)), self.ready_timeout_s)
+        self.started = True
         self._publish_scan(True, "")
+
+    def _start_if_ready(self) -> bool:
+        if self.sim is None or self.started or not self.wait_for <= self.active:
+            return self.started
+        self.started = True
+        self._publish_scan(True, "")
+        return True
 
     def _on_goal(self, key: str, goal: ScoutGoal) -> None:
         if self.sim is None or self.finished or goal.seq != self.seq:
@@ -58,8 +103,11 @@ class BridgeNode:
 
     def _publish_scan(self, ok: bool, err: str) -> None:
         angles, ranges = self.sim.scan_around() if self.seq == 0 else self.sim.scan()
-        self.bus.publish(self.keys.scan, ScoutScan(
+        self.bus.publish(self.keys.scan, self._scan(angles, ranges, ok, err))
+
+    def _scan(self, angles, ranges, ok: bool, err: str) -> ScoutScan:
+        return ScoutScan(
             mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, pose=self.sim.pose,
             angles_rad=np.asarray(angles, dtype=np.float32), ranges_m=np.asarray(ranges, dtype=np.float32),
             range_max_m=float(self.sim.sensor.range_m), scout_distance_m=self.sim.distance_m, motion_ok=ok,
-            error=err))
+            error=err)

@@ -7,11 +7,12 @@ import logging
 import numpy as np
 
 from protocol.bus import Bus
+from protocol.codec import encode
 from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
 from recon.grid import UNKNOWN
 from recon.mapping import integrate_scan
-from services.common import map_grid, now_ns, scenario_of
+from services.common import Lifecycle, map_grid, now_ns, scenario_of, sensor_model
 from sim.errors import SimError
 
 log = logging.getLogger(__name__)
@@ -24,6 +25,7 @@ class MapperNode:
         self.grid: np.ndarray | None = None
         self.version = 0
         self._last_seq = -1
+        self.lifecycle = Lifecycle(bus, keys, "mapper")
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
                       bus.declare_queryable(keys.map_snapshot, self.snapshot)]
 
@@ -36,6 +38,20 @@ class MapperNode:
             log.error("cannot read the mission: %s", exc)
             return
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
+        self._warm_up(spec)
+        self.lifecycle.activate()
+
+    def _warm_up(self, spec: MissionSpec) -> None:
+        """Run the scan path once on a scratch grid before going active: the first integration and encoding of
+        a process pay one-off costs (allocator growth, first calls) that would otherwise land on scan 0."""
+        sensor = sensor_model(scenario_of(spec))
+        angles = np.linspace(-np.pi, np.pi, sensor.beams, endpoint=False)
+        scratch = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
+        x, y = self.spec.center_of(self.spec.rows // 2, self.spec.cols // 2)
+        for _ in range(3):
+            win = integrate_scan(scratch, self.spec, (float(x), float(y), 0.0), angles,
+                                 np.full(sensor.beams, np.inf), sensor.range_m)
+            encode(self._patch(scratch, win, 0))
 
     def _on_scan(self, key: str, scan: ScoutScan) -> None:
         if self.grid is None or scan.seq <= self._last_seq:
@@ -44,10 +60,12 @@ class MapperNode:
         win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
                              scan.ranges_m.astype(float), scan.range_max_m)
         self.version += 1
-        self.bus.publish(self.keys.map_patch, MapPatch(
-            mission=self.keys.name, stamp_ns=now_ns(), seq=scan.seq, version=self.version, row0=win.row0,
-            col0=win.col0, cells=self.grid[win.slices].copy(), rows=self.spec.rows, cols=self.spec.cols,
-            resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m))
+        self.bus.publish(self.keys.map_patch, self._patch(self.grid, win, scan.seq))
+
+    def _patch(self, grid: np.ndarray, win, seq: int) -> MapPatch:
+        return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), seq=seq, version=self.version, row0=win.row0,
+                        col0=win.col0, cells=grid[win.slices].copy(), rows=self.spec.rows, cols=self.spec.cols,
+                        resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)
 
     def snapshot(self) -> MapSnapshot | None:
         if self.grid is None:

@@ -12,7 +12,7 @@ from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MissionSpec, MissionStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents
 from recon.errors import ReconError
 from recon.planner import REASONS, Components, ScoutPlanner
-from services.common import MapMirror, now_ns, planner_config, robot_models, scenario_of, sensor_model, map_grid
+from services.common import Lifecycle, MapMirror, now_ns, planner_config, robot_models, scenario_of, sensor_model, map_grid
 from services.policy import make_policy
 from sim.errors import SimError
 
@@ -37,6 +37,7 @@ class PlannerNode:
         self.distance_m = 0.0
         self.path_xy: list[tuple[float, float]] = []
         self._decision_ms = 0.0
+        self.lifecycle = Lifecycle(bus, keys, "planner")
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
                       bus.subscribe(keys.map_patch, self._on_patch),
                       bus.subscribe(keys.worker_components, self._on_components)]
@@ -57,6 +58,11 @@ class PlannerNode:
             self._fail(f"cannot start the planner: {exc}")
             return
         self.mirror = MapMirror(self.bus, self.keys, self.planner.apply_patch)
+        # the state before the first scan (G_S = the start node): viewers show it at once, and the first
+        # iteration no longer pays for the first transfer on these keys
+        self._publish_graph("")
+        self._publish_status("running", "", 0, "")
+        self.lifecycle.activate()
 
     def _on_scan(self, key: str, scan: ScoutScan) -> None:
         if self.planner is None or self.done or scan.seq < self.seq:

@@ -11,7 +11,7 @@ from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MissionSpec, RouteStatus, ScoutGraph, WorkerComponents
 from recon.errors import ReconError
 from recon.validator import WorkerValidator
-from services.common import MapMirror, bridge_radius_m, map_grid, now_ns, robot_models, scenario_of
+from services.common import Lifecycle, MapMirror, bridge_radius_m, map_grid, now_ns, robot_models, scenario_of
 from sim.errors import SimError
 
 log = logging.getLogger(__name__)
@@ -23,6 +23,7 @@ class ValidatorNode:
         self.validator: WorkerValidator | None = None
         self.mirror: MapMirror | None = None
         self._pending: ScoutGraph | None = None
+        self.lifecycle = Lifecycle(bus, keys, "validator")
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.map_patch, self._on_patch),
                       bus.subscribe(keys.scout_graph, self._on_graph)]
 
@@ -40,6 +41,7 @@ class ValidatorNode:
             log.error("cannot start the validator: %s", exc)
             return
         self.mirror = MapMirror(self.bus, self.keys, self.validator.apply_patch)
+        self.lifecycle.activate()
 
     def _on_patch(self, key: str, patch: MapPatch) -> None:
         if self.mirror is not None:

@@ -14,7 +14,7 @@ from hypothesis.extra import numpy as hnp
 from protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
 from protocol.errors import DecodeError
 from protocol.messages import (MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
-                               RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
+                               NodeState, RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
 
 # ---------------------------------------------------------------- hypothesis strategies
 
@@ -128,10 +128,14 @@ def route_statuses(draw):
                        final=draw(st.booleans()))
 
 
+node_states = st.builds(NodeState, **common, service=st.sampled_from(["bridge", "mapper", "planner"]),
+                        state=st.sampled_from(NodeState.STATES))
+
+
 STRATEGIES = {MissionSpec: mission_specs, ScoutScan: scout_scans(), MapPatch: map_patches(),
               MapSnapshot: map_snapshots, ScoutGoal: scout_goals, ScoutGraph: scout_graphs(),
               WorkerComponents: worker_components(), RouteStatus: route_statuses(),
-              MissionStatus: mission_statuses}
+              MissionStatus: mission_statuses, NodeState: node_states}
 
 
 def test_a_strategy_for_every_message_type():

@@ -19,7 +19,7 @@ replace = dataclasses.replace
 def test_message_types_maps_every_tag_to_its_class():
     assert sorted(MESSAGE_TYPES) == sorted(f"sw.{name}/1" for name in (
         "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
-        "WorkerComponents", "RouteStatus", "MissionStatus"))
+        "WorkerComponents", "RouteStatus", "MissionStatus", "NodeState"))
     for tag, cls in MESSAGE_TYPES.items():
         assert cls.TYPE == tag
         assert tag == f"sw.{cls.__name__}/1"

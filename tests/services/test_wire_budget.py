@@ -7,7 +7,7 @@ import pytest
 
 from protocol.codec import encode
 from protocol.messages import MapPatch, MissionStatus, ScoutGoal, ScoutGraph, ScoutScan
-from services.wire_budget import BUDGET_LATENCY, Sample, WireReport, format_report, latencies, traffic
+from services.wire_budget import WARM_ITERATIONS, BUDGET_LATENCY, Sample, WireReport, format_report, latencies, traffic
 
 MS = 1_000_000                                          # ns per ms
 
@@ -62,8 +62,10 @@ def test_latencies_follow_their_definitions():
         sample("mission/status", status(1, t, 10.0), t), sample("scout/graph", graph(1, ""), t),
     ]
     got = latencies(samples)
-    assert list(got) == [BUDGET_LATENCY, "scan -> patch sent", "patch hop", "scan -> goal less decision",
+    warm = f"{BUDGET_LATENCY}, iterations >= {WARM_ITERATIONS}"
+    assert list(got) == [BUDGET_LATENCY, warm, "scan -> patch sent", "patch hop", "scan -> goal less decision",
                          "scan -> goal less decision with validator round trip"]
+    assert got[warm]["n"] == 0                                     # both samples are of the first iterations
     assert got[BUDGET_LATENCY] == pytest.approx({"n": 2, "p50": 4.0, "p99": 4.98, "max": 5.0})
     assert got["scan -> patch sent"] == pytest.approx({"n": 2, "p50": 1.5, "p99": 1.99, "max": 2.0})
     assert got["patch hop"] == pytest.approx({"n": 2, "p50": 2.5, "p99": 3.97, "max": 4.0})
