@@ -182,7 +182,7 @@ class ScoutGraph:
         x, y, fx, fy, yaw = x[ok], y[ok], fx[ok], fy[ok], yaw[ok]
         # greedy thinning in random order: a candidate conflicts with an earlier kept one it would duplicate
         conflict = (np.hypot(x[:, None] - x[None, :], y[:, None] - y[None, :]) < self.spacing_m) & \
-            (_angle(yaw[:, None] - yaw[None, :]) < self.sensor.fov_rad / 2)
+            self._same_view(yaw[:, None] - yaw[None, :])
         blocked = np.zeros(x.shape[0], dtype=bool)
         chosen: list[int] = []
         for i in range(x.shape[0]):                      # over at most 8 K candidates, not over cells
@@ -218,9 +218,15 @@ class ScoutGraph:
             return out
         cand = cKDTree(np.column_stack([x, y]), balanced_tree=False, compact_nodes=False)
         pairs = cand.sparse_distance_matrix(self._tree(), self.spacing_m * (1 - 1e-12), output_type="ndarray")
-        same_way = _angle(yaw[pairs["i"]] - self.poses[pairs["j"], 2]) < self.sensor.fov_rad / 2
+        same_way = self._same_view(yaw[pairs["i"]] - self.poses[pairs["j"], 2])
         out[pairs["i"][same_way]] = True
         return out
+
+    def _same_view(self, delta_yaw: np.ndarray) -> np.ndarray:
+        """Two headings look the same way: within half the field of view, or always for a full-circle sensor."""
+        if self.sensor.fov_rad >= 2 * math.pi - 1e-9:
+            return np.ones(np.shape(delta_yaw), dtype=bool)
+        return _angle(delta_yaw) < self.sensor.fov_rad / 2
 
     def _tree(self) -> cKDTree:
         """A k-d tree of the node positions, rebuilt only after nodes were added."""

@@ -211,3 +211,32 @@ def test_pending_edges_are_retried_when_their_area_is_observed():
     assert unknown_pairs & now_free == unknown_pairs          # the blob was the only unknown on those segments
     assert unknown_pairs <= _edge_set(sg)
     assert new == list(range(n_before, len(sg)))
+
+
+def test_redundancy_checks_every_node_within_the_spacing_and_its_heading():
+    sector = SensorModel(range_m=3.0, fov_rad=math.pi / 2, beams=30)
+    sg = ScoutGraph(SPEC, MASKS, sector, spacing_m=SPACING_M, candidates_per_update=6, rng=np.random.default_rng(0))
+    for k in range(10):                                   # ten nodes around (3, 3) looking west, nearest first
+        sg.add_node((3.0 + 0.05 * (k + 1), 3.0, math.pi))
+    sg.add_node((3.0 + 0.7, 3.0, 0.1))                    # the eleventh nearest looks east
+    x, y = np.array([3.0, 3.0, 5.5]), np.array([3.0, 3.0, 5.5])
+    yaw = np.array([0.0, math.pi / 2 + 0.3, 0.0])
+    # east: the far east-looking node makes it redundant; north-ish: no node looks within 45 deg of it;
+    # far away: nothing within the spacing
+    np.testing.assert_array_equal(sg._redundant(x, y, yaw), [True, False, False])
+    full = ScoutGraph(SPEC, MASKS, SENSOR, spacing_m=SPACING_M, candidates_per_update=6,
+                      rng=np.random.default_rng(0))
+    full.add_node((3.5, 3.0, math.pi))
+    # a full-circle sensor: any node within the spacing, whatever it faces
+    np.testing.assert_array_equal(full._redundant(x, y, yaw), [True, True, False])
+
+
+def test_the_first_non_redundant_candidates_keep_the_random_order():
+    sg = _graph()
+    sg.add_node((1.0, 1.0, 0.0))
+    x = np.array([1.1, 4.0, 1.2, 5.0, 3.0])
+    y = np.full(5, 1.0)
+    order = np.array([4, 0, 3, 2, 1])
+    # 0 and 2 lie within the spacing of the node; the others keep their order in the permutation
+    np.testing.assert_array_equal(sg._first_not_redundant(x, y, np.zeros(5), order, 2), [4, 3])
+    np.testing.assert_array_equal(sg._first_not_redundant(x, y, np.zeros(5), order, 9), [4, 3, 1])
