@@ -9,37 +9,17 @@ a missing, unreadable or non-MCAP file, a bad key expression or Zenoh flag is a 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
 import logging
 import sys
 from pathlib import Path
 
 from protocol.errors import KeyExprError
-from protocol.keys import DEFAULT_MISSION
-from protocol.session import ConfigError, add_zenoh_arguments
+from protocol.session import ConfigError
 
 __all__ = ["register"]
 
 #: Logger of the recorder tools; ``record`` and ``replay`` show its progress lines by default.
 _RECORDER_LOGGER = "services.recorder"
-
-
-def _non_negative(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
-    return value
-
-
-def _positive(text: str) -> float:
-    value = _non_negative(text)
-    if value == 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return value
 
 
 def _user_error(message: str) -> int:
@@ -115,19 +95,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _recover(args: argparse.Namespace) -> int:
-    from services.recorder import recover
+    from services.recorder.__main__ import run_recover
     try:
-        counts = recover(args.src, args.dst, overwrite=args.overwrite)
+        return run_recover(args)
     except ValueError as exc:                     # source and destination are the same file
         return _user_error(str(exc))
-    if args.json:
-        print(json.dumps(dataclasses.asdict(counts)))
-        return 0
-    how = f"source truncated: {counts.reason}" if counts.truncated else "source was complete"
-    print(f"recovered {counts.messages} messages on {counts.channels} channels into {args.dst} ({how})")
-    if counts.orphans:
-        print(f"skipped {counts.orphans} messages of channels never defined", file=sys.stderr)
-    return 0
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
@@ -139,32 +111,14 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 def register(sub, commands: dict) -> None:
     """Add ``record``, ``replay``, ``info``, ``plot`` and ``recover`` to the ``scoutworker`` sub-parsers."""
-    p = sub.add_parser("record", help="record key expressions over Zenoh to MCAP, like ros2 bag record")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.mcap", help="output file (stem when split)")
-    p.add_argument("--keys", nargs="+", metavar="EXPR", help="key expressions (default: sw/<mission>/**)")
-    p.add_argument("--mission", default=DEFAULT_MISSION, help="mission name (key prefix sw/<mission>)")
-    p.add_argument("--max-size", type=_positive, metavar="MB",
-                   help="split into FILE_0.mcap, FILE_1.mcap, ... at this size (10^6 bytes)")
-    p.add_argument("--max-duration", type=_positive, metavar="S", help="split when a file spans S seconds")
-    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    add_zenoh_arguments(p)
+    from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
+                                       add_replay_arguments)
+
+    add_record_arguments(sub.add_parser("record", help="record key expressions over Zenoh to MCAP, like ros2 bag record"))
     commands["record"] = cmd_record
-
-    p = sub.add_parser("replay", help="republish a recording over Zenoh, like ros2 bag play")
-    p.add_argument("path", metavar="FILE.mcap", help="recording file or split stem")
-    p.add_argument("--rate", type=_non_negative, default=1.0, help="time scale (0: as fast as possible)")
-    p.add_argument("--keys", nargs="+", metavar="EXPR", help="only replay keys matching these expressions")
-    p.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
-    p.add_argument("--start-offset", type=_non_negative, default=0.0, metavar="S",
-                   help="skip the first S seconds of the recording")
-    p.add_argument("--delay", type=_non_negative, default=0.5, metavar="S",
-                   help="wait S seconds after connecting so subscribers are discovered")
-    add_zenoh_arguments(p)
+    add_replay_arguments(sub.add_parser("replay", help="republish a recording over Zenoh, like ros2 bag play"))
     commands["replay"] = cmd_replay
-
-    p = sub.add_parser("info", help="channels, types, counts and duration of recordings, like ros2 bag info")
-    p.add_argument("paths", nargs="+", metavar="FILE.mcap", help="recording files or split stems")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    add_info_arguments(sub.add_parser("info", help="channels, types, counts and duration of recordings, like ros2 bag info"))
     commands["info"] = cmd_info
 
     p = sub.add_parser("plot", help="draw the mission picture (PNG) from a recording alone")
@@ -174,9 +128,5 @@ def register(sub, commands: dict) -> None:
     p.add_argument("--title", default=None, help="replace the first title line")
     commands["plot"] = cmd_plot
 
-    p = sub.add_parser("recover", help="rebuild a recording whose recorder was killed")
-    p.add_argument("src", metavar="BROKEN.mcap", help="damaged recording")
-    p.add_argument("dst", metavar="FIXED.mcap", help="new, complete recording")
-    p.add_argument("--overwrite", action="store_true", help="replace FIXED.mcap if it exists")
-    p.add_argument("--json", action="store_true", help="print the counts as JSON")
+    add_recover_arguments(sub.add_parser("recover", help="rebuild a recording whose recorder was killed"))
     commands["recover"] = cmd_recover

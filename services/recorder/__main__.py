@@ -26,9 +26,11 @@ from typing import Sequence
 import zenoh
 
 from protocol.errors import KeyExprError
-from protocol.keys import DEFAULT_MISSION, MissionKeys
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from protocol.keys import MissionKeys
+from protocol.session import ConfigError, config_from_args
 from protocol.zenoh_bus import ZenohBus
+from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
+                                   add_replay_arguments)
 from services.recorder.info import format_info, info
 from services.recorder.record import Recorder, RecorderError, recording_files
 from services.recorder.recover import recover
@@ -49,38 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--log-level", default="INFO",
                         choices=("DEBUG", "INFO", "WARNING", "ERROR"), help="Logging level.")
     sub = parser.add_subparsers(dest="command", metavar="{record,info,replay,recover}")
-
-    rec = sub.add_parser("record", help="Record key expressions to MCAP (default command).")
-    rec.add_argument("-o", "--output", required=True, metavar="FILE", help="Output .mcap file.")
-    rec.add_argument("--keys", nargs="+", metavar="EXPR",
-                     help="Key expressions to record (default: sw/<mission>/**).")
-    rec.add_argument("--mission", default=DEFAULT_MISSION, help="Mission name.")
-    rec.add_argument("--max-size", type=float, metavar="MB",
-                     help="Split into FILE_0.mcap, FILE_1.mcap... at this size (10^6 bytes).")
-    rec.add_argument("--max-duration", type=float, metavar="S",
-                     help="Split when a file spans this many seconds.")
-    rec.add_argument("--overwrite", action="store_true", help="Replace existing output files.")
-    add_zenoh_arguments(rec)
-
-    inf = sub.add_parser("info", help="Describe recordings.")
-    inf.add_argument("paths", nargs="+", metavar="FILE", help="Recording files or split stems.")
-    inf.add_argument("--json", action="store_true", help="Print JSON instead of text.")
-
-    rep = sub.add_parser("replay", help="Republish a recording over Zenoh.")
-    rep.add_argument("path", metavar="FILE", help="Recording file or split stem.")
-    rep.add_argument("--rate", type=float, default=1.0, help="Time scale; 0 = as fast as possible.")
-    rep.add_argument("--keys", nargs="+", metavar="EXPR", help="Only replay matching keys.")
-    rep.add_argument("--loop", action="store_true", help="Start over at the end.")
-    rep.add_argument("--start-offset", type=float, default=0.0, metavar="S",
-                     help="Skip the first S seconds.")
-    rep.add_argument("--delay", type=float, default=0.5, metavar="S",
-                     help="Wait S seconds after connecting so subscribers are discovered.")
-    add_zenoh_arguments(rep)
-
-    rcv = sub.add_parser("recover", help="Rebuild a file whose recorder was killed.")
-    rcv.add_argument("src", metavar="SRC", help="Damaged recording.")
-    rcv.add_argument("dst", metavar="DST", help="New, complete recording.")
-    rcv.add_argument("--overwrite", action="store_true", help="Replace DST if it exists.")
+    add_record_arguments(sub.add_parser("record", help="record key expressions to MCAP (default command)"))
+    add_info_arguments(sub.add_parser("info", help="describe recordings"))
+    add_replay_arguments(sub.add_parser("replay", help="republish a recording over Zenoh"))
+    add_recover_arguments(sub.add_parser("recover", help="rebuild a file whose recorder was killed"))
     return parser
 
 
@@ -140,9 +114,15 @@ def run_replay(args: argparse.Namespace) -> int:
 
 
 def run_recover(args: argparse.Namespace) -> int:
-    """Rebuild ``dst`` from ``src`` and print what was recovered."""
+    """Rebuild ``dst`` from ``src`` and say what was recovered (``--json``: the counts as JSON)."""
     counts = recover(args.src, args.dst, overwrite=args.overwrite)
-    print(json.dumps(dataclasses.asdict(counts)))
+    if args.json:
+        print(json.dumps(dataclasses.asdict(counts)))
+        return 0
+    how = f"source truncated: {counts.reason}" if counts.truncated else "source was complete"
+    print(f"recovered {counts.messages} messages on {counts.channels} channels into {args.dst} ({how})")
+    if counts.orphans:
+        print(f"skipped {counts.orphans} messages of channels never defined", file=sys.stderr)
     return 0
 
 

@@ -361,8 +361,10 @@ def test_cli_info_recover_and_config_error(tmp_path, capsys):
     write_fixture(path)
     assert main(["info", str(path), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)[0]["message_count"] == 5
-    assert main(["recover", str(path), str(tmp_path / "copy.mcap")]) == 0
+    assert main(["recover", str(path), str(tmp_path / "copy.mcap"), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["messages"] == 5
+    assert main(["recover", str(path), str(tmp_path / "copy2.mcap")]) == 0
+    assert "recovered 5 messages" in capsys.readouterr().out
     assert main(["info", str(tmp_path / "missing.mcap")]) == 1
     with pytest.raises(SystemExit) as exit_info:
         main(["-o", str(tmp_path / "x.mcap"), "--connect", "bogus"])
