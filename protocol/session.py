@@ -84,6 +84,20 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
         action="store_false",
         help="Disable multicast scouting (the default).",
     )
+    shm = group.add_mutually_exclusive_group()
+    shm.add_argument(
+        "--shared-memory",
+        dest="shared_memory",
+        action="store_true",
+        default=False,
+        help="Enable Zenoh's shared-memory transport (off by default: see make_config).",
+    )
+    shm.add_argument(
+        "--no-shared-memory",
+        dest="shared_memory",
+        action="store_false",
+        help="Disable Zenoh's shared-memory transport (the default).",
+    )
     return parser
 
 
@@ -101,6 +115,7 @@ def config_from_args(args: argparse.Namespace) -> zenoh.Config:
         listen=getattr(args, "listen", None),
         config_file=getattr(args, "config", None),
         multicast_scouting=bool(getattr(args, "multicast_scouting", False)),
+        shared_memory=bool(getattr(args, "shared_memory", False)),
     )
 
 
@@ -111,11 +126,15 @@ def make_config(
     listen: Sequence[str] | None = None,
     config_file: str | Path | None = None,
     multicast_scouting: bool = False,
+    shared_memory: bool = False,
 ) -> zenoh.Config:
     """Build a :class:`zenoh.Config` from plain values (the programmatic twin of the flags).
 
     ``connect`` / ``listen`` of ``None`` keep the file's (or Zenoh's default) endpoints; an
-    explicit list replaces them.
+    explicit list replaces them. Zenoh's shared-memory transport (on by default in zenoh 1.x for
+    payloads over 3072 bytes) is off unless ``shared_memory``: its first uses in a session cost
+    5-11 ms per message (``python -m services.zenoh_ping`` vs ``--no-shm``), which lands on the
+    first scans and patches of a mission, and between robot and base station it is never used.
     """
     conf = _load_file(config_file) if config_file is not None else zenoh.Config()
     if mode is not None:
@@ -127,6 +146,7 @@ def make_config(
     if listen is not None:
         _insert(conf, "listen/endpoints", [validate_endpoint(e, "listen") for e in listen])
     _insert(conf, "scouting/multicast/enabled", bool(multicast_scouting))
+    _insert(conf, "transport/shared_memory/enabled", bool(shared_memory))
     return conf
 
 

@@ -12,20 +12,21 @@ stamps of different processes compare directly. What is printed:
     ``run_zenoh_mission``'s with every process already up (start-up excluded on both sides). Budget: the Zenoh
     time is at most 1.5 x the in-process time.
 ``bytes``
-    msgpack payload bytes received per key by a raw subscriber on ``sw/<mission>/**`` in this process (Zenoh
-    framing and TCP/IP headers excluded), total and per mission iteration, with message counts.
+    msgpack payload bytes received per key by a probe subscriber on ``sw/<mission>/**`` (Zenoh framing and TCP/IP
+    headers excluded), total and per mission iteration, with message counts. The probe is a process of its own
+    that only stamps and keeps what it receives.
 ``scan -> patch at planner`` (the latency budget: p99 < 10 ms)
-    Receive time of ``MapPatch[k]`` at this process's subscriber minus ``ScoutScan[k].stamp_ns``: the bridge
-    sends scan k, it crosses the router to the mapper, the mapper integrates it and sends patch k, which crosses
-    the router to a subscriber. This process stands in for the planner: it is a client of the same router, so
-    the patch takes the planner's path (mapper -> router -> subscriber). Includes the mapper's scan integration.
+    Receive time of ``MapPatch[k]`` at the probe minus ``ScoutScan[k].stamp_ns``: the bridge sends scan k, it
+    crosses the router to the mapper, the mapper integrates it and sends patch k, which crosses the router to a
+    subscriber. The probe stands in for the planner: it is a client of the same router, so the patch takes the
+    planner's path (mapper -> router -> subscriber). Includes the mapper's scan integration.
 ``scan -> patch at planner, iterations >= 4``
-    The same without the first four iterations, which carry one-off costs of each process's first transfers;
-    for information, the budget applies to the line above.
+    The same without the first four iterations (the start of every process's traffic); for information, the
+    budget applies to the line above.
 ``scan -> patch sent``
     ``MapPatch[k].stamp_ns - ScoutScan[k].stamp_ns``: scan transit to the mapper plus its integration.
 ``patch hop``
-    Receive time at this process's subscriber minus ``MapPatch[k].stamp_ns``: the last hop alone.
+    Receive time at the probe minus ``MapPatch[k].stamp_ns``: the last hop alone.
 ``scan -> goal less decision``
     ``ScoutGoal[k].stamp_ns - ScoutScan[k].stamp_ns - MissionStatus[k].decision_ms``: from the bridge sending
     scan k until the planner sends goal k, less the planner's decision time (observe + decide). Besides the
@@ -33,8 +34,8 @@ stamps of different processes compare directly. What is printed:
     bookkeeping). Iterations whose goal also waited for the validator (a ScoutGraph k with ``request ==
     "components"``) are reported apart, as ``... with validator round trip``.
 
-The raw subscriber makes the router forward every message once more than a mission alone needs; the figures
-include that small extra load. ``--check`` exits 1 when a budget is exceeded (no test asserts timings).
+The probe makes the router forward every message once more than a mission alone needs; the figures include
+that small extra load. ``--check`` exits 1 when a budget is exceeded (no test asserts timings).
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ WARM_ITERATIONS = 4
 
 @dataclass(frozen=True)
 class Sample:
-    """One payload seen by the raw subscriber: its key, size [bytes], receive time [ns] and bytes."""
+    """One payload seen by the probe: its key, size [bytes], receive time [ns] and bytes."""
 
     key: str
     size: int
@@ -169,8 +170,26 @@ def latencies(samples: Sequence[Sample]) -> dict[str, dict[str, float]]:
 
 
 
+def _probe(endpoint: str, key_expr: str, ready, stop, out) -> None:
+    """The stand-in planner: a process of its own that only stamps and keeps what it receives (decoding waits
+    until the mission is over), so no other work in the process delays a receive stamp."""
+    import zenoh
+
+    from protocol.session import make_config
+
+    got: list[tuple[str, bytes, int]] = []
+    with zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+        session.declare_subscriber(key_expr, lambda s: got.append((str(s.key_expr), bytes(s.payload), time.time_ns())))
+        ready.set()
+        stop.wait()
+        time.sleep(0.2)                                   # the last samples still in flight
+    out.put(got)
+
+
 def _zenoh_mission(scenario, *, method: str, seed: int, endpoint: str,
                    logs: io.StringIO) -> tuple[dict, list[Sample]]:
+    import multiprocessing as mp
+
     import zenoh
 
     from deploy.launcher import Launcher
@@ -181,19 +200,24 @@ def _zenoh_mission(scenario, *, method: str, seed: int, endpoint: str,
     from services.cli_services import run_zenoh_mission
 
     keys = MissionKeys(MISSION)
-    samples: list[Sample] = []
+    ctx = mp.get_context("spawn")
+    ready, stop, out = ctx.Event(), ctx.Event(), ctx.Queue()
     launcher = Launcher(load_manifest(LOCAL_MANIFEST), endpoint=endpoint, mission=MISSION, output=logs)
     with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+        probe = ctx.Process(target=_probe, args=(endpoint, keys.all, ready, stop, out), daemon=True)
+        probe.start()
         bus = ZenohBus(session)
         try:
-            # Raw: only sizes and receive times here; decoding waits until the mission is over.
-            bus.subscribe_raw(keys.all, lambda key, data, rx_ns: samples.append(Sample(key, len(data), rx_ns, data)))
+            if not ready.wait(30):
+                raise RuntimeError("the probe process did not start")
             result = run_zenoh_mission(bus, scenario, method=method, seed=seed, mission=MISSION, wait_s=30.0,
                                        timeout_s=300.0)
-            bus.spin_once(0.2)                           # the last samples still in the inbox
         finally:
+            stop.set()
+            got = out.get(timeout=30)
+            probe.join(10)
             bus.close()
-    return result, samples
+    return result, [Sample(key, len(data), rx_ns, data) for key, data, rx_ns in got]
 
 
 def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours", seed: int = 0,

@@ -7,8 +7,9 @@ Starts a router, a subscriber client and a publisher client as three processes o
 waits a second for discovery, then publishes ``--messages`` payloads of ``--size`` bytes every ``--period``
 seconds. ``--warm-up N`` first publishes N payloads of the same size that the subscriber recognises and ignores.
 Printed per message: how long ``put`` took in the publisher and the latency from before ``put`` to the
-subscriber's callback [ms]. It isolates the one-off cost of a session's first publications, which shows in the
-first iterations of ``python -m services.wire_budget``.
+subscriber's callback [ms]. With zenoh's default configuration (shared memory on, used for payloads over 3072
+bytes) one of the first two 3 kB messages takes 5-6 ms to ``put`` and arrives 9-11 ms late; ``--no-shm`` (our
+services' setting, see ``protocol.session.make_config``) removes that.
 """
 
 from __future__ import annotations
@@ -24,14 +25,18 @@ KEY = "sw/ping/probe"
 _STAMP = struct.Struct("<q")            # ns since the epoch; 0 marks a warm-up payload
 
 
-def _router(endpoint: str, ready, stop) -> None:
+def _config(shm: bool, **kw):
+    return make_config(shared_memory=shm, **kw)
+
+
+def _router(endpoint: str, shm: bool, ready, stop) -> None:
     import zenoh
-    with zenoh.open(make_config(mode="router", listen=[endpoint])):
+    with zenoh.open(_config(shm, mode="router", listen=[endpoint])):
         ready.set()
         stop.wait()
 
 
-def _subscriber(endpoint: str, ready, stop, out) -> None:
+def _subscriber(endpoint: str, shm: bool, ready, stop, out) -> None:
     import zenoh
     got: list[float] = []
 
@@ -41,7 +46,7 @@ def _subscriber(endpoint: str, ready, stop, out) -> None:
         if stamp:
             got.append((time.time_ns() - stamp) / 1e6)
 
-    with zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+    with zenoh.open(_config(shm, mode="client", connect=[endpoint])) as session:
         session.declare_subscriber(KEY, on_sample)
         ready.set()
         stop.wait()
@@ -50,7 +55,7 @@ def _subscriber(endpoint: str, ready, stop, out) -> None:
 
 def _publisher(endpoint: str, args, out) -> None:
     import zenoh
-    with zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+    with zenoh.open(_config(args.shm, mode="client", connect=[endpoint])) as session:
         pub = session.declare_publisher(KEY, congestion_control=zenoh.CongestionControl.BLOCK,
                                         reliability=zenoh.Reliability.RELIABLE)
         for _ in range(args.warm_up):
@@ -72,10 +77,10 @@ def run_once(args) -> tuple[list[float], list[float]]:
     endpoint = free_tcp_endpoint()
     stop, r_ready, s_ready = ctx.Event(), ctx.Event(), ctx.Event()
     sub_out, pub_out = ctx.Queue(), ctx.Queue()
-    router = ctx.Process(target=_router, args=(endpoint, r_ready, stop))
+    router = ctx.Process(target=_router, args=(endpoint, args.shm, r_ready, stop))
     router.start()
     r_ready.wait(10)
-    sub = ctx.Process(target=_subscriber, args=(endpoint, s_ready, stop, sub_out))
+    sub = ctx.Process(target=_subscriber, args=(endpoint, args.shm, s_ready, stop, sub_out))
     sub.start()
     s_ready.wait(10)
     pub = ctx.Process(target=_publisher, args=(endpoint, args, pub_out))
@@ -96,6 +101,8 @@ def main(argv=None) -> int:
     ap.add_argument("--warm-up", type=int, default=0, help="ignored payloads published first")
     ap.add_argument("--period", type=float, default=0.03, help="seconds between messages")
     ap.add_argument("--repeat", type=int, default=3, help="sessions, each with fresh processes")
+    ap.add_argument("--no-shm", dest="shm", action="store_false",
+                    help="turn off zenoh's shared-memory transport in all three (zenoh's default is on, ours off)")
     args = ap.parse_args(argv)
     for i in range(args.repeat):
         puts, lat = run_once(args)

@@ -287,6 +287,14 @@ def test_multicast_scouting_off_unless_asked():
         "scouting/multicast/enabled") == "true"
 
 
+def test_shared_memory_off_unless_asked():
+    # zenoh's own default is on; ours is off (its first uses delay a session's first 3 kB messages)
+    assert zenoh.Config().get_json("transport/shared_memory/enabled") == "true"
+    assert config_from_args(parse()).get_json("transport/shared_memory/enabled") == "false"
+    assert config_from_args(parse("--no-shared-memory")).get_json("transport/shared_memory/enabled") == "false"
+    assert config_from_args(parse("--shared-memory")).get_json("transport/shared_memory/enabled") == "true"
+
+
 @pytest.mark.parametrize("flag, endpoint, message", [
     ("--connect", "localhost", "invalid --connect endpoint 'localhost': expected "
      "<protocol>/<address>[?<metadata>][#<config>], e.g. tcp/127.0.0.1:7447"),
