@@ -70,35 +70,18 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     group.add_argument(
         "--config", "-c", metavar="FILE.json5", default=None, help="Zenoh configuration file."
     )
-    scouting = group.add_mutually_exclusive_group()
-    scouting.add_argument(
-        "--multicast-scouting",
-        dest="multicast_scouting",
-        action="store_true",
-        default=False,
-        help="Enable multicast scouting (off by default: use explicit endpoints).",
-    )
-    scouting.add_argument(
-        "--no-multicast-scouting",
-        dest="multicast_scouting",
-        action="store_false",
-        help="Disable multicast scouting (the default).",
-    )
-    shm = group.add_mutually_exclusive_group()
-    shm.add_argument(
-        "--shared-memory",
-        dest="shared_memory",
-        action="store_true",
-        default=False,
-        help="Enable Zenoh's shared-memory transport (off by default: see make_config).",
-    )
-    shm.add_argument(
-        "--no-shared-memory",
-        dest="shared_memory",
-        action="store_false",
-        help="Disable Zenoh's shared-memory transport (the default).",
-    )
+    _on_off(group, "multicast-scouting", "multicast scouting", "use explicit endpoints")
+    _on_off(group, "shared-memory", "Zenoh's shared-memory transport", "its first uses delay a session's first 3 kB messages")
     return parser
+
+
+def _on_off(group, name: str, what: str, why_off: str) -> None:
+    """``--NAME`` / ``--no-NAME`` flags of a feature that is off by default (``dest`` NAME with underscores)."""
+    dest = name.replace("-", "_")
+    pair = group.add_mutually_exclusive_group()
+    pair.add_argument(f"--{name}", dest=dest, action="store_true", default=False,
+                      help=f"Enable {what} (off by default: {why_off}).")
+    pair.add_argument(f"--no-{name}", dest=dest, action="store_false", help=f"Disable {what} (the default).")
 
 
 def config_from_args(args: argparse.Namespace) -> zenoh.Config:
