@@ -71,7 +71,8 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
         "--config", "-c", metavar="FILE.json5", default=None, help="Zenoh configuration file."
     )
     _on_off(group, "multicast-scouting", "multicast scouting", "use explicit endpoints")
-    _on_off(group, "shared-memory", "Zenoh's shared-memory transport", "its first uses delay a session's first 3 kB messages")
+    _on_off(group, "shared-memory", "Zenoh's shared-memory transport",
+            "its first uses delay a session's first 3 kB messages")
     return parser
 
 
