@@ -70,8 +70,8 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     information and gets 0 whatever its distance to U (otherwise the Euclidean tier would send the scout to
     viewpoints that cannot reveal anything). With ``U`` empty every gain is 0. ``coverage_tier=False`` disables the
     route-coverage tier (Phase 2, whose targets are frontier cells). ``with_tier=True`` also returns each node's
-    tier (3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain) and d_min [m]. ``facing_range_m`` bounds
-    how far a frontier may be from a target to face it.
+    tier (3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain) and d_min [m].
+    ``facing_range_m`` bounds how far a frontier may be from a target to face it.
     """
     if targets_flat.size == 0 or n_nodes == 0:
         zero = np.zeros(n_nodes)

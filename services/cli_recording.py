@@ -114,11 +114,13 @@ def register(sub, commands: dict) -> None:
     from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
                                        add_replay_arguments)
 
-    add_record_arguments(sub.add_parser("record", help="record key expressions over Zenoh to MCAP, like ros2 bag record"))
+    add_record_arguments(sub.add_parser("record",
+                                        help="record key expressions over Zenoh to MCAP, like ros2 bag record"))
     commands["record"] = cmd_record
     add_replay_arguments(sub.add_parser("replay", help="republish a recording over Zenoh, like ros2 bag play"))
     commands["replay"] = cmd_replay
-    add_info_arguments(sub.add_parser("info", help="channels, types, counts and duration of recordings, like ros2 bag info"))
+    add_info_arguments(sub.add_parser("info",
+                                      help="channels, types, counts and duration of recordings, like ros2 bag info"))
     commands["info"] = cmd_info
 
     p = sub.add_parser("plot", help="draw the mission picture (PNG) from a recording alone")

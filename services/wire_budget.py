@@ -54,8 +54,8 @@ from typing import Sequence
 import numpy as np
 from protocol.session import free_tcp_endpoint
 
-__all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WARM_ITERATIONS", "WALL_BUDGET_RATIO", "Sample", "WireReport", "format_report", "latencies",
-           "main", "measure", "traffic"]
+__all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WARM_ITERATIONS", "WALL_BUDGET_RATIO", "Sample",
+           "WireReport", "format_report", "latencies", "main", "measure", "traffic"]
 
 log = logging.getLogger(__name__)
 
