@@ -118,9 +118,17 @@ def test_replayed_scans_reproduce_the_recorded_route_and_goals(scenario_path, tm
         with ZenohBus.open(client) as bus:
             gate = LockStepBus(bus)
             collector = MissionCollector(bus, K)
+            active: set[str] = set()
+            bus.subscribe(K.node_state, lambda key, st: active.add(st.service) if st.state == "active" else None)
             wait_for_services(bus, K, LIVE_SERVICES, timeout_s=30.0)
             assert bus.wait_for_subscribers(K.scan) and bus.wait_for_subscribers(K.mission)
-            replayed = replay(session_file, gate, rate=0.0, keys=(K.mission, K.scan))
+            # the mission first; the scans once every live service has set it up, as the bridge holds scan 0
+            replayed = replay(session_file, gate, rate=0.0, keys=(K.mission,))
+            deadline = time.monotonic() + 30.0
+            while not active >= set(LIVE_SERVICES):
+                assert time.monotonic() < deadline, f"live services active: {sorted(active)}\n{stop(procs)[-3000:]}"
+                bus.spin_once(0.05)
+            replayed += replay(session_file, gate, rate=0.0, keys=(K.scan,))
             deadline = time.monotonic() + 30.0
             while not collector.done and time.monotonic() < deadline:
                 bus.spin_once(0.05)
