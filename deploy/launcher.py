@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import IO, Sequence
 
 from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
-from protocol.session import ConfigError, add_zenoh_arguments, make_config, validate_endpoint
+from protocol.session import ConfigError, make_config, validate_endpoint
 
 __all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "loopback_of",
            "resolve_endpoints", "wait_for_port"]

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
@@ -148,9 +147,7 @@ class ScoutPlanner:
             return Decision("finish", reason="iteration_cap")
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
-            choice = self._select_with_resampling(
-                lambda: (lambda g: (g, 3 * (g > 0).astype(np.int64), np.full(g.shape, np.inf)))(
-                    self._exploration_gains()))
+            choice = self._select_with_resampling(self._exploration_gains)
             if choice is not None:
                 return choice
             self.phase = 2
@@ -186,11 +183,12 @@ class ScoutPlanner:
         self.graph.mark_visited(node_id)
         self.iterations += 1
 
-    def _exploration_gains(self) -> np.ndarray:
-        """Full exploration (APN-style): psi_v = |Vis(v) ∩ unknown|."""
+    def _exploration_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Full exploration (APN-style): psi_v = |Vis(v) ∩ unknown|, all in one tier, no distance to targets."""
         from .baselines import exploration_gains
         cells, owner = self.graph.vis_index()
-        return exploration_gains(self.grid, cells, owner, len(self.graph))
+        g = exploration_gains(self.grid, cells, owner, len(self.graph))
+        return g, 3 * (g > 0).astype(np.int64), np.full(g.shape, np.inf)
 
     def _select_with_resampling(self, gains_fn) -> Decision | None:
         """Select; when no candidate is left, first sample viewpoints near every frontier cell and try again.

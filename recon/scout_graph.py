@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import networkx as nx
 import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
@@ -53,18 +52,16 @@ class ScoutGraph:
         self.sample_radius_m = 0.5 * sensor.range_m
         self.candidates_per_update = int(candidates_per_update)
         self.rng = rng
-        self.graph = nx.Graph()
         self.poses = np.empty((0, 3))
         self.visited = np.empty(0, dtype=bool)
         self.vis: list[np.ndarray] = []
         self._pending: set[tuple[int, int]] = set()
-        self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), rows [: _n_edges]
+        self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), grown by doubling
         self._edge_w = np.empty(0)                         # their lengths [m]
-        self._edge_row: dict[tuple[int, int], int] = {}
+        self._edge_row: dict[tuple[int, int], int] = {}   # (u, v) -> its row; len() = |E_S|
         self._adjacency: csr_matrix | None = None
         self._kdtree: cKDTree | None = None
         self._tried: set[tuple[int, int]] = set()
-        self._vis_index: tuple[np.ndarray, np.ndarray] | None = None
         self._vis_matrix: csr_matrix | None = None
 
     # -- nodes -------------------------------------------------------------------------------------------------
@@ -77,9 +74,7 @@ class ScoutGraph:
         self.poses = np.vstack([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
         self.visited = np.append(self.visited, visited)
         self.vis.append(np.empty(0, dtype=np.int32))
-        self.graph.add_node(nid)
         self._adjacency = None
-        self._vis_index = None
         return nid
 
     def add_edge(self, u: int, v: int, weight_m: float | None = None) -> None:
@@ -95,19 +90,15 @@ class ScoutGraph:
                 self._edge_w = np.resize(self._edge_w, max(16, 2 * row))
             self._edges[row] = key
         self._edge_w[row] = weight_m
-        self.graph.add_edge(u, v, weight=weight_m)
         self._adjacency = None
 
     def mark_visited(self, nid: int) -> None:
         self.visited[nid] = True
 
     def vis_index(self) -> tuple[np.ndarray, np.ndarray]:
-        """All Vis(v) concatenated: (cells, owner node id), for gains computed with one bincount."""
-        if self._vis_index is None:
-            sizes = np.array([v.size for v in self.vis], dtype=np.int64)
-            cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int64)
-            self._vis_index = (cells, np.repeat(np.arange(len(self.vis)), sizes))
-        return self._vis_index
+        """All Vis(v) concatenated: (cells, owner node id), read off :meth:`vis_matrix`'s CSR arrays."""
+        m = self.vis_matrix()
+        return m.indices, np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
 
     def vis_matrix(self) -> csr_matrix:
         """Vis as a sparse (nodes x cells) 0/1 matrix: a gain summed over Vis(v) for every v is one product.
@@ -296,15 +287,13 @@ class ScoutGraph:
         informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
         for nid, cells in zip(ids, seen):
             self.vis[int(nid)] = cells[informative[cells]].astype(np.int32)   # flat indices < 2**31 cells
-        self._vis_index = None
         self._vis_matrix = None
 
     # -- queries -----------------------------------------------------------------------------------------------
     def distances_from(self, source: int) -> tuple[np.ndarray, np.ndarray]:
         """d*(v) [m] of every node from ``source`` (inf where unreachable) and the shortest-path predecessors
         (-9999 at the source and unreachable nodes): one Dijkstra over the CSR adjacency (scipy.sparse.csgraph)."""
-        dist, pred = dijkstra(self.adjacency(), directed=False, indices=source, return_predecessors=True)
-        return dist, pred
+        return dijkstra(self.adjacency(), directed=False, indices=source, return_predecessors=True)
 
     @staticmethod
     def path_to(pred: np.ndarray, target: int) -> list[int]:
@@ -319,7 +308,7 @@ class ScoutGraph:
         if self._adjacency is None:
             n = len(self)
             e = self.edges_array()
-            w = self._edge_w[: len(self._edge_row)]
+            w = self.edge_lengths_m()
             self._adjacency = csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
                                          shape=(n, n))
         return self._adjacency
@@ -333,13 +322,15 @@ class ScoutGraph:
             d = np.diff(pts, axis=0)
             out[:-1, 2] = np.arctan2(d[:, 1], d[:, 0])
         out[-1, 2] = self.poses[node_path[-1], 2]
-        if len(node_path) > 1:
-            out[0, 2] = out[0, 2]
         return out
 
     def edges_array(self) -> np.ndarray:
         """E_S as (e, 2) node ids (u < v), in the order the edges were added."""
         return self._edges[: len(self._edge_row)].copy()
+
+    def edge_lengths_m(self) -> np.ndarray:
+        """The length [m] of each edge of :meth:`edges_array`, in the same order."""
+        return self._edge_w[: len(self._edge_row)].copy()
 
 
 def _angle(delta):

@@ -173,7 +173,7 @@ def write_markdown(rows: list[SummaryRow], path: Path, *, command: str, wall_s: 
         "decision p95 is the mean over runs of each run's 95th-percentile decision time.",
         "urban_large stands in for the paper's CARLA-scale experiment.",
     ]
-    text = [f"# `scoutworker bench paper`\n", f"Command: `{command}`  \nWall time: {wall_s:.1f} s\n", table]
+    text = ["# `scoutworker bench paper`\n", f"Command: `{command}`  \nWall time: {wall_s:.1f} s\n", table]
     text += ["", *[f"- {n}" for n in notes], ""]
     text += [f"![{p.stem}]({p.as_posix()})" for p in figures]
     path.write_text("\n".join(text) + "\n")

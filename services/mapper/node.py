@@ -33,18 +33,18 @@ class MapperNode:
         if self.grid is not None:
             return
         try:
-            self.spec = map_grid(scenario_of(spec))
+            scenario = scenario_of(spec)
+            self.spec = map_grid(scenario)
         except SimError as exc:
             log.error("cannot read the mission: %s", exc)
             return
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
-        self._warm_up(spec)
+        self._warm_up(sensor_model(scenario))
         self.lifecycle.activate()
 
-    def _warm_up(self, spec: MissionSpec) -> None:
+    def _warm_up(self, sensor) -> None:
         """Run the scan path once on a scratch grid before going active: the first integration and encoding of
         a process pay one-off costs (allocator growth, first calls) that would otherwise land on scan 0."""
-        sensor = sensor_model(scenario_of(spec))
         angles = np.linspace(-np.pi, np.pi, sensor.beams, endpoint=False)
         scratch = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
         x, y = self.spec.center_of(self.spec.rows // 2, self.spec.cols // 2)

@@ -17,7 +17,6 @@ import argparse
 import dataclasses
 import json
 import logging
-import signal
 import sys
 import threading
 import time

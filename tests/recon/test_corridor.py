@@ -7,7 +7,7 @@ import pytest
 
 from recon.corridor import CorridorTargets, preferred_route, route_corridor, segment_corridors, turning_cells
 from recon.footprint import Disk, FootprintMasks, Rectangle
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
+from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
 
 
 def _cells(flat: np.ndarray, cols: int) -> set[tuple[int, int]]:

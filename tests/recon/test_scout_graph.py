@@ -53,7 +53,7 @@ def test_add_node_and_mark_visited():
     np.testing.assert_array_equal(sg.visited, [True, False])
     sg.mark_visited(1)
     np.testing.assert_array_equal(sg.visited, [True, True])
-    assert sorted(sg.graph.nodes) == [0, 1]
+    assert sg.adjacency().shape == (2, 2) and sg.adjacency().nnz == 0     # two nodes, no edge yet
     assert sg.vis[0].size == 0 and sg.edges_array().shape == (0, 2)
 
 
@@ -139,8 +139,8 @@ def test_update_edges_are_exactly_the_scout_safe_pairs_in_range():
     states = classify_segments(grid, SPEC, MASKS, xy[ends[:, 0]], xy[ends[:, 1]])
     assert _edge_set(sg) == {p for p, s in zip(pairs, states) if s == T_FREE}
     assert (states == T_OBSTRUCTED).any()             # the pillar blocks some pairs: the check is not vacuous
-    for u, v in sg.graph.edges:
-        assert sg.graph.edges[u, v]["weight"] == pytest.approx(math.hypot(*(xy[u] - xy[v])))
+    for (u, v), w in zip(sg.edges_array(), sg.edge_lengths_m()):
+        assert w == pytest.approx(math.hypot(*(xy[u] - xy[v])))
     assert sg.edge_radius_m == pytest.approx(3 * SPACING_M)
 
 
