@@ -110,6 +110,7 @@ class FootprintMasks:
         self.margin_m = self.resolution_m / 8 if margin_m is None else float(margin_m)
         self.sample_step_m = 2 * self.margin_m
         self.offsets, self.lengths = self._build()
+        self._flat: dict[int, np.ndarray] = {}
 
     @cached_property
     def rotation(self) -> "FootprintMasks":
@@ -201,6 +202,18 @@ class FootprintMasks:
         h = np.round(np.asarray(yaw_rad, dtype=float) / (2 * math.pi) * self.heading_bins).astype(np.int64)
         h %= self.heading_bins
         return row.astype(np.int64), col.astype(np.int64), h, sy, sx
+
+    @cached_property
+    def reach_cells(self) -> int:
+        """The largest row or column offset of any mask cell from the pose's cell."""
+        return int(np.abs(self.offsets).max())
+
+    def flat_offsets(self, cols: int) -> np.ndarray:
+        """The masks as flat offsets ``dr * cols + dc`` into a row-major grid of ``cols`` columns, (H, n, n, M)."""
+        held = self._flat.get(cols)
+        if held is None:
+            held = self._flat[cols] = self.offsets[..., 0].astype(np.int64) * cols + self.offsets[..., 1]
+        return held
 
     def cells(self, x_m, y_m, yaw_rad, origin_xy_m=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
         """Covered cells of N poses: (rows, cols), each (N, M) (padded rows repeat a covered cell)."""

@@ -62,7 +62,8 @@ def tiered_gain(coverage: np.ndarray, frontier: np.ndarray, d_min_m: np.ndarray,
 
 def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy: np.ndarray,
                     frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float, gamma: float,
-                    coverage_tier: bool = True, with_tier: bool = False, facing_range_m: float = np.inf):
+                    coverage_tier: bool = True, with_tier: bool = False, facing_range_m: float = np.inf,
+                    rows: np.ndarray | None = None, informative: np.ndarray | None = None):
     """psi(v; U) for every node at once.
 
     ``vis`` is the sparse (nodes x cells) matrix of the Vis(v) sets (:meth:`ScoutGraph.vis_matrix`), so every sum
@@ -72,10 +73,15 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     route-coverage tier (Phase 2, whose targets are frontier cells). ``with_tier=True`` also returns each node's
     tier (3 route coverage, 2 frontier visibility, 1 Euclidean distance, 0 no gain) and d_min [m].
     ``facing_range_m`` bounds how far a frontier may be from a target to face it.
+
+    ``rows`` scores only those rows of ``vis`` (``n_nodes`` of them, at ``node_xy``): the products still run over
+    the whole matrix, which is cheaper than copying a row subset out of it. ``informative`` is the node test
+    precomputed for every row of ``vis`` (:func:`informative_nodes`), shared by the gain evaluations of one decision.
     """
     if targets_flat.size == 0 or n_nodes == 0:
         zero = np.zeros(n_nodes)
         return (zero, np.zeros(n_nodes, dtype=np.int64), np.full(n_nodes, np.inf)) if with_tier else zero
+    pick = slice(None) if rows is None else rows
     size = spec.rows * spec.cols
     is_target = np.zeros(size, dtype=np.float32)
     is_target[targets_flat] = 1.0                                           # U
@@ -83,10 +89,10 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     weight = np.zeros(size, dtype=np.float32)
     weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat,
                                                     max_distance_m=facing_range_m, tree=tree)
-    informative_cell = (grid.reshape(-1) == UNKNOWN).astype(np.float32)     # informative: unknown ...
-    informative_cell[frontier_flat] = 1.0                                   # ... or frontier
-    cov = vis @ is_target if coverage_tier else np.zeros(n_nodes)
-    front, informative = vis @ weight, (vis @ informative_cell) > 0
+    if informative is None:
+        informative = informative_nodes(vis, informative_cells(grid, frontier_flat))
+    cov = (vis @ is_target)[pick] if coverage_tier else np.zeros(n_nodes)
+    front, informative = (vis @ weight)[pick], informative[pick]
     # d_min [m] from each node to its nearest target: the tree is in cell units with cell centres at integers
     ox, oy = spec.origin_xy_m
     node_rc = np.column_stack([(node_xy[:, 1] - oy) / spec.resolution_m - 0.5,
@@ -97,3 +103,15 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
         return psi
     tier = np.where(cov > 0, 3, np.where(front > 0, 2, 1))
     return psi, np.where(psi > 0, tier, 0), d_min
+
+
+def informative_cells(grid: np.ndarray, frontier_flat: np.ndarray) -> np.ndarray:
+    """1 where a cell is unknown or frontier, else 0 (float32, flat): what a viewpoint can still learn from."""
+    out = (grid.reshape(-1) == UNKNOWN).astype(np.float32)
+    out[frontier_flat] = 1.0
+    return out
+
+
+def informative_nodes(vis, cells_f32: np.ndarray) -> np.ndarray:
+    """Per row of ``vis``: does the viewpoint observe any informative cell (``cells_f32``, float32 0/1)?"""
+    return (vis @ cells_f32) > 0

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .footprint import Footprint, FootprintMasks
-from .gains import viewpoint_gains
+from .gains import informative_nodes, viewpoint_gains
 from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, unique_int
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
@@ -103,6 +103,10 @@ class ScoutPlanner:
         self.iterations = 0
         self.coverage = 0.0
         self.frontier = np.zeros(spec.shape, dtype=bool)
+        self.frontier_flat = np.empty(0, dtype=np.int64)   # flat indices of the frontier, as of the last observe
+        self.informative = np.ones(spec.rows * spec.cols, dtype=np.float32)   # 1: unknown or frontier cell
+        self._map_version = 0                               # bumped by every observe
+        self._informative_rows: tuple[object, int, np.ndarray] | None = None
         self.last_gains = np.zeros(0)
         self._p2 = _Phase2State()
         self._awaiting_components = False
@@ -129,10 +133,25 @@ class ScoutPlanner:
         self.frontier[grown.slices] = frontier_mask(self.grid[grown.slices])
         # frontier_mask on a sub-block treats its border as known: recompute the border rows/cols in context
         self._fix_frontier_border(grown)
+        # unknown cells change only inside the window, frontier cells only inside the grown one
+        self.informative.reshape(self.spec.shape)[grown.slices] = \
+            (self.grid[grown.slices] == UNKNOWN) | self.frontier[grown.slices]
+        self.frontier_flat = np.flatnonzero(self.frontier.reshape(-1))
+        self._map_version += 1
         new_occupied = np.concatenate(self._new_occupied) if self._new_occupied else np.empty(0, dtype=np.int64)
         from_free = np.concatenate(self._occupied_from_free) if self._occupied_from_free else np.empty(0, np.int64)
         self._new_occupied, self._occupied_from_free = [], []
-        self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free)
+        self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free,
+                          informative=self.informative)
+
+    def _informative_nodes(self) -> np.ndarray:
+        """Which nodes observe an informative cell now: one product per map version and graph, however many gain
+        evaluations a decision makes."""
+        m = self.graph.vis_matrix()
+        held = self._informative_rows
+        if held is None or held[0] is not m or held[1] != self._map_version:
+            held = self._informative_rows = (m, self._map_version, informative_nodes(m, self.informative))
+        return held[2]
 
     def _fix_frontier_border(self, win: Window) -> None:
         outer = win.padded(1, self.spec)
@@ -199,8 +218,9 @@ class ScoutPlanner:
         """
         choice = self._select(*gains_fn())
         if choice is None:
-            frontier = np.flatnonzero(self.frontier.reshape(-1))
-            if frontier.size and self.graph.resample_near(self.grid, self.clearance, frontier, self.frontier):
+            frontier = self.frontier_flat
+            if frontier.size and self.graph.resample_near(self.grid, self.clearance, frontier, self.frontier,
+                                                          informative=self.informative):
                 choice = self._select(*gains_fn())
         return choice
 
@@ -247,7 +267,8 @@ class ScoutPlanner:
             d, _ = cKDTree(visited).query(np.column_stack(self.spec.center_of(tr, tc)),
                                           distance_upper_bound=self.sensor.range_m)
             seeds = targets[np.isfinite(d)]
-            if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds, self.frontier):
+            if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds, self.frontier,
+                                                       informative=self.informative):
                 scored = self._gains_for(targets, coverage_tier=True)
         return scored
 
@@ -269,9 +290,9 @@ class ScoutPlanner:
         if targets.size == 0 or rows.size == 0:
             return psi, tier, d_min
         psi[rows], tier[rows], d_min[rows] = viewpoint_gains(
-            self.grid, self.spec, self.graph.vis_matrix()[rows], rows.size, self.graph.poses[rows, :2],
-            np.flatnonzero(self.frontier.reshape(-1)), targets, beta=self.config.beta, gamma=self.config.gamma,
-            coverage_tier=coverage_tier, with_tier=True, facing_range_m=self.sensor.range_m)
+            self.grid, self.spec, self.graph.vis_matrix(), rows.size, self.graph.poses[rows, :2], self.frontier_flat,
+            targets, beta=self.config.beta, gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True,
+            facing_range_m=self.sensor.range_m, rows=rows, informative=self._informative_nodes())
         return psi, tier, d_min
 
     # -- Phase 2 -----------------------------------------------------------------------------------------------
@@ -298,7 +319,7 @@ class ScoutPlanner:
             return self._covering_gains(self._goal_area_unknown(missing))
         groups = self._goal_groups(components)               # label -> vertex positions (k, 2), node ids
         active = list(dict.fromkeys(int(components.goal_labels[gi]) for gi in pair))
-        frontier_flat = np.flatnonzero(self.frontier.reshape(-1))
+        frontier_flat = self.frontier_flat
         front_of = {key: self._component_frontier(*groups[key], frontier_flat) for key in active}
         home = self._homes(components, groups)
         gains, tiers, d_min = np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)

@@ -55,6 +55,7 @@ class ScoutGraph:
         self.poses = np.empty((0, 3))
         self.visited = np.empty(0, dtype=bool)
         self.vis: list[np.ndarray] = []
+        self._vis_sizes = np.empty(0, dtype=np.int64)     # vis[v].size, kept beside vis
         self._pending: set[tuple[int, int]] = set()
         self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), grown by doubling
         self._edge_w = np.empty(0)                         # their lengths [m]
@@ -74,6 +75,7 @@ class ScoutGraph:
         self.poses = np.vstack([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
         self.visited = np.append(self.visited, visited)
         self.vis.append(np.empty(0, dtype=np.int32))
+        self._vis_sizes = np.append(self._vis_sizes, 0)
         self._adjacency = None
         return nid
 
@@ -106,9 +108,8 @@ class ScoutGraph:
         Built without sorting: each Vis(v) is already sorted and unique, so the CSR arrays are the concatenation.
         """
         if self._vis_matrix is None or self._vis_matrix.shape[0] != len(self.vis):
-            sizes = np.fromiter((v.size for v in self.vis), dtype=np.int64, count=len(self.vis))
             indptr = np.zeros(len(self.vis) + 1, dtype=np.int32)        # int32 indices: scipy needs no copy
-            np.cumsum(sizes, out=indptr[1:])
+            np.cumsum(self._vis_sizes, out=indptr[1:])
             cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int32)
             self._vis_matrix = csr_matrix((np.ones(cells.size, dtype=np.float32), cells, indptr),
                                           shape=(len(self.vis), self.spec.rows * self.spec.cols))
@@ -116,24 +117,26 @@ class ScoutGraph:
 
     # -- update ------------------------------------------------------------------------------------------------
     def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray,
-               new_occupied: np.ndarray | None = None, occupied_from_free: np.ndarray | None = None) -> list[int]:
+               new_occupied: np.ndarray | None = None, occupied_from_free: np.ndarray | None = None, *,
+               informative: np.ndarray | None = None) -> list[int]:
         """Bring G_S up to date after the map changed inside ``window``; returns the ids of new nodes.
 
         ``new_occupied`` (flat indices of cells that became occupied) lets the visibility refresh skip every node
         whose Vis(v) holds none of them: line of sight is blocked by occupied cells only, so Vis(v) changes only
         when a cell it sees becomes occupied. Without it every node in sensor range of the window is refreshed.
         A cell that was known free before it became occupied (``occupied_from_free``, a subset) may be missing
-        from the informative part we keep, so every node within sensor range of one is refreshed.
+        from the informative part we keep, so every node within sensor range of one is refreshed. ``informative``
+        (flat, nonzero where a cell is unknown or frontier) may be passed when the caller keeps it.
         """
         if window.empty:
             return []
         new_ids = self._sample_candidates(grid, clearance, window, frontier)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, frontier, window, new_ids, new_occupied, occupied_from_free)
+        self._refresh_visibility(grid, frontier, window, new_ids, new_occupied, occupied_from_free, informative)
         return new_ids
 
     def resample_near(self, grid: np.ndarray, clearance: ClearanceField, seeds_flat: np.ndarray,
-                      frontier: np.ndarray) -> list[int]:
+                      frontier: np.ndarray, *, informative: np.ndarray | None = None) -> list[int]:
         """Sample viewpoints near given cells (unresolved targets no candidate observes) and wire them in.
 
         Sampling near newly exposed frontiers alone can leave a target that every remaining candidate misses (its
@@ -148,7 +151,7 @@ class ScoutGraph:
         window = Window.bounding(rows, cols)
         new_ids = self._sample_candidates(grid, clearance, window, seeds)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, frontier, window, new_ids, np.empty(0, dtype=np.int64))
+        self._refresh_visibility(grid, frontier, window, new_ids, np.empty(0, dtype=np.int64), None, informative)
         return new_ids
 
     def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
@@ -261,16 +264,24 @@ class ScoutGraph:
                 self._pending.discard((u, v))
 
     def _refresh_visibility(self, grid, frontier, window: Window, new_ids: list[int], new_occupied=None,
-                            occupied_from_free=None) -> None:
+                            occupied_from_free=None, informative=None) -> None:
         r = self.sensor.range_m
         p = self.poses
         if new_occupied is not None:
-            hit = np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32)
-            hit[new_occupied] = 1.0
-            # nodes added since the matrix was built have an empty Vis yet (and are refreshed as new anyway)
-            held = self._vis_matrix if self._vis_matrix is not None else self.vis_matrix()
             near = np.zeros(len(self), dtype=bool)
-            near[: held.shape[0]] = (held @ hit) > 0
+            if new_occupied.size:
+                # nodes added since the matrix was built have an empty Vis yet (and are refreshed as new anyway)
+                held = self._vis_matrix if self._vis_matrix is not None else self.vis_matrix()
+                # Vis(v) holds cells within range of v only: test just the rows of nodes near the new cells
+                orow, ocol = np.divmod(new_occupied, self.spec.cols)
+                ox, oy = self.spec.center_of(orow, ocol)
+                q, grow = p[: held.shape[0]], r + 2 * self.spec.resolution_m
+                cand = np.flatnonzero((q[:, 0] >= ox.min() - grow) & (q[:, 0] <= ox.max() + grow) &
+                                      (q[:, 1] >= oy.min() - grow) & (q[:, 1] <= oy.max() + grow))
+                if cand.size:
+                    hit = np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32)
+                    hit[new_occupied] = 1.0
+                    near[cand] = (held[cand] @ hit) > 0
             if occupied_from_free is not None and occupied_from_free.size:
                 fr, fc = np.divmod(occupied_from_free, self.spec.cols)
                 d, _ = cKDTree(np.column_stack(self.spec.center_of(fr, fc))).query(p[:, :2], distance_upper_bound=r)
@@ -284,9 +295,12 @@ class ScoutGraph:
             return
         seen = visible_cells(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,
                              beams=self.sensor.beams)
-        informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
+        if informative is None:
+            informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
         for nid, cells in zip(ids, seen):
-            self.vis[int(nid)] = cells[informative[cells]].astype(np.int32)   # flat indices < 2**31 cells
+            kept = cells[informative[cells] != 0].astype(np.int32)            # flat indices < 2**31 cells
+            self.vis[int(nid)] = kept
+            self._vis_sizes[nid] = kept.size
         self._vis_matrix = None
 
     # -- queries -----------------------------------------------------------------------------------------------

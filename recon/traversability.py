@@ -95,17 +95,37 @@ def _shortcut(spec, masks, x, y, clearance) -> np.ndarray:
 
 
 def _classify_exact(grid, spec, masks, x, y, yaw) -> np.ndarray:
+    """T of each pose from its footprint mask: the worst cell decides (occupied > unknown > free).
+
+    Poses whose mask stays inside the grid read the cells with one flat gather; the few near the map edge, where
+    cells beyond the edge count as occupied, go through the bounds-checked path.
+    """
     out = np.empty(x.shape[0], dtype=np.uint8)
+    if not x.shape[0]:
+        return out
+    row, col, h, sy, sx = masks.bins(x, y, yaw, spec.origin_xy_m)
+    m = masks.reach_cells
+    interior = (row >= m) & (row < spec.rows - m) & (col >= m) & (col < spec.cols - m)
+    inner, edge = np.flatnonzero(interior), np.flatnonzero(~interior)
+    flat_grid, flat_off = grid.reshape(-1), masks.flat_offsets(spec.cols)
     step = max(1, _CHUNK // masks.offsets.shape[-2])
-    for s in range(0, x.shape[0], step):
-        rows, cols = masks.cells(x[s:s + step], y[s:s + step], yaw[s:s + step], spec.origin_xy_m)
-        inside = spec.in_bounds(rows, cols)
+    for s in range(0, inner.shape[0], step):           # chunks bound the (poses x cells) gather
+        i = inner[s:s + step]
+        vals = flat_grid[(row[i] * spec.cols + col[i])[:, None] + flat_off[h[i], sy[i], sx[i]]]
+        out[i] = _worst(vals.max(axis=1), vals.min(axis=1))
+    for s in range(0, edge.shape[0], step):
+        i = edge[s:s + step]
+        off = masks.offsets[h[i], sy[i], sx[i]]
+        rows, cols = row[i, None] + off[..., 0], col[i, None] + off[..., 1]
         vals = grid[np.clip(rows, 0, spec.rows - 1), np.clip(cols, 0, spec.cols - 1)]
-        vals = np.where(inside, vals, OCCUPIED)
-        obstructed = (vals == OCCUPIED).any(axis=1)
-        free = (vals == FREE).all(axis=1)
-        out[s:s + step] = np.where(obstructed, T_OBSTRUCTED, np.where(free, T_FREE, T_UNKNOWN))
+        vals = np.where(spec.in_bounds(rows, cols), vals, OCCUPIED)
+        out[i] = _worst(vals.max(axis=1), vals.min(axis=1))
     return out
+
+
+def _worst(high: np.ndarray, low: np.ndarray) -> np.ndarray:
+    """Class from the largest and smallest cell value under a footprint (-1 unknown, 0 free, 100 occupied)."""
+    return np.where(high == OCCUPIED, T_OBSTRUCTED, np.where(low == FREE, T_FREE, T_UNKNOWN)).astype(np.uint8)
 
 
 def classify_rotations(grid, spec, masks: FootprintMasks, x_m, y_m, clearance=None) -> np.ndarray:
@@ -149,9 +169,8 @@ def classify_segments(grid, spec, masks: FootprintMasks, starts, ends, clearance
     if todo.shape[0]:
         states[todo] = _classify_exact(grid, spec, masks, x[todo], y[todo], yaw[todo])
     states[states == _UNDECIDED] = T_OBSTRUCTED          # only poses of segments already known to be obstructed
-    out = np.zeros(starts.shape[0], dtype=np.uint8)
-    np.maximum.at(out, seg, states)
-    return out
+    # every segment has at least one sample and ``seg`` is sorted: the class of a segment is its samples' maximum
+    return np.maximum.reduceat(states, np.flatnonzero(np.r_[True, seg[1:] != seg[:-1]]))
 
 
 def path_sweep_state(grid, spec, masks: FootprintMasks, waypoints_xy: np.ndarray,
@@ -176,6 +195,4 @@ def path_sweep_state(grid, spec, masks: FootprintMasks, waypoints_xy: np.ndarray
     k = np.arange(idx.shape[0]) - first[idx]
     yaw = a[idx] + turn[idx] * np.where(steps[idx] > 1, k / np.maximum(steps[idx] - 1, 1), 0.0)
     states = classify_poses(grid, spec, masks, wp[1:-1][idx, 0], wp[1:-1][idx, 1], yaw, clearance)
-    turn_states = np.zeros(len(a), dtype=np.uint8)
-    np.maximum.at(turn_states, idx, states)
-    return seg_states, turn_states
+    return seg_states, np.maximum.reduceat(states, first)      # every turn has at least one heading sample
