@@ -273,3 +273,31 @@ def test_worker_free_implies_scout_free(sizes, grid_args, pose_seed):
     s_w = classify_segments(grid, spec, worker, starts, ends)
     assert not ((s_w == T_FREE) & (s_s != T_FREE)).any()
     assert not ((s_s == T_OBSTRUCTED) & (s_w != T_OBSTRUCTED)).any()
+
+
+def _classes_from_cells(grid, spec, m, x, y, yaw) -> np.ndarray:
+    """Reference T(q): read every mask cell with bounds checks (beyond the edge is occupied), worst cell wins."""
+    rows, cols = m.cells(x, y, yaw, spec.origin_xy_m)
+    inside = spec.in_bounds(rows, cols)
+    vals = np.where(inside, grid[np.clip(rows, 0, spec.rows - 1), np.clip(cols, 0, spec.cols - 1)], OCCUPIED)
+    return np.where((vals == OCCUPIED).any(axis=1), T_OBSTRUCTED,
+                    np.where((vals == FREE).all(axis=1), T_FREE, T_UNKNOWN))
+
+
+@settings(max_examples=60, deadline=None)
+@given(fp=_FOOTPRINTS, bins=st.sampled_from([8, 72]), grid_args=_GRIDS, pose_seed=st.integers(0, 2**31))
+def test_flat_gather_of_interior_poses_equals_reading_each_mask_cell(fp, bins, grid_args, pose_seed):
+    """Interior poses are read with one flat gather, poses near the edge with bounds checks: both must give what
+    reading the mask cells one by one gives, on a non-square grid with an offset origin and poses off the map."""
+    grid = _random_grid(*grid_args)[:, :21]
+    spec = GridSpec(*grid.shape, RES, (-1.3, 0.7))
+    m = masks(fp, bins)
+    rng = np.random.default_rng(pose_seed)
+    x, y = rng.uniform(-2.0, 3.8, 300), rng.uniform(0.0, 6.8, 300)
+    yaw = rng.uniform(-math.pi, math.pi, 300)
+    got = classify_poses(grid, spec, m, x, y, yaw)
+    np.testing.assert_array_equal(got, _classes_from_cells(grid, spec, m, x, y, yaw))
+    row, col = spec.cell_of(x, y)
+    r = m.reach_cells
+    interior = (row >= r) & (row < spec.rows - r) & (col >= r) & (col < spec.cols - r)
+    assert interior.any() and (~interior).any()                 # both paths were taken

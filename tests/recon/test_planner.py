@@ -1,0 +1,78 @@
+"""Tests of recon.planner.ScoutPlanner: the map state it keeps incrementally and the gains it scores."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from recon.footprint import Disk, Rectangle
+from recon.gains import viewpoint_gains
+from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, frontier_mask
+from recon.planner import PlannerConfig, ScoutPlanner
+from recon.policies import CostWeightedPolicy
+from recon.scout_graph import SensorModel
+
+SPEC = GridSpec(60, 80, 0.2)
+
+
+def _planner(seed: int = 0) -> ScoutPlanner:
+    return ScoutPlanner(SPEC, Disk(0.3), SensorModel(3.0, 2 * math.pi, 90), Rectangle(1.0, 0.6),
+                        (2.0, 2.0), [(14.0, 10.0)], (2.0, 2.0, 0.0), PlannerConfig(planning_beams=90),
+                        CostWeightedPolicy(), seed=seed)
+
+
+def _world(seed: int, p_occupied: float = 0.08) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    world = np.where(rng.random(SPEC.shape) < p_occupied, OCCUPIED, FREE).astype(np.int8)
+    world[5:15, 5:15] = FREE
+    return world
+
+
+def _reveal(p: ScoutPlanner, world: np.ndarray, rng: np.random.Generator, p_seen: float = 0.7) -> None:
+    """One map patch: a random block of the world becomes known (each cell with probability ``p_seen``)."""
+    h, w = rng.integers(3, 25, 2)
+    r0, c0 = rng.integers(0, SPEC.rows - h), rng.integers(0, SPEC.cols - w)
+    cells = p.grid[r0:r0 + h, c0:c0 + w].copy()
+    seen = rng.random(cells.shape) < p_seen
+    cells[seen] = world[r0:r0 + h, c0:c0 + w][seen]
+    p.observe(p.apply_patch(int(r0), int(c0), cells))
+
+
+def test_frontier_and_informative_cells_are_kept_exactly_patch_by_patch():
+    p, world, rng = _planner(), _world(1), np.random.default_rng(2)
+    for _ in range(25):
+        _reveal(p, world, rng)
+        frontier = frontier_mask(p.grid)
+        np.testing.assert_array_equal(p.frontier, frontier)
+        np.testing.assert_array_equal(p.frontier_flat, np.flatnonzero(frontier))
+        np.testing.assert_array_equal(p.informative, ((p.grid == UNKNOWN) | frontier).reshape(-1).astype(np.float32))
+
+
+def test_the_informative_node_test_is_recomputed_when_the_map_or_the_graph_changes():
+    p, world, rng = _planner(), _world(3), np.random.default_rng(4)
+    for _ in range(6):
+        _reveal(p, world, rng)
+        got = p._informative_nodes()
+        assert p._informative_nodes() is got                       # one product per map version and graph
+        np.testing.assert_array_equal(got, (p.graph.vis_matrix() @ p.informative) > 0)
+    p.graph.add_node((3.0, 3.0, 0.0))                              # a new graph: a new test, one row longer
+    assert p._informative_nodes().shape == (len(p.graph),)
+
+
+def test_gains_scored_on_some_rows_equal_the_whole_graph_scored_at_those_rows():
+    p, world, rng = _planner(), _world(5, p_occupied=0.01), np.random.default_rng(6)
+    for _ in range(12):
+        _reveal(p, world, rng, p_seen=1.0)
+    assert len(p.graph) > 10
+    targets = p.corridor.targets(p.grid)
+    assert targets.size
+    m, xy = p.graph.vis_matrix(), p.graph.poses[:, :2]
+    kw = dict(beta=1.0, gamma=0.7, coverage_tier=True, with_tier=True, facing_range_m=3.0)
+    whole = viewpoint_gains(p.grid, SPEC, m, len(p.graph), xy, p.frontier_flat, targets, **kw)
+    rows = np.flatnonzero(rng.random(len(p.graph)) < 0.5)
+    part = viewpoint_gains(p.grid, SPEC, m, rows.size, xy[rows], p.frontier_flat, targets, rows=rows,
+                           informative=p._informative_nodes(), **kw)
+    for a, b in zip(whole, part):
+        np.testing.assert_array_equal(a[rows], b)
+    assert (whole[0] > 0).any()
