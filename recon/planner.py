@@ -320,7 +320,8 @@ class ScoutPlanner:
         groups = self._goal_groups(components)               # label -> vertex positions (k, 2), node ids
         active = list(dict.fromkeys(int(components.goal_labels[gi]) for gi in pair))
         frontier_flat = self.frontier_flat
-        front_of = {key: self._component_frontier(*groups[key], frontier_flat) for key in active}
+        frontier_xy = np.column_stack(self.spec.center_of(*np.divmod(frontier_flat, self.spec.cols)))
+        front_of = {key: self._component_frontier(*groups[key], frontier_flat, frontier_xy) for key in active}
         home = self._homes(components, groups)
         gains, tiers, d_min = np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
         for key in active:
@@ -346,20 +347,17 @@ class ScoutPlanner:
             groups[int(lab)] = (np.vstack([self.graph.poses[ids, :2], goal_pts]), ids)
         return groups
 
-    def _component_frontier(self, points: np.ndarray, node_ids: np.ndarray, frontier_flat: np.ndarray) -> np.ndarray:
-        """F(H): frontier cells visible from the component's viewpoints or within the worker's reach of a vertex."""
+    def _component_frontier(self, points: np.ndarray, node_ids: np.ndarray, frontier_flat: np.ndarray,
+                            frontier_xy: np.ndarray) -> np.ndarray:
+        """F(H): frontier cells visible from the component's viewpoints or within the worker's reach of a vertex
+        (``frontier_xy``: the centres of ``frontier_flat``)."""
         if frontier_flat.size == 0:
             return frontier_flat
-        fr, fc = np.divmod(frontier_flat, self.spec.cols)
-        fx, fy = self.spec.center_of(fr, fc)
-        d, _ = cKDTree(points).query(np.column_stack([fx, fy]), distance_upper_bound=self.worker_reach_m)
+        d, _ = cKDTree(points).query(frontier_xy, distance_upper_bound=self.worker_reach_m)
         near = frontier_flat[np.isfinite(d)]
-        seen = [self.graph.vis[int(i)] for i in node_ids]
-        if seen:
-            is_frontier = np.zeros(self.spec.rows * self.spec.cols, dtype=bool)
-            is_frontier[frontier_flat] = True
-            cells = np.concatenate(seen)
-            visible = cells[is_frontier[cells]]
+        if node_ids.size:
+            cells = np.concatenate([self.graph.vis[int(i)] for i in node_ids])
+            visible = cells[self.frontier.reshape(-1)[cells]]
         else:
             visible = np.empty(0, dtype=np.int64)
         return unique_int(np.concatenate([near, visible]))
@@ -375,10 +373,9 @@ class ScoutPlanner:
         owner = np.concatenate([np.full(groups[k][0].shape[0], k) for k in keys])
         _, idx = cKDTree(pts).query(self.graph.poses[:, :2])
         home[:] = owner[idx]
-        label_of = dict(zip(components.node_ids.tolist(), components.labels.tolist()))
-        for nid, lab in label_of.items():
-            if 0 <= nid < n and lab in groups:
-                home[nid] = lab
+        ids, labels = components.node_ids, components.labels
+        own = (ids >= 0) & (ids < n) & np.isin(labels, keys)
+        home[ids[own]] = labels[own]                   # a node id appears once among the worker vertices
         return home
 
     def _active_within_reach(self, components: Components, pair) -> bool:

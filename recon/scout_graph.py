@@ -64,6 +64,7 @@ class ScoutGraph:
         self._kdtree: cKDTree | None = None
         self._tried: set[tuple[int, int]] = set()
         self._vis_matrix: csr_matrix | None = None
+        self._ones = np.empty(0, dtype=np.float32)
 
     # -- nodes -------------------------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -111,7 +112,9 @@ class ScoutGraph:
             indptr = np.zeros(len(self.vis) + 1, dtype=np.int32)        # int32 indices: scipy needs no copy
             np.cumsum(self._vis_sizes, out=indptr[1:])
             cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int32)
-            self._vis_matrix = csr_matrix((np.ones(cells.size, dtype=np.float32), cells, indptr),
+            if self._ones.size < cells.size:            # the matrix's data: ones, shared between rebuilds
+                self._ones = np.ones(2 * cells.size, dtype=np.float32)
+            self._vis_matrix = csr_matrix((self._ones[: cells.size], cells, indptr),
                                           shape=(len(self.vis), self.spec.rows * self.spec.cols))
         return self._vis_matrix
 
@@ -318,13 +321,14 @@ class ScoutGraph:
         return path[::-1]
 
     def adjacency(self) -> csr_matrix:
-        """E_S as a symmetric sparse matrix of edge lengths [m] (cached until the graph changes)."""
+        """E_S as a sparse matrix of edge lengths [m], upper triangle (u < v), for the undirected searches of
+        scipy.sparse.csgraph (cached until the graph changes)."""
         if self._adjacency is None:
             n = len(self)
             e = self.edges_array()
             w = self.edge_lengths_m()
-            self._adjacency = csr_matrix((np.r_[w, w], (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                                         shape=(n, n))
+            # one entry per edge (u < v): the undirected Dijkstra of scipy.sparse.csgraph reads both directions
+            self._adjacency = csr_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n))
         return self._adjacency
 
     def path_poses(self, node_path: list[int]) -> np.ndarray:
