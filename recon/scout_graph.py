@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 from .footprint import FootprintMasks
 from .grid import FREE, UNKNOWN, GridSpec, Window, unique_int
 from .traversability import T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations, classify_segments
-from .visibility import visible_cells
+from .visibility import occlude, visible_fans
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,9 @@ class ScoutGraph:
     sparse products run over a fraction of the cells.
     """
 
+    #: Shrink fans for new walls instead of casting them again (False: always cast; tests compare the two).
+    _shrink_fans = True
+
     def __init__(self, spec: GridSpec, masks: FootprintMasks, sensor: SensorModel, *, spacing_m: float,
                  candidates_per_update: int, rng: np.random.Generator):
         self.spec = spec
@@ -56,6 +59,8 @@ class ScoutGraph:
         self.visited = np.empty(0, dtype=bool)
         self.vis: list[np.ndarray] = []
         self._vis_sizes = np.empty(0, dtype=np.int64)     # vis[v].size, kept beside vis
+        self._vis_count: list[np.ndarray] = []             # per cell of vis[v]: how many of v's ray entries see it
+        self._vis_seen: list[np.ndarray | None] = []       # per beam of v: how many ray entries it sees
         self._pending: set[tuple[int, int]] = set()
         self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), grown by doubling
         self._edge_w = np.empty(0)                         # their lengths [m]
@@ -77,6 +82,8 @@ class ScoutGraph:
         self.visited = np.append(self.visited, visited)
         self.vis.append(np.empty(0, dtype=np.int32))
         self._vis_sizes = np.append(self._vis_sizes, 0)
+        self._vis_count.append(np.empty(0, dtype=np.int16))
+        self._vis_seen.append(None)
         self._adjacency = None
         return nid
 
@@ -268,12 +275,21 @@ class ScoutGraph:
 
     def _refresh_visibility(self, grid, frontier, window: Window, new_ids: list[int], new_occupied=None,
                             occupied_from_free=None, informative=None) -> None:
+        """Recompute Vis(v) where the map change may have changed it.
+
+        New nodes, and nodes within range of a known-free cell that turned occupied, are cast in full. A node that
+        sees a newly occupied cell it held as unknown only loses what that cell now hides: its fan is shrunk
+        (:func:`recon.visibility.occlude`) from the beam prefixes kept beside Vis(v), which gives exactly what a
+        full cast would, with no ray cast again.
+        """
         r = self.sensor.range_m
         p = self.poses
+        full = np.zeros(len(self), dtype=bool)
+        full[np.asarray(new_ids, dtype=np.int64)] = True
+        pair_node = pair_cell = np.empty(0, dtype=np.int64)
         if new_occupied is not None:
-            near = np.zeros(len(self), dtype=bool)
             if new_occupied.size:
-                # nodes added since the matrix was built have an empty Vis yet (and are refreshed as new anyway)
+                # nodes added since the matrix was built have an empty Vis yet (and are cast as new anyway)
                 held = self._vis_matrix if self._vis_matrix is not None else self.vis_matrix()
                 # Vis(v) holds cells within range of v only: test just the rows of nodes near the new cells
                 orow, ocol = np.divmod(new_occupied, self.spec.cols)
@@ -282,29 +298,70 @@ class ScoutGraph:
                 cand = np.flatnonzero((q[:, 0] >= ox.min() - grow) & (q[:, 0] <= ox.max() + grow) &
                                       (q[:, 1] >= oy.min() - grow) & (q[:, 1] <= oy.max() + grow))
                 if cand.size:
-                    hit = np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32)
-                    hit[new_occupied] = 1.0
-                    near[cand] = (held[cand] @ hit) > 0
+                    sub = held[cand]
+                    hit = np.zeros(self.spec.rows * self.spec.cols, dtype=bool)
+                    hit[new_occupied] = True
+                    on = hit[sub.indices]
+                    pair_node = np.repeat(cand, np.diff(sub.indptr))[on]
+                    pair_cell = sub.indices[on].astype(np.int64)
             if occupied_from_free is not None and occupied_from_free.size:
                 fr, fc = np.divmod(occupied_from_free, self.spec.cols)
                 d, _ = cKDTree(np.column_stack(self.spec.center_of(fr, fc))).query(p[:, :2], distance_upper_bound=r)
-                near |= np.isfinite(d)
+                full |= np.isfinite(d)
         else:
             x0, y0 = self.spec.center_of(window.row0, window.col0)
             x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
-            near = (p[:, 0] >= x0 - r) & (p[:, 0] <= x1 + r) & (p[:, 1] >= y0 - r) & (p[:, 1] <= y1 + r)
-        ids = unique_int(np.concatenate([np.flatnonzero(near), np.asarray(new_ids, dtype=np.int64)]))
-        if ids.size == 0:
-            return
-        seen = visible_cells(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,
-                             beams=self.sensor.beams)
+            full |= (p[:, 0] >= x0 - r) & (p[:, 0] <= x1 + r) & (p[:, 1] >= y0 - r) & (p[:, 1] <= y1 + r)
+        shrink = np.zeros(len(self), dtype=bool)
+        shrink[pair_node] = True
+        if not self._shrink_fans:
+            full |= shrink
+        shrink &= ~full
         if informative is None:
             informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
-        for nid, cells in zip(ids, seen):
-            kept = cells[informative[cells] != 0].astype(np.int32)            # flat indices < 2**31 cells
-            self.vis[int(nid)] = kept
-            self._vis_sizes[nid] = kept.size
-        self._vis_matrix = None
+        ids = np.flatnonzero(full)
+        if ids.size:
+            fans = visible_fans(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,
+                                beams=self.sensor.beams)
+            for i, nid in enumerate(ids.tolist()):
+                cells = fans.cells[i]
+                kept = informative[cells] != 0
+                self._store_vis(nid, cells[kept], fans.counts[i][kept], fans.seen[i])
+        ids = np.flatnonzero(shrink)
+        if ids.size:
+            mine = shrink[pair_node]
+            self._shrink(ids, pair_node[mine], pair_cell[mine], informative)
+        if (full | shrink).any():
+            self._vis_matrix = None
+
+    def _store_vis(self, nid: int, cells: np.ndarray, counts: np.ndarray, seen: np.ndarray) -> None:
+        self.vis[nid] = cells.astype(np.int32)            # flat indices < 2**31 cells
+        self._vis_count[nid] = counts
+        self._vis_seen[nid] = seen
+        self._vis_sizes[nid] = cells.size
+
+    def _shrink(self, ids: np.ndarray, pair_node: np.ndarray, pair_cell: np.ndarray, informative) -> None:
+        """Shrink the fans of nodes ``ids`` for the newly occupied cells each sees (pairs of node id and cell)."""
+        rank = np.full(len(self), -1, dtype=np.int64)
+        rank[ids] = np.arange(ids.size)
+        seen = np.stack([self._vis_seen[int(i)] for i in ids])
+        new_seen, lost_node, lost_cell = occlude(self.spec, self.poses[ids], seen, rank[pair_node], pair_cell,
+                                                 range_m=self.sensor.range_m, fov_rad=self.sensor.fov_rad,
+                                                 beams=self.sensor.beams)
+        size = self.spec.rows * self.spec.cols
+        cells = np.concatenate([self.vis[int(i)] for i in ids]).astype(np.int64)
+        counts = np.concatenate([self._vis_count[int(i)] for i in ids]).astype(np.int64)
+        owner = np.repeat(np.arange(ids.size), self._vis_sizes[ids])
+        keys = owner * size + cells                       # sorted: by node, then by cell
+        lost = lost_node * size + lost_cell
+        pos = np.minimum(np.searchsorted(keys, lost), keys.size - 1)
+        found = keys[pos] == lost                         # entries on cells left out of the informative part drop
+        counts -= np.bincount(pos[found], minlength=keys.size)
+        kept = (counts > 0) & (informative[cells] != 0)
+        per_node = np.cumsum(np.bincount(owner[kept], minlength=ids.size))[:-1]
+        for nid, c, k, s in zip(ids.tolist(), np.split(cells[kept], per_node),
+                                np.split(counts[kept].astype(np.int16), per_node), new_seen):
+            self._store_vis(nid, c, k, s)
 
     # -- queries -----------------------------------------------------------------------------------------------
     def distances_from(self, source: int) -> tuple[np.ndarray, np.ndarray]:

@@ -75,6 +75,19 @@ def directions_for(fov_rad: float, beams: int) -> int:
     return 8 * max(1, math.ceil(per_circle / 2))
 
 
+@dataclass(frozen=True)
+class Fans:
+    """What a batch of viewpoints sees, kept so that it can shrink when cells become occupied (:func:`occlude`).
+
+    ``seen`` (n, B) is how many entries of each beam's table ray are seen (the blocking occupied cell included, a cell beyond the map edge not); ``cells`` the sorted flat
+    indices each viewpoint sees and ``counts`` how many seen ray entries fall on each (int16, aligned).
+    """
+
+    seen: np.ndarray
+    cells: list[np.ndarray]
+    counts: list[np.ndarray]
+
+
 def visible_cells(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_m: float, fov_rad: float,
                   beams: int) -> list[np.ndarray]:
     """Flat indices of the cells each viewpoint would observe, one sorted array per pose.
@@ -87,40 +100,124 @@ def visible_cells(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_
 
     This is a prediction for the gains, not a scan: rays start at the centre of the pose's cell (viewpoints are
     sampled at cell centres) and each beam direction is rounded to the nearest of the :func:`directions_for`
-    table directions (at most 1/8 of the beam spacing off), which makes it a gather from :func:`ray_table`. The
-    simulated and real scans are traced exactly from the true pose (:mod:`recon.mapping`).
+    table directions (at most 1/8 of the beam spacing off), which makes it a gather from :func:`ray_table`. The simulated and real scans are traced exactly from the true pose
+    (:mod:`recon.mapping`).
     """
+    return visible_fans(grid, spec, poses, range_m=range_m, fov_rad=fov_rad, beams=beams).cells
+
+
+def visible_fans(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_m: float, fov_rad: float,
+                 beams: int) -> Fans:
+    """:func:`visible_cells` with what :func:`occlude` needs to update it (see :class:`Fans`)."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    if poses.shape[0] == 0:
-        return []
     table = ray_table(float(spec.resolution_m), float(range_m), directions_for(fov_rad, beams))
     rel = beam_angles(0.0, fov_rad, beams)
     per_pose = rel.size * table.dr.shape[1]
     batch = max(1, _BATCH_ELEMENTS // per_pose)
-    out: list[np.ndarray] = []
+    seen, cells, counts = [np.empty((0, rel.size), dtype=np.int16)], [], []
     for i in range(0, poses.shape[0], batch):            # batches of poses, each fully vectorised
-        out.extend(_visible_batch(grid, spec, poses[i:i + batch], rel, table))
-    return out
+        b_seen, b_cells, b_counts = _fan_batch(grid, spec, poses[i:i + batch], rel, table)
+        seen.append(b_seen)
+        cells.extend(b_cells)
+        counts.extend(b_counts)
+    return Fans(np.concatenate(seen), cells, counts)
 
 
-def _visible_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: RayTable) -> list[np.ndarray]:
+def _fan_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: RayTable):
     n, pad = poses.shape[0], table.reach
     # 0 free or unknown, 1 occupied, 2 beyond the map edge (blocks, and is not seen)
     code = np.pad((grid == OCCUPIED).astype(np.uint8), pad, constant_values=2).reshape(-1)
     r0, c0 = spec.cell_of(poses[:, 0], poses[:, 1])
-    k = np.rint((poses[:, 2:3] + rel[None, :]) / table.step_rad).astype(np.int64) % table.n     # (n, B)
+    k = _rays(poses[:, 2:3], rel[None, :], table)                                              # (n, B)
     to_padded, to_local = _offsets(table, spec.cols)
     base = (r0 + pad) * (spec.cols + 2 * pad) + (c0 + pad)
     seen_code = code[base[:, None, None] + to_padded[k]]                                       # (n, B, S)
     hit = seen_code > 0
     last = np.where(hit.any(axis=2), np.argmax(hit, axis=2), hit.shape[2])
-    keep = (np.arange(hit.shape[2]) <= last[..., None]) & (seen_code < 2)
-    # deduplicate by marking each pose's cells in its own window: nonzero() returns them sorted by pose, row, col
+    keep = (np.arange(hit.shape[2]) <= last[..., None]) & (seen_code < 2)                      # a prefix per ray
+    # count the seen entries of each pose's cells in its own window: nonzero() returns them by pose, row, col
     w2 = table.window ** 2
-    marks = np.zeros(n * w2, dtype=bool)
-    marks[(np.arange(n)[:, None, None] * w2 + to_local[k])[keep]] = True
-    idx = np.flatnonzero(marks)
+    where = (np.arange(n)[:, None, None] * w2 + to_local[k])[keep]
+    tally = np.bincount(where, minlength=n * w2)
+    idx = np.flatnonzero(tally)
     who, loc = np.divmod(idx, w2)
     lr, lc = np.divmod(loc, table.window)
     flat = (r0[who] + lr - pad) * spec.cols + (c0[who] + lc - pad)
-    return np.split(flat, np.searchsorted(who, np.arange(1, n)))
+    cuts = np.searchsorted(who, np.arange(1, n))
+    return keep.sum(axis=2).astype(np.int16), np.split(flat, cuts), np.split(tally[idx].astype(np.int16), cuts)
+
+
+def occlude(spec: GridSpec, poses: np.ndarray, seen: np.ndarray, pair_pose: np.ndarray, pair_cell: np.ndarray, *,
+            range_m: float, fov_rad: float, beams: int):
+    """Shrink fans (:class:`Fans`) for cells that became occupied, without casting their rays again.
+
+    Line of sight only ever shrinks: occupied cells stay occupied, and free or unknown cells both let it pass. A
+    beam whose seen prefix holds a newly occupied cell is cut just after it; every other beam is unchanged.
+    ``pair_pose``/``pair_cell`` give each viewpoint (an index into ``poses``) with each newly occupied cell it sees.
+    Returns the new ``seen`` and the ray entries no longer seen, as (pose index, flat cell) arrays: a cell leaves a
+    viewpoint's Vis when its count of seen entries drops to zero.
+    """
+    table = ray_table(float(spec.resolution_m), float(range_m), directions_for(fov_rad, beams))
+    rel = beam_angles(0.0, fov_rad, beams)
+    inv_ptr, inv_ray, inv_step = _inverse(table)
+    n_beams, pad, w = rel.size, table.reach, table.window
+    r0, c0 = spec.cell_of(poses[:, 0], poses[:, 1])
+    pr, pc = np.divmod(pair_cell, spec.cols)
+    loc = (pr - r0[pair_pose] + pad) * w + (pc - c0[pair_pose] + pad)
+    # every table entry (ray, step) that passes each pair's cell, as seen from that pair's viewpoint
+    who, ent = _expand(pair_pose, inv_ptr[loc], inv_ptr[loc + 1])
+    beam = _beam_of(poses[who, 2], inv_ray[ent], rel, table)
+    step = inv_step[ent]
+    ok = beam >= 0
+    who, beam, step = who[ok], beam[ok], step[ok]
+    ok = step < seen[who, beam]
+    old = seen.reshape(-1).astype(np.int64)
+    first = old.copy()                                  # a beam that passes no new wall keeps its prefix
+    np.minimum.at(first, who[ok] * n_beams + beam[ok], step[ok] + 1)      # over the pairs' entries, not cells
+    new_seen = np.minimum(old, first)
+    cut = np.flatnonzero(new_seen < old)
+    lost_pose, lost_entry = _expand(cut, new_seen[cut], old[cut])
+    node, b = np.divmod(lost_pose, n_beams)
+    ray = _rays(poses[node, 2], rel[b], table)
+    cells = (r0[node] + table.dr[ray, lost_entry]) * spec.cols + (c0[node] + table.dc[ray, lost_entry])
+    return new_seen.reshape(seen.shape).astype(np.int16), node, cells
+
+
+def _rays(yaw: np.ndarray, rel: np.ndarray, table: RayTable) -> np.ndarray:
+    """The table ray of each beam: its direction (heading + offset) rounded to the table."""
+    return np.rint((yaw + rel) / table.step_rad).astype(np.int64) % table.n
+
+
+def _beam_of(yaw: np.ndarray, ray: np.ndarray, rel: np.ndarray, table: RayTable) -> np.ndarray:
+    """Which beam of a pose with heading ``yaw`` has table ray ``ray`` (-1 for none), elementwise.
+
+    The beams are at least four table directions apart, so only the beam nearest to the ray's direction can round
+    to it: the nearest counter-clockwise from the first beam, or the first beam itself for a ray just short of it.
+    The candidate is checked with the very expression that chose the rays (:func:`_rays`).
+    """
+    n_beams = rel.size
+    spacing = (rel[-1] - rel[0]) / (n_beams - 1) if n_beams > 1 else 2 * math.pi
+    ahead = (ray * table.step_rad - yaw - rel[0]) % (2 * math.pi)      # from the first beam, counter-clockwise
+    beam = np.clip(np.rint(ahead / spacing).astype(np.int64), 0, n_beams - 1)
+    first = _rays(yaw, rel[0], table) == ray
+    return np.where(_rays(yaw, rel[beam], table) == ray, beam, np.where(first, 0, -1))
+
+
+def _expand(owner: np.ndarray, start: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ragged ranges [start, stop) of each owner, flattened: (owner repeated, value)."""
+    size = np.maximum(stop - start, 0)
+    total = int(size.sum())
+    owners = np.repeat(owner, size)
+    offset = np.repeat(start - (np.cumsum(size) - size), size)
+    return owners, offset + np.arange(total)
+
+
+@lru_cache(maxsize=16)
+def _inverse(table: RayTable) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The table by cell: for each cell of the local window (CSR pointer), the (ray, step) entries that cross it."""
+    local = table.local_flat()
+    order = np.argsort(local.reshape(-1), kind="stable")
+    ray, step = np.divmod(order, local.shape[1])
+    ptr = np.zeros(table.window ** 2 + 1, dtype=np.int64)
+    np.cumsum(np.bincount(local.reshape(-1), minlength=table.window ** 2), out=ptr[1:])
+    return ptr, ray, step

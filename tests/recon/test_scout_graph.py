@@ -240,3 +240,32 @@ def test_the_first_non_redundant_candidates_keep_the_random_order():
     # 0 and 2 lie within the spacing of the node; the others keep their order in the permutation
     np.testing.assert_array_equal(sg._first_not_redundant(x, y, np.zeros(5), order, 2), [4, 3])
     np.testing.assert_array_equal(sg._first_not_redundant(x, y, np.zeros(5), order, 9), [4, 3, 1])
+
+
+def test_shrinking_fans_for_new_walls_keeps_what_casting_them_again_keeps():
+    """Scans reveal a walled world strip by strip; G_S shrinking its fans (the default) and G_S casting every
+    affected node again must hold the same Vis(v) after every update, and some nodes must have been shrunk."""
+    rng = np.random.default_rng(5)
+    world = np.where(rng.random(SPEC.shape) < 0.06, OCCUPIED, FREE).astype(np.int8)
+    world[2:8, 2:8] = FREE
+    shrink, cast = _graph(seed=2), _graph(seed=2)
+    cast._shrink_fans = False
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    for sg in (shrink, cast):
+        sg.add_node((1.0, 1.0, 0.0), visited=True)
+    shrunk = []
+    real = shrink._shrink
+    shrink._shrink = lambda ids, *args: (shrunk.append(ids.size), real(ids, *args))
+    for c1 in range(10, 31, 4):
+        before = grid.copy()
+        grid[:, :c1] = world[:, :c1]
+        became = np.flatnonzero(((grid == OCCUPIED) & (before != OCCUPIED)).reshape(-1))
+        from_free = np.flatnonzero(((grid == OCCUPIED) & (before == FREE)).reshape(-1))
+        field = ClearanceField(grid, SPEC, clearance_cap_m(MASKS))
+        win = Window(0, 0, 30, c1)
+        for sg in (shrink, cast):
+            sg.update(grid, field, win, frontier_mask(grid), became, from_free)
+        assert len(shrink) == len(cast)
+        for a, b in zip(shrink.vis, cast.vis):
+            np.testing.assert_array_equal(a, b)
+    assert len(shrink) > 5 and sum(shrunk) > 5                  # the shrinking path was taken, for several nodes

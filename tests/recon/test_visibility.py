@@ -138,3 +138,37 @@ def test_many_poses_are_batched_without_changing_the_answer(monkeypatch):
     monkeypatch.setattr(vis, "_BATCH_ELEMENTS", 1)                # one pose per batch
     for a, b in zip(whole, visible_cells(grid, spec, poses, range_m=3.0, fov_rad=2.0, beams=40)):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("fov_deg, beams", [(360, 360), (360, 90), (180, 120), (90, 45), (270, 61), (40, 1)])
+def test_occluding_a_fan_equals_casting_it_again(fov_deg, beams):
+    """New walls shrink the kept fans (recon.visibility.occlude) to exactly what a fresh cast on the new map sees:
+    the same prefix per beam, the same cells, the same count of ray entries per cell."""
+    from recon.visibility import occlude, visible_fans
+
+    rng = np.random.default_rng(fov_deg * 1000 + beams)
+    spec = GridSpec(50, 60, 0.1, (0.3, -0.4))
+    grid = rng.choice(np.array([FREE, UNKNOWN, OCCUPIED], dtype=np.int8), size=spec.shape, p=[0.5, 0.47, 0.03])
+    fov, kw = math.radians(fov_deg), dict(range_m=2.2, fov_rad=math.radians(fov_deg), beams=beams)
+    rows, cols = rng.integers(0, spec.rows, 15), rng.integers(0, spec.cols, 15)
+    poses = np.column_stack([*spec.center_of(rows, cols), rng.uniform(-math.pi, math.pi, 15)])
+    before = visible_fans(grid, spec, poses, **kw)
+    walls = np.flatnonzero((grid.reshape(-1) != OCCUPIED) & (rng.random(grid.size) < 0.04))
+    after_grid = grid.copy()
+    after_grid.reshape(-1)[walls] = OCCUPIED
+    after = visible_fans(after_grid, spec, poses, **kw)
+    is_wall = np.zeros(grid.size, dtype=bool)
+    is_wall[walls] = True
+    pair_pose = np.concatenate([np.full(c.size, i) for i, c in enumerate(before.cells)])
+    pair_cell = np.concatenate(before.cells)
+    on = is_wall[pair_cell]
+    seen, lost_pose, lost_cell = occlude(spec, poses, before.seen, pair_pose[on], pair_cell[on], **kw)
+    np.testing.assert_array_equal(seen, after.seen)
+    assert (seen < before.seen).any() and fov > 0                  # some beams were cut: the check is not vacuous
+    for i in range(len(poses)):
+        mine = lost_cell[lost_pose == i]
+        left = before.counts[i] - np.bincount(np.searchsorted(before.cells[i], mine),
+                                              minlength=before.cells[i].size)
+        assert np.isin(mine, before.cells[i]).all()
+        np.testing.assert_array_equal(before.cells[i][left > 0], after.cells[i])
+        np.testing.assert_array_equal(left[left > 0], after.counts[i])
