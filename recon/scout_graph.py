@@ -55,10 +55,11 @@ class ScoutGraph:
         self.sample_radius_m = 0.5 * sensor.range_m
         self.candidates_per_update = int(candidates_per_update)
         self.rng = rng
-        self.poses = np.empty((0, 3))
-        self.visited = np.empty(0, dtype=bool)
+        self._n = 0                                        # nodes; the buffers below grow by doubling
+        self._pose_buf = np.empty((16, 3))
+        self._visited_buf = np.zeros(16, dtype=bool)
+        self._size_buf = np.zeros(16, dtype=np.int64)     # vis[v].size, kept beside vis
         self.vis: list[np.ndarray] = []
-        self._vis_sizes = np.empty(0, dtype=np.int64)     # vis[v].size, kept beside vis
         self._vis_count: list[np.ndarray] = []             # per cell of vis[v]: how many of v's ray entries see it
         self._vis_seen: list[np.ndarray | None] = []       # per beam of v: how many ray entries it sees
         self._pending: set[tuple[int, int]] = set()
@@ -73,15 +74,34 @@ class ScoutGraph:
 
     # -- nodes -------------------------------------------------------------------------------------------------
     def __len__(self) -> int:
-        return self.poses.shape[0]
+        return self._n
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(n, 3) viewpoint poses x [m], y [m], yaw [rad], by node id (a view: copy it to keep it)."""
+        return self._pose_buf[: self._n]
+
+    @property
+    def visited(self) -> np.ndarray:
+        """(n,) whether each node was visited or refused (a view: copy it to keep it)."""
+        return self._visited_buf[: self._n]
+
+    @property
+    def _vis_sizes(self) -> np.ndarray:
+        return self._size_buf[: self._n]
 
     def add_node(self, pose, *, visited: bool = False) -> int:
         """Add a viewpoint and return its id (ids are 0, 1, 2, ... in insertion order)."""
         nid = len(self)
-        self.poses = np.vstack([self.poses, np.asarray(pose, dtype=float).reshape(1, 3)])
-        self.visited = np.append(self.visited, visited)
+        if nid == self._pose_buf.shape[0]:                 # grow by doubling: amortised O(1) per node
+            self._pose_buf = np.concatenate([self._pose_buf, np.empty_like(self._pose_buf)])
+            self._visited_buf = np.concatenate([self._visited_buf, np.zeros_like(self._visited_buf)])
+            self._size_buf = np.concatenate([self._size_buf, np.zeros_like(self._size_buf)])
+        self._pose_buf[nid] = np.asarray(pose, dtype=float).reshape(3)
+        self._visited_buf[nid] = visited
+        self._size_buf[nid] = 0
+        self._n += 1
         self.vis.append(np.empty(0, dtype=np.int32))
-        self._vis_sizes = np.append(self._vis_sizes, 0)
         self._vis_count.append(np.empty(0, dtype=np.int16))
         self._vis_seen.append(None)
         self._adjacency = None

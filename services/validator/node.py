@@ -62,8 +62,11 @@ class ValidatorNode:
         v = self.validator
         wg = v.evaluate(graph.node_ids, graph.poses, graph.edges)
         labels = wg._labels()
-        ids = np.array(sorted(n for n in wg.graph.nodes if n >= 0), dtype=np.int64)
-        edges = np.array(sorted((min(a, b), max(a, b)) for a, b in wg.graph.edges), dtype=np.int64).reshape(-1, 2)
+        nodes = np.fromiter(wg.graph.nodes, dtype=np.int64, count=wg.graph.number_of_nodes())
+        ids = np.sort(nodes[nodes >= 0])
+        edges = np.array(list(wg.graph.edges), dtype=np.int64).reshape(-1, 2)
+        edges.sort(axis=1)                                  # (u < v), rows in (u, v) order
+        edges = edges[np.lexsort((edges[:, 1], edges[:, 0]))]
         self.bus.publish(self.keys.worker_components, WorkerComponents(
             mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, map_version=graph.map_version, node_ids=ids,
             labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,

@@ -119,3 +119,17 @@ def test_cli_bad_scenario_exits_2_naming_the_field(edit, message, tmp_path, scen
 def test_cli_unknown_method_exits_2(capsys):
     assert main(["mission", "--method", "nope", "--quiet"]) == 2
     assert "unknown method" in capsys.readouterr().err
+
+
+def test_published_worker_components_are_sorted_and_consistent(scenario_path):
+    """The validator's WorkerComponents: worker vertices by ascending G_S id, edges (u < v) in row order, and the
+    two ends of every edge in one component."""
+    c = run_mission(load_scenario(scenario_path("single_passage")), seed=0).collector.components
+    assert c.node_ids.size > 10 and (c.node_ids >= 0).all() and (np.diff(c.node_ids) > 0).all()
+    e = c.edges
+    assert e.shape[0] > 10 and (e[:, 0] < e[:, 1]).all()
+    np.testing.assert_array_equal(e, np.unique(e, axis=0))          # sorted rows, none twice
+    assert (e < 0).any()                                           # goal vertices (negative ids) are attached
+    label_of = dict(zip(c.node_ids.tolist(), c.labels.tolist()))
+    inner = e[(e >= 0).all(axis=1)]
+    assert inner.size and all(label_of[u] == label_of[v] for u, v in inner.tolist())
