@@ -18,16 +18,13 @@ NaN). Messages are not hashable.
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
-import typing
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping, NamedTuple
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from protocol.errors import FieldError
+from protocol.fields import NORMALISERS, FieldSpec, fail, message_fields, messages_equal
 
 __all__ = [
     "Message", "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
@@ -39,173 +36,6 @@ __all__ = [
 OCCUPANCY_VALUES = (-1, 0, 100)
 
 _message = dataclass(frozen=True, eq=False, kw_only=True)
-
-
-class FieldSpec(NamedTuple):
-    """Wire schema of one message field.
-
-    ``kind`` is one of ``"int" "float" "str" "bool" "dict" "tuple" "array"``; ``length`` is the
-    tuple length (``"tuple"`` only); ``dtype``/``ndim``/``columns`` describe arrays.
-    """
-
-    name: str
-    kind: str
-    length: int | None = None
-    dtype: str | None = None
-    ndim: int | None = None
-    columns: int | None = None
-
-
-_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
-_SCALAR_KINDS = {int: "int", float: "float", str: "str", bool: "bool"}
-
-
-@functools.cache
-def message_fields(cls: type) -> tuple[FieldSpec, ...]:
-    """Return the wire schema of message class ``cls``, in declaration order."""
-    hints = typing.get_type_hints(cls)
-    specs = []
-    for f in dataclasses.fields(cls):
-        hint = hints[f.name]
-        origin = typing.get_origin(hint)
-        if hint in _SCALAR_KINDS:
-            specs.append(FieldSpec(f.name, _SCALAR_KINDS[hint]))
-        elif hint is dict or origin is dict:
-            specs.append(FieldSpec(f.name, "dict"))
-        elif origin is tuple:
-            specs.append(FieldSpec(f.name, "tuple", length=len(typing.get_args(hint))))
-        elif hint is np.ndarray:
-            dtype, ndim = cls.ARRAYS[f.name]
-            specs.append(FieldSpec(f.name, "array", dtype=dtype, ndim=ndim,
-                                   columns=cls.ARRAY_COLUMNS.get(f.name)))
-        else:  # a programming error in this module, caught by the tests
-            raise TypeError(f"{cls.__name__}.{f.name}: unsupported field type {hint!r}")
-    return tuple(specs)
-
-
-def _fail(msg: Message, field: str, reason: str) -> typing.NoReturn:
-    raise FieldError(type(msg).__name__, field, reason)
-
-
-def _kind_name(value: Any) -> str:
-    return "None" if value is None else type(value).__name__
-
-
-_BOOLS = (bool, np.bool_)
-# kind -> (accepted Python/numpy types, converter); bools are never accepted as numbers.
-_SCALARS = {"int": ((int, np.integer), int),
-            "float": ((int, float, np.integer, np.floating), float),
-            "str": ((str,), str), "bool": (_BOOLS, bool)}
-
-
-def _as_scalar(msg: Message, spec: FieldSpec, value: Any) -> Any:
-    accepted, convert = _SCALARS[spec.kind]
-    if not isinstance(value, accepted) or (spec.kind != "bool" and isinstance(value, _BOOLS)):
-        _fail(msg, spec.name, f"expected {spec.kind}, got {_kind_name(value)}")
-    value = convert(value)
-    if spec.kind == "int" and not _INT64_MIN <= value <= _INT64_MAX:
-        _fail(msg, spec.name, f"{value} does not fit in int64")
-    return value
-
-
-def _as_tuple(msg: Message, spec: FieldSpec, value: Any) -> tuple[float, ...]:
-    if isinstance(value, np.ndarray):
-        value = value.tolist() if value.ndim == 1 else value
-    if not isinstance(value, (tuple, list)):
-        _fail(msg, spec.name, f"expected {spec.length} floats, got {_kind_name(value)}")
-    if len(value) != spec.length:
-        _fail(msg, spec.name, f"expected {spec.length} floats, got length {len(value)}")
-    out = tuple(_as_scalar(msg, spec._replace(kind="float"), v) for v in value)
-    if not all(math.isfinite(v) for v in out):
-        _fail(msg, spec.name, f"must be finite, got {out}")
-    return out
-
-
-def _plain(msg: Message, field: str, value: Any, path: str) -> Any:
-    """Deep-copy ``value`` as plain msgpack-able data (tuples become lists)."""
-    if isinstance(value, int) and not isinstance(value, bool) and not (
-            _INT64_MIN <= value <= _INT64_MAX):
-        _fail(msg, field, f"int at {path or 'top level'} does not fit in int64")
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    if isinstance(value, (list, tuple)):
-        return [_plain(msg, field, v, f"{path}[{i}]") for i, v in enumerate(value)]
-    if isinstance(value, dict):
-        out = {}
-        for k, v in value.items():
-            if not isinstance(k, str):
-                _fail(msg, field, f"key {k!r} at {path or 'top level'} is not a str")
-            out[k] = _plain(msg, field, v, f"{path}.{k}" if path else k)
-        return out
-    _fail(msg, field, f"value at {path or 'top level'} has unsupported type {_kind_name(value)} "
-                      "(plain str/int/float/bool/None/list/dict only)")
-
-
-def _as_dict(msg: Message, spec: FieldSpec, value: Any) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        _fail(msg, spec.name, f"expected dict, got {_kind_name(value)}")
-    return _plain(msg, spec.name, value, "")
-
-
-def _as_array(msg: Message, spec: FieldSpec, value: Any) -> np.ndarray:
-    target = np.dtype(spec.dtype)
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        _fail(msg, spec.name, f"not array-like: {exc}")
-    if arr.size == 0 and arr.ndim != spec.ndim:
-        arr = arr.reshape((0,) * spec.ndim if spec.columns is None else (0, spec.columns))
-    if arr.dtype != target:
-        src = arr.dtype
-        if arr.size == 0:
-            arr = arr.astype(target)
-        elif target.kind == "f" and src.kind in "biuf":
-            arr = arr.astype(target)
-        elif target.kind in "iu" and src.kind in "biu":
-            cast = arr.astype(target)
-            if not np.array_equal(cast, arr):
-                _fail(msg, spec.name, f"values do not fit in {spec.dtype}")
-            arr = cast
-        else:
-            _fail(msg, spec.name, f"expected ndarray {spec.dtype} {spec.ndim}-D, "
-                                  f"got {src.name} {arr.ndim}-D")
-    if arr.ndim != spec.ndim:
-        _fail(msg, spec.name, f"expected ndarray {spec.dtype} {spec.ndim}-D, "
-                              f"got {arr.dtype.name} {arr.ndim}-D")
-    if spec.columns is not None and arr.shape[1] != spec.columns:
-        _fail(msg, spec.name, f"expected shape (n, {spec.columns}), got {arr.shape}")
-    view = arr.view()
-    view.flags.writeable = False
-    return view
-
-
-_NORMALISERS = {"int": _as_scalar, "float": _as_scalar, "str": _as_scalar, "bool": _as_scalar,
-                "tuple": _as_tuple, "dict": _as_dict, "array": _as_array}
-
-
-def _floats_equal(a: float, b: float) -> bool:
-    return a == b or (math.isnan(a) and math.isnan(b))
-
-
-def messages_equal(a: Message, b: Message) -> bool:
-    """Return True when ``a`` and ``b`` are the same message type with equal fields.
-
-    Arrays compare by dtype, shape and value, with NaN equal to NaN; so do floats.
-    """
-    if type(a) is not type(b):
-        return False
-    for spec in message_fields(type(a)):
-        x, y = getattr(a, spec.name), getattr(b, spec.name)
-        if spec.kind == "array":
-            if x.dtype != y.dtype or x.shape != y.shape or not np.array_equal(
-                    x, y, equal_nan=x.dtype.kind == "f"):
-                return False
-        elif spec.kind == "float":
-            if not _floats_equal(x, y):
-                return False
-        elif x != y:
-            return False
-    return True
 
 
 @_message
@@ -221,7 +51,7 @@ class Message:
 
     def __post_init__(self) -> None:
         for spec in message_fields(type(self)):
-            value = _NORMALISERS[spec.kind](self, spec, getattr(self, spec.name))
+            value = NORMALISERS[spec.kind](self, spec, getattr(self, spec.name))
             object.__setattr__(self, spec.name, value)
         self._require("mission", self.mission != "", "must be non-empty")
         self._require("stamp_ns", self.stamp_ns >= 0, f"must be >= 0, got {self.stamp_ns}")
@@ -232,7 +62,7 @@ class Message:
 
     def _require(self, field: str, ok: bool, reason: str) -> None:
         if not ok:
-            _fail(self, field, reason)
+            fail(self, field, reason)
 
     def _non_negative(self, *fields: str) -> None:
         for name in fields:

@@ -12,9 +12,9 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
-from .grid import FREE, UNKNOWN, GridSpec, Window, unique_int
+from .grid import FREE, GridSpec, Window
 from .traversability import T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations, classify_segments
-from .visibility import occlude, visible_fans
+from .vis_sets import VisSets
 
 
 @dataclass(frozen=True)
@@ -34,16 +34,8 @@ class ScoutGraph:
     that window, edges are tried from new nodes and retried where a pending (unknown) edge crosses the window, and
     Vis(v) is recomputed for nodes whose line of sight a newly occupied cell may block.
 
-    ``vis[v]`` (sorted int32 flat indices) keeps the informative part of Vis(v): the cells that were unknown or
-    frontier when it was computed.
-    Every gain weighs only cells that are unknown or frontier now (targets, facing frontiers, the informative
-    test), and such a cell was unknown or frontier then too (a known cell never becomes unknown again, and a cell
-    with an unknown neighbour now had it then), so the gains are exactly those of the whole Vis(v) while the
-    sparse products run over a fraction of the cells.
+    ``vis[v]`` keeps the informative part of Vis(v) (:class:`recon.vis_sets.VisSets`).
     """
-
-    #: Shrink fans for new walls instead of casting them again (False: always cast; tests compare the two).
-    _shrink_fans = True
 
     def __init__(self, spec: GridSpec, masks: FootprintMasks, sensor: SensorModel, *, spacing_m: float,
                  candidates_per_update: int, rng: np.random.Generator):
@@ -58,10 +50,7 @@ class ScoutGraph:
         self._n = 0                                        # nodes; the buffers below grow by doubling
         self._pose_buf = np.empty((16, 3))
         self._visited_buf = np.zeros(16, dtype=bool)
-        self._size_buf = np.zeros(16, dtype=np.int64)     # vis[v].size, kept beside vis
-        self.vis: list[np.ndarray] = []
-        self._vis_count: list[np.ndarray] = []             # per cell of vis[v]: how many of v's ray entries see it
-        self._vis_seen: list[np.ndarray | None] = []       # per beam of v: how many ray entries it sees
+        self._vis = VisSets(spec, sensor)
         self._pending: set[tuple[int, int]] = set()
         self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), grown by doubling
         self._edge_w = np.empty(0)                         # their lengths [m]
@@ -69,8 +58,6 @@ class ScoutGraph:
         self._adjacency: csr_matrix | None = None
         self._kdtree: cKDTree | None = None
         self._tried: set[tuple[int, int]] = set()
-        self._vis_matrix: csr_matrix | None = None
-        self._ones = np.empty(0, dtype=np.float32)
 
     # -- nodes -------------------------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -86,24 +73,16 @@ class ScoutGraph:
         """(n,) whether each node was visited or refused (a view: copy it to keep it)."""
         return self._visited_buf[: self._n]
 
-    @property
-    def _vis_sizes(self) -> np.ndarray:
-        return self._size_buf[: self._n]
-
     def add_node(self, pose, *, visited: bool = False) -> int:
         """Add a viewpoint and return its id (ids are 0, 1, 2, ... in insertion order)."""
         nid = len(self)
         if nid == self._pose_buf.shape[0]:                 # grow by doubling: amortised O(1) per node
             self._pose_buf = np.concatenate([self._pose_buf, np.empty_like(self._pose_buf)])
             self._visited_buf = np.concatenate([self._visited_buf, np.zeros_like(self._visited_buf)])
-            self._size_buf = np.concatenate([self._size_buf, np.zeros_like(self._size_buf)])
         self._pose_buf[nid] = np.asarray(pose, dtype=float).reshape(3)
         self._visited_buf[nid] = visited
-        self._size_buf[nid] = 0
         self._n += 1
-        self.vis.append(np.empty(0, dtype=np.int32))
-        self._vis_count.append(np.empty(0, dtype=np.int16))
-        self._vis_seen.append(None)
+        self._vis.add()
         self._adjacency = None
         return nid
 
@@ -125,25 +104,18 @@ class ScoutGraph:
     def mark_visited(self, nid: int) -> None:
         self.visited[nid] = True
 
+    @property
+    def vis(self) -> list[np.ndarray]:
+        """Vis(v) of each node, its informative part (:class:`recon.vis_sets.VisSets`)."""
+        return self._vis.cells
+
     def vis_index(self) -> tuple[np.ndarray, np.ndarray]:
-        """All Vis(v) concatenated: (cells, owner node id), read off :meth:`vis_matrix`'s CSR arrays."""
-        m = self.vis_matrix()
-        return m.indices, np.repeat(np.arange(m.shape[0]), np.diff(m.indptr))
+        """All Vis(v) concatenated: (cells, owner node id)."""
+        return self._vis.index()
 
     def vis_matrix(self) -> csr_matrix:
-        """Vis as a sparse (nodes x cells) 0/1 matrix: a gain summed over Vis(v) for every v is one product.
-
-        Built without sorting: each Vis(v) is already sorted and unique, so the CSR arrays are the concatenation.
-        """
-        if self._vis_matrix is None or self._vis_matrix.shape[0] != len(self.vis):
-            indptr = np.zeros(len(self.vis) + 1, dtype=np.int32)        # int32 indices: scipy needs no copy
-            np.cumsum(self._vis_sizes, out=indptr[1:])
-            cells = np.concatenate(self.vis) if self.vis else np.empty(0, dtype=np.int32)
-            if self._ones.size < cells.size:            # the matrix's data: ones, shared between rebuilds
-                self._ones = np.ones(2 * cells.size, dtype=np.float32)
-            self._vis_matrix = csr_matrix((self._ones[: cells.size], cells, indptr),
-                                          shape=(len(self.vis), self.spec.rows * self.spec.cols))
-        return self._vis_matrix
+        """Vis as a sparse (nodes x cells) 0/1 matrix: a gain summed over Vis(v) for every v is one product."""
+        return self._vis.matrix()
 
     # -- update ------------------------------------------------------------------------------------------------
     def update(self, grid: np.ndarray, clearance: ClearanceField, window: Window, frontier: np.ndarray,
@@ -162,7 +134,7 @@ class ScoutGraph:
             return []
         new_ids = self._sample_candidates(grid, clearance, window, frontier)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, frontier, window, new_ids, new_occupied, occupied_from_free, informative)
+        self._vis.refresh(grid, frontier, self.poses, window, new_ids, new_occupied, occupied_from_free, informative)
         return new_ids
 
     def resample_near(self, grid: np.ndarray, clearance: ClearanceField, seeds_flat: np.ndarray,
@@ -181,7 +153,7 @@ class ScoutGraph:
         window = Window.bounding(rows, cols)
         new_ids = self._sample_candidates(grid, clearance, window, seeds)
         self._connect(grid, clearance, window, new_ids)
-        self._refresh_visibility(grid, frontier, window, new_ids, np.empty(0, dtype=np.int64), None, informative)
+        self._vis.refresh(grid, frontier, self.poses, window, new_ids, np.empty(0, dtype=np.int64), None, informative)
         return new_ids
 
     def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
@@ -292,96 +264,6 @@ class ScoutGraph:
                 self._pending.add((u, v))
             else:
                 self._pending.discard((u, v))
-
-    def _refresh_visibility(self, grid, frontier, window: Window, new_ids: list[int], new_occupied=None,
-                            occupied_from_free=None, informative=None) -> None:
-        """Recompute Vis(v) where the map change may have changed it.
-
-        New nodes, and nodes within range of a known-free cell that turned occupied, are cast in full. A node that
-        sees a newly occupied cell it held as unknown only loses what that cell now hides: its fan is shrunk
-        (:func:`recon.visibility.occlude`) from the beam prefixes kept beside Vis(v), which gives exactly what a
-        full cast would, with no ray cast again.
-        """
-        r = self.sensor.range_m
-        p = self.poses
-        full = np.zeros(len(self), dtype=bool)
-        full[np.asarray(new_ids, dtype=np.int64)] = True
-        pair_node = pair_cell = np.empty(0, dtype=np.int64)
-        if new_occupied is not None:
-            if new_occupied.size:
-                # nodes added since the matrix was built have an empty Vis yet (and are cast as new anyway)
-                held = self._vis_matrix if self._vis_matrix is not None else self.vis_matrix()
-                # Vis(v) holds cells within range of v only: test just the rows of nodes near the new cells
-                orow, ocol = np.divmod(new_occupied, self.spec.cols)
-                ox, oy = self.spec.center_of(orow, ocol)
-                q, grow = p[: held.shape[0]], r + 2 * self.spec.resolution_m
-                cand = np.flatnonzero((q[:, 0] >= ox.min() - grow) & (q[:, 0] <= ox.max() + grow) &
-                                      (q[:, 1] >= oy.min() - grow) & (q[:, 1] <= oy.max() + grow))
-                if cand.size:
-                    sub = held[cand]
-                    hit = np.zeros(self.spec.rows * self.spec.cols, dtype=bool)
-                    hit[new_occupied] = True
-                    on = hit[sub.indices]
-                    pair_node = np.repeat(cand, np.diff(sub.indptr))[on]
-                    pair_cell = sub.indices[on].astype(np.int64)
-            if occupied_from_free is not None and occupied_from_free.size:
-                fr, fc = np.divmod(occupied_from_free, self.spec.cols)
-                d, _ = cKDTree(np.column_stack(self.spec.center_of(fr, fc))).query(p[:, :2], distance_upper_bound=r)
-                full |= np.isfinite(d)
-        else:
-            x0, y0 = self.spec.center_of(window.row0, window.col0)
-            x1, y1 = self.spec.center_of(window.row1 - 1, window.col1 - 1)
-            full |= (p[:, 0] >= x0 - r) & (p[:, 0] <= x1 + r) & (p[:, 1] >= y0 - r) & (p[:, 1] <= y1 + r)
-        shrink = np.zeros(len(self), dtype=bool)
-        shrink[pair_node] = True
-        if not self._shrink_fans:
-            full |= shrink
-        shrink &= ~full
-        if informative is None:
-            informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
-        ids = np.flatnonzero(full)
-        if ids.size:
-            fans = visible_fans(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,
-                                beams=self.sensor.beams)
-            for i, nid in enumerate(ids.tolist()):
-                cells = fans.cells[i]
-                kept = informative[cells] != 0
-                self._store_vis(nid, cells[kept], fans.counts[i][kept], fans.seen[i])
-        ids = np.flatnonzero(shrink)
-        if ids.size:
-            mine = shrink[pair_node]
-            self._shrink(ids, pair_node[mine], pair_cell[mine], informative)
-        if (full | shrink).any():
-            self._vis_matrix = None
-
-    def _store_vis(self, nid: int, cells: np.ndarray, counts: np.ndarray, seen: np.ndarray) -> None:
-        self.vis[nid] = cells.astype(np.int32)            # flat indices < 2**31 cells
-        self._vis_count[nid] = counts
-        self._vis_seen[nid] = seen
-        self._vis_sizes[nid] = cells.size
-
-    def _shrink(self, ids: np.ndarray, pair_node: np.ndarray, pair_cell: np.ndarray, informative) -> None:
-        """Shrink the fans of nodes ``ids`` for the newly occupied cells each sees (pairs of node id and cell)."""
-        rank = np.full(len(self), -1, dtype=np.int64)
-        rank[ids] = np.arange(ids.size)
-        seen = np.stack([self._vis_seen[int(i)] for i in ids])
-        new_seen, lost_node, lost_cell = occlude(self.spec, self.poses[ids], seen, rank[pair_node], pair_cell,
-                                                 range_m=self.sensor.range_m, fov_rad=self.sensor.fov_rad,
-                                                 beams=self.sensor.beams)
-        size = self.spec.rows * self.spec.cols
-        cells = np.concatenate([self.vis[int(i)] for i in ids]).astype(np.int64)
-        counts = np.concatenate([self._vis_count[int(i)] for i in ids]).astype(np.int64)
-        owner = np.repeat(np.arange(ids.size), self._vis_sizes[ids])
-        keys = owner * size + cells                       # sorted: by node, then by cell
-        lost = lost_node * size + lost_cell
-        pos = np.minimum(np.searchsorted(keys, lost), keys.size - 1)
-        found = keys[pos] == lost                         # entries on cells left out of the informative part drop
-        counts -= np.bincount(pos[found], minlength=keys.size)
-        kept = (counts > 0) & (informative[cells] != 0)
-        per_node = np.cumsum(np.bincount(owner[kept], minlength=ids.size))[:-1]
-        for nid, c, k, s in zip(ids.tolist(), np.split(cells[kept], per_node),
-                                np.split(counts[kept].astype(np.int16), per_node), new_seen):
-            self._store_vis(nid, c, k, s)
 
     # -- queries -----------------------------------------------------------------------------------------------
     def distances_from(self, source: int) -> tuple[np.ndarray, np.ndarray]:

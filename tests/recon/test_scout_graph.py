@@ -249,13 +249,13 @@ def test_shrinking_fans_for_new_walls_keeps_what_casting_them_again_keeps():
     world = np.where(rng.random(SPEC.shape) < 0.06, OCCUPIED, FREE).astype(np.int8)
     world[2:8, 2:8] = FREE
     shrink, cast = _graph(seed=2), _graph(seed=2)
-    cast._shrink_fans = False
+    cast._vis.shrink_fans = False
     grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
     for sg in (shrink, cast):
         sg.add_node((1.0, 1.0, 0.0), visited=True)
     shrunk = []
-    real = shrink._shrink
-    shrink._shrink = lambda ids, *args: (shrunk.append(ids.size), real(ids, *args))
+    real = shrink._vis._shrink
+    shrink._vis._shrink = lambda ids, *args: (shrunk.append(ids.size), real(ids, *args))
     for c1 in range(10, 31, 4):
         before = grid.copy()
         grid[:, :c1] = world[:, :c1]
