@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .footprint import Footprint, FootprintMasks
-from .grid import UNKNOWN, GridSpec, Window
+from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
 from .route import RouteResult, extract_route
 from .traversability import ClearanceField, clearance_cap_m
 from .worker_graph import WorkerGraph, WorkerGraphBuilder
@@ -26,7 +26,9 @@ class WorkerValidator:
 
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
         win = Window(row0, col0, row0 + cells.shape[0], col0 + cells.shape[1])
+        r, c = np.nonzero((cells == OCCUPIED) & (self.grid[win.slices] == FREE))
         self.grid[win.slices] = cells
+        self.builder.forget_free(r + row0, c + col0)
         self.clearance.update(self.grid, win)
         return win
 

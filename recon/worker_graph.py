@@ -14,12 +14,16 @@ from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
 from .grid import FREE, GridSpec, Window
-from .traversability import (T_FREE, ClearanceField, classify_poses, classify_rotations, classify_segments,
-                             path_sweep_state)
+from .traversability import (T_FREE, T_UNKNOWN, ClearanceField, classify_poses, classify_rotations,
+                             classify_segments, path_sweep_state)
 
 
 #: Edge keys u * _KEY + v; vertex ids lie in (-_KEY/2, _KEY/2).
 _KEY = np.int64(1 << 31)
+
+#: The planner lattice's per-cell classes: headings k * 45 deg for k < 8, turning in place at _TURN.
+_TURN, _LATTICE_CLASSES = 8, 9
+_UNSET = np.uint8(255)
 
 
 def goal_vertex(i: int) -> int:
@@ -84,7 +88,11 @@ class WorkerGraph:
 @dataclass
 class WorkerGraphBuilder:
     """Builds G_W on the worker's observed map: vertices worker-free (turning in place included), edges whose
-    swept worker footprint is free, goal vertices attached with the same check, then connectivity repair."""
+    swept worker footprint is free, goal vertices attached with the same check, then connectivity repair.
+
+    A builder serves one map as it is observed (the validator's): it keeps what it found free between builds, and
+    the classes of its planner's lattice poses, which :meth:`forget_free` drops where a free cell turned occupied.
+    """
 
     spec: GridSpec
     masks: FootprintMasks
@@ -95,6 +103,35 @@ class WorkerGraphBuilder:
     _edge_cache: dict = field(default_factory=dict)
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edges: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    _lattice: np.ndarray | None = None      # (9, rows, cols) class of each lattice pose, _UNSET until needed
+
+    def forget_free(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        """Cells that were free turned occupied: the lattice classes of poses whose footprint may cover them are
+        computed again when next needed. (Every other change keeps a known class: an obstructed pose stays
+        obstructed, since occupied cells stay occupied, and a free pose stays free while its cells do. Unknown
+        poses are always computed again.)"""
+        if self._lattice is None or rows.size == 0:
+            return
+        reach = max(self.masks.reach_cells, self.masks.rotation.reach_cells)
+        win = Window.bounding(rows, cols).padded(reach, self.spec)
+        self._lattice[:, win.row0:win.row1, win.col0:win.col1] = _UNSET
+
+    def _lattice_classes(self, k: int, grid, clearance, flat: np.ndarray, x: np.ndarray, y: np.ndarray):
+        """T of lattice class ``k`` (a heading, or turning in place) at the cells ``flat`` (centres x, y)."""
+        if self._lattice is None:
+            self._lattice = np.full((_LATTICE_CLASSES, *self.spec.shape), _UNSET, dtype=np.uint8)
+        held = self._lattice[k].reshape(-1)
+        out = held[flat]
+        todo = np.flatnonzero((out == _UNSET) | (out == T_UNKNOWN))
+        if todo.size:
+            if k == _TURN:
+                got = classify_rotations(grid, self.spec, self.masks, x[todo], y[todo], clearance)
+            else:
+                got = classify_poses(grid, self.spec, self.masks, x[todo], y[todo], np.full(todo.size, k * math.pi / 4),
+                                     clearance)
+            out[todo] = got
+            held[flat[todo]] = got
+        return out
 
     def build(self, grid: np.ndarray, clearance: ClearanceField, node_ids: np.ndarray, poses: np.ndarray,
               edges: np.ndarray) -> WorkerGraph:
@@ -234,15 +271,15 @@ class WorkerGraphBuilder:
         rows, cols = np.mgrid[win.row0:win.row1, win.col0:win.col1]
         h, w = rows.shape
         x, y = spec.center_of(rows.ravel(), cols.ravel())
-        turn_ok = classify_rotations(grid, spec, self.masks, x, y, clearance) == T_FREE
+        flat = rows.ravel() * spec.cols + cols.ravel()
+        turn_ok = self._lattice_classes(_TURN, grid, clearance, flat, x, y) == T_FREE
         moves = [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)]   # heading k * 45 deg
         n = h * w
         free = np.repeat(turn_ok[None, :], 8, axis=0)
         # only cells that are free themselves and where the worker cannot turn need the heading masks
         todo = np.flatnonzero(~turn_ok & (grid[rows.ravel(), cols.ravel()] == FREE))
-        for k in range(8):
-            free[k, todo] = classify_poses(grid, spec, self.masks, x[todo], y[todo],
-                                           np.full(todo.size, k * math.pi / 4), clearance) == T_FREE
+        for k in range(8):                                # the classes are kept between plans (forget_free)
+            free[k, todo] = self._lattice_classes(k, grid, clearance, flat[todo], x[todo], y[todo]) == T_FREE
         idx = np.arange(n).reshape(h, w)
         src, dst, wts = [], [], []
         for k, (dr, dc) in enumerate(moves):

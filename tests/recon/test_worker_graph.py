@@ -7,8 +7,8 @@ import pytest
 
 from recon.footprint import Disk, FootprintMasks, Rectangle
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.traversability import (T_FREE, T_OBSTRUCTED, ClearanceField, classify_segments, clearance_cap_m,
-                                  path_sweep_state)
+from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_poses,
+                                  classify_rotations, classify_segments, clearance_cap_m, path_sweep_state)
 from recon.worker_graph import WorkerGraphBuilder, goal_vertex
 
 RES = 0.2
@@ -182,5 +182,54 @@ def test_worker_planner_directly():
     np.testing.assert_array_equal(path[[0, -1]], [[4.0, 3.2], [8.0, 3.2]])
     assert builder.plan(grid, field, np.array([4.0, 3.2]), np.array([5.4, 3.2])) is None    # the end cannot turn
     closed = two_rooms(wide_door=False)
+    builder.forget_free(*np.nonzero((closed == OCCUPIED) & (grid == FREE)))   # the builder serves one map
     field = ClearanceField(closed, SPEC, clearance_cap_m(WORKER))
     assert builder.plan(closed, field, np.array([4.0, 3.2]), np.array([8.0, 3.2])) is None
+
+
+def _held_classes_match_the_map(builder, grid, field) -> int:
+    """Every definite lattice class the builder keeps equals a fresh check on ``grid``; returns how many."""
+    held = builder._lattice
+    k, rr, cc = np.nonzero((held != 255) & (held != T_UNKNOWN))
+    x, y = SPEC.center_of(rr, cc)
+    turn = k == 8
+    want = np.empty(k.size, dtype=np.uint8)
+    want[turn] = classify_rotations(grid, SPEC, WORKER, x[turn], y[turn], field)
+    want[~turn] = classify_poses(grid, SPEC, WORKER, x[~turn], y[~turn], k[~turn] * np.pi / 4, field)
+    np.testing.assert_array_equal(held[k, rr, cc], want)
+    return k.size
+
+
+def test_planner_lattice_classes_are_kept_between_plans_and_forgotten_where_free_cells_turn_occupied():
+    grid = two_rooms()
+    grid[30:40, 40:50] = UNKNOWN                          # part of the right room is not yet observed
+    builder, _ = _bridge(grid)
+    field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+    a, b = np.array([4.0, 3.2]), np.array([8.0, 3.2])
+    first = builder.plan(grid, field, a, b)
+    assert first is not None and _held_classes_match_the_map(builder, grid, field) > 100
+    np.testing.assert_array_equal(builder.plan(grid, field, a, b), first)        # the kept classes give the same
+    closed = two_rooms(wide_door=False)                  # the wide door turns out to be a wall, and the unknown
+    closed[33, 44] = OCCUPIED                             # part is observed: unknown poses are always checked again
+    builder.forget_free(*np.nonzero((closed == OCCUPIED) & (grid == FREE)))
+    field = ClearanceField(closed, SPEC, clearance_cap_m(WORKER))
+    assert builder.plan(closed, field, a, b) is None
+    fresh, _ = _bridge(closed)
+    assert fresh.plan(closed, field, a, b) is None
+    assert _held_classes_match_the_map(builder, closed, field) > 100
+
+
+def test_the_validator_tells_the_builder_of_free_cells_turned_occupied():
+    from recon.validator import WorkerValidator
+
+    v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), (2.0, 5.9), [(10.0, 1.5)], attach_radius_m=3.0,
+                        bridge_radius_m=6.0)
+    v.apply_patch(0, 0, two_rooms())
+    v.builder._lattice = np.zeros((9, *SPEC.shape), dtype=np.uint8)     # as if every class were known free
+    cells = v.grid[20:23, 10:13].copy()
+    cells[1, 1] = OCCUPIED                                # cell (21, 11) was free
+    v.apply_patch(20, 10, cells)
+    held = v.builder._lattice
+    reach = max(WORKER.reach_cells, WORKER.rotation.reach_cells)
+    assert (held[:, 21 - reach:22 + reach, 11 - reach:12 + reach] == 255).all()
+    assert (held[:, :, 12 + reach:] == 0).all() and (held[:, 22 + reach:, :] == 0).all()
