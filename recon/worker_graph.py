@@ -103,18 +103,46 @@ class WorkerGraphBuilder:
     _edge_cache: dict = field(default_factory=dict)
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edges: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    _free_edge_xy: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))   # ends of _free_edges [m]
     _lattice: np.ndarray | None = None      # (9, rows, cols) class of each lattice pose, _UNSET until needed
+    _dirty: list = field(default_factory=list)   # (x0, y0, x1, y1) [m] where free cells turned occupied
 
     def forget_free(self, rows: np.ndarray, cols: np.ndarray) -> None:
-        """Cells that were free turned occupied: the lattice classes of poses whose footprint may cover them are
-        computed again when next needed. (Every other change keeps a known class: an obstructed pose stays
-        obstructed, since occupied cells stay occupied, and a free pose stays free while its cells do. Unknown
-        poses are always computed again.)"""
-        if self._lattice is None or rows.size == 0:
+        """Cells that were free turned occupied: what was found free where the footprint may cover them (lattice
+        classes now, worker vertices and edges at the next build) is checked again. Every other change keeps a
+        known class: an obstructed pose stays obstructed, since occupied cells stay occupied, and a free pose stays
+        free while its cells do; unknown poses are always checked again."""
+        if rows.size == 0:
             return
         reach = max(self.masks.reach_cells, self.masks.rotation.reach_cells)
         win = Window.bounding(rows, cols).padded(reach, self.spec)
-        self._lattice[:, win.row0:win.row1, win.col0:win.col1] = _UNSET
+        if self._lattice is not None:
+            self._lattice[:, win.row0:win.row1, win.col0:win.col1] = _UNSET
+        x0, y0 = self.spec.center_of(win.row0, win.col0)
+        x1, y1 = self.spec.center_of(win.row1 - 1, win.col1 - 1)
+        self._dirty.append((x0, y0, x1, y1))
+
+    def _drop_dirty(self, node_ids: np.ndarray, poses: np.ndarray) -> None:
+        """Drop cached free vertices and edges near where free cells turned occupied (see :meth:`forget_free`)."""
+        if not self._dirty:
+            return
+        box = np.array(self._dirty)
+        self._dirty = []
+        grow = self.masks.reach_m + self.spec.resolution_m     # cell centres to any point of the footprint
+
+        def touches(lo_x, lo_y, hi_x, hi_y):            # boxes [m] that meet a dirty box grown by the reach
+            return ((lo_x[:, None] <= box[None, :, 2] + grow) & (hi_x[:, None] >= box[None, :, 0] - grow) &
+                    (lo_y[:, None] <= box[None, :, 3] + grow) & (hi_y[:, None] >= box[None, :, 1] - grow)).any(axis=1)
+
+        pos = dict(zip(node_ids.tolist(), range(node_ids.size)))
+        at = np.array([pos.get(v, -1) for v in self._free_vertices.tolist()], dtype=np.int64)   # over vertices
+        xy = poses[np.maximum(at, 0), :2]
+        stale = (at < 0) | touches(xy[:, 0], xy[:, 1], xy[:, 0], xy[:, 1])
+        self._free_vertices = self._free_vertices[~stale]
+        e = self._free_edge_xy
+        stale = touches(np.minimum(e[:, 0], e[:, 2]), np.minimum(e[:, 1], e[:, 3]),
+                        np.maximum(e[:, 0], e[:, 2]), np.maximum(e[:, 1], e[:, 3]))
+        self._free_edges, self._free_edge_xy = self._free_edges[~stale], e[~stale]
 
     def _lattice_classes(self, k: int, grid, clearance, flat: np.ndarray, x: np.ndarray, y: np.ndarray):
         """T of lattice class ``k`` (a heading, or turning in place) at the cells ``flat`` (centres x, y)."""
@@ -137,10 +165,11 @@ class WorkerGraphBuilder:
               edges: np.ndarray) -> WorkerGraph:
         """G_W for G_S given as node ids, poses (n, 3) and edges (e, 2) of ids.
 
-        Free stays free (cells only ever become better known), so vertices and edges found free once are cached
-        and only the others are checked again.
+        Vertices and edges found free are cached and only the others are checked again: free stays free, except
+        near a free cell that turned occupied (:meth:`forget_free`), where the cache is dropped first.
         """
         node_ids = np.asarray(node_ids, dtype=np.int64)
+        self._drop_dirty(node_ids, np.asarray(poses, dtype=float))
         free_v = self._vertex_states(grid, clearance, node_ids, poses)
         ids, pts = node_ids[free_v], poses[free_v, :2]
         positions: dict[int, tuple[float, float]] = dict(zip(ids.tolist(), map(tuple, pts.tolist())))
@@ -198,7 +227,10 @@ class WorkerGraphBuilder:
             b = np.array([positions[int(v)] for v in pairs[todo, 1]])
             ok = classify_segments(grid, self.spec, self.masks, a, b, clearance) == T_FREE
             known[todo[ok]] = True
-            self._free_edges = np.union1d(self._free_edges, keys[todo[ok]])
+            keys_all = np.concatenate([self._free_edges, keys[todo[ok]]])
+            xy_all = np.vstack([self._free_edge_xy, np.hstack([a[ok], b[ok]])])
+            self._free_edges, first = np.unique(keys_all, return_index=True)      # kept sorted, for np.isin
+            self._free_edge_xy = xy_all[first]
         chosen = pairs[known]
         pu = np.array([positions[int(u)] for u in chosen[:, 0]]).reshape(-1, 2)
         pv = np.array([positions[int(v)] for v in chosen[:, 1]]).reshape(-1, 2)

@@ -233,3 +233,20 @@ def test_the_validator_tells_the_builder_of_free_cells_turned_occupied():
     reach = max(WORKER.reach_cells, WORKER.rotation.reach_cells)
     assert (held[:, 21 - reach:22 + reach, 11 - reach:12 + reach] == 255).all()
     assert (held[:, :, 12 + reach:] == 0).all() and (held[:, 22 + reach:, :] == 0).all()
+
+
+def test_free_vertices_and_edges_are_checked_again_near_a_free_cell_turned_occupied():
+    """G_W keeps the edges it found free; when the wide door's free cells turn out occupied, the edge through it
+    must go at the next build, and edges far from the door stay cached."""
+    grid = two_rooms()
+    builder, wg = _build(grid, max_bridges_per_build=0)
+    assert (0, 1) in _edges(wg) and (1, 4) in _edges(wg)
+    closed = two_rooms(wide_door=False)
+    field = ClearanceField(closed, SPEC, clearance_cap_m(WORKER))
+    stale = builder.build(closed, field, IDS, POSES, EDGES)
+    assert (0, 1) in _edges(stale)                      # cached as free: the builder was not told
+    builder.forget_free(*np.nonzero((closed == OCCUPIED) & (grid == FREE)))
+    wg = builder.build(closed, field, IDS, POSES, EDGES)
+    assert (0, 1) not in _edges(wg) and (1, 4) in _edges(wg)
+    kept = {tuple(k) for k in builder._free_edge_xy[:, :2].tolist()}
+    assert tuple(POSES[4, :2]) in kept or tuple(POSES[1, :2]) in kept  # the far edge 1-4 stayed cached
