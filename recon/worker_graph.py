@@ -145,12 +145,21 @@ class WorkerGraphBuilder:
         self._free_edges, self._free_edge_xy = self._free_edges[~stale], e[~stale]
 
     def _lattice_classes(self, k: int, grid, clearance, flat: np.ndarray, x: np.ndarray, y: np.ndarray):
-        """T of lattice class ``k`` (a heading, or turning in place) at the cells ``flat`` (centres x, y)."""
+        """T of lattice class ``k`` (a heading, or turning in place) at the cells ``flat`` (centres x, y); a pose
+        that is surely not free may be reported unknown instead of obstructed."""
         if self._lattice is None:
             self._lattice = np.full((_LATTICE_CLASSES, *self.spec.shape), _UNSET, dtype=np.uint8)
         held = self._lattice[k].reshape(-1)
         out = held[flat]
         todo = np.flatnonzero((out == _UNSET) | (out == T_UNKNOWN))
+        if todo.size and clearance is not None:
+            # a non-free cell inside the inscribed disk: the pose is not free (the planner asks no more)
+            masks = self.masks.rotation if k == _TURN else self.masks
+            rows, cols = np.divmod(flat[todo], self.spec.cols)
+            near = masks.footprint.inscribed_radius_m - self.spec.resolution_m * math.sqrt(2)
+            blocked = clearance.nonfree_m[rows, cols] < near
+            out[todo[blocked]] = T_UNKNOWN                 # not kept: unknown poses are checked again anyway
+            todo = todo[~blocked]
         if todo.size:
             if k == _TURN:
                 got = classify_rotations(grid, self.spec, self.masks, x[todo], y[todo], clearance)

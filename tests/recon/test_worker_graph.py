@@ -250,3 +250,25 @@ def test_free_vertices_and_edges_are_checked_again_near_a_free_cell_turned_occup
     assert (0, 1) not in _edges(wg) and (1, 4) in _edges(wg)
     kept = {tuple(k) for k in builder._free_edge_xy[:, :2].tolist()}
     assert tuple(POSES[4, :2]) in kept or tuple(POSES[1, :2]) in kept  # the far edge 1-4 stayed cached
+
+
+def test_worker_plans_with_the_clearance_shortcuts_equal_plans_without():
+    """The clearance field only skips exact checks (sure free, sure obstructed, surely not free): plans on maps
+    with unknown blobs and debris are the same with and without it, found or not."""
+    a, b = np.array([4.0, 3.2]), np.array([8.0, 3.2])
+    found = 0
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        grid = two_rooms()
+        for _ in range(5):                                # blobs away from the two ends
+            r, c = rng.integers(0, SPEC.rows - 4), rng.choice([rng.integers(0, 14), rng.integers(46, SPEC.cols - 4)])
+            grid[r:r + rng.integers(2, 5), c:c + rng.integers(2, 5)] = rng.choice([UNKNOWN, OCCUPIED])
+        field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+        fast, _ = _bridge(grid)                           # its lattice classes were kept while it built G_W
+        exact = WorkerGraphBuilder(SPEC, WORKER, GOALS, attach_radius_m=3.0, bridge_radius_m=6.0)
+        got, want = fast.plan(grid, field, a, b), exact.plan(grid, None, a, b)
+        assert (got is None) == (want is None)
+        if got is not None:
+            np.testing.assert_array_equal(got, want)
+            found += 1
+    assert found >= 2                                    # paths were found: the comparison is not vacuous
