@@ -50,7 +50,7 @@ class VisSets:
             self._size_buf = np.concatenate([self._size_buf, np.zeros_like(self._size_buf)])
         self._size_buf[n] = 0
         self.cells.append(np.empty(0, dtype=np.int32))
-        self._count.append(np.empty(0, dtype=np.int16))
+        self._count.append(np.empty(0, dtype=np.int32))
         self._seen.append(None)
 
     def index(self) -> tuple[np.ndarray, np.ndarray]:
@@ -161,5 +161,5 @@ class VisSets:
         kept = (counts > 0) & (informative[cells] != 0)
         per_node = np.cumsum(np.bincount(owner[kept], minlength=ids.size))[:-1]
         for nid, c, k, s in zip(ids.tolist(), np.split(cells[kept], per_node),
-                                np.split(counts[kept].astype(np.int16), per_node), new_seen):
+                                np.split(counts[kept].astype(np.int32), per_node), new_seen):
             self._store(nid, c, k, s)

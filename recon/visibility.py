@@ -79,8 +79,9 @@ def directions_for(fov_rad: float, beams: int) -> int:
 class Fans:
     """What a batch of viewpoints sees, kept so that it can shrink when cells become occupied (:func:`occlude`).
 
-    ``seen`` (n, B) is how many entries of each beam's table ray are seen (the blocking occupied cell included, a cell beyond the map edge not); ``cells`` the sorted flat
-    indices each viewpoint sees and ``counts`` how many seen ray entries fall on each (int16, aligned).
+    ``seen`` (n, B) is how many entries of each beam's table ray are seen (the blocking occupied cell included, a
+    cell beyond the map edge not); ``cells`` the sorted flat indices each viewpoint sees and ``counts`` how many
+    seen ray entries fall on each (int32, aligned).
     """
 
     seen: np.ndarray
@@ -100,8 +101,8 @@ def visible_cells(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_
 
     This is a prediction for the gains, not a scan: rays start at the centre of the pose's cell (viewpoints are
     sampled at cell centres) and each beam direction is rounded to the nearest of the :func:`directions_for`
-    table directions (at most 1/8 of the beam spacing off), which makes it a gather from :func:`ray_table`. The simulated and real scans are traced exactly from the true pose
-    (:mod:`recon.mapping`).
+    table directions (at most 1/8 of the beam spacing off), which makes it a gather from :func:`ray_table`. The
+    simulated and real scans are traced exactly from the true pose (:mod:`recon.mapping`).
     """
     return visible_fans(grid, spec, poses, range_m=range_m, fov_rad=fov_rad, beams=beams).cells
 
@@ -135,7 +136,7 @@ def _fan_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: 
     hit = seen_code > 0
     last = np.where(hit.any(axis=2), np.argmax(hit, axis=2), hit.shape[2])
     keep = (np.arange(hit.shape[2]) <= last[..., None]) & (seen_code < 2)                      # a prefix per ray
-    # count the seen entries of each pose's cells in its own window: nonzero() returns them by pose, row, col
+    # count the seen entries of each pose's cells in its own window: flatnonzero() gives them by pose, row, col
     w2 = table.window ** 2
     where = (np.arange(n)[:, None, None] * w2 + to_local[k])[keep]
     tally = np.bincount(where, minlength=n * w2)
@@ -144,7 +145,7 @@ def _fan_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: 
     lr, lc = np.divmod(loc, table.window)
     flat = (r0[who] + lr - pad) * spec.cols + (c0[who] + lc - pad)
     cuts = np.searchsorted(who, np.arange(1, n))
-    return keep.sum(axis=2).astype(np.int16), np.split(flat, cuts), np.split(tally[idx].astype(np.int16), cuts)
+    return keep.sum(axis=2).astype(np.int16), np.split(flat, cuts), np.split(tally[idx].astype(np.int32), cuts)
 
 
 def occlude(spec: GridSpec, poses: np.ndarray, seen: np.ndarray, pair_pose: np.ndarray, pair_cell: np.ndarray, *,
