@@ -54,4 +54,4 @@ processes:
       map/patch: sw.MapPatch/1
       map/snapshot: sw.MapSnapshot/1
       worker/components: sw.WorkerComponents/1
-      node/state: sw.NodeState/1        # waiting (bridge) / active
+      node/state: sw.NodeState/1        # waiting (bridge) / active (a respawned validator: ask again)

@@ -83,17 +83,27 @@ class MapMirror:
 
     def on_patch(self, patch):
         """Apply a patch; returns the changed window, or None when it was stale."""
-        from recon.grid import Window
         if patch.version <= self.version:
             return None
         if patch.version != self.version + 1:
-            snap = self.bus.get(self.keys.map_snapshot)
-            if snap is not None and snap.version >= patch.version:
-                self.version = snap.version
-                self._apply(0, 0, snap.cells)
-                return Window(0, 0, snap.cells.shape[0], snap.cells.shape[1])
+            win = self.catch_up(patch.version)
+            if win is not None:
+                return win
         self.version = patch.version
         return self._apply(patch.row0, patch.col0, patch.cells)
+
+    def catch_up(self, version: int):
+        """Bring the copy to ``version`` or later from the mapper's snapshot; returns the changed window (the whole
+        map), or None when the copy is that recent already or no snapshot that recent answered."""
+        from recon.grid import Window
+        if version <= self.version:
+            return None
+        snap = self.bus.get(self.keys.map_snapshot)
+        if snap is None or snap.version < version:
+            return None
+        self.version = snap.version
+        self._apply(0, 0, snap.cells)
+        return Window(0, 0, snap.cells.shape[0], snap.cells.shape[1])
 
 
 class Lifecycle:
@@ -104,9 +114,10 @@ class Lifecycle:
     restarted) still learns which services are up.
     """
 
-    def __init__(self, bus, keys, service: str):
+    def __init__(self, bus, keys, service: str, on_state=None):
         self.bus, self.keys, self.service = bus, keys, service
         self.active = False
+        self._on_other = on_state                    # on_state(NodeState): the node hears every service's state
         self._sub = bus.subscribe(keys.node_state, self._on_state)
 
     def activate(self) -> None:
@@ -116,6 +127,8 @@ class Lifecycle:
     def _on_state(self, key: str, msg: NodeState) -> None:
         if self.active and msg.state == "waiting":
             self._publish()
+        if self._on_other is not None and msg.service != self.service:
+            self._on_other(msg)
 
     def _publish(self) -> None:
         self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),

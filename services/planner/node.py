@@ -9,7 +9,8 @@ import numpy as np
 
 from protocol.bus import Bus
 from protocol.keys import MissionKeys
-from protocol.messages import MapPatch, MissionSpec, MissionStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents
+from protocol.messages import (MapPatch, MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutGraph, ScoutScan,
+                               WorkerComponents)
 from recon.errors import ReconError
 from recon.planner import REASONS, Components, ScoutPlanner
 from services.common import Lifecycle, MapMirror, now_ns, planner_config, robot_models, scenario_of, sensor_model, map_grid
@@ -37,7 +38,7 @@ class PlannerNode:
         self.distance_m = 0.0
         self.path_xy: list[tuple[float, float]] = []
         self._decision_ms = 0.0
-        self.lifecycle = Lifecycle(bus, keys, "planner")
+        self.lifecycle = Lifecycle(bus, keys, "planner", on_state=self._on_node_state)
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
                       bus.subscribe(keys.map_patch, self._on_patch),
                       bus.subscribe(keys.worker_components, self._on_components)]
@@ -86,6 +87,12 @@ class PlannerNode:
         decision = self.planner.decide(Components(comp.node_ids, comp.labels, comp.goal_labels, comp.all_connected))
         self._decision_ms += (time.perf_counter() - t0) * 1e3
         self._act(decision)
+
+    def _on_node_state(self, state: NodeState) -> None:
+        """A validator that goes active while we wait for components has (re)started and missed our request."""
+        if state.service == "validator" and state.state == "active" and self.waiting_components and not self.done:
+            log.info("the validator is active again: asking for the components of iteration %d again", self.seq)
+            self._publish_graph("components")
 
     # -- the step ------------------------------------------------------------------------------------------------
     def _step(self) -> None:

@@ -56,7 +56,12 @@ class ValidatorNode:
 
     def _serve(self) -> None:
         graph = self._pending
-        if graph is None or self.mirror.version < graph.map_version:
+        if graph is None:
+            return
+        if self.mirror.version == 0 or graph.map_version > self.mirror.version + 1:
+            # started or restarted mid-mission: the patches before now will not come again
+            self.mirror.catch_up(graph.map_version)
+        if self.mirror.version < graph.map_version:
             return                                   # wait for the map the planner decided on
         self._pending = None
         v = self.validator
