@@ -117,7 +117,7 @@ class Lifecycle:
     def __init__(self, bus, keys, service: str, on_state=None):
         self.bus, self.keys, self.service = bus, keys, service
         self.active = False
-        self._on_other = on_state                    # on_state(NodeState): the node hears every service's state
+        self._on_other = on_state                    # on_state(NodeState): the node hears the other services
         self._sub = bus.subscribe(keys.node_state, self._on_state)
 
     def activate(self) -> None:
