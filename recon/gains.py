@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .grid import UNKNOWN, GridSpec
+from .grid import UNKNOWN, GridSpec, informative_cells
 
 
 def target_tree(spec: GridSpec, targets_flat: np.ndarray) -> cKDTree:
@@ -103,13 +103,6 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
         return psi
     tier = np.where(cov > 0, 3, np.where(front > 0, 2, 1))
     return psi, np.where(psi > 0, tier, 0), d_min
-
-
-def informative_cells(grid: np.ndarray, frontier_flat: np.ndarray) -> np.ndarray:
-    """1 where a cell is unknown or frontier, else 0 (float32, flat): what a viewpoint can still learn from."""
-    out = (grid.reshape(-1) == UNKNOWN).astype(np.float32)
-    out[frontier_flat] = 1.0
-    return out
 
 
 def informative_nodes(vis, cells_f32: np.ndarray) -> np.ndarray:

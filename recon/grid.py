@@ -120,6 +120,23 @@ def frontier_mask(cells: np.ndarray) -> np.ndarray:
     return (cells == FREE) & near_unknown
 
 
+def informative_cells(grid: np.ndarray, frontier_flat: np.ndarray) -> np.ndarray:
+    """1 where a cell is unknown or frontier, else 0 (float32, flat): what a viewpoint can still learn from."""
+    out = (grid.reshape(-1) == UNKNOWN).astype(np.float32)
+    out[frontier_flat] = 1.0
+    return out
+
+
+def with_room(buf: np.ndarray, rows: int) -> np.ndarray:
+    """``buf`` if it has ``rows`` rows, else a copy at least twice as long (zeros after the old rows): buffers that
+    grow by one row at a time cost amortised O(1) per row."""
+    if rows <= buf.shape[0]:
+        return buf
+    out = np.zeros((max(rows, 2 * buf.shape[0], 16), *buf.shape[1:]), dtype=buf.dtype)
+    out[: buf.shape[0]] = buf
+    return out
+
+
 def unique_int(values: np.ndarray) -> np.ndarray:
     """Sorted unique values of an integer array.
 

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .footprint import Footprint, FootprintMasks
 from .gains import informative_nodes, viewpoint_gains
-from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, unique_int
+from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, informative_cells, unique_int
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
 from .traversability import ClearanceField, clearance_cap_m
@@ -104,7 +104,7 @@ class ScoutPlanner:
         self.coverage = 0.0
         self.frontier = np.zeros(spec.shape, dtype=bool)
         self.frontier_flat = np.empty(0, dtype=np.int64)   # flat indices of the frontier, as of the last observe
-        self.informative = np.ones(spec.rows * spec.cols, dtype=np.float32)   # 1: unknown or frontier cell
+        self.informative = informative_cells(self.grid, self.frontier_flat)   # 1: unknown or frontier cell
         self._map_version = 0                               # bumped by every observe
         self._informative_rows: tuple[object, int, np.ndarray] | None = None
         self.last_gains = np.zeros(0)

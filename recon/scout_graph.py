@@ -12,7 +12,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
-from .grid import FREE, GridSpec, Window
+from .grid import FREE, GridSpec, Window, with_room
 from .traversability import T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations, classify_segments
 from .vis_sets import VisSets
 
@@ -48,11 +48,11 @@ class ScoutGraph:
         self.candidates_per_update = int(candidates_per_update)
         self.rng = rng
         self._n = 0                                        # nodes; the buffers below grow by doubling
-        self._pose_buf = np.empty((16, 3))
-        self._visited_buf = np.zeros(16, dtype=bool)
+        self._pose_buf = np.zeros((0, 3))
+        self._visited_buf = np.zeros(0, dtype=bool)
         self._vis = VisSets(spec, sensor)
         self._pending: set[tuple[int, int]] = set()
-        self._edges = np.empty((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), grown by doubling
+        self._edges = np.zeros((0, 2), dtype=np.int64)     # E_S in insertion order (u < v), grown by doubling
         self._edge_w = np.empty(0)                         # their lengths [m]
         self._edge_row: dict[tuple[int, int], int] = {}   # (u, v) -> its row; len() = |E_S|
         self._adjacency: csr_matrix | None = None
@@ -76,9 +76,7 @@ class ScoutGraph:
     def add_node(self, pose, *, visited: bool = False) -> int:
         """Add a viewpoint and return its id (ids are 0, 1, 2, ... in insertion order)."""
         nid = len(self)
-        if nid == self._pose_buf.shape[0]:                 # grow by doubling: amortised O(1) per node
-            self._pose_buf = np.concatenate([self._pose_buf, np.empty_like(self._pose_buf)])
-            self._visited_buf = np.concatenate([self._visited_buf, np.zeros_like(self._visited_buf)])
+        self._pose_buf, self._visited_buf = with_room(self._pose_buf, nid + 1), with_room(self._visited_buf, nid + 1)
         self._pose_buf[nid] = np.asarray(pose, dtype=float).reshape(3)
         self._visited_buf[nid] = visited
         self._n += 1
@@ -94,9 +92,7 @@ class ScoutGraph:
         row = self._edge_row.get(key)
         if row is None:
             row = self._edge_row[key] = len(self._edge_row)
-            if row == self._edges.shape[0]:              # grow by doubling: amortised O(1) per edge
-                self._edges = np.resize(self._edges, (max(16, 2 * row), 2))
-                self._edge_w = np.resize(self._edge_w, max(16, 2 * row))
+            self._edges, self._edge_w = with_room(self._edges, row + 1), with_room(self._edge_w, row + 1)
             self._edges[row] = key
         self._edge_w[row] = weight_m
         self._adjacency = None

@@ -7,7 +7,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
 
-from .grid import UNKNOWN, GridSpec, Window
+from .grid import GridSpec, Window, informative_cells, with_room
 from .visibility import occlude, visible_fans
 
 
@@ -31,7 +31,7 @@ class VisSets:
         self.cells: list[np.ndarray] = []
         self._count: list[np.ndarray] = []                 # per cell of cells[v]: how many of v's ray entries see it
         self._seen: list[np.ndarray | None] = []           # per beam of v: how many ray entries it sees
-        self._size_buf = np.zeros(16, dtype=np.int64)     # cells[v].size, grown by doubling
+        self._size_buf = np.zeros(0, dtype=np.int64)      # cells[v].size, grown by doubling
         self._matrix: csr_matrix | None = None
         self._ones = np.empty(0, dtype=np.float32)
 
@@ -46,8 +46,7 @@ class VisSets:
     def add(self) -> None:
         """A new viewpoint, which sees nothing until it is refreshed."""
         n = len(self.cells)
-        if n == self._size_buf.shape[0]:
-            self._size_buf = np.concatenate([self._size_buf, np.zeros_like(self._size_buf)])
+        self._size_buf = with_room(self._size_buf, n + 1)
         self._size_buf[n] = 0
         self.cells.append(np.empty(0, dtype=np.int32))
         self._count.append(np.empty(0, dtype=np.int32))
@@ -118,7 +117,7 @@ class VisSets:
             full |= shrink
         shrink &= ~full
         if informative is None:
-            informative = (grid.reshape(-1) == UNKNOWN) | frontier.reshape(-1)
+            informative = informative_cells(grid, np.flatnonzero(frontier.reshape(-1)))
         ids = np.flatnonzero(full)
         if ids.size:
             fans = visible_fans(grid, self.spec, p[ids], range_m=r, fov_rad=self.sensor.fov_rad,

@@ -134,10 +134,13 @@ class WorkerGraphBuilder:
             return ((lo_x[:, None] <= box[None, :, 2] + grow) & (hi_x[:, None] >= box[None, :, 0] - grow) &
                     (lo_y[:, None] <= box[None, :, 3] + grow) & (hi_y[:, None] >= box[None, :, 1] - grow)).any(axis=1)
 
-        pos = dict(zip(node_ids.tolist(), range(node_ids.size)))
-        at = np.array([pos.get(v, -1) for v in self._free_vertices.tolist()], dtype=np.int64)   # over vertices
-        xy = poses[np.maximum(at, 0), :2]
-        stale = (at < 0) | touches(xy[:, 0], xy[:, 1], xy[:, 0], xy[:, 1])
+        fv = self._free_vertices
+        stale = np.ones(fv.size, dtype=bool)                # a cached vertex not in this G_S: checked again
+        if node_ids.size:
+            order = np.argsort(node_ids)
+            row = order[np.minimum(np.searchsorted(node_ids, fv, sorter=order), node_ids.size - 1)]
+            xy = poses[row, :2]
+            stale = (node_ids[row] != fv) | touches(xy[:, 0], xy[:, 1], xy[:, 0], xy[:, 1])
         self._free_vertices = self._free_vertices[~stale]
         e = self._free_edge_xy
         stale = touches(np.minimum(e[:, 0], e[:, 2]), np.minimum(e[:, 1], e[:, 3]),

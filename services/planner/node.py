@@ -13,7 +13,8 @@ from protocol.messages import (MapPatch, MissionSpec, MissionStatus, NodeState, 
                                WorkerComponents)
 from recon.errors import ReconError
 from recon.planner import REASONS, Components, ScoutPlanner
-from services.common import Lifecycle, MapMirror, now_ns, planner_config, robot_models, scenario_of, sensor_model, map_grid
+from services.common import (Lifecycle, MapMirror, map_grid, now_ns, planner_config, robot_models, scenario_of,
+                             sensor_model)
 from services.policy import make_policy
 from sim.errors import SimError
 

@@ -9,7 +9,7 @@ from recon.footprint import Disk, FootprintMasks, Rectangle
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
 from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_poses,
                                   classify_rotations, classify_segments, clearance_cap_m, path_sweep_state)
-from recon.worker_graph import WorkerGraphBuilder, goal_vertex
+from recon.worker_graph import _KEY, WorkerGraphBuilder, goal_vertex
 
 RES = 0.2
 SPEC = GridSpec(45, 60, RES)                       # 12 x 9 m
@@ -246,10 +246,11 @@ def test_free_vertices_and_edges_are_checked_again_near_a_free_cell_turned_occup
     stale = builder.build(closed, field, IDS, POSES, EDGES)
     assert (0, 1) in _edges(stale)                      # cached as free: the builder was not told
     builder.forget_free(*np.nonzero((closed == OCCUPIED) & (grid == FREE)))
+    builder._drop_dirty(IDS[::-1], POSES[::-1])          # what the next build does first (ids in any order)
+    assert {0, 1}.isdisjoint(builder._free_vertices.tolist()) and 4 in builder._free_vertices  # near / far
     wg = builder.build(closed, field, IDS, POSES, EDGES)
     assert (0, 1) not in _edges(wg) and (1, 4) in _edges(wg)
-    kept = {tuple(k) for k in builder._free_edge_xy[:, :2].tolist()}
-    assert tuple(POSES[4, :2]) in kept or tuple(POSES[1, :2]) in kept  # the far edge 1-4 stayed cached
+    assert 1 * _KEY + 4 in builder._free_edges and 0 * _KEY + 1 not in builder._free_edges   # 1-4 stayed cached
 
 
 def test_worker_plans_with_the_clearance_shortcuts_equal_plans_without():
