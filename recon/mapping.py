@@ -20,13 +20,19 @@ def scan_ranges(obstacles: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndar
 
 
 def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarray, ranges_m: np.ndarray,
-                   range_max_m: float) -> Window:
+                   range_max_m: float, *, whole_cells: bool = False) -> Window:
     """Mark cells free along every beam and occupied at its return; returns the window that may have changed.
 
     A beam marks free every cell it crosses before its return (``t_in < range``) and occupied the cell just past
-    the return point. A cell once seen occupied stays occupied (static world), so where the map is coarser than
-    the world a cell is free only when no part of it was seen occupied. Beams with ``inf`` range are free up to
-    ``range_max_m``. ``grid`` (int8, ternary) is changed in place.
+    the return point. A cell once seen occupied stays occupied (static world). Beams with ``inf`` range are free
+    up to ``range_max_m``. ``grid`` (int8, ternary) is changed in place.
+
+    ``whole_cells``: a cell is marked free only when the scan saw all of it, that is every beam that crosses it
+    leaves it before its return, and it is not on the edge beam of a sector sensor. A beam that passes through a
+    corner of a cell says nothing of the rest of it: where the world is finer than the map (or not aligned with
+    it, or continuous, as for a real robot) the rest may hold an obstacle in the shadow of another, and a scout
+    planning through that cell would collide. Where every map cell lies inside one world cell, the default rule
+    is exact and sees more.
     """
     ranges = np.asarray(ranges_m, dtype=float)
     angles = np.asarray(angles_rad, dtype=float)
@@ -34,6 +40,9 @@ def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarra
     reach = np.where(hit, ranges, range_max_m)
     cells = traverse(spec, np.array(pose[:2], dtype=float), angles, range_max_m)
     free = cells.inside & (cells.t_in_m < reach[:, None] - MIN_SEGMENT_M)
+    if whole_cells:
+        free = _whole_cells(spec, cells, np.where(hit, reach, reach - MIN_SEGMENT_M), free,
+                           sector=len(angles) > 1 and not _full_circle(angles))
     fr, fc = cells.row[free], cells.col[free]
     # the return lies on the boundary of the hit cell: step just past it
     t = ranges[hit] + MIN_SEGMENT_M
@@ -46,6 +55,28 @@ def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarra
     grid[fr[sub != OCCUPIED], fc[sub != OCCUPIED]] = FREE
     grid[hr, hc] = OCCUPIED
     return Window.bounding(np.concatenate([fr, hr]), np.concatenate([fc, hc]))
+
+
+def _full_circle(angles: np.ndarray) -> bool:
+    """True when the beams spread evenly round the whole circle (no edge beams)."""
+    span = (angles[-1] - angles[0]) * len(angles) / (len(angles) - 1)
+    return bool(span >= 2 * np.pi - 1e-6)
+
+
+def _whole_cells(spec: GridSpec, cells, reach: np.ndarray, free: np.ndarray, *, sector: bool) -> np.ndarray:
+    """``free`` restricted to the cells every crossing beam traversed whole (see :func:`integrate_scan`).
+
+    ``reach`` [m] is where each beam's knowledge ends: its return, or just short of the range limit for a beam
+    without one (the traversal stops there, so the cell it ends in was seen only in part)."""
+    crossed = cells.valid & cells.inside
+    whole = crossed & (cells.t_out_m <= reach[:, None] + MIN_SEGMENT_M / 2)
+    if sector:                                   # the wedge's edge beams bound cells the sensor saw only in part
+        whole[[0, -1]] = False
+    flat = spec.flat(cells.row[crossed], cells.col[crossed])
+    partial = np.bincount(flat, weights=~whole[crossed], minlength=spec.rows * spec.cols)
+    ok = np.zeros(crossed.shape, dtype=bool)
+    ok[crossed] = partial[flat] == 0
+    return free & ok
 
 
 def beam_angles(yaw_rad: float, fov_rad: float, beams: int) -> np.ndarray:

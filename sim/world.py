@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from recon.footprint import FootprintMasks, footprint_from_spec
+from recon.footprint import footprint_from_spec
 from recon.grid import GridSpec
 from recon.mapping import beam_angles, scan_ranges
-from recon.traversability import T_FREE, ClearanceField, clearance_cap_m, path_sweep_state
 
+from .collision import CellGrid, path_collision
 from .errors import MotionError
 from .scenario import FootprintSpec, Scenario, SensorSpec
 
@@ -25,22 +25,21 @@ class SimpleSim:
 
     Ground truth: every map cell that is not free (occupied, unknown, scale values) is an obstacle, and so is
     everything beyond the map edge. The scout follows piecewise-straight paths with its heading along each
-    segment and turns in place at waypoints; a path whose swept footprint touches an obstacle raises
-    :class:`MotionError` and the scout stays where it was. Travel distance accumulates in ``distance_m``.
+    segment and turns in place at waypoints (also from its yaw to the first heading, and to the last pose's yaw
+    at the end); a path whose swept footprint overlaps an obstacle cell raises :class:`MotionError` and the
+    scout stays where it was. The check is exact geometry (:mod:`sim.collision`), independent of the planner's
+    conservative masks, at whatever resolution the world has. Travel distance accumulates in ``distance_m``.
     """
 
-    def __init__(self, scenario: Scenario, start_index: int = 0):
+    def __init__(self, scenario: Scenario, start_index: int = 0, footprint: FootprintSpec | None = None):
         world = scenario.world
         if world.origin_yaw_rad != 0.0:
             raise MotionError(f"{world.source}: a rotated map origin (yaw {world.origin_yaw_rad}) is not supported")
         self.spec = GridSpec(world.shape[0], world.shape[1], world.resolution_m, tuple(world.origin_xy_m))
         self.obstacles = world.obstacles
         self.sensor: SensorSpec = scenario.sensor
-        self.masks = FootprintMasks(footprint_of(scenario.scout_footprint), world.resolution_m,
-                                    heading_bins=scenario.planner.heading_bins)
-        truth = np.where(self.obstacles, np.int8(100), np.int8(0))
-        self._truth = truth
-        self._clearance = ClearanceField(truth, self.spec, clearance_cap_m(self.masks))
+        self.footprint = scenario.scout_footprint if footprint is None else footprint   # the explorer's body
+        self.cells = CellGrid(self.obstacles, world.resolution_m, tuple(world.origin_xy_m))
         self.pose = tuple(float(v) for v in scenario.scout_start(start_index))
         self.distance_m = 0.0
         self.path_xy = [self.pose[:2]]
@@ -67,15 +66,16 @@ class SimpleSim:
 
     def check_path(self, path: np.ndarray) -> None:
         """Raise MotionError unless the swept footprint along ``path`` (n, 3) is free on the ground truth."""
-        pts = np.vstack([np.asarray(self.pose[:2]), np.asarray(path, dtype=float)[:, :2]])
-        segs, turns = path_sweep_state(self._truth, self.spec, self.masks, pts, self._clearance)
-        if (segs != T_FREE).any():
-            k = int(np.flatnonzero(segs != T_FREE)[0])
+        path = np.asarray(path, dtype=float).reshape(-1, 3)
+        hit = path_collision(self.cells, self.footprint, self.pose, path)
+        if hit is None:
+            return
+        pts = np.vstack([np.asarray(self.pose[:2]), path[:, :2]])
+        k = hit.index
+        if hit.what == "segment":
             raise MotionError(f"segment {k} from {pts[k].round(3).tolist()} to {pts[k + 1].round(3).tolist()} "
                               "collides with the world")
-        if (turns != T_FREE).any():
-            k = int(np.flatnonzero(turns != T_FREE)[0])
-            raise MotionError(f"turning in place at {pts[k + 1].round(3).tolist()} collides with the world")
+        raise MotionError(f"turning in place at {pts[k].round(3).tolist()} collides with the world")
 
     def move(self, path: np.ndarray) -> float:
         """Drive ``path`` (n, 3) from the current pose; returns the distance driven [m]."""

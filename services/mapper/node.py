@@ -18,11 +18,19 @@ from sim.errors import SimError
 log = logging.getLogger(__name__)
 
 
+def whole_cells_needed(world_resolution_m: float, map_resolution_m: float) -> bool:
+    """True unless every map cell lies inside one world cell (the world's resolution a whole multiple of the
+    map's, same origin): only then does a beam through part of a cell tell the state of all of it."""
+    ratio = world_resolution_m / map_resolution_m
+    return abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1
+
+
 class MapperNode:
     def __init__(self, bus: Bus, keys: MissionKeys):
         self.bus, self.keys = bus, keys
         self.spec = None
         self.grid: np.ndarray | None = None
+        self.whole_cells = True
         self.version = 0
         self._last_seq = -1
         self.lifecycle = Lifecycle(bus, keys, "mapper")
@@ -39,6 +47,7 @@ class MapperNode:
             log.error("cannot read the mission: %s", exc)
             return
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
+        self.whole_cells = whole_cells_needed(scenario.world.resolution_m, self.spec.resolution_m)
         self._warm_up(sensor_model(scenario))
         self.lifecycle.activate()
 
@@ -58,7 +67,7 @@ class MapperNode:
             return
         self._last_seq = scan.seq
         win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
-                             scan.ranges_m.astype(float), scan.range_max_m)
+                             scan.ranges_m.astype(float), scan.range_max_m, whole_cells=self.whole_cells)
         self.version += 1
         self.bus.publish(self.keys.map_patch, self._patch(self.grid, win, scan.seq))
 
