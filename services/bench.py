@@ -131,9 +131,10 @@ def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None, figure_d
     return tasks
 
 
-def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: bool = True) -> list[dict]:
+def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: bool = True, run=None) -> list[dict]:
     """Run ``tasks`` in ``jobs`` worker processes, appending each record to ``runs_path`` as it
-    finishes, then rewrite the file in task order. Returns the records in task order."""
+    finishes, then rewrite the file in task order. Returns the records in task order. ``run`` (default
+    :func:`run_task`) turns one task into its record in the worker process."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -143,7 +144,7 @@ def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: boo
     pool = ProcessPoolExecutor(max_workers=jobs)
     try:
         with bar, open(runs_path, "w") as out:
-            _collect(pool, tasks, records, out, bar)
+            _collect(pool, tasks, records, out, bar, run or run_task)
     except BaseException:                       # Ctrl-C or a write error: drop the queued runs, do not wait for them
         pool.shutdown(wait=False, cancel_futures=True)
         raise
@@ -153,10 +154,10 @@ def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: boo
     return ordered
 
 
-def _collect(pool, tasks, records: dict, out, bar) -> None:
+def _collect(pool, tasks, records: dict, out, bar, run) -> None:
     """Submit every task, then record each result as it completes (line to ``out``, bar advanced)."""
     bar_id = bar.add_task("", total=len(tasks))
-    futures = {pool.submit(run_task, t): t for t in tasks}
+    futures = {pool.submit(run, t): t for t in tasks}
     for future in as_completed(futures):
         task = futures[future]
         try:
@@ -188,6 +189,9 @@ def cmd_bench(args) -> int:
     from services.cli import EXIT_INTERNAL, EXIT_OK, UserError
     from services.common import METHODS
 
+    if args.bench_command == "maps":
+        from services.bench_maps import cmd_bench_maps
+        return cmd_bench_maps(args)
     if args.runs < 1:
         raise UserError(f"--runs must be at least 1, got {args.runs}")
     if args.jobs < 1:
@@ -235,4 +239,6 @@ def register(subparsers, commands: dict) -> None:
     p.add_argument("--methods", nargs="+", help="methods (replaces each experiment's list)")
     p.add_argument("--experiments", nargs="+", choices=tuple(EXPERIMENTS), default=list(EXPERIMENTS))
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from services.bench_maps import add_parser
+    add_parser(sub)
     commands["bench"] = cmd_bench

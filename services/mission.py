@@ -141,7 +141,8 @@ def figure_record(run: MissionRun, scenario: Scenario) -> dict:
                   "origin_xy_m": tuple(world.origin_xy_m)},
         "map": {"cells": planner.grid, "resolution_m": planner.spec.resolution_m,
                 "origin_xy_m": planner.spec.origin_xy_m},
-        "scout_path": np.array(r["scout_path"]), "scout_start": scenario.scout_start(0),
+        # the path the scout drove (through the G_S waypoints), not the straight joins of its viewpoints
+        "scout_path": np.array(run.nodes["bridge"].sim.path_xy), "scout_start": scenario.scout_start(0),
         "worker_start": scenario.worker_start, "goals": np.array(scenario.goals),
         "scout_graph": {"poses": g.poses, "edges": g.edges, "visited": g.visited} if g is not None else None,
         "worker_components": {"node_ids": c.node_ids, "labels": c.labels, "edges": c.edges} if c is not None else None,

@@ -39,6 +39,7 @@ class BridgeNode:
         self.bus, self.keys = bus, keys
         self.sim: SimpleSim | None = None
         self.seq = 0
+        self.refused = 0                                   # motions the simulator refused in this mission
         self.finished = False
         self.started = False
         self.wait_for = frozenset(wait_for)
@@ -97,6 +98,7 @@ class BridgeNode:
         except MotionError as exc:
             log.warning("refused motion to node %d: %s", goal.node_id, exc)
             ok, err = False, str(exc)
+            self.refused += 1
         self.seq += 1
         self._publish_scan(ok, err)
 

@@ -1,0 +1,35 @@
+"""sim.suite: the committed real-map suite is what the seeded sampler gives, and every case's truth holds."""
+
+from __future__ import annotations
+
+import json
+
+from sim.collision import CellGrid
+from sim.oracle import certify_route
+from sim.scenario import load_scenario
+from sim.suite import OUT_DIR, build
+
+
+def test_committed_suite_equals_a_fresh_sampling():
+    cases, _ = build()
+    committed = json.loads((OUT_DIR / "suite.json").read_text())["cases"]
+    assert [(c.name, c.map_name, c.kind, c.truth) for c in cases] == \
+        [(c["scenario"], c["map"], c["kind"], c["truth"]) for c in committed]
+    for case in cases:
+        scenario = load_scenario(OUT_DIR / f"{case.name}.yaml")
+        assert tuple(scenario.worker_start) == case.start
+        assert [tuple(g) for g in scenario.goals] == case.goals
+
+
+def test_suite_has_feasible_and_infeasible_cases_whose_straight_routes_need_the_scout():
+    committed = json.loads((OUT_DIR / "suite.json").read_text())["cases"]
+    truths = [c["truth"] for c in committed]
+    assert truths.count("feasible") >= 8 and truths.count("infeasible") >= 2
+    assert sum(c["kind"] == "scout_only_opening" for c in committed) >= len(committed) // 3
+    for c in committed:
+        scenario = load_scenario(OUT_DIR / c["file"])
+        world = scenario.world
+        grid = CellGrid(world.obstacles, world.resolution_m, tuple(world.origin_xy_m))
+        straight = [scenario.worker_start[:2], *scenario.goals]
+        blocked = certify_route(grid, scenario.worker_footprint, straight) is not None
+        assert blocked == (c["kind"] in ("scout_only_opening", "blocked_straight")) or c["truth"] == "infeasible"
