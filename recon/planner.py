@@ -12,6 +12,7 @@ from .corridor import CorridorTargets, preferred_route, segment_corridors, turni
 from .footprint import Footprint, FootprintMasks
 from .gains import informative_nodes, viewpoint_gains
 from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, informative_cells, unique_int
+from .infeasibility import PossibleRegions, separated_goals
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
 from .traversability import ClearanceField, clearance_cap_m
@@ -22,6 +23,7 @@ REASONS = {
     "no_positive_gain_viewpoint": 1,
     "reconnection_attempts_exhausted": 2,
     "iteration_cap": 3,
+    "infeasible_proven": 4,
 }
 
 
@@ -40,6 +42,7 @@ class PlannerConfig:
     candidates_per_update: int = 24
     planning_beams: int = 120
     bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
+    prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     phase2: bool = True
 
 
@@ -112,6 +115,10 @@ class ScoutPlanner:
         self._awaiting_components = False
         self._new_occupied: list[np.ndarray] = []          # cells that became occupied since the last observe
         self._occupied_from_free: list[np.ndarray] = []    # ... of which were known free before
+        self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m)   # for infeasible_proven
+        self._proof_stale = True                           # new occupied cells since the last proof attempt
+        self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
+        self.proven_pairs: list[tuple[int, int]] = []      # goal pairs proven not joinable (0 = worker start)
 
     # -- map ---------------------------------------------------------------------------------------------------
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
@@ -141,6 +148,9 @@ class ScoutPlanner:
         new_occupied = np.concatenate(self._new_occupied) if self._new_occupied else np.empty(0, dtype=np.int64)
         from_free = np.concatenate(self._occupied_from_free) if self._occupied_from_free else np.empty(0, np.int64)
         self._new_occupied, self._occupied_from_free = [], []
+        if self.config.prove_infeasibility and new_occupied.size:
+            self._regions.close(new_occupied)
+            self._proof_stale = True
         self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free,
                           informative=self.informative)
 
@@ -184,12 +194,25 @@ class ScoutPlanner:
             return Decision("components")
         if components.all_connected:
             return Decision("finish", reason="validated")
+        if self.config.prove_infeasibility and self._proven_infeasible():
+            return Decision("finish", reason="infeasible_proven")
         if not self.config.phase2 or self.explore_all:
             return Decision("finish", reason="no_positive_gain_viewpoint")
         if self._count_attempt(components):
             return Decision("finish", reason="reconnection_attempts_exhausted")
         choice = self._select_with_resampling(lambda: self._phase2_gains(components))
         return choice if choice is not None else Decision("finish", reason="no_positive_gain_viewpoint")
+
+    def _proven_infeasible(self) -> bool:
+        """Whether observed obstacles already separate consecutive goals for the worker (recon.infeasibility);
+        recomputed only after new occupied cells, the only change that can close a region."""
+        if self._proof_stale:
+            self._proof_stale = False
+            labels = self._regions.labels()
+            pairs = separated_goals(labels, self.spec, np.asarray(self.goals_xy, dtype=float))
+            if pairs:
+                self.proof_labels, self.proven_pairs = labels, pairs
+        return bool(self.proven_pairs)
 
     def arrive(self, node_id: int) -> None:
         """The scout reached viewpoint ``node_id``: it becomes the current node and is marked visited."""

@@ -48,7 +48,7 @@ PAPER: dict[tuple[str, str, str], PaperFigure] = {
 }
 
 CSV_FIELDS = ("experiment", "scenario", "start", "method", "runs", "errors", "metric", "mean_m", "std_m",
-              "ours_vs_this_pct", "validated", "unresolved", "decision_p95_ms",
+              "mission_mean_m", "mission_std_m", "ours_vs_this_pct", "validated", "unresolved", "decision_p95_ms",
               "paper_mean_m", "paper_std_m", "paper_ours_vs_this_pct", "paper_note")
 
 
@@ -69,6 +69,8 @@ class SummaryRow:
     validated: int
     unresolved: int
     decision_p95_ms: float | None
+    mission_mean_m: float | None = None     # the whole-mission scout distance, beside a Phase 1 figure
+    mission_std_m: float | None = None
 
     @property
     def paper(self) -> PaperFigure | None:
@@ -80,6 +82,7 @@ class SummaryRow:
                 "method": self.method, "runs": self.runs, "errors": self.errors,
                 "metric": METRIC_FIELD.get(self.experiment, "scout_distance_m"),
                 "mean_m": _num(self.mean_m), "std_m": _num(self.std_m),
+                "mission_mean_m": _num(self.mission_mean_m), "mission_std_m": _num(self.mission_std_m),
                 "ours_vs_this_pct": _num(self.ours_vs_this_pct), "validated": self.validated,
                 "unresolved": self.unresolved, "decision_p95_ms": _num(self.decision_p95_ms),
                 "paper_mean_m": _num(p.mean_m), "paper_std_m": _num(p.std_m),
@@ -115,16 +118,21 @@ def summarize(records: Iterable[dict]) -> list[SummaryRow]:
         mean = float(d.mean()) if d.size else None
         std = float(d.std(ddof=1)) if d.size > 1 else (0.0 if d.size else None)
         p95 = float(np.mean([r["timing_ms"]["decision_p95"] for r in ok])) if ok else None
+        whole = np.array([r["scout_distance_m"] for r in ok], dtype=float)
+        mission = (float(whole.mean()), float(whole.std(ddof=1)) if whole.size > 1 else 0.0) if whole.size else \
+            (None, None)
         stats[key] = (len(ok), len(recs) - len(ok), mean, std, p95,
-                      sum(r["status"] == "validated" for r in ok), sum(r["status"] == "unresolved" for r in ok))
+                      sum(r["status"] == "validated" for r in ok), sum(r["status"] == "unresolved" for r in ok),
+                      mission)
     rows = []
-    for key, (n, errors, mean, std, p95, validated, unresolved) in stats.items():
+    for key, (n, errors, mean, std, p95, validated, unresolved, mission) in stats.items():
         exp, sc, start, method = key
         ours = stats.get((exp, sc, start, OURS))
         reduction = None
         if method != OURS and ours is not None and ours[2] is not None and mean:
             reduction = 100.0 * (ours[2] / mean - 1.0)
-        rows.append(SummaryRow(exp, sc, start, method, n, errors, mean, std, reduction, validated, unresolved, p95))
+        rows.append(SummaryRow(exp, sc, start, method, n, errors, mean, std, reduction, validated, unresolved, p95,
+                               *mission))
     return rows
 
 
@@ -147,14 +155,15 @@ def _pct(value: float | None) -> str:
 
 def markdown_table(rows: list[SummaryRow]) -> str:
     """The summary table in GitHub Markdown; the last three columns are the paper's numbers."""
-    head = ("| experiment | scenario | start | method | runs | errors | D_term [m] | ours vs this "
+    head = ("| experiment | scenario | start | method | runs | errors | D_term [m] | whole mission [m] | ours vs this "
             "| validated / unresolved | decision p95 [ms] | paper D_term [m] | paper ours vs this | paper note |")
     lines = [head, "|" + "---|" * head.count(" | ") + "---|"]
     for r in rows:
         p = r.paper
         lines.append(
             f"| {r.experiment} | {r.scenario} | {r.start or '–'} | {r.method} | {r.runs} | {r.errors} "
-            f"| {_pm(r.mean_m, r.std_m)} | {_pct(r.ours_vs_this_pct)} | {r.validated} / {r.unresolved} "
+            f"| {_pm(r.mean_m, r.std_m)} | {_pm(r.mission_mean_m, r.mission_std_m)} | {_pct(r.ours_vs_this_pct)} "
+            f"| {r.validated} / {r.unresolved} "
             f"| {_num(r.decision_p95_ms, 1) or '–'} "
             f"| {_pm(p.mean_m, p.std_m) if p else '–'} | {_pct(p.ours_vs_this_pct) if p else '–'} "
             f"| {p.note if p and p.note else ''} |")
@@ -169,6 +178,7 @@ def write_markdown(rows: list[SummaryRow], path: Path, *, command: str, wall_s: 
         "phase1: every run is a whole mission; its figure is the Phase 1 part `phase1_distance_m`, "
         f"pooled over starts (start `{POOLED}`) and per start.",
         "end_to_end: the whole-mission scout distance `scout_distance_m`.",
+        "whole mission: `scout_distance_m` of the same runs (for phase1, the Phase 1 figure plus what Phase 2 drove).",
         "ours vs this = 100 · (mean ours / mean this − 1): negative means ours travels less.",
         "decision p95 is the mean over runs of each run's 95th-percentile decision time.",
         "urban_large stands in for the paper's CARLA-scale experiment.",

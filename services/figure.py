@@ -50,6 +50,7 @@ ROUTE_COLOUR = "#D81B60"
 UNRESOLVED_COLOUR = "#E41A1C"
 SCOUT_START_COLOUR = "#009E73"
 WORKER_START_COLOUR = "#E69F00"
+CLOSED_COLOUR = "#7B3294"
 
 # tab10 / tab20 indices used for worker components: orange, green, purple, brown, olive, cyan.
 _TAB10_COMPONENTS = np.array([1, 2, 4, 5, 8, 9])
@@ -110,7 +111,9 @@ def draw_mission(record: dict[str, Any], path: str | Path, *, title: str | None 
         indices into poses, visited (n,)}, ``worker_components`` {node_ids (k,), labels (k,),
         edges (f, 2)} where ids >= 0 index the scout graph poses and ``-1 - i`` is goal vertex i
         (0 = worker start) and edges hold ids, ``preferred_route`` (m+1, 2), ``route`` (r, 2)
-        and ``unresolved`` (u, 2) goal pairs (0 = worker start). Missing or None keys are skipped.
+        and ``unresolved`` (u, 2) goal pairs (0 = worker start), ``closed_region`` {mask bool (H, W) on the
+        map's grid}: where the worker's disk is confined by observed obstacles, when infeasibility was proven.
+        Missing or None keys are skipped.
     path : str or Path
         Where to write the PNG (the parent directory must exist).
     title : str, optional
@@ -131,6 +134,7 @@ def draw_mission(record: dict[str, Any], path: str | Path, *, title: str | None 
     goal_xy = _goal_points(record)
     handles: list[Any] = []
     handles += _draw_grids(ax, record)
+    handles += _draw_closed_region(ax, record)
     handles += _draw_scout_graph(ax, record.get("scout_graph"), style)
     handles += _draw_components(ax, record.get("worker_components"), record.get("scout_graph"), goal_xy,
                                 style)
@@ -193,6 +197,20 @@ def _draw_grids(ax: Axes, record: dict[str, Any]) -> list[Any]:
         ax.imshow(img, extent=ext, zorder=1, **common)
         handles += [_patch(FREE_RGBA, "observed free"), _patch(OCCUPIED_RGBA, "observed occupied")]
     return handles
+
+
+def _draw_closed_region(ax: Axes, record: dict[str, Any]) -> list[Any]:
+    """The boundary of the region the worker cannot leave (infeasible_proven), as a contour on the map's grid."""
+    region = record.get("closed_region")
+    if region is None or record.get("map") is None:
+        return []
+    mask = np.asarray(region["mask"], dtype=float)
+    _, (x0, x1, y0, y1) = _grid_spec(record["map"], "map", "cells")
+    rows, cols = mask.shape
+    xs = np.linspace(x0, x1, cols, endpoint=False) + (x1 - x0) / cols / 2
+    ys = np.linspace(y0, y1, rows, endpoint=False) + (y1 - y0) / rows / 2
+    ax.contour(xs, ys, mask, levels=[0.5], colors=[CLOSED_COLOUR], linewidths=1.6, zorder=4.5)
+    return [Line2D([], [], color=CLOSED_COLOUR, lw=1.6, label="closed off for the worker (proof)")]
 
 
 def _patch(rgba: tuple[float, ...], label: str) -> Line2D:

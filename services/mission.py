@@ -149,4 +149,18 @@ def figure_record(run: MissionRun, scenario: Scenario) -> dict:
         "preferred_route": planner.route_xy,
         "route": np.array(r["route"]) if r["route"] is not None else None,
         "unresolved": np.array(r["unresolved"]).reshape(-1, 2),
+        "closed_region": _closed_region(planner),
     }
+
+
+def _closed_region(planner) -> dict | None:
+    """The region of the first goal of the first proven pair (the one the worker cannot leave), or None."""
+    if planner.proof_labels is None or not planner.proven_pairs:
+        return None
+    i = planner.proven_pairs[0][0]
+    x, y = planner.goals_xy[i]
+    r, c = planner.spec.cell_of(x, y)
+    label = planner.proof_labels[r, c] if planner.spec.in_bounds(r, c) else 0
+    if label == 0:
+        return None
+    return {"mask": planner.proof_labels == label}

@@ -65,6 +65,7 @@ class PlannerParams:
     candidates_per_update: int = 24
     bridge_radius_m: float = 0.0
     planning_beams: int = 120
+    prove_infeasibility: bool = True
 
 
 # name -> (lower bound, lower bound inclusive, upper bound or None); ints are all >= 1.
@@ -227,7 +228,11 @@ class _Parser:
         params = {}
         for key, raw in block.items():
             name = f"{field}.{key}"
-            if _PLANNER_FIELDS[key] is int:
+            if _PLANNER_FIELDS[key] is bool:
+                if not isinstance(raw, bool):
+                    raise self.fail(name, f"must be true or false, got {raw!r}")
+                number = raw
+            elif _PLANNER_FIELDS[key] is int:
                 number = self.integer(raw, name)
                 if number < 1:
                     raise self.fail(name, f"must be >= 1, got {raw!r}")

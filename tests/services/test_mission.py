@@ -50,7 +50,9 @@ def test_infeasible_ends_unresolved_without_route(scenario_path):
     assert r["status"] == "unresolved"
     assert r["route"] is None and r["route_length_m"] is None
     assert r["unresolved"] == [[0, 1]]
-    assert r["termination"] in ("reconnection_attempts_exhausted", "no_positive_gain_viewpoint")
+    # the far room's openings are all too narrow for the worker, and the scout observes that they are
+    assert r["termination"] == "infeasible_proven"
+    assert r["scout_distance_m"] < 200.0
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])

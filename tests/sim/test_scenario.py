@@ -170,7 +170,7 @@ def _set(*keys_and_value):
 
 _PLANNER_KNOWN = (
     "eta, beta, gamma, coverage_threshold, max_reconnect_attempts, max_iterations, heading_bins, "
-    "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams"
+    "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility"
 )
 
 INVALID = [
@@ -307,3 +307,18 @@ def test_scenario_error_is_a_sim_error_and_pickles():
     copy_ = pickle.loads(pickle.dumps(error))
     assert (copy_.path, copy_.field, copy_.reason) == ("a.yaml", "goals[0]", "must be 2 numbers [x, y], got [1]")
     assert str(copy_) == "a.yaml: goals[0]: must be 2 numbers [x, y], got [1]"
+
+
+def test_planner_switches_are_yaml_booleans(tmp_path):
+    from pathlib import Path
+
+    from sim.errors import ScenarioError
+    from sim.scenario import scenario_from_dict
+    shipped = Path(__file__).resolve().parents[2] / "sim" / "scenarios"
+    base = yaml.safe_load((shipped / "single_passage.yaml").read_text())
+    base["world"]["map"] = str(shipped / base["world"]["map"])
+    base["planner"]["prove_infeasibility"] = False
+    assert scenario_from_dict(base, tmp_path, "s").planner.prove_infeasibility is False
+    base["planner"]["prove_infeasibility"] = "no"
+    with pytest.raises(ScenarioError, match="planner.prove_infeasibility: must be true or false"):
+        scenario_from_dict(base, tmp_path, "s")

@@ -1,0 +1,88 @@
+"""A proof that the ordered goals cannot be joined by any worker motion, from the observed map alone.
+
+The worker's inscribed disk lies inside its footprint at every heading, so wherever the worker can go, that
+disk can. Every occupied cell of the map holds a point of a real obstacle (a beam's return), somewhere in the
+cell; unknown cells may be free. A disk centre p is possibly free when no occupied cell lies wholly within the
+disk's radius of p. On the grid, p is within half a cell diagonal of its cell's centre c, and the obstacle
+point within half a diagonal of the occupied cell's centre, so a possibly free p has its c at least
+``radius - sqrt(2) res`` from every occupied cell centre. The cells kept, 8-connected, hold every path of the
+worker's disk through space not yet shown closed: two goals in different regions are separated by observed
+obstacles the worker cannot cross, whatever the unknown cells hide.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from .grid import OCCUPIED, GridSpec
+
+
+def _threshold_m(radius_m: float, resolution_m: float) -> float:
+    # 1 mm for the return's cell: the mapper marks the cell just past the return point
+    return radius_m - math.sqrt(2) * resolution_m - 1e-3
+
+
+def possible_regions(grid: np.ndarray, spec: GridSpec, radius_m: float) -> np.ndarray:
+    """Labels (int32, 0 = nowhere) of the 8-connected regions where a disk of ``radius_m`` might stand; the map
+    edge is closed."""
+    closed = np.pad(grid == OCCUPIED, 1, constant_values=True)
+    distance = ndimage.distance_transform_edt(~closed)[1:-1, 1:-1] * spec.resolution_m
+    possible = distance >= _threshold_m(radius_m, spec.resolution_m)
+    labels, _ = ndimage.label(possible, structure=np.ones((3, 3), dtype=bool))
+    return labels.astype(np.int32, copy=False)
+
+
+class PossibleRegions:
+    """:func:`possible_regions` kept up to date cell by cell: occupied cells never become free again, so a new
+    one only removes the cells within the threshold of it, and nothing else changes."""
+
+    def __init__(self, spec: GridSpec, radius_m: float):
+        self.spec = spec
+        t = _threshold_m(radius_m, spec.resolution_m) / spec.resolution_m        # in cells
+        n = max(0, int(math.ceil(t)))
+        d = np.arange(-n, n + 1)
+        dr, dc = np.meshgrid(d, d, indexing="ij")
+        self._kernel = np.hypot(dr, dc) < t
+        self._n = n
+        self.possible = np.ones(spec.shape, dtype=bool)           # a disk within the margin fits anywhere
+        if t > 0:
+            edge = np.pad(np.zeros(spec.shape, dtype=bool), 1, constant_values=True)
+            self.possible = ndimage.distance_transform_edt(~edge)[1:-1, 1:-1] >= t
+        self._labels: np.ndarray | None = None
+
+    def close(self, occupied_flat: np.ndarray) -> None:
+        """Cells that turned occupied (flat indices): remove every cell within the threshold of them."""
+        if occupied_flat.size == 0 or not self._kernel.any():
+            return
+        r, c = np.divmod(np.asarray(occupied_flat, dtype=np.int64), self.spec.cols)
+        n = self._n
+        r0, r1 = max(0, int(r.min()) - n), min(self.spec.rows, int(r.max()) + n + 1)
+        c0, c1 = max(0, int(c.min()) - n), min(self.spec.cols, int(c.max()) + n + 1)
+        seeds = np.zeros((r1 - r0, c1 - c0), dtype=bool)
+        seeds[r - r0, c - c0] = True
+        near = ndimage.binary_dilation(seeds, structure=self._kernel)
+        window = self.possible[r0:r1, c0:c1]
+        if (window & near).any():
+            window &= ~near
+            self._labels = None
+
+    def labels(self) -> np.ndarray:
+        """The regions' labels (int32, 0 = nowhere), recomputed only after a change."""
+        if self._labels is None:
+            labels, _ = ndimage.label(self.possible, structure=np.ones((3, 3), dtype=bool))
+            self._labels = labels.astype(np.int32, copy=False)
+        return self._labels
+
+
+def separated_goals(labels: np.ndarray, spec: GridSpec, goals_xy: np.ndarray) -> list[tuple[int, int]]:
+    """Consecutive goal pairs (i, i+1) (0 = the worker start) proven not joinable: their regions differ, or a
+    goal has none."""
+    rows, cols = spec.cell_of(goals_xy[:, 0], goals_xy[:, 1])
+    inside = spec.in_bounds(rows, cols)
+    region = np.zeros(len(goals_xy), dtype=np.int64)
+    region[inside] = labels[rows[inside], cols[inside]]
+    return [(i, i + 1) for i in range(len(goals_xy) - 1)
+            if region[i] == 0 or region[i + 1] == 0 or region[i] != region[i + 1]]

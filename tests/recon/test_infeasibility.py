@@ -1,0 +1,67 @@
+"""recon.infeasibility: observed obstacles that separate goals for the worker's inscribed disk."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from recon.infeasibility import PossibleRegions, possible_regions, separated_goals
+
+SPEC = GridSpec(50, 100, 0.2)                     # 20 x 10 m
+GOALS = np.array([[4.0, 5.0], [16.0, 5.0]])       # either side of x = 10 m
+
+
+def _wall(door_m: float, *, unknown_beyond=True) -> np.ndarray:
+    """A wall of occupied cells across x = 10 m with a door of ``door_m`` centred at y = 5 m; free to its left,
+    unknown (never seen) to its right."""
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    if unknown_beyond:
+        grid[:, 51:] = UNKNOWN
+    grid[:, 50] = OCCUPIED
+    half = int(round(door_m / 2 / 0.2))
+    grid[25 - half:25 + half, 50] = FREE if door_m > 0 else OCCUPIED
+    return grid
+
+
+def test_a_closed_wall_separates_the_goals_whatever_is_unknown_behind_it():
+    labels = possible_regions(_wall(0.0), SPEC, 1.0)
+    assert separated_goals(labels, SPEC, GOALS) == [(0, 1)]
+
+
+def test_a_door_narrower_than_the_disk_separates_and_a_wide_one_does_not():
+    assert separated_goals(possible_regions(_wall(1.2), SPEC, 1.0), SPEC, GOALS) == [(0, 1)]
+    assert separated_goals(possible_regions(_wall(2.8), SPEC, 1.0), SPEC, GOALS) == []
+
+
+def test_the_proof_never_closes_a_door_the_disk_fits_through():
+    """Conservative by construction: a door just wider than the disk (2.0 m for radius 0.9 m) stays open."""
+    assert separated_goals(possible_regions(_wall(2.0), SPEC, 0.9), SPEC, GOALS) == []
+
+
+def test_an_unobserved_gap_in_the_wall_leaves_it_open():
+    grid = _wall(0.0)
+    grid[2:20, 50] = UNKNOWN                      # part of the wall never seen
+    assert separated_goals(possible_regions(grid, SPEC, 1.0), SPEC, GOALS) == []
+
+
+def test_three_goals_report_only_the_separated_pair():
+    grid = _wall(0.0)
+    goals = np.array([[2.0, 5.0], [6.0, 5.0], [16.0, 5.0]])
+    assert separated_goals(possible_regions(grid, SPEC, 1.0), SPEC, goals) == [(1, 2)]
+
+
+def test_kept_regions_equal_a_fresh_computation_over_a_reveal_sequence():
+    rng = np.random.default_rng(5)
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    kept = PossibleRegions(SPEC, 1.0)
+    for _ in range(12):
+        new = rng.choice(grid.size, size=40, replace=False)
+        new = new[grid.reshape(-1)[new] != OCCUPIED]
+        grid.reshape(-1)[new] = OCCUPIED
+        kept.close(new)
+        fresh = possible_regions(grid, SPEC, 1.0)
+        assert np.array_equal(kept.possible, fresh > 0)
+        # same partition, whatever the label numbers
+        a, b = kept.labels(), fresh
+        pairs = np.unique(np.stack([a.ravel(), b.ravel()]), axis=1)
+        assert len(np.unique(pairs[0])) == len(np.unique(pairs[1])) == pairs.shape[1]
