@@ -42,6 +42,8 @@ class PlannerConfig:
     candidates_per_update: int = 24
     planning_beams: int = 120
     bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
+    strict_tiers: bool = True             # select within the highest gain tier present; False: J over all (paper)
+    geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     phase2: bool = True
 
@@ -266,8 +268,9 @@ class ScoutPlanner:
         cand = np.flatnonzero(~self.graph.visited & (gains > 0) & np.isfinite(d))
         if cand.size == 0:
             return None
-        cand = cand[tiers[cand] == tiers[cand].max()]
-        if tiers[cand[0]] == 1:
+        if self.config.strict_tiers:
+            cand = cand[tiers[cand] == tiers[cand].max()]
+        if (tiers[cand] == 1).all():
             nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
             return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
@@ -386,7 +389,13 @@ class ScoutPlanner:
         return unique_int(np.concatenate([near, visible]))
 
     def _homes(self, components: Components, groups: dict) -> np.ndarray:
-        """H(v): v's own component when it is a worker vertex of a goal component, else the nearest goal group."""
+        """H(v): v's own component when it is a worker vertex of a goal component, else the nearest goal group.
+
+        Nearest in the observed map (the paper's words): by G_S distance from the group's viewpoints, so a
+        viewpoint on this side of a wall is not homed on the component behind it. A group without viewpoints
+        (a goal vertex alone) is reached through the G_S node nearest to its goal; nodes that G_S does not join
+        to any group, and every node with ``geodesic_homes`` off, take the nearest group in a straight line.
+        """
         n = len(self.graph)
         home = np.full(n, -10**9, dtype=np.int64)
         keys = sorted(groups)
@@ -396,6 +405,14 @@ class ScoutPlanner:
         owner = np.concatenate([np.full(groups[k][0].shape[0], k) for k in keys])
         _, idx = cKDTree(pts).query(self.graph.poses[:, :2])
         home[:] = owner[idx]
+        if self.config.geodesic_homes and len(keys) > 1:
+            best = np.full(n, np.inf)
+            for k in keys:
+                points, ids = groups[k]
+                sources = ids if ids.size else cKDTree(self.graph.poses[:, :2]).query(points)[1]
+                d = dijkstra(self.graph.adjacency(), directed=False, indices=np.unique(sources), min_only=True)
+                closer = d < best
+                best[closer], home[closer] = d[closer], k
         ids, labels = components.node_ids, components.labels
         own = (ids >= 0) & (ids < n) & np.isin(labels, keys)
         home[ids[own]] = labels[own]                   # a node id appears once among the worker vertices

@@ -66,6 +66,8 @@ class PlannerParams:
     bridge_radius_m: float = 0.0
     planning_beams: int = 120
     prove_infeasibility: bool = True
+    strict_tiers: bool = True
+    geodesic_homes: bool = True
 
 
 # name -> (lower bound, lower bound inclusive, upper bound or None); ints are all >= 1.

@@ -76,3 +76,37 @@ def test_gains_scored_on_some_rows_equal_the_whole_graph_scored_at_those_rows():
     for a, b in zip(whole, part):
         np.testing.assert_array_equal(a[rows], b)
     assert (whole[0] > 0).any()
+
+
+def _homes_planner(geodesic: bool) -> ScoutPlanner:
+    """A hand-built G_S (the worker start is (2, 2), the goal (14, 10)): a wall along x = 8 m with its only
+    door at the top. Nodes 1-3 run left of the wall up to the door, 4-6 right of it from the door down."""
+    import dataclasses
+    p = _planner()
+    p.config = dataclasses.replace(p.config, geodesic_homes=geodesic)
+    for x, y in [(4.0, 6.0), (6.0, 10.0), (7.5, 11.5), (9.0, 11.5), (9.2, 6.0), (16.0, 2.0)]:
+        p.graph.add_node((x, y, 0.0))
+    for u in range(6):
+        p.graph.add_edge(u, u + 1)
+    return p
+
+
+def _two_components():
+    from recon.planner import Components
+    # worker vertices: node 1 in the start's component (label 0), node 6 in the goal's (label 1)
+    return Components(node_ids=np.array([1, 6, -1, -2]), labels=np.array([0, 1, 0, 1]),
+                      goal_labels=np.array([0, 1]), all_connected=False)
+
+
+def test_homes_are_nearest_through_the_observed_map_not_through_the_wall():
+    comps = _two_components()
+    homes = {}
+    for geodesic in (True, False):
+        p = _homes_planner(geodesic)
+        homes[geodesic] = p._homes(comps, p._goal_groups(comps))
+    # node 5 (9.2, 6) is 5.2 m from the start's component through the wall (6.25 m from the goal), but 13.6 m
+    # from it along G_S, through the door, against 7.9 m from the goal's component
+    assert homes[False][5] == 0 and homes[True][5] == 1
+    # node 2 (6, 10), left of the wall, is homed on the start's component either way; worker vertices on their own
+    assert homes[False][2] == homes[True][2] == 0
+    assert homes[True][1] == 0 and homes[True][6] == 1

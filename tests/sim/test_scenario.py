@@ -170,7 +170,8 @@ def _set(*keys_and_value):
 
 _PLANNER_KNOWN = (
     "eta, beta, gamma, coverage_threshold, max_reconnect_attempts, max_iterations, heading_bins, "
-    "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility"
+    "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility, "
+    "strict_tiers, geodesic_homes"
 )
 
 INVALID = [
