@@ -15,7 +15,7 @@ from .policies import Candidates, CostWeightedPolicy, GreedyPolicy, ViewpointPol
 logger = logging.getLogger(__name__)
 
 #: Method names accepted by :func:`make_policy` (the ``method`` field of a result).
-METHODS = ("ours", "greedy", "nsga2", "worker-as-scout", "full")
+METHODS = ("ours", "greedy", "nsga2", "worker-as-scout", "worker-as-scout-paper", "full")
 
 #: Probability that a pair of offspring undergoes ordered crossover (Deb et al. 2002 use 0.9).
 CROSSOVER_PROB = 0.9
@@ -218,7 +218,7 @@ def make_policy(method: str, *, eta: float, seed: int) -> ViewpointPolicy:
     "worker-as-scout" uses our policy (its difference, the scout footprint, is set by the mission), so its
     policy's ``name`` is "ours"; "full" needs the planner to supply :func:`exploration_gains`.
     """
-    if method in ("ours", "worker-as-scout"):
+    if method in ("ours", "worker-as-scout", "worker-as-scout-paper"):
         return CostWeightedPolicy(eta=eta)
     if method == "greedy":
         return GreedyPolicy()

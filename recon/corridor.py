@@ -55,13 +55,16 @@ class CorridorTargets:
     coverage = 1 - |U_1| / |R_sigma|.
     """
 
-    def __init__(self, spec: GridSpec, segments: list[np.ndarray]):
+    def __init__(self, spec: GridSpec, segments: list[np.ndarray], *, refute: bool = True):
         self.spec = spec
+        self.refute = refute                 # False: the paper as written, every corridor cell is a target
         self.segments = [np.asarray(s, dtype=np.int64) for s in segments]
         self.corridor = unique_int(np.concatenate(self.segments)) if self.segments else np.empty(0, np.int64)
 
     def refuted(self, grid: np.ndarray) -> np.ndarray:
-        """Per segment: True when its corridor holds an observed occupied cell."""
+        """Per segment: True when its corridor holds an observed occupied cell (never, with ``refute`` off)."""
+        if not self.refute:
+            return np.zeros(len(self.segments), dtype=bool)
         flat = grid.reshape(-1)
         return np.array([bool((flat[s] == OCCUPIED).any()) for s in self.segments], dtype=bool)
 

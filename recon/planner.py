@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,16 +37,32 @@ class PlannerConfig:
     gamma: float = 0.7
     coverage_threshold: float = 0.98
     max_reconnect_attempts: int = 8
-    max_iterations: int = 300
+    max_iterations: int = 0               # the decision budget; 0 = scale with the map (see ScoutPlanner.cap)
     heading_bins: int = 72
     candidate_spacing_m: float = 1.0
     candidates_per_update: int = 24
     planning_beams: int = 120
     bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
     strict_tiers: bool = True             # select within the highest gain tier present; False: J over all (paper)
+    euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
+    progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
+    refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
     geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     phase2: bool = True
+
+
+#: The paper as written (the scenario's ``variant: paper``): the settings where our choices differ from its text.
+#: Homes stay geodesic: the paper says "nearest ... in the observed map".
+PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
+                 "refute_segments": False, "prove_infeasibility": False}
+
+
+def decision_budget(spec: GridSpec, range_m: float, spacing_m: float) -> int:
+    """The default decision budget: enough to sweep the whole map once with the sensor, a strip of the sensor
+    range wide advanced one candidate spacing per decision (area / (range x spacing)), and never below 300."""
+    area_m2 = spec.rows * spec.cols * spec.resolution_m ** 2
+    return max(300, int(math.ceil(area_m2 / (range_m * spacing_m))))
 
 
 @dataclass(frozen=True)
@@ -102,10 +119,12 @@ class ScoutPlanner:
         self.worker_reach_m = worker_masks.reach_m
         self.route_xy = preferred_route(worker_start_xy, goals_xy)
         self.goals_xy = self.route_xy                       # g0 (worker start), g1..gm
-        self.corridor = CorridorTargets(spec, segment_corridors(spec, worker_masks, self.route_xy))
+        self.corridor = CorridorTargets(spec, segment_corridors(spec, worker_masks, self.route_xy),
+                                        refute=config.refute_segments)
         self.current = self.graph.add_node(scout_start, visited=True)
         self.phase = 1
         self.iterations = 0
+        self.cap = config.max_iterations or decision_budget(spec, sensor.range_m, config.candidate_spacing_m)
         self.coverage = 0.0
         self.frontier = np.zeros(spec.shape, dtype=bool)
         self.frontier_flat = np.empty(0, dtype=np.int64)   # flat indices of the frontier, as of the last observe
@@ -174,7 +193,7 @@ class ScoutPlanner:
     # -- decisions ---------------------------------------------------------------------------------------------
     def decide(self, components: Components | None = None) -> Decision:
         """The next decision of the online policy pi_k (see the class docstring)."""
-        if self.iterations >= self.config.max_iterations:
+        if self.iterations >= self.cap:
             return Decision("finish", reason="iteration_cap")
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
@@ -270,7 +289,7 @@ class ScoutPlanner:
             return None
         if self.config.strict_tiers:
             cand = cand[tiers[cand] == tiers[cand].max()]
-        if (tiers[cand] == 1).all():
+        if self.config.euclidean_way and (tiers[cand] == 1).all():
             nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
             return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
@@ -446,6 +465,13 @@ class ScoutPlanner:
         size = int(np.isin(components.labels, list(active)).sum()) if active else 0
         missing = [gi for gi in pair if lab[gi] < 0] if pair else []
         unseen = int(self._goal_area_unknown(missing).size) if missing else 0
+        if not self.config.progress_attempts:
+            # the paper's reading: every Phase 2 observation that does not join goal components is a failed attempt
+            prev = self._p2.last_progress
+            if prev is not None:
+                self._p2.failed_attempts = 0 if -n_groups > prev[0] else self._p2.failed_attempts + 1
+            self._p2.last_progress = (-n_groups,) if prev is None or -n_groups > prev[0] else prev
+            return self._p2.failed_attempts >= self.config.max_reconnect_attempts
         state = (-n_groups, size, -unseen)
         prev = self._p2.last_progress
         if prev is not None:

@@ -33,7 +33,7 @@ class Experiment:
 EXPERIMENTS = {
     "phase1": Experiment("phase1", ("multi_start",), ("ours", "nsga2", "greedy"), all_starts=True),
     "end_to_end": Experiment("end_to_end", ("single_passage", "double_passage", "infeasible", "urban_large"),
-                             ("ours", "worker-as-scout", "full"), all_starts=False),
+                             ("ours", "worker-as-scout", "worker-as-scout-paper", "full"), all_starts=False),
 }
 
 

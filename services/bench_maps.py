@@ -20,7 +20,9 @@ from sim.scenario import load_scenario
 log = logging.getLogger(__name__)
 
 SUITE_DIR = Path(__file__).resolve().parent.parent / "sim" / "scenarios" / "maps"
-METHODS = ("ours", "worker-as-scout", "full")
+METHODS = ("ours", "worker-as-scout", "worker-as-scout-paper", "full", "clairvoyant")
+#: Not a mission: the reference tour of a scout that knew the map (sim.clairvoyant).
+REFERENCE = "clairvoyant"
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,8 @@ def run_map_task(task: MapTask) -> dict:
     """
     from sim.collision import CellGrid
     from sim.oracle import certify_route
+    if task.method == REFERENCE:
+        return _reference_record(task)
     try:
         scenario = load_scenario(task.scenario_path)
         run = run_mission(scenario, method=task.method, seed=task.seed)
@@ -79,6 +83,33 @@ def run_map_task(task: MapTask) -> dict:
     return record
 
 
+def _reference_record(task: MapTask) -> dict:
+    """The clairvoyant reference of a case, as a record: D_term is its tour, the route its shortest one."""
+    from sim.clairvoyant import clairvoyant
+    from sim.collision import CellGrid
+    from sim.oracle import certify_route
+    from sim.suite import _lattice_factor
+    t0 = time.perf_counter()
+    try:
+        scenario = load_scenario(task.scenario_path)
+        world = scenario.world
+        grid = CellGrid(world.obstacles, world.resolution_m, tuple(world.origin_xy_m))
+        points = np.array([scenario.worker_start[:2], *scenario.goals])
+        ref = clairvoyant(grid, scenario.worker_footprint, scenario.scout_footprint, scenario.scout_start(0)[:2],
+                          points, scenario.sensor.range_m,
+                          worker_factor=_lattice_factor(world.resolution_m, scenario.worker_footprint),
+                          scout_factor=2 * _lattice_factor(world.resolution_m, scenario.scout_footprint))
+    except Exception as exc:
+        return {**task.identity(), "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=8)}
+    ok = ref.tour_m is not None
+    route = ref.route_xy.round(6).tolist() if ref.route_xy is not None else None
+    certified = None if route is None else certify_route(grid, scenario.worker_footprint, route) is None
+    return {**task.identity(), "status": "validated" if ok else "unresolved",
+            "scout_distance_m": round(float(ref.tour_m), 6) if ok else 0.0, "iterations": len(ref.viewpoints_xy),
+            "termination": "reference", "route": route, "certified": certified, "refused_motions": 0,
+            "timing_ms": {"total_wall": round((time.perf_counter() - t0) * 1e3, 1)}}
+
+
 def load_suite(suite_dir: Path) -> list[dict]:
     from services.cli import UserError
     index = Path(suite_dir) / "suite.json"
@@ -96,8 +127,9 @@ def plan_map_tasks(cases: list[dict], suite_dir: Path, *, methods, runs: int, on
         if only and case["scenario"] not in only and case["map"] not in only:
             continue
         for method in methods:
-            for seed in range(runs):
-                figure = str(figure_dir / f"{case['scenario']}_{method}.png") if figure_dir and seed == 0 else None
+            for seed in range(1 if method == REFERENCE else runs):
+                draw = figure_dir is not None and seed == 0 and method != REFERENCE
+                figure = str(figure_dir / f"{case['scenario']}_{method}.png") if draw else None
                 tasks.append(MapTask(len(tasks), case["scenario"], str(Path(suite_dir) / case["file"]), case["map"],
                                      case["setting"], case["kind"], case["truth"], method, seed, figure))
     return tasks
@@ -203,8 +235,8 @@ def cmd_bench_maps(args) -> int:
     if args.runs < 1 or args.jobs < 1:
         raise UserError("--runs and --jobs must be at least 1")
     for m in args.methods:
-        if m not in ALL:
-            raise UserError(f"--methods: unknown method {m!r} (one of {', '.join(ALL)})")
+        if m not in ALL and m != REFERENCE:
+            raise UserError(f"--methods: unknown method {m!r} (one of {', '.join(ALL)}, {REFERENCE})")
     suite = Path(args.suite)
     cases = load_suite(suite)
     out = Path(args.out)

@@ -20,7 +20,7 @@ class UserError(Exception):
 def _mission_parser(sub) -> None:
     p = sub.add_parser("mission", help="run a whole mission in one process (in-process bus)")
     p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario YAML (default: single_passage)")
-    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | full")
+    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | worker-as-scout-paper | full")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
     p.add_argument("--result", help="write the result JSON here")

@@ -245,7 +245,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool = True) -> None:
     """Flags of a mission over Zenoh (shared by ``start`` and ``launch``)."""
-    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | full")
+    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | worker-as-scout-paper | full")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
     p.add_argument("--result", help="write the result JSON here")

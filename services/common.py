@@ -10,13 +10,13 @@ from pathlib import Path
 
 from protocol.messages import MissionSpec, NodeState
 from recon.grid import GridSpec
-from recon.planner import PlannerConfig
+from recon.baselines import METHODS
+from recon.planner import PAPER_VARIANT, PlannerConfig
 from recon.scout_graph import SensorModel
 from sim.scenario import Scenario, scenario_from_dict
 from sim.world import footprint_of
 
-#: The viewpoint-selection methods a mission can run (the paper's method and its baselines).
-METHODS = ("ours", "greedy", "nsga2", "worker-as-scout", "full")
+# METHODS (imported above): the viewpoint-selection methods a mission can run, defined once in recon.baselines
 
 
 def now_ns() -> int:
@@ -48,7 +48,10 @@ def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
     """PlannerConfig from the scenario's planner block; ``full`` exploration skips the route phases' Phase 2."""
     # the scenario's planner block (sim) and the core's config share their field names; the core cannot import sim
     shared = {f.name for f in dataclasses.fields(PlannerConfig)} & {f.name for f in dataclasses.fields(scenario.planner)}
-    return PlannerConfig(**{name: getattr(scenario.planner, name) for name in sorted(shared)})
+    config = PlannerConfig(**{name: getattr(scenario.planner, name) for name in sorted(shared)})
+    if scenario.planner.variant == "paper" or method == "worker-as-scout-paper":
+        config = dataclasses.replace(config, **PAPER_VARIANT)
+    return config
 
 
 def bridge_radius_m(scenario: Scenario) -> float:
@@ -66,7 +69,7 @@ class RobotModels:
 
 def robot_models(scenario: Scenario, method: str) -> RobotModels:
     worker = footprint_of(scenario.worker_footprint)
-    scout = worker if method == "worker-as-scout" else footprint_of(scenario.scout_footprint)
+    scout = worker if method.startswith("worker-as-scout") else footprint_of(scenario.scout_footprint)
     return RobotModels(scout, worker)
 
 

@@ -90,7 +90,23 @@ class DriveLattice:
         return {int(v) for v in self.labels[:, r, c] if v >= 0}
 
 
-def drive_lattice(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) -> DriveLattice:
+@dataclass(frozen=True)
+class DriveGraph:
+    """The drive lattice as a graph: ``free[d, row, col]`` states whose footprint is free, ``adjacency`` (CSR,
+    undirected) joining state ``d * rows * cols + row * cols + col`` to its neighbours, weighted by the distance
+    driven [m] (a turn in place weighs a micrometre: scipy reads a zero as no edge)."""
+
+    free: np.ndarray
+    adjacency: object
+    spacing_m: float
+    origin_xy_m: tuple[float, float]
+
+    def cell_of(self, x_m: float, y_m: float) -> tuple[int, int]:
+        return (int(math.floor((y_m - self.origin_xy_m[1]) / self.spacing_m)),
+                int(math.floor((x_m - self.origin_xy_m[0]) / self.spacing_m)))
+
+
+def drive_graph(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) -> DriveGraph:
     """The worker's drive lattice on ``grid``, ``factor`` world cells per lattice cell (obstacles pooled)."""
     h = grid.resolution_m * factor
     obstacles = pooled_obstacles(grid, factor)
@@ -100,7 +116,7 @@ def drive_lattice(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) 
     headings = np.arctan2(DIRECTIONS[:, 1], DIRECTIONS[:, 0])
     nd, n = len(DIRECTIONS), rows * cols
     free = np.zeros((nd, rows, cols), dtype=bool)
-    src, dst = [], []
+    src, dst, weight = [], [], []
     index = np.arange(n).reshape(rows, cols)
     for d, (vx, vy) in enumerate(DIRECTIONS):
         yaw = float(headings[d])
@@ -109,17 +125,26 @@ def drive_lattice(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) 
         r, c = np.nonzero(forward)
         src.append(d * n + index[r, c])
         dst.append(d * n + index[r + vy, c + vx])
+        weight.append(np.full(r.size, math.hypot(vx, vy) * h))
         nxt = (d + 1) % nd
         turn = ~_blocked(obstacles, _kernel(turn_pieces(polygon, 0.0, 0.0, yaw, float(headings[nxt]), invariant), h))
         r, c = np.nonzero(turn)
         src.append(d * n + index[r, c])
         dst.append(nxt * n + index[r, c])
-    src, dst = np.concatenate(src), np.concatenate(dst)
-    adjacency = coo_matrix((np.ones(src.shape[0], dtype=np.int8), (src, dst)), shape=(nd * n, nd * n)).tocsr()
-    _, labels = connected_components(adjacency, directed=False)
+        weight.append(np.full(r.size, 1e-6))
+    src, dst, weight = np.concatenate(src), np.concatenate(dst), np.concatenate(weight)
+    adjacency = coo_matrix((weight, (src, dst)), shape=(nd * n, nd * n)).tocsr()
+    return DriveGraph(free, adjacency, h, tuple(grid.origin_xy_m))
+
+
+def drive_lattice(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) -> DriveLattice:
+    """The components of :func:`drive_graph`."""
+    graph = drive_graph(grid, footprint, factor=factor)
+    nd, rows, cols = graph.free.shape
+    _, labels = connected_components(graph.adjacency, directed=False)
     labels = labels.reshape(nd, rows, cols).astype(np.int64)
-    labels[~free] = -1
-    return DriveLattice(labels, h, tuple(grid.origin_xy_m))
+    labels[~graph.free] = -1
+    return DriveLattice(labels, graph.spacing_m, graph.origin_xy_m)
 
 
 def clearance_m(grid: CellGrid) -> np.ndarray:

@@ -59,7 +59,7 @@ class PlannerParams:
     gamma: float = 0.7
     coverage_threshold: float = 0.98
     max_reconnect_attempts: int = 8
-    max_iterations: int = 300
+    max_iterations: int = 0
     heading_bins: int = 72
     candidate_spacing_m: float = 1.0
     candidates_per_update: int = 24
@@ -68,6 +68,10 @@ class PlannerParams:
     prove_infeasibility: bool = True
     strict_tiers: bool = True
     geodesic_homes: bool = True
+    euclidean_way: bool = True
+    progress_attempts: bool = True
+    refute_segments: bool = True
+    variant: str = "default"
 
 
 # name -> (lower bound, lower bound inclusive, upper bound or None); ints are all >= 1.
@@ -79,6 +83,8 @@ _PLANNER_BOUNDS = {
     "candidate_spacing_m": (0.0, False, None),
     "bridge_radius_m": (0.0, True, None),
 }
+#: ``planner.variant``: ``paper`` follows the paper as written (recon.planner.PAPER_VARIANT).
+PLANNER_VARIANTS = ("default", "paper")
 _PLANNER_FIELDS = {f.name: type(f.default) for f in dataclasses.fields(PlannerParams)}
 
 Pose2D = tuple[float, float, float]
@@ -230,14 +236,19 @@ class _Parser:
         params = {}
         for key, raw in block.items():
             name = f"{field}.{key}"
-            if _PLANNER_FIELDS[key] is bool:
+            if _PLANNER_FIELDS[key] is str:
+                if raw not in PLANNER_VARIANTS:
+                    raise self.fail(name, f"must be one of {', '.join(PLANNER_VARIANTS)}, got {raw!r}")
+                number = raw
+            elif _PLANNER_FIELDS[key] is bool:
                 if not isinstance(raw, bool):
                     raise self.fail(name, f"must be true or false, got {raw!r}")
                 number = raw
             elif _PLANNER_FIELDS[key] is int:
                 number = self.integer(raw, name)
-                if number < 1:
-                    raise self.fail(name, f"must be >= 1, got {raw!r}")
+                least = 0 if key == "max_iterations" else 1           # 0: the budget scales with the map
+                if number < least:
+                    raise self.fail(name, f"must be >= {least}, got {raw!r}")
             else:
                 number = self.number(raw, name)
                 low, inclusive, high = _PLANNER_BOUNDS[key]

@@ -56,7 +56,7 @@ class BridgeNode:
         try:
             scenario = scenario_of(spec)
             # worker-as-scout explores with the worker's body: the simulated robot is the worker
-            body = scenario.worker_footprint if spec.method == "worker-as-scout" else scenario.scout_footprint
+            body = scenario.worker_footprint if spec.method.startswith("worker-as-scout") else scenario.scout_footprint
             self.sim = SimpleSim(scenario, spec.scout_start_index, footprint=body)
         except SimError as exc:
             log.error("cannot start the simulator: %s", exc)

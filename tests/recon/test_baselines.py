@@ -176,7 +176,7 @@ def test_full_exploration_trades_unknown_cells_against_travel():
 def test_make_policy_names_and_parameters():
     names = {m: make_policy(m, eta=2.0, seed=4).name for m in METHODS}
     assert names == {"ours": "ours", "greedy": "greedy", "nsga2": "nsga2", "worker-as-scout": "ours",
-                     "full": "full"}
+                     "worker-as-scout-paper": "ours", "full": "full"}
     assert make_policy("ours", eta=2.0, seed=0).eta == 2.0
     assert make_policy("full", eta=3.0, seed=0).eta == 3.0
     assert make_policy("nsga2", eta=2.0, seed=4).seed == 4
@@ -187,4 +187,4 @@ def test_make_policy_unknown_method_lists_valid_names():
     with pytest.raises(ValueError) as err:
         make_policy("apn", eta=5.0, seed=0)
     assert isinstance(err.value, UnknownMethod)
-    assert str(err.value) == "unknown method 'apn'; valid methods: ours, greedy, nsga2, worker-as-scout, full"
+    assert str(err.value) == "unknown method 'apn'; valid methods: ours, greedy, nsga2, worker-as-scout, worker-as-scout-paper, full"

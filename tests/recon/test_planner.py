@@ -110,3 +110,32 @@ def test_homes_are_nearest_through_the_observed_map_not_through_the_wall():
     # node 2 (6, 10), left of the wall, is homed on the start's component either way; worker vertices on their own
     assert homes[False][2] == homes[True][2] == 0
     assert homes[True][1] == 0 and homes[True][6] == 1
+
+
+def test_the_papers_attempt_rule_counts_every_observation_that_joins_no_goal_components():
+    import dataclasses
+
+    from recon.planner import Components
+    p = _planner()
+    p.config = dataclasses.replace(p.config, progress_attempts=False, max_reconnect_attempts=3)
+    apart = Components(node_ids=np.array([-1, -2]), labels=np.array([0, 1]), goal_labels=np.array([0, 1]),
+                       all_connected=False)
+    assert [p._count_attempt(apart) for _ in range(4)] == [False, False, False, True]   # 1st sets the baseline
+    p2 = _planner()
+    p2.config = dataclasses.replace(p2.config, progress_attempts=False, max_reconnect_attempts=3)
+    three = Components(node_ids=np.array([-1, -2, -3]), labels=np.array([0, 1, 2]),
+                       goal_labels=np.array([0, 1, 2]), all_connected=False)
+    p2.goals_xy = np.vstack([p2.goals_xy, [[10.0, 10.0]]])
+    joined = Components(node_ids=np.array([-1, -2, -3]), labels=np.array([0, 1, 1]),
+                        goal_labels=np.array([0, 1, 1]), all_connected=False)
+    assert [p2._count_attempt(c) for c in (three, three, three, joined, three, three)] == \
+        [False, False, False, False, False, False]
+    assert p2._p2.failed_attempts == 2          # joining reset the count; the two after it count again
+
+
+def test_the_default_decision_budget_scales_with_the_map():
+    from recon.planner import decision_budget
+    assert decision_budget(GridSpec(320, 320, 0.2), 5.0, 1.0) == 820           # a 64 m square, 5 m sensor
+    assert decision_budget(GridSpec(1100, 1100, 0.3), 20.0, 4.0) == 1362       # 330 m, 20 m sensor, 4 m spacing
+    assert decision_budget(SPEC, 3.0, 1.0) == 300                             # small maps keep 300
+    assert _planner().cap == 300

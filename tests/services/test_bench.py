@@ -108,7 +108,7 @@ def test_end_to_end_defaults_are_the_papers_scenarios_and_methods():
     tasks = bench.plan_tasks(["end_to_end"], runs=1)
     assert [(t.scenario, t.method) for t in tasks] == [
         (s, m) for s in ("single_passage", "double_passage", "infeasible", "urban_large")
-        for m in ("ours", "worker-as-scout", "full")]
+        for m in ("ours", "worker-as-scout", "worker-as-scout-paper", "full")]
     assert all(t.figure_path is None and t.start_index == 0 for t in tasks)
 
 

@@ -66,3 +66,19 @@ def test_full_exploration_ends_with_no_reachable_frontier(single_passage):
     states = classify_segments(planner.grid, planner.spec, planner.masks, graph.poses[e[:, 0], :2],
                                graph.poses[e[:, 1], :2], planner.clearance)
     assert (states == T_FREE).all()
+
+
+def test_the_paper_variant_and_its_worker_as_scout_baseline_set_the_papers_choices(scenario_path):
+    import dataclasses
+
+    from recon.planner import PAPER_VARIANT
+    from services.common import planner_config, robot_models
+    from sim.scenario import load_scenario
+    sc = load_scenario(scenario_path("single_passage"))
+    ours = planner_config(sc, "ours")
+    assert all(getattr(ours, k) != v for k, v in PAPER_VARIANT.items())        # our defaults differ from the paper
+    literal = planner_config(sc, "worker-as-scout-paper")
+    assert all(getattr(literal, k) == v for k, v in PAPER_VARIANT.items())
+    assert robot_models(sc, "worker-as-scout-paper").scout == robot_models(sc, "worker-as-scout").scout
+    paper_sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, variant="paper"))
+    assert planner_config(paper_sc, "ours") == literal

@@ -171,7 +171,7 @@ def _set(*keys_and_value):
 _PLANNER_KNOWN = (
     "eta, beta, gamma, coverage_threshold, max_reconnect_attempts, max_iterations, heading_bins, "
     "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility, "
-    "strict_tiers, geodesic_homes"
+    "strict_tiers, geodesic_homes, euclidean_way, progress_attempts, refute_segments, variant"
 )
 
 INVALID = [
@@ -229,7 +229,7 @@ INVALID = [
     (_set("planner", "gamma", "x"), "planner.gamma", "must be a number, got 'x'"),
     (_set("planner", "coverage_threshold", 1.5), "planner.coverage_threshold", "must be in (0, 1], got 1.5"),
     (_set("planner", "coverage_threshold", 0), "planner.coverage_threshold", "must be in (0, 1], got 0"),
-    (_set("planner", "max_iterations", 0), "planner.max_iterations", "must be >= 1, got 0"),
+    (_set("planner", "max_iterations", -1), "planner.max_iterations", "must be >= 0, got -1"),
     (_set("planner", "heading_bins", 7.0), "planner.heading_bins", "must be an integer, got 7.0"),
     (_set("planner", "max_reconnect_attempts", True), "planner.max_reconnect_attempts", "must be an integer, got True"),
     (_set("planner", "candidate_spacing_m", 0.0), "planner.candidate_spacing_m", "must be > 0, got 0.0"),
@@ -322,4 +322,19 @@ def test_planner_switches_are_yaml_booleans(tmp_path):
     assert scenario_from_dict(base, tmp_path, "s").planner.prove_infeasibility is False
     base["planner"]["prove_infeasibility"] = "no"
     with pytest.raises(ScenarioError, match="planner.prove_infeasibility: must be true or false"):
+        scenario_from_dict(base, tmp_path, "s")
+
+
+def test_planner_variant_is_default_or_paper(tmp_path):
+    from pathlib import Path
+
+    from sim.errors import ScenarioError
+    from sim.scenario import scenario_from_dict
+    shipped = Path(__file__).resolve().parents[2] / "sim" / "scenarios"
+    base = yaml.safe_load((shipped / "single_passage.yaml").read_text())
+    base["world"]["map"] = str(shipped / base["world"]["map"])
+    base["planner"]["variant"] = "paper"
+    assert scenario_from_dict(base, tmp_path, "s").planner.variant == "paper"
+    base["planner"]["variant"] = "literal"
+    with pytest.raises(ScenarioError, match="planner.variant: must be one of default, paper, got 'literal'"):
         scenario_from_dict(base, tmp_path, "s")
