@@ -73,13 +73,20 @@ def run_task(task: BenchTask) -> dict:
         return {**task.identity(), "error": f"{type(exc).__name__}: {exc}",
                 "traceback": traceback.format_exc(limit=8)}
     record = {**run.result, **task.identity()}
-    if task.figure_path is not None:
-        try:
-            from services.figure import draw_mission
-            draw_mission(figure_record(run, scenario), task.figure_path)
-        except Exception as exc:
-            record["figure_error"] = f"{type(exc).__name__}: {exc}"
+    draw_picture(record, run, scenario, task.figure_path)
     return record
+
+
+def draw_picture(record: dict, run, scenario, path: str | None) -> None:
+    """Draw the mission picture to ``path`` (when given); a picture that fails adds ``figure_error`` to the
+    record and keeps the result."""
+    if path is None:
+        return
+    try:
+        from services.figure import draw_mission
+        draw_mission(figure_record(run, scenario), path)
+    except Exception as exc:
+        record["figure_error"] = f"{type(exc).__name__}: {exc}"
 
 
 def _scenario_path(name: str) -> Path:

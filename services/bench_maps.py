@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from services.mission import figure_record, run_mission
+from services.bench import draw_picture, execute
+from services.mission import run_mission
 from sim.scenario import load_scenario
 
 log = logging.getLogger(__name__)
@@ -74,12 +75,7 @@ def run_map_task(task: MapTask) -> dict:
             record["certify_error"] = problem
     else:
         record["certified"] = None
-    if task.figure_path is not None:
-        try:
-            from services.figure import draw_mission
-            draw_mission(figure_record(run, scenario), task.figure_path)
-        except Exception as exc:
-            record["figure_error"] = f"{type(exc).__name__}: {exc}"
+    draw_picture(record, run, scenario, task.figure_path)
     return record
 
 
@@ -88,7 +84,7 @@ def _reference_record(task: MapTask) -> dict:
     from sim.clairvoyant import clairvoyant
     from sim.collision import CellGrid
     from sim.oracle import certify_route
-    from sim.suite import _lattice_factor
+    from sim.suite import lattice_factor
     t0 = time.perf_counter()
     try:
         scenario = load_scenario(task.scenario_path)
@@ -97,8 +93,8 @@ def _reference_record(task: MapTask) -> dict:
         points = np.array([scenario.worker_start[:2], *scenario.goals])
         ref = clairvoyant(grid, scenario.worker_footprint, scenario.scout_footprint, scenario.scout_start(0)[:2],
                           points, scenario.sensor.range_m,
-                          worker_factor=_lattice_factor(world.resolution_m, scenario.worker_footprint),
-                          scout_factor=2 * _lattice_factor(world.resolution_m, scenario.scout_footprint))
+                          worker_factor=lattice_factor(world.resolution_m, scenario.worker_footprint),
+                          scout_factor=2 * lattice_factor(world.resolution_m, scenario.scout_footprint))
     except Exception as exc:
         return {**task.identity(), "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=8)}
     ok = ref.tour_m is not None
@@ -228,7 +224,6 @@ def add_parser(sub) -> None:
 
 
 def cmd_bench_maps(args) -> int:
-    from services.bench import execute
     from services.cli import EXIT_INTERNAL, EXIT_OK, UserError
     from services.common import METHODS as ALL
 

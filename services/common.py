@@ -9,14 +9,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from protocol.messages import MissionSpec, NodeState
+from recon.baselines import METHODS  # noqa: F401 (re-exported: the one list of methods)
 from recon.grid import GridSpec
-from recon.baselines import METHODS
 from recon.planner import PAPER_VARIANT, PlannerConfig
 from recon.scout_graph import SensorModel
 from sim.scenario import Scenario, scenario_from_dict
 from sim.world import footprint_of
 
-# METHODS (imported above): the viewpoint-selection methods a mission can run, defined once in recon.baselines
 
 
 def now_ns() -> int:

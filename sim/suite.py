@@ -64,7 +64,7 @@ class Case:
     goals: list[tuple[float, float]]
 
 
-def _lattice_factor(world_res_m: float, footprint: FootprintSpec) -> int:
+def lattice_factor(world_res_m: float, footprint: FootprintSpec) -> int:
     """World cells per oracle lattice cell: about an eighth of the robot's smaller dimension."""
     smaller = 2 * inscribed_radius_m(footprint)
     return max(1, int(math.floor(smaller / 8 / world_res_m)))
@@ -78,8 +78,8 @@ def sample_map(entry: dict, base: Path, seed: int) -> list[Case]:
     grid = CellGrid(world.obstacles, world.resolution_m, tuple(world.origin_xy_m))
     worker, scout = _footprint(setting["worker"]), _footprint(setting["scout"])
     res = world.resolution_m
-    worker_lattice = drive_lattice(grid, worker, factor=_lattice_factor(res, worker))
-    scout_lattice = drive_lattice(grid, scout, factor=_lattice_factor(res, scout))
+    worker_lattice = drive_lattice(grid, worker, factor=lattice_factor(res, worker))
+    scout_lattice = drive_lattice(grid, scout, factor=lattice_factor(res, scout))
     regions = disk_regions(grid, inscribed_radius_m(worker))
     # goals where the worker surely turns in place: its circumscribed disk clears every obstacle square
     roomy = clearance_m(grid) - res / math.sqrt(2) >= circumscribed_radius_m(worker) + 0.1
