@@ -41,16 +41,17 @@ class PossibleRegions:
 
     def __init__(self, spec: GridSpec, radius_m: float):
         self.spec = spec
-        t = _threshold_m(radius_m, spec.resolution_m) / spec.resolution_m        # in cells
+        threshold = _threshold_m(radius_m, spec.resolution_m)
+        t = threshold / spec.resolution_m                                      # in cells
         n = max(0, int(math.ceil(t)))
         d = np.arange(-n, n + 1)
         dr, dc = np.meshgrid(d, d, indexing="ij")
-        self._kernel = np.hypot(dr, dc) < t
+        self._kernel = np.hypot(dr, dc) * spec.resolution_m < threshold       # the fresh test, term for term
         self._n = n
         self.possible = np.ones(spec.shape, dtype=bool)           # a disk within the margin fits anywhere
         if t > 0:
             edge = np.pad(np.zeros(spec.shape, dtype=bool), 1, constant_values=True)
-            self.possible = ndimage.distance_transform_edt(~edge)[1:-1, 1:-1] >= t
+            self.possible = ndimage.distance_transform_edt(~edge)[1:-1, 1:-1] * spec.resolution_m >= threshold
         self._labels: np.ndarray | None = None
 
     def close(self, occupied_flat: np.ndarray) -> None:

@@ -20,19 +20,22 @@ def scan_ranges(obstacles: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndar
 
 
 def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarray, ranges_m: np.ndarray,
-                   range_max_m: float, *, whole_cells: bool = False) -> Window:
+                   range_max_m: float, *, whole_cells: bool = False, free_range_m: float = np.inf) -> Window:
     """Mark cells free along every beam and occupied at its return; returns the window that may have changed.
 
     A beam marks free every cell it crosses before its return (``t_in < range``) and occupied the cell just past
     the return point. A cell once seen occupied stays occupied (static world). Beams with ``inf`` range are free
     up to ``range_max_m``. ``grid`` (int8, ternary) is changed in place.
 
-    ``whole_cells``: a cell is marked free only when the scan saw all of it, that is every beam that crosses it
-    leaves it before its return, and it is not on the edge beam of a sector sensor. A beam that passes through a
-    corner of a cell says nothing of the rest of it: where the world is finer than the map (or not aligned with
-    it, or continuous, as for a real robot) the rest may hold an obstacle in the shadow of another, and a scout
-    planning through that cell would collide. Where every map cell lies inside one world cell, the default rule
-    is exact and sees more.
+    ``whole_cells``: a cell is marked free only when no part of it is in a shadow of this scan, that is every beam
+    that crosses it leaves it before its return, and it is not on the edge beam of a sector sensor. A beam that
+    passes through a corner of a cell says nothing of the rest of it: where the world is finer than the map (or
+    not aligned with it, or continuous, as for a real robot) the rest may hold an obstacle in the shadow of
+    another, and a scout planning through that cell would collide. The rule is not a proof: an obstacle smaller
+    than the gap between two beams that both cross the cell can still be missed (beams are lines). Where every map
+    cell lies inside one world cell, the default rule is exact and sees more. ``free_range_m`` closes that gap
+    for obstacles of a known least size: beyond it (where neighbouring beams lie farther apart than the least
+    obstacle) a beam marks nothing free, only its return occupied.
     """
     ranges = np.asarray(ranges_m, dtype=float)
     angles = np.asarray(angles_rad, dtype=float)
@@ -43,6 +46,7 @@ def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarra
     if whole_cells:
         free = _whole_cells(spec, cells, np.where(hit, reach, reach - MIN_SEGMENT_M), free,
                            sector=len(angles) > 1 and not _full_circle(angles))
+        free &= cells.t_out_m <= free_range_m
     fr, fc = cells.row[free], cells.col[free]
     # the return lies on the boundary of the hit cell: step just past it
     t = ranges[hit] + MIN_SEGMENT_M

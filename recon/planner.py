@@ -466,7 +466,9 @@ class ScoutPlanner:
         missing = [gi for gi in pair if lab[gi] < 0] if pair else []
         unseen = int(self._goal_area_unknown(missing).size) if missing else 0
         if not self.config.progress_attempts:
-            # the paper's reading: every Phase 2 observation that does not join goal components is a failed attempt
+            # the paper's reading: every Phase 2 observation that does not join goal components is a failed attempt;
+            # a goal that is not yet a worker vertex is a component of its own
+            n_groups = len(set(lab[lab >= 0].tolist())) + int((lab < 0).sum())
             prev = self._p2.last_progress
             if prev is not None:
                 self._p2.failed_attempts = 0 if -n_groups > prev[0] else self._p2.failed_attempts + 1

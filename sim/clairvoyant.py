@@ -46,7 +46,7 @@ def _shortest_route(graph: DriveGraph, points_xy) -> np.ndarray | None:
     for target_cell in cells[1:]:
         if not source:
             return None
-        dist, pred, src = dijkstra(graph.adjacency, directed=False, indices=source, return_predecessors=True,
+        dist, pred, src = dijkstra(graph.adjacency, directed=True, indices=source, return_predecessors=True,
                                    min_only=True)
         targets = np.array([d * n + target_cell[0] * cols + target_cell[1] for d in range(nd)])
         best = targets[np.argmin(dist[targets])]
@@ -129,7 +129,7 @@ def clairvoyant(grid: CellGrid, worker, scout, scout_start_xy, points_xy, sensor
     n = rows * cols
     sources = [d * n + start_cell[0] * cols + start_cell[1] for d in range(nd)
                if sgraph.free[d, start_cell[0], start_cell[1]]]
-    dist_all = dijkstra(sgraph.adjacency, directed=False, indices=sources, min_only=True)
+    dist_all = dijkstra(sgraph.adjacency, directed=True, indices=sources, min_only=True)
     reach = np.isfinite(dist_all.reshape(nd, n)).any(axis=0)
     res = grid.resolution_m
     nr, nc = np.divmod(need, grid.obstacles.shape[1])
@@ -163,7 +163,7 @@ def clairvoyant(grid: CellGrid, worker, scout, scout_start_xy, points_xy, sensor
         view_states.append([d * n + r * cols + c for d in range(nd) if sgraph.free[d, r, c]])
     here, total, todo = sources, 0.0, list(range(len(views)))
     while todo:
-        dist = dijkstra(sgraph.adjacency, directed=False, indices=here, min_only=True)
+        dist = dijkstra(sgraph.adjacency, directed=True, indices=here, min_only=True)
         costs = [min(dist[s] for s in view_states[i]) if view_states[i] else np.inf for i in todo]
         k = int(np.argmin(costs))
         if not np.isfinite(costs[k]):

@@ -93,8 +93,9 @@ class DriveLattice:
 @dataclass(frozen=True)
 class DriveGraph:
     """The drive lattice as a graph: ``free[d, row, col]`` states whose footprint is free, ``adjacency`` (CSR,
-    undirected) joining state ``d * rows * cols + row * cols + col`` to its neighbours, weighted by the distance
-    driven [m] (a turn in place weighs a micrometre: scipy reads a zero as no edge)."""
+    directed: the worker drives forwards only, and turns either way) joining state
+    ``d * rows * cols + row * cols + col`` to its successors, weighted by the distance driven [m] (a turn in place
+    weighs a micrometre: scipy reads a zero as no edge)."""
 
     free: np.ndarray
     adjacency: object
@@ -128,20 +129,23 @@ def drive_graph(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) ->
         weight.append(np.full(r.size, math.hypot(vx, vy) * h))
         nxt = (d + 1) % nd
         turn = ~_blocked(obstacles, _kernel(turn_pieces(polygon, 0.0, 0.0, yaw, float(headings[nxt]), invariant), h))
-        r, c = np.nonzero(turn)
-        src.append(d * n + index[r, c])
-        dst.append(nxt * n + index[r, c])
-        weight.append(np.full(r.size, 1e-6))
+        r, c = np.nonzero(turn)                   # a turn goes either way
+        src += [d * n + index[r, c], nxt * n + index[r, c]]
+        dst += [nxt * n + index[r, c], d * n + index[r, c]]
+        weight += [np.full(r.size, 1e-6)] * 2
     src, dst, weight = np.concatenate(src), np.concatenate(dst), np.concatenate(weight)
     adjacency = coo_matrix((weight, (src, dst)), shape=(nd * n, nd * n)).tocsr()
     return DriveGraph(free, adjacency, h, tuple(grid.origin_xy_m))
 
 
 def drive_lattice(grid: CellGrid, footprint: FootprintSpec, *, factor: int = 1) -> DriveLattice:
-    """The components of :func:`drive_graph`."""
+    """The strongly connected components of :func:`drive_graph`: states each reachable from the other driving
+    forwards. The footprints are centrally symmetric, so a forward drive from A to B, run backwards with every
+    heading turned round, is a forward drive from B to A at the opposite headings; at places where the worker can
+    turn round (the suite's goals) reachability is mutual and a component is exactly what one state reaches."""
     graph = drive_graph(grid, footprint, factor=factor)
     nd, rows, cols = graph.free.shape
-    _, labels = connected_components(graph.adjacency, directed=False)
+    _, labels = connected_components(graph.adjacency, directed=True, connection="strong")
     labels = labels.reshape(nd, rows, cols).astype(np.int64)
     labels[~graph.free] = -1
     return DriveLattice(labels, graph.spacing_m, graph.origin_xy_m)

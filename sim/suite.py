@@ -81,8 +81,10 @@ def sample_map(entry: dict, base: Path, seed: int) -> list[Case]:
     worker_lattice = drive_lattice(grid, worker, factor=lattice_factor(res, worker))
     scout_lattice = drive_lattice(grid, scout, factor=lattice_factor(res, scout))
     regions = disk_regions(grid, inscribed_radius_m(worker))
-    # goals where the worker surely turns in place: its circumscribed disk clears every obstacle square
-    roomy = clearance_m(grid) - res / math.sqrt(2) >= circumscribed_radius_m(worker) + 0.1
+    # goals where the worker surely turns in place: its circumscribed disk clears every obstacle square, also
+    # from the centre of the oracle's lattice cell that holds the goal (the oracle judges goals there)
+    offset = lattice_factor(res, worker) * res / math.sqrt(2)
+    roomy = clearance_m(grid) - res / math.sqrt(2) >= circumscribed_radius_m(worker) + 0.1 + offset
     rows, cols = np.nonzero(roomy)
     if rows.size == 0:
         raise ValueError(f"{entry['name']}: no place where the worker can turn in place")

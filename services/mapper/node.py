@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 
@@ -25,12 +26,20 @@ def whole_cells_needed(world_resolution_m: float, map_resolution_m: float) -> bo
     return abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1
 
 
+def free_range_m(least_obstacle_m: float, sensor) -> float:
+    """How far a beam may mark cells free [m]: out to where neighbouring beams lie ``least_obstacle_m`` apart, so
+    that no obstacle that size can pass between them unseen (the world's cell, in the simulator)."""
+    spacing_rad = sensor.fov_rad / max(1, sensor.beams - (0 if sensor.fov_rad >= 2 * math.pi - 1e-9 else 1))
+    return least_obstacle_m / spacing_rad if spacing_rad > 0 else float("inf")
+
+
 class MapperNode:
     def __init__(self, bus: Bus, keys: MissionKeys):
         self.bus, self.keys = bus, keys
         self.spec = None
         self.grid: np.ndarray | None = None
         self.whole_cells = True
+        self.free_range_m = float("inf")
         self.version = 0
         self._last_seq = -1
         self.lifecycle = Lifecycle(bus, keys, "mapper")
@@ -48,6 +57,7 @@ class MapperNode:
             return
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
         self.whole_cells = whole_cells_needed(scenario.world.resolution_m, self.spec.resolution_m)
+        self.free_range_m = free_range_m(scenario.world.resolution_m, scenario.sensor)
         self._warm_up(sensor_model(scenario))
         self.lifecycle.activate()
 
@@ -67,7 +77,8 @@ class MapperNode:
             return
         self._last_seq = scan.seq
         win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
-                             scan.ranges_m.astype(float), scan.range_max_m, whole_cells=self.whole_cells)
+                             scan.ranges_m.astype(float), scan.range_max_m, whole_cells=self.whole_cells,
+                             free_range_m=self.free_range_m)
         self.version += 1
         self.bus.publish(self.keys.map_patch, self._patch(self.grid, win, scan.seq))
 

@@ -134,3 +134,30 @@ def test_partly_seen_coarse_cells_are_the_reason():
     bad = sum(_free_segments_that_collide(seed, 2.0, DISK, False)[1] for seed in (15, 29))
     assert bad > 0
     assert sum(_free_segments_that_collide(seed, 2.0, DISK, True)[1] for seed in (15, 29)) == 0
+
+
+def test_a_speck_between_two_beams_is_not_marked_free_beyond_the_free_range():
+    """A 5 cm obstacle 4.5 m out, crossed by no beam of a 1-degree lidar: without a free range the coarse cell
+    holding it is marked free (the whole-cell rule sees no shadow); within the range where beams lie 5 cm apart
+    (2.86 m) only, it stays unknown."""
+    from services.mapper.node import free_range_m
+    from sim.scenario import SensorSpec
+    world_res, map_res = 0.05, 0.1
+    world = np.zeros((200, 200), dtype=bool)
+    world[100, 110] = True                                     # x in [5.5, 5.55), y in [5.0, 5.05)
+    wspec, mspec = GridSpec(200, 200, world_res), GridSpec(100, 100, map_res)
+    pose = (1.0, 4.98, 0.0)
+    angles = beam_angles(0.0, math.pi, 181)
+    ranges = scan_ranges(world, wspec, pose, angles, 5.0)
+    cell = (50, 55)
+    loose = np.full(mspec.shape, -1, dtype=np.int8)
+    integrate_scan(loose, mspec, pose, angles, ranges, 5.0, whole_cells=True)
+    assert loose[cell] == FREE                                 # the gap the free range closes
+    reach = free_range_m(world_res, SensorSpec(5.0, math.pi, 181))
+    assert reach == pytest.approx(0.05 / math.radians(1.0))
+    tight = np.full(mspec.shape, -1, dtype=np.int8)
+    integrate_scan(tight, mspec, pose, angles, ranges, 5.0, whole_cells=True, free_range_m=reach)
+    assert tight[cell] == -1
+    r, c = np.nonzero(tight == FREE)
+    x, y = mspec.center_of(r, c)
+    assert r.size > 0 and np.hypot(x - pose[0], y - pose[1]).max() <= reach + map_res

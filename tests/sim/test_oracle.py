@@ -75,3 +75,38 @@ def test_a_gap_between_width_and_turning_room_is_ambiguous_or_right():
     grid = _two_rooms(gap_m=2.2, detour=False)
     verdict = route_verdict(drive_lattice(grid, WORKER, factor=1), disk_regions(grid, 1.0), [(5.0, 5.0), (16.0, 5.0)])
     assert verdict in ("feasible", "ambiguous")
+
+
+def test_the_feasible_proof_drives_forwards_only():
+    """A hairpin: a corridor east meets, in a small pocket, one leaving along (-2, -1) (26.6 degrees apart), each
+    0.7 m wide, with a roomy room at either far end. The only way through backs out of the pocket; a worker that
+    drives forwards and turns in place cannot, so the route is not proven feasible."""
+    import math
+
+    from sim.oracle import inscribed_radius_m
+    h, rows, cols = 0.1, 140, 240
+    yy, xx = (np.mgrid[0:rows, 0:cols] + 0.5) * h
+    apex = np.array([200.5 * h, 100.5 * h])
+
+    def near_segment(p, q):
+        d = q - p
+        t = np.clip(((xx - p[0]) * d[0] + (yy - p[1]) * d[1]) / (d @ d), 0, 1)
+        return np.hypot(xx - p[0] - t * d[0], yy - p[1] - t * d[1])
+
+    u2 = np.array([-2, -1]) / math.sqrt(5)
+    free = (near_segment(apex + [1.2, 0], apex + [-10, 0]) <= 0.35) | \
+        (near_segment(apex - 1.2 * u2, apex + 9.5 * u2) <= 0.35)
+    ang, rr = np.arctan2(yy - apex[1], xx - apex[0]), np.hypot(xx - apex[0], yy - apex[1])
+    a1, a2 = math.radians(-8), math.radians(26.57 + 8)
+
+    def in_wedge(a):
+        return ((a - a1) % (2 * math.pi)) <= (a2 - a1)
+
+    free |= (rr <= 1.1) & (in_wedge(ang) | in_wedge(ang - math.pi))
+    start, goal = apex + [-11, 0], apex + 10.5 * u2
+    for p in (start, goal):
+        free |= (np.abs(xx - p[0]) <= 1.6) & (np.abs(yy - p[1]) <= 1.3)
+    grid = CellGrid(~free, h)
+    worker = FootprintSpec("rectangle", length_m=2.0, width_m=0.4)
+    verdict = route_verdict(drive_lattice(grid, worker), disk_regions(grid, inscribed_radius_m(worker)), [start, goal])
+    assert verdict == "ambiguous"          # neither proof holds: the disk fits, a forward drive does not exist

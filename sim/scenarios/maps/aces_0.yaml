@@ -4,13 +4,13 @@ name: aces_0
 world: {map: ../../worlds/slam_aces.yaml}
 map_resolution: 0.1
 scout:
-  start: [30.475, 33.275, -1.6891]
+  start: [10.625, 7.825, 1.9011]
   footprint: {type: disk, radius: 0.25}
   sensor: {range: 5.0, fov_deg: 180, beams: 181}
 worker:
-  start: [30.475, 33.275, -1.6891]
+  start: [10.625, 7.825, 1.9011]
   footprint: {type: rectangle, length: 1.5, width: 0.95}
 goals:
-- [28.525, 16.875]
-- [29.675, 33.175]
+- [7.625, 16.575]
+- [10.975, 7.775]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

@@ -4,13 +4,13 @@ name: aces_1
 world: {map: ../../worlds/slam_aces.yaml}
 map_resolution: 0.1
 scout:
-  start: [8.525, 32.075, -0.1061]
+  start: [11.525, 31.025, 0.0352]
   footprint: {type: disk, radius: 0.25}
   sensor: {range: 5.0, fov_deg: 180, beams: 181}
 worker:
-  start: [8.525, 32.075, -0.1061]
+  start: [11.525, 31.025, 0.0352]
   footprint: {type: rectangle, length: 1.5, width: 0.95}
 goals:
-- [30.125, 29.775]
-- [18.225, 31.625]
+- [28.575, 31.625]
+- [8.425, 31.725]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

@@ -4,13 +4,13 @@ name: aces_2
 world: {map: ../../worlds/slam_aces.yaml}
 map_resolution: 0.1
 scout:
-  start: [7.175, 31.525, 0.0179]
+  start: [19.875, 30.875, -0.0733]
   footprint: {type: disk, radius: 0.25}
   sensor: {range: 5.0, fov_deg: 180, beams: 181}
 worker:
-  start: [7.175, 31.525, 0.0179]
+  start: [19.875, 30.875, -0.0733]
   footprint: {type: rectangle, length: 1.5, width: 0.95}
 goals:
-- [18.375, 31.725]
-- [30.625, 31.625]
+- [30.775, 30.075]
+- [16.375, 30.525]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

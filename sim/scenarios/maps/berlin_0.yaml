@@ -4,14 +4,14 @@ name: berlin_0
 world: {map: ../../worlds/movingai_Berlin_1_256.map, resolution: 1.0}
 map_resolution: 0.3
 scout:
-  start: [128.5, 77.5, -2.2292]
+  start: [119.5, 4.5, 1.1788]
   footprint: {type: rectangle, length: 4.85, width: 2.2}
   sensor: {range: 20.0, fov_deg: 90, beams: 90}
 worker:
-  start: [128.5, 77.5, -2.2292]
+  start: [119.5, 4.5, 1.1788]
   footprint: {type: rectangle, length: 6.0, width: 2.5}
 goals:
-- [87.5, 24.5]
-- [155.5, 27.5]
+- [150.5, 79.5]
+- [106.5, 45.5]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8,
   candidate_spacing_m: 4.0}

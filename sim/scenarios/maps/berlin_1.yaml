@@ -4,14 +4,14 @@ name: berlin_1
 world: {map: ../../worlds/movingai_Berlin_1_256.map, resolution: 1.0}
 map_resolution: 0.3
 scout:
-  start: [128.5, 48.5, 2.9977]
+  start: [211.5, 91.5, -2.6308]
   footprint: {type: rectangle, length: 4.85, width: 2.2}
   sensor: {range: 20.0, fov_deg: 90, beams: 90}
 worker:
-  start: [128.5, 48.5, 2.9977]
+  start: [211.5, 91.5, -2.6308]
   footprint: {type: rectangle, length: 6.0, width: 2.5}
 goals:
-- [59.5, 58.5]
-- [95.5, 40.5]
+- [120.5, 40.5]
+- [159.5, 30.5]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8,
   candidate_spacing_m: 4.0}

@@ -4,13 +4,13 @@ name: ht_chantry_0
 world: {map: ../../worlds/movingai_ht_chantry.map, resolution: 0.5}
 map_resolution: 0.2
 scout:
-  start: [68.75, 37.25, 3.1122]
+  start: [67.75, 36.75, 3.0585]
   footprint: {type: disk, radius: 0.3}
   sensor: {range: 5.0, fov_deg: 360, beams: 360}
 worker:
-  start: [68.75, 37.25, 3.1122]
+  start: [67.75, 36.75, 3.0585]
   footprint: {type: rectangle, length: 3.0, width: 2.0}
 goals:
-- [51.75, 37.75]
-- [43.25, 45.25]
+- [49.75, 38.25]
+- [64.25, 37.25]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

@@ -4,13 +4,13 @@ name: lak303d_0
 world: {map: ../../worlds/movingai_lak303d.map, resolution: 0.5}
 map_resolution: 0.2
 scout:
-  start: [56.75, 21.25, -2.4371]
+  start: [48.25, 11.25, 2.0169]
   footprint: {type: disk, radius: 0.3}
   sensor: {range: 5.0, fov_deg: 360, beams: 360}
 worker:
-  start: [56.75, 21.25, -2.4371]
+  start: [48.25, 11.25, 2.0169]
   footprint: {type: rectangle, length: 3.0, width: 2.0}
 goals:
-- [46.75, 12.75]
-- [38.75, 20.25]
+- [42.75, 22.75]
+- [46.25, 9.25]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

@@ -4,13 +4,13 @@ name: lak303d_1
 world: {map: ../../worlds/movingai_lak303d.map, resolution: 0.5}
 map_resolution: 0.2
 scout:
-  start: [18.75, 76.75, -0.9068]
+  start: [43.25, 23.25, -1.1526]
   footprint: {type: disk, radius: 0.3}
   sensor: {range: 5.0, fov_deg: 360, beams: 360}
 worker:
-  start: [18.75, 76.75, -0.9068]
+  start: [43.25, 23.25, -1.1526]
   footprint: {type: rectangle, length: 3.0, width: 2.0}
 goals:
-- [27.75, 65.25]
-- [21.25, 39.75]
+- [49.25, 9.75]
+- [36.25, 15.75]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

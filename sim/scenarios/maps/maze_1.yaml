@@ -4,13 +4,13 @@ name: maze_1
 world: {map: ../../worlds/movingai_maze-128-128-10.map, resolution: 0.5}
 map_resolution: 0.2
 scout:
-  start: [10.75, 55.75, -0.8076]
+  start: [4.75, 50.25, -1.6225]
   footprint: {type: disk, radius: 0.3}
   sensor: {range: 5.0, fov_deg: 360, beams: 360}
 worker:
-  start: [10.75, 55.75, -0.8076]
+  start: [4.75, 50.25, -1.6225]
   footprint: {type: rectangle, length: 3.0, width: 2.0}
 goals:
-- [21.75, 44.25]
-- [20.25, 12.25]
+- [3.25, 21.25]
+- [8.25, 10.75]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

@@ -4,13 +4,13 @@ name: ost003d_0
 world: {map: ../../worlds/movingai_ost003d.map, resolution: 0.5}
 map_resolution: 0.2
 scout:
-  start: [72.75, 43.75, -2.6779]
+  start: [64.25, 42.25, -2.3923]
   footprint: {type: disk, radius: 0.3}
   sensor: {range: 5.0, fov_deg: 360, beams: 360}
 worker:
-  start: [72.75, 43.75, -2.6779]
+  start: [64.25, 42.25, -2.3923]
   footprint: {type: rectangle, length: 3.0, width: 2.0}
 goals:
-- [49.75, 32.25]
-- [62.25, 12.75]
+- [42.75, 22.25]
+- [46.75, 11.25]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

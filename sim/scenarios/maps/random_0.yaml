@@ -4,14 +4,14 @@ name: random_0
 world: {map: ../../worlds/movingai_random-64-64-10.map, resolution: 0.5}
 map_resolution: 0.1
 scout:
-  start: [19.25, 19.25, 1.4289]
+  start: [7.25, 26.75, 0.263]
   footprint: {type: disk, radius: 0.25}
   sensor: {range: 5.0, fov_deg: 180, beams: 181}
 worker:
-  start: [19.25, 19.25, 1.4289]
+  start: [7.25, 26.75, 0.263]
   footprint: {type: rectangle, length: 1.5, width: 0.95}
 goals:
-- [20.75, 29.75]
-- [6.75, 27.25]
-- [15.75, 17.75]
+- [20.25, 30.25]
+- [7.25, 27.25]
+- [12.25, 8.25]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

@@ -4,14 +4,14 @@ name: random_1
 world: {map: ../../worlds/movingai_random-64-64-10.map, resolution: 0.5}
 map_resolution: 0.1
 scout:
-  start: [16.25, 27.75, 2.8357]
+  start: [11.75, 7.25, -0.4636]
   footprint: {type: disk, radius: 0.25}
   sensor: {range: 5.0, fov_deg: 180, beams: 181}
 worker:
-  start: [16.25, 27.75, 2.8357]
+  start: [11.75, 7.25, -0.4636]
   footprint: {type: rectangle, length: 1.5, width: 0.95}
 goals:
-- [6.75, 30.75]
-- [21.25, 30.25]
-- [14.75, 14.25]
+- [18.75, 3.75]
+- [7.75, 5.75]
+- [18.25, 6.75]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

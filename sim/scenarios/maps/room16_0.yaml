@@ -4,13 +4,13 @@ name: room16_0
 world: {map: ../../worlds/movingai_room-64-64-16.map, resolution: 0.6}
 map_resolution: 0.1
 scout:
-  start: [33.3, 32.1, -2.1327]
+  start: [22.5, 12.3, 2.8198]
   footprint: {type: disk, radius: 0.25}
   sensor: {range: 5.0, fov_deg: 180, beams: 181}
 worker:
-  start: [33.3, 32.1, -2.1327]
+  start: [22.5, 12.3, 2.8198]
   footprint: {type: rectangle, length: 1.5, width: 0.95}
 goals:
-- [23.1, 15.9]
-- [4.5, 3.9]
+- [13.5, 15.3]
+- [21.9, 31.5]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}

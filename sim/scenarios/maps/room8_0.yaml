@@ -4,13 +4,13 @@ name: room8_0
 world: {map: ../../worlds/movingai_room-64-64-8.map, resolution: 1.0}
 map_resolution: 0.2
 scout:
-  start: [21.5, 28.5, -0.0416]
+  start: [52.5, 27.5, 3.1416]
   footprint: {type: disk, radius: 0.3}
   sensor: {range: 5.0, fov_deg: 360, beams: 360}
 worker:
-  start: [21.5, 28.5, -0.0416]
+  start: [52.5, 27.5, 3.1416]
   footprint: {type: rectangle, length: 3.0, width: 2.0}
 goals:
-- [45.5, 27.5]
-- [27.5, 43.5]
+- [36.5, 27.5]
+- [28.5, 43.5]
 planner: {eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}
