@@ -20,7 +20,8 @@ def scan_ranges(obstacles: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndar
 
 
 def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarray, ranges_m: np.ndarray,
-                   range_max_m: float, *, whole_cells: bool = False, free_range_m: float = np.inf) -> Window:
+                   range_max_m: float, *, whole_cells: bool | np.ndarray = False,
+                   free_range_m: float = np.inf) -> Window:
     """Mark cells free along every beam and occupied at its return; returns the window that may have changed.
 
     A beam marks free every cell it crosses before its return (``t_in < range``) and occupied the cell just past
@@ -35,7 +36,8 @@ def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarra
     than the gap between two beams that both cross the cell can still be missed (beams are lines). Where every map
     cell lies inside one world cell, the default rule is exact and sees more. ``free_range_m`` closes that gap
     for obstacles of a known least size: beyond it (where neighbouring beams lie farther apart than the least
-    obstacle) a beam marks nothing free, only its return occupied.
+    obstacle) a beam marks nothing free, only its return occupied. ``whole_cells`` may also be a bool grid of the
+    map's shape: the cells the rule (and the free range) applies to, the others keep the default rule.
     """
     ranges = np.asarray(ranges_m, dtype=float)
     angles = np.asarray(angles_rad, dtype=float)
@@ -43,10 +45,17 @@ def integrate_scan(grid: np.ndarray, spec: GridSpec, pose, angles_rad: np.ndarra
     reach = np.where(hit, ranges, range_max_m)
     cells = traverse(spec, np.array(pose[:2], dtype=float), angles, range_max_m)
     free = cells.inside & (cells.t_in_m < reach[:, None] - MIN_SEGMENT_M)
-    if whole_cells:
-        free = _whole_cells(spec, cells, np.where(hit, reach, reach - MIN_SEGMENT_M), free,
-                           sector=len(angles) > 1 and not _full_circle(angles))
-        free &= cells.t_out_m <= free_range_m
+    mask = whole_cells if isinstance(whole_cells, np.ndarray) else None
+    if mask is not None or whole_cells:
+        strict = _whole_cells(spec, cells, np.where(hit, reach, reach - MIN_SEGMENT_M), free,
+                              sector=len(angles) > 1 and not _full_circle(angles))
+        strict &= cells.t_out_m <= free_range_m
+        if mask is None:
+            free = strict
+        else:
+            applies = np.zeros(free.shape, dtype=bool)
+            applies[cells.inside] = mask[cells.row[cells.inside], cells.col[cells.inside]]
+            free = np.where(applies, strict, free)
     fr, fc = cells.row[free], cells.col[free]
     # the return lies on the boundary of the hit cell: step just past it
     t = ranges[hit] + MIN_SEGMENT_M

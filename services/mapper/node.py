@@ -19,6 +19,19 @@ from sim.errors import SimError
 log = logging.getLogger(__name__)
 
 
+def whole_cells_mask(world_resolution_m: float, spec) -> np.ndarray | bool:
+    """The map cells that do not lie inside one world cell (the world's grid and the map's share their origin):
+    there the whole-cell rule applies (``integrate_scan``). False when every map cell lies inside one."""
+    if not whole_cells_needed(world_resolution_m, spec.resolution_m):
+        return False
+
+    def straddles(n: int) -> np.ndarray:
+        edges = np.arange(n + 1) * spec.resolution_m / world_resolution_m
+        return np.floor(edges[:-1] + 1e-9) != np.floor(edges[1:] - 1e-9)
+
+    return straddles(spec.rows)[:, None] | straddles(spec.cols)[None, :]
+
+
 def whole_cells_needed(world_resolution_m: float, map_resolution_m: float) -> bool:
     """True unless every map cell lies inside one world cell (the world's resolution a whole multiple of the
     map's, same origin): only then does a beam through part of a cell tell the state of all of it."""
@@ -56,7 +69,7 @@ class MapperNode:
             log.error("cannot read the mission: %s", exc)
             return
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
-        self.whole_cells = whole_cells_needed(scenario.world.resolution_m, self.spec.resolution_m)
+        self.whole_cells = whole_cells_mask(scenario.world.resolution_m, self.spec)
         self.free_range_m = free_range_m(scenario.world.resolution_m, scenario.sensor)
         self._warm_up(sensor_model(scenario))
         self.lifecycle.activate()

@@ -117,15 +117,27 @@ def test_planner_free_segments_are_free_in_the_world(ratio, fp):
     """What the planner's grid judges scout-free is free on the ground truth, for a mapper grid coarser, equal
     to or finer than the world's (``ratio`` = mapper resolution / world resolution), disks and rectangles,
     with the mapper's rule for that pairing."""
-    from services.mapper.node import whole_cells_needed
-    whole = whole_cells_needed(0.2, 0.2 * ratio)
-    assert whole == (ratio not in (0.5, 1.0))
+    from services.mapper.node import whole_cells_mask, whole_cells_needed
+    assert whole_cells_needed(0.2, 0.2 * ratio) == (ratio not in (0.5, 1.0))
+    n = int(math.ceil(60 * 0.2 / (0.2 * ratio)))
+    whole = whole_cells_mask(0.2, GridSpec(n, n, 0.2 * ratio))
     judged = bad = 0
     for seed in range(30):
         j, b = _free_segments_that_collide(seed, ratio, fp, whole)
         judged, bad = judged + j, bad + b
     assert judged > 300                      # the check is not vacuous
     assert bad == 0
+
+
+def test_the_whole_cell_rule_applies_where_map_cells_straddle_world_cells():
+    from services.mapper.node import whole_cells_mask
+    assert whole_cells_mask(0.5, GridSpec(10, 10, 0.25)) is False          # two map cells per world cell
+    # map cells of 0.2 m against world cells of 0.5 m: only [0.4, 0.6) holds a world edge (0.5); [0.8, 1.0) ends on one
+    mask = whole_cells_mask(0.5, GridSpec(5, 5, 0.2))
+    np.testing.assert_array_equal(mask[0], [False, False, True, False, False])
+    np.testing.assert_array_equal(mask[:, 0], [False, False, True, False, False])
+    assert mask[2].all() and not mask[1, 1]
+    assert whole_cells_mask(0.05, GridSpec(4, 4, 0.1)).all()               # world finer than the map
 
 
 def test_partly_seen_coarse_cells_are_the_reason():
