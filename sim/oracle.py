@@ -200,16 +200,9 @@ def circumscribed_radius_m(footprint: FootprintSpec) -> float:
     return footprint.radius_m if footprint.kind == "disk" else math.hypot(footprint.length_m, footprint.width_m) / 2
 
 
-@dataclass(frozen=True)
-class Verdict:
-    """The truth of one case: ``"feasible"``, ``"infeasible"`` or ``"ambiguous"`` (neither proof holds)."""
-
-    truth: str
-    straight_blocked: bool
-
-
 def route_verdict(lattice: DriveLattice, regions: DiskRegions, points_xy) -> str:
-    """Whether the worker can drive from points_xy[0] through the others in order (see the module docstring)."""
+    """Whether the worker can drive from points_xy[0] through the others in order: ``"feasible"``,
+    ``"infeasible"`` or ``"ambiguous"`` (neither proof holds; see the module docstring)."""
     common = None
     for x, y in points_xy:
         at = lattice.labels_at(x, y)
