@@ -136,8 +136,10 @@ class ScoutPlanner:
         self._awaiting_components = False
         self._new_occupied: list[np.ndarray] = []          # cells that became occupied since the last observe
         self._occupied_from_free: list[np.ndarray] = []    # ... of which were known free before
-        self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m)   # for infeasible_proven
-        self._proof_stale = True                           # new occupied cells since the last proof attempt
+        # infeasible_proven: the worker disk's possible regions, kept as occupied cells appear
+        self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m) \
+            if config.prove_infeasibility else None
+        self._proof_checked: np.ndarray | None = None      # the labels the goals were last checked against
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
         self.proven_pairs: list[tuple[int, int]] = []      # goal pairs proven not joinable (0 = worker start)
 
@@ -169,9 +171,8 @@ class ScoutPlanner:
         new_occupied = np.concatenate(self._new_occupied) if self._new_occupied else np.empty(0, dtype=np.int64)
         from_free = np.concatenate(self._occupied_from_free) if self._occupied_from_free else np.empty(0, np.int64)
         self._new_occupied, self._occupied_from_free = [], []
-        if self.config.prove_infeasibility and new_occupied.size:
+        if self._regions is not None:
             self._regions.close(new_occupied)
-            self._proof_stale = True
         self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free,
                           informative=self.informative)
 
@@ -215,7 +216,7 @@ class ScoutPlanner:
             return Decision("components")
         if components.all_connected:
             return Decision("finish", reason="validated")
-        if self.config.prove_infeasibility and self._proven_infeasible():
+        if self._regions is not None and self._proven_infeasible():
             return Decision("finish", reason="infeasible_proven")
         if not self.config.phase2 or self.explore_all:
             return Decision("finish", reason="no_positive_gain_viewpoint")
@@ -226,10 +227,10 @@ class ScoutPlanner:
 
     def _proven_infeasible(self) -> bool:
         """Whether observed obstacles already separate consecutive goals for the worker (recon.infeasibility);
-        recomputed only after new occupied cells, the only change that can close a region."""
-        if self._proof_stale:
-            self._proof_stale = False
-            labels = self._regions.labels()
+        checked again only when new occupied cells changed the regions (the only change that can close one)."""
+        labels = self._regions.labels()
+        if labels is not self._proof_checked:
+            self._proof_checked = labels
             pairs = separated_goals(labels, self.spec, np.asarray(self.goals_xy, dtype=float))
             if pairs:
                 self.proof_labels, self.proven_pairs = labels, pairs

@@ -15,8 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from services.bench import draw_picture, execute
+from services.common import METHODS as ALL
 from services.mission import run_mission
+from sim.clairvoyant import clairvoyant
+from sim.collision import CellGrid
+from sim.oracle import certify_route
 from sim.scenario import load_scenario
+from sim.suite import lattice_factor
 
 log = logging.getLogger(__name__)
 
@@ -53,8 +58,6 @@ def run_map_task(task: MapTask) -> dict:
     ``driven_distance_m`` and ``certified``: for a returned route, whether the ground-truth sweep of the
     worker footprint along it is free (:func:`sim.oracle.certify_route`), else None.
     """
-    from sim.collision import CellGrid
-    from sim.oracle import certify_route
     if task.method == REFERENCE:
         return _reference_record(task)
     try:
@@ -81,10 +84,6 @@ def run_map_task(task: MapTask) -> dict:
 
 def _reference_record(task: MapTask) -> dict:
     """The clairvoyant reference of a case, as a record: D_term is its tour, the route its shortest one."""
-    from sim.clairvoyant import clairvoyant
-    from sim.collision import CellGrid
-    from sim.oracle import certify_route
-    from sim.suite import lattice_factor
     t0 = time.perf_counter()
     try:
         scenario = load_scenario(task.scenario_path)
@@ -225,7 +224,6 @@ def add_parser(sub) -> None:
 
 def cmd_bench_maps(args) -> int:
     from services.cli import EXIT_INTERNAL, EXIT_OK, UserError
-    from services.common import METHODS as ALL
 
     if args.runs < 1 or args.jobs < 1:
         raise UserError("--runs and --jobs must be at least 1")

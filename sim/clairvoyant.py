@@ -16,10 +16,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from .collision import CellGrid, footprint_polygon, placed
+from .collision import CellGrid, footprint_polygon
 from .oracle import DriveGraph, drive_graph
 
 #: Sensor rays per viewpoint when scoring what it sees.
@@ -72,7 +73,6 @@ def corridor_cells(grid: CellGrid, footprint, route_xy: np.ndarray) -> np.ndarra
     res = grid.resolution_m
     seg = np.diff(route_xy, axis=0)
     length = np.hypot(*seg.T)
-    cover = set()
     # sample footprint points densely: a grid over the body at half a cell
     lo, hi = polygon.min(axis=0), polygon.max(axis=0)
     gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1e-9, res / 2), np.arange(lo[1], hi[1] + 1e-9, res / 2))
@@ -80,17 +80,19 @@ def corridor_cells(grid: CellGrid, footprint, route_xy: np.ndarray) -> np.ndarra
     if footprint.kind == "disk":
         body = body[np.hypot(*body.T) <= footprint.radius_m]
     rows, cols = grid.obstacles.shape
-    for k in range(len(seg)):
-        steps = max(1, int(math.ceil(length[k] / (res / 2))))
-        yaw = math.atan2(seg[k, 1], seg[k, 0])
-        for t in np.linspace(0.0, 1.0, steps + 1):
-            x, y = route_xy[k] + t * seg[k]
-            pts = placed(body, x, y, yaw)
-            c = np.floor((pts[:, 0] - grid.origin_xy_m[0]) / res).astype(int)
-            r = np.floor((pts[:, 1] - grid.origin_xy_m[1]) / res).astype(int)
-            ok = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
-            cover.update((r[ok] * cols + c[ok]).tolist())
-    return np.array(sorted(cover), dtype=np.int64)
+    # every pose along the route, half a cell apart, heading along its segment; each pose places the body points
+    steps = np.maximum(1, np.ceil(length / (res / 2)).astype(int))
+    k = np.repeat(np.arange(len(seg)), steps + 1)
+    t = np.concatenate([np.linspace(0.0, 1.0, n + 1) for n in steps])
+    xy = route_xy[k] + t[:, None] * seg[k]
+    yaw = np.arctan2(seg[k, 1], seg[k, 0])
+    cos, sin = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    px = xy[:, :1] + cos * body[None, :, 0] - sin * body[None, :, 1]
+    py = xy[:, 1:] + sin * body[None, :, 0] + cos * body[None, :, 1]
+    c = np.floor((px - grid.origin_xy_m[0]) / res).astype(np.int64)
+    r = np.floor((py - grid.origin_xy_m[1]) / res).astype(np.int64)
+    ok = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
+    return np.unique(r[ok] * cols + c[ok])
 
 
 def _seen_from(grid: CellGrid, x: float, y: float, range_m: float) -> np.ndarray:
@@ -143,16 +145,19 @@ def clairvoyant(grid: CellGrid, worker, scout, scout_start_xy, points_xy, sensor
     if cand_xy.shape[0] > candidates:
         cand_xy = cand_xy[rng.choice(cand_xy.shape[0], size=candidates, replace=False)]
     seen = [np.intersect1d(_seen_from(grid, x, y, sensor_range_m), need, assume_unique=True) for x, y in cand_xy]
-    # greedy set cover of the corridor
-    left = set(need.tolist())
+    # greedy set cover of the corridor: candidates x needed cells, the next pick sees most of what is left
+    owner = np.repeat(np.arange(len(seen)), [v.size for v in seen])
+    col = np.searchsorted(need, np.concatenate(seen)) if seen else np.empty(0, dtype=np.int64)
+    sees = csr_matrix((np.ones(col.size), (owner, col)), shape=(len(seen), need.size))
+    left = np.ones(need.size)
     chosen = []
-    while left:
-        gain = [len(left.intersection(s.tolist())) for s in seen]
+    while left.any():
+        gain = sees @ left
         best = int(np.argmax(gain))
         if gain[best] == 0:
             break
         chosen.append(best)
-        left.difference_update(seen[best].tolist())
+        left[sees[best].indices] = 0.0
     views = cand_xy[chosen]
     if not chosen:
         return Clairvoyant(route, views, 0.0)
