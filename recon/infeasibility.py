@@ -53,6 +53,7 @@ class PossibleRegions:
             edge = np.pad(np.zeros(spec.shape, dtype=bool), 1, constant_values=True)
             self.possible = ndimage.distance_transform_edt(~edge)[1:-1, 1:-1] * spec.resolution_m >= threshold
         self._labels: np.ndarray | None = None
+        self.version = 0                                          # bumped whenever ``possible`` changes
 
     def close(self, occupied_flat: np.ndarray) -> None:
         """Cells that turned occupied (flat indices): remove every cell within the threshold of them."""
@@ -69,6 +70,7 @@ class PossibleRegions:
         if (window & near).any():
             window &= ~near
             self._labels = None
+            self.version += 1
 
     def labels(self) -> np.ndarray:
         """The regions' labels (int32, 0 = nowhere), recomputed only after a change."""

@@ -6,9 +6,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from .detour import DetourBands
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .footprint import Footprint, FootprintMasks
 from .gains import informative_nodes, viewpoint_gains
@@ -44,18 +46,23 @@ class PlannerConfig:
     planning_beams: int = 120
     bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
     strict_tiers: bool = True             # select within the highest gain tier present; False: J over all (paper)
+    strict_coverage: bool = False         # with strict_tiers: route coverage (tier 3) also outranks frontier
+                                          # visibility (tier 2); False: those two compete by J, Euclidean last
     euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
     progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
     refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
     geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
+    detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal
+                                          # components (recon.detour) before F(H); False: F(H) only (paper)
+    detour_walls_first: bool = True       # the corridor's unknown cells next to observed walls first
     phase2: bool = True
 
 
 #: The paper as written (the scenario's ``variant: paper``): the settings where our choices differ from its text.
 #: Homes stay geodesic: the paper says "nearest ... in the observed map".
 PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
-                 "refute_segments": False, "prove_infeasibility": False}
+                 "refute_segments": False, "prove_infeasibility": False, "detour_bands": False}
 
 
 def decision_budget(spec: GridSpec, range_m: float, spacing_m: float) -> int:
@@ -138,10 +145,13 @@ class ScoutPlanner:
         self._occupied_from_free: list[np.ndarray] = []    # ... of which were known free before
         # infeasible_proven: the worker disk's possible regions, kept as occupied cells appear
         self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m) \
-            if config.prove_infeasibility else None
+            if config.prove_infeasibility or config.detour_bands else None
+        self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m) if config.detour_bands else None
+        self._detour_width_m = worker_footprint.circumscribed_radius_m
         self._proof_checked: np.ndarray | None = None      # the labels the goals were last checked against
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
         self.proven_pairs: list[tuple[int, int]] = []      # goal pairs proven not joinable (0 = worker start)
+        self._band_progress: tuple = ()                    # (length, -unknown cells) of the active detour band
 
     # -- map ---------------------------------------------------------------------------------------------------
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
@@ -216,13 +226,23 @@ class ScoutPlanner:
             return Decision("components")
         if components.all_connected:
             return Decision("finish", reason="validated")
-        if self._regions is not None and self._proven_infeasible():
+        if self.config.prove_infeasibility and self._proven_infeasible():
             return Decision("finish", reason="infeasible_proven")
         if not self.config.phase2 or self.explore_all:
             return Decision("finish", reason="no_positive_gain_viewpoint")
+        target_sets = self._detour_targets(components) if self._detours is not None else []
         if self._count_attempt(components):
             return Decision("finish", reason="reconnection_attempts_exhausted")
-        choice = self._select_with_resampling(lambda: self._phase2_gains(components))
+        # the detour corridor's cells, its likeliest-closed ones first, while a viewpoint observes them directly;
+        # else the paper's F(H); else a viewpoint that faces or nears the corridor
+        fallback = None
+        for targets in target_sets:
+            gains = self._covering_gains(targets)
+            choice = self._select(*gains)
+            if choice is not None and gains[1][choice.node_id] == 3:
+                return choice
+            fallback = choice or fallback
+        choice = self._select_with_resampling(lambda: self._phase2_gains(components)) or fallback
         return choice if choice is not None else Decision("finish", reason="no_positive_gain_viewpoint")
 
     def _proven_infeasible(self) -> bool:
@@ -272,10 +292,12 @@ class ScoutPlanner:
     def _select(self, gains: np.ndarray, tiers: np.ndarray, d_min_m: np.ndarray) -> Decision | None:
         """The policy's pick among the reachable unvisited candidates of the highest gain tier present.
 
-        The three gain attributes are prioritised (paper, eq. gain): we read that as a lexicographic priority,
-        so a candidate that observes targets directly always wins over one that only faces them, and that one
-        over one that is merely near them. Without it, a large d* makes J prefer a nearby viewpoint with a
-        vanishing Euclidean-tier gain, and the scout creeps instead of going where the targets are.
+        The three gain attributes are prioritised (paper, eq. gain): with ``strict_tiers`` a candidate that is
+        merely near the targets (Euclidean tier) is picked only when none observes or faces them. Without it, a
+        large d* makes J prefer a nearby viewpoint with a vanishing Euclidean-tier gain, and the scout creeps
+        instead of going where the targets are. Candidates that observe targets and ones that face them compete
+        by J (``strict_coverage`` off): ranking the first strictly above the second sent the scout hundreds of
+        metres across urban_large for a few dozen cells past a neighbour facing them.
 
         When only Euclidean-tier candidates are left (the targets are beyond every viewpoint's sight), psi_D =
         gamma / (1 + d_min)^2 is tiny for all of them and J = d* / (1 + eta psi) degenerates to d*: nearest-first
@@ -289,7 +311,10 @@ class ScoutPlanner:
         if cand.size == 0:
             return None
         if self.config.strict_tiers:
-            cand = cand[tiers[cand] == tiers[cand].max()]
+            top = tiers[cand].max()
+            if not self.config.strict_coverage:
+                top = min(top, 2)
+            cand = cand[tiers[cand] >= top]
         if self.config.euclidean_way and (tiers[cand] == 1).all():
             nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
             return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
@@ -378,6 +403,71 @@ class ScoutPlanner:
                 g, t, dm = self._gains_for(targets, coverage_tier=False, rows=mine)
                 gains[mine], tiers[mine], d_min[mine] = g[mine], t[mine], dm[mine]
         return gains, tiers, d_min
+
+    def _detour_targets(self, components: Components) -> list[np.ndarray]:
+        """U_2 with ``detour_bands``: the unknown cells the worker would sweep (within its circumscribed radius) on
+        the shortest open disk path (recon.detour) between the components of the active pair, and those around a
+        goal of the pair that is not yet a worker vertex.
+
+        Returns target sets in priority order. With ``detour_walls_first``, the unknown cells of that corridor
+        within a worker radius of an observed obstacle come first when there are any: walls continue, so that is
+        where the connection is most likely to be closed, and an observation that closes it makes the rest of
+        the corridor moot. Only unknown cells a scan can still reach count (:meth:`_open_unknown`)."""
+        pair = self.active_pair(components)
+        if pair is None:
+            return []
+        lab = components.goal_labels
+        groups = self._goal_groups(components)
+        a, b = (groups[int(lab[i])][0] if lab[i] >= 0 else self.goals_xy[i:i + 1] for i in pair)
+        regions = self._regions
+        band, length = self._detours.band(regions.possible, regions.version, a, b, self._detour_width_m,
+                                          self.grid == OCCUPIED)
+        missing = [gi for gi in pair if lab[gi] < 0]
+        if missing:
+            band = unique_int(np.concatenate([band, turning_cells(self.spec, self.worker_masks,
+                                                                  self.goals_xy[missing])]))
+        cells = self._open_unknown(band[self.grid.reshape(-1)[band] == UNKNOWN])
+        self._band_progress = (round(length, 6), -int(cells.size))
+        if cells.size == 0:
+            return []
+        if self.config.detour_walls_first:
+            near = self._near_occupied(cells, self._detour_width_m)
+            if near.any() and not near.all():
+                return [cells[near], cells]
+        return [cells]
+
+    def _open_unknown(self, cells: np.ndarray) -> np.ndarray:
+        """The unknown ``cells`` that a scan could still reach: those whose unknown 4-connected region (in their
+        box) meets a frontier cell or the box edge. Inside an obstacle seen from outside, cells stay unknown for
+        good, walled in by occupied ones."""
+        if cells.size == 0:
+            return cells
+        r, c = np.divmod(cells, self.spec.cols)
+        r0, r1 = max(0, int(r.min()) - 1), min(self.spec.rows, int(r.max()) + 2)
+        c0, c1 = max(0, int(c.min()) - 1), min(self.spec.cols, int(c.max()) + 2)
+        labels, _ = ndimage.label(self.grid[r0:r1, c0:c1] == UNKNOWN)
+        edge = np.zeros(labels.shape, dtype=bool)
+        edge[[0, -1], :] = True
+        edge[:, [0, -1]] = True
+        edge &= ~((np.arange(r0, r1)[:, None] == 0) | (np.arange(r0, r1)[:, None] == self.spec.rows - 1) |
+                  (np.arange(c0, c1)[None, :] == 0) | (np.arange(c0, c1)[None, :] == self.spec.cols - 1))
+        seeds = self.frontier[r0:r1, c0:c1] | edge
+        open_ = np.zeros(labels.max() + 1, dtype=bool)
+        open_[labels[seeds]] = True
+        open_[0] = False
+        return cells[open_[labels[r - r0, c - c0]]]
+
+    def _near_occupied(self, cells: np.ndarray, radius_m: float) -> np.ndarray:
+        """For flat cells: is an occupied cell within ``radius_m``? (One distance transform over their box.)"""
+        r, c = np.divmod(cells, self.spec.cols)
+        pad = int(math.ceil(radius_m / self.spec.resolution_m)) + 1
+        r0, r1 = max(0, int(r.min()) - pad), min(self.spec.rows, int(r.max()) + pad + 1)
+        c0, c1 = max(0, int(c.min()) - pad), min(self.spec.cols, int(c.max()) + pad + 1)
+        free = self.grid[r0:r1, c0:c1] != OCCUPIED
+        if free.all():
+            return np.zeros(cells.shape, dtype=bool)
+        d = ndimage.distance_transform_edt(free) * self.spec.resolution_m
+        return d[r - r0, c - c0] <= radius_m
 
     def _goal_area_unknown(self, goal_indices: list[int]) -> np.ndarray:
         """Flat indices of the unknown cells the worker covers turning in place at the given goals (g0 = start)."""
@@ -475,12 +565,20 @@ class ScoutPlanner:
                 self._p2.failed_attempts = 0 if -n_groups > prev[0] else self._p2.failed_attempts + 1
             self._p2.last_progress = (-n_groups,) if prev is None or -n_groups > prev[0] else prev
             return self._p2.failed_attempts >= self.config.max_reconnect_attempts
-        state = (-n_groups, size, -unseen)
+        # each measure against its own best so far; the band's unknown cells count only for the band of its length
+        band = self._band_progress or (0.0, 0)
+        state = (-n_groups, size, -unseen, band[0])
         prev = self._p2.last_progress
-        if prev is not None:
-            if state > prev:
-                self._p2.failed_attempts = 0
-            elif self._active_within_reach(components, pair):
-                self._p2.failed_attempts += 1
-        self._p2.last_progress = state if prev is None or state > prev else prev
+        if prev is None:
+            best, progress = state + (band[1],), False
+        else:
+            same_band = band[0] == prev[3]
+            progress = any(a > b for a, b in zip(state, prev[:4])) or (same_band and band[1] > prev[4])
+            best = tuple(max(a, b) for a, b in zip(state, prev[:4])) + \
+                ((max(band[1], prev[4]) if same_band else band[1]) if band[0] >= prev[3] else prev[4],)
+        if progress:
+            self._p2.failed_attempts = 0
+        elif prev is not None and self._active_within_reach(components, pair):
+            self._p2.failed_attempts += 1
+        self._p2.last_progress = best
         return self._p2.failed_attempts >= self.config.max_reconnect_attempts

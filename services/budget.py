@@ -30,7 +30,8 @@ PARTS = (("clearance", "recon.traversability", "ClearanceField.update"),
          ("Vis refresh", "recon.vis_sets", "VisSets.refresh"),
          ("Vis matrix", "recon.vis_sets", "VisSets.matrix"),
          ("gains", "recon.planner", "viewpoint_gains"),
-         ("shortest paths", "recon.scout_graph", "ScoutGraph.distances_from"))
+         ("shortest paths", "recon.scout_graph", "ScoutGraph.distances_from"),
+         ("detour corridor", "recon.planner", "ScoutPlanner._detour_targets"))
 
 
 class _PartTimers:

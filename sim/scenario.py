@@ -71,6 +71,9 @@ class PlannerParams:
     euclidean_way: bool = True
     progress_attempts: bool = True
     refute_segments: bool = True
+    detour_bands: bool = True
+    detour_walls_first: bool = True
+    strict_coverage: bool = False
     variant: str = "default"
 
 

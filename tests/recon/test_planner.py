@@ -139,3 +139,67 @@ def test_the_default_decision_budget_scales_with_the_map():
     assert decision_budget(GridSpec(1100, 1100, 0.3), 20.0, 4.0) == 1362       # 330 m, 20 m sensor, 4 m spacing
     assert decision_budget(SPEC, 3.0, 1.0) == 300                             # small maps keep 300
     assert _planner().cap == 300
+
+
+def _walled_planner(gap: bool) -> ScoutPlanner:
+    """The start (2, 2) and goal (14, 10) either side of a wall along x = 8 m, seen from the left: the wall is
+    observed except its top 2.4 m (unknown) when ``gap``; the right half of the map is unknown."""
+    p = ScoutPlanner(SPEC, Disk(0.3), SensorModel(3.0, 2 * math.pi, 90), Rectangle(1.0, 0.6), (2.0, 2.0),
+                     [(14.0, 10.0)], (2.0, 2.0, 0.0), PlannerConfig(planning_beams=90), CostWeightedPolicy())
+    cells = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    cells[:, :40] = FREE
+    cells[:, 40] = OCCUPIED
+    if gap:
+        cells[48:, 40] = UNKNOWN
+    p.observe(p.apply_patch(0, 0, cells))
+    return p
+
+
+def _start_and_goal_apart():
+    from recon.planner import Components
+    return Components(node_ids=np.array([-1, -2]), labels=np.array([0, 1]), goal_labels=np.array([0, 1]),
+                      all_connected=False)
+
+
+def test_phase_2_targets_the_corridor_through_the_unseen_part_of_the_wall():
+    p = _walled_planner(gap=True)
+    sets = p._detour_targets(_start_and_goal_apart())
+    assert sets
+    rows, cols = np.divmod(sets[0], SPEC.cols)
+    assert (p.grid.reshape(-1)[sets[0]] == UNKNOWN).all()
+    assert rows.min() >= 40                       # near the top of the wall, where the gap may be (row 48+)
+    everything = np.divmod(sets[-1], SPEC.cols)
+    assert (everything[1] > 40).any()             # and the whole corridor on to the goal, after it
+
+
+def test_a_wall_seen_whole_leaves_no_corridor_and_proves_the_goals_apart():
+    p = _walled_planner(gap=False)
+    assert p._detour_targets(_start_and_goal_apart()) == []
+    assert p._proven_infeasible()
+
+
+def test_unknown_cells_walled_in_by_obstacles_are_not_targets():
+    p = _walled_planner(gap=True)
+    cells = np.full((5, 5), OCCUPIED, dtype=np.int8)
+    cells[1:4, 1:4] = UNKNOWN                     # an obstacle's inside, seen from outside
+    p.observe(p.apply_patch(20, 20, cells))
+    inside = SPEC.flat(np.array([21, 22, 23]), np.array([21, 22, 23]))
+    open_area = SPEC.flat(np.array([30]), np.array([60]))
+    kept = p._open_unknown(np.concatenate([inside, open_area]))
+    np.testing.assert_array_equal(kept, open_area)
+
+
+def test_observing_the_corridor_is_progress_for_the_attempt_rule():
+    """While each observation shrinks the detour corridor's unknown cells, no failed attempt is counted, even
+    with the components within bridging reach; once it stops shrinking they count again."""
+    import dataclasses
+    p = _walled_planner(gap=True)
+    p.config = dataclasses.replace(p.config, max_reconnect_attempts=2)
+    comps = _start_and_goal_apart()
+    p._active_within_reach = lambda components, pair: True
+    counts = []
+    for unknown in (900, 800, 700, 600, 600, 600):
+        p._band_progress = (20.0, -unknown)
+        counts.append(p._count_attempt(comps))
+    assert counts == [False, False, False, False, False, True]   # 600 twice more: two failed attempts
+    assert p._p2.failed_attempts == 2

@@ -47,9 +47,11 @@ def test_worker_as_scout_cannot_enter_the_narrow_passage(single_passage):
     edges = graph.edges_array()
     crossing = [e for e in edges if _crosses(graph.poses[e[0], :2], graph.poses[e[1], :2], passage)]
     assert crossing == []
-    # while the paper's scout does drive through it
-    ours = run_mission(single_passage, method="ours", seed=0).nodes["planner"].planner.graph
-    assert any(_crosses(ours.poses[u, :2], ours.poses[v, :2], passage) for u, v in ours.edges_array())
+    # while the paper's scout can drive through it, and does on some seeds (on others it sees the detour first)
+    def ours_crosses(seed: int) -> bool:
+        ours = run_mission(single_passage, method="ours", seed=seed).nodes["planner"].planner.graph
+        return any(_crosses(ours.poses[u, :2], ours.poses[v, :2], passage) for u, v in ours.edges_array())
+    assert any(ours_crosses(seed) for seed in range(6))
 
 
 def test_full_exploration_ends_with_no_reachable_frontier(single_passage):

@@ -1,0 +1,101 @@
+"""recon.detour: the shortest open disk paths between goal components, where Phase 2 looks."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from recon.detour import DetourBands, block_cells
+from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from recon.infeasibility import PossibleRegions
+
+SPEC = GridSpec(100, 100, 0.2)                    # 20 x 20 m
+LEFT, RIGHT = np.array([[4.0, 10.0]]), np.array([[16.0, 10.0]])
+
+
+def _regions(grid: np.ndarray, radius_m: float = 1.0) -> PossibleRegions:
+    regions = PossibleRegions(SPEC, radius_m)
+    regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
+    return regions
+
+
+def _wall_with_gap(gap_rows: slice | None) -> np.ndarray:
+    """Free left half, unknown right half, a wall across x = 10 m with a gap (rows) left unknown."""
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[:, 51:] = UNKNOWN
+    grid[:, 50] = OCCUPIED
+    if gap_rows is not None:
+        grid[gap_rows, 50] = UNKNOWN
+    return grid
+
+
+def _band(grid, a=LEFT, b=RIGHT, width_m=1.0, radius_m=1.0):
+    regions = _regions(grid, radius_m)
+    bands = DetourBands(SPEC, radius_m)
+    cells, length = bands.band(regions.possible, regions.version, a, b, width_m, grid == OCCUPIED)
+    return cells, length, regions
+
+
+def test_the_band_runs_through_the_only_opening():
+    cells, length, _ = _band(_wall_with_gap(slice(80, 95)), width_m=0.0)   # a 3 m gap at y = 16..19 m
+    assert np.isfinite(length)
+    r, c = np.divmod(cells, SPEC.cols)
+    at_wall = r[c == 50]
+    assert at_wall.size and at_wall.min() >= 80 and at_wall.max() < 95
+    # up to the gap and back down: longer than the straight 12 m, shorter than a detour around the map
+    assert 12.0 < length < 12.0 + 2 * 8.0
+
+
+def test_a_closed_wall_leaves_no_band():
+    cells, length, _ = _band(_wall_with_gap(None))
+    assert cells.size == 0 and length == math.inf
+
+
+def test_an_opening_narrower_than_the_disk_is_closed_and_a_wide_one_is_open():
+    assert _band(_wall_with_gap(slice(48, 52)))[1] == math.inf        # 0.8 m for a 2 m disk
+    assert np.isfinite(_band(_wall_with_gap(slice(40, 60)))[1])       # 4 m
+
+
+def test_unknown_space_counts_as_open_and_the_band_is_the_corridor_of_the_shortest_path():
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    narrow, length, _ = _band(grid, width_m=0.0)
+    wide, _, _ = _band(grid, width_m=1.0)
+    assert length == pytest.approx(12.0, abs=0.3)
+    rows, cols = np.divmod(narrow, SPEC.cols)
+    assert np.abs(rows - 50).max() <= 1                # the straight line y = 10 m
+    assert cols.min() >= 19 and cols.max() <= 81       # from x = 4 m to 16 m
+    rows = np.divmod(wide, SPEC.cols)[0]
+    assert 4 <= np.abs(rows - 50).max() <= 6           # a metre either side
+
+
+def test_coarse_blocks_never_join_the_two_sides_of_a_one_cell_wall():
+    """The block size keeps possible cells on either side of a thin wall in blocks that are not neighbours, so
+    the coarse graph cannot cross it; checked on a fine map where blocks are several cells wide."""
+    spec = GridSpec(400, 400, 0.05)
+    radius = 1.0
+    b = block_cells(spec, radius, max_nodes=10**9)
+    assert b > 1
+    grid = np.full(spec.shape, FREE, dtype=np.int8)
+    grid[:, 200] = OCCUPIED                                           # a wall one cell thick, no gap
+    regions = PossibleRegions(spec, radius)
+    regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
+    bands = DetourBands(spec, radius, max_nodes=10**9)
+    _, length = bands.band(regions.possible, regions.version, np.array([[5.0, 10.0]]), np.array([[15.0, 10.0]]),
+                           0.5, grid == OCCUPIED)
+    assert length == math.inf
+
+
+def test_distances_are_kept_until_the_possible_cells_change():
+    grid = _wall_with_gap(slice(80, 95))
+    regions = _regions(grid)
+    bands = DetourBands(SPEC, 1.0)
+    first = bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid == OCCUPIED)[1]
+    graph = bands._graph
+    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid == OCCUPIED)[1] == first
+    assert bands._graph is graph
+    r = np.arange(80, 95)
+    regions.close(SPEC.flat(r, np.full(r.shape, 50)))                 # the gap turns out to be wall
+    assert regions.version > 0
+    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid == OCCUPIED)[1] == math.inf
