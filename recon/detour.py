@@ -22,7 +22,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from .grid import GridSpec
+from .grid import OCCUPIED, GridSpec
 
 #: Steps of the coarse graph (one of each opposite pair): 4- and 8-neighbours.
 _STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -58,8 +58,10 @@ class DetourBands:
             src.append(idx[a].reshape(-1))
             dst.append(idx[b].reshape(-1))
             w.append(np.full(src[-1].size, math.hypot(dr, dc)))
-        self._src, self._dst, self._w = np.concatenate(src), np.concatenate(dst), np.concatenate(w)
-        order = np.lexsort((self._dst, self._src))                 # CSR order, so weights can be set in place
+        # both directions stored, so the searches run directed (an undirected one transposes the graph each call)
+        src, dst, w = np.concatenate(src + dst), np.concatenate(dst + src), np.concatenate(w + w)
+        order = np.lexsort((dst, src))                             # CSR order, so weights can be set in place
+        self._src, self._dst, self._w = src, dst, w
         self._src, self._dst, self._w = self._src[order], self._dst[order], self._w[order]
         self._graph = csr_matrix((self._w.copy(), self._dst, np.searchsorted(self._src, np.arange(cr * cc + 1))),
                                  shape=(cr * cc, cr * cc))
@@ -97,17 +99,17 @@ class DetourBands:
             if cells.size == 0:
                 d = np.full(self._passable.size, np.inf)
             else:
-                d = dijkstra(self._graph, directed=False, indices=cells, min_only=True, limit=limit)
+                d = dijkstra(self._graph, directed=True, indices=cells, min_only=True, limit=limit)
             self._distances[key] = d
         return self._distances[key]
 
     # -- bands -------------------------------------------------------------------------------------------------
     def band(self, possible: np.ndarray, version: object, a_xy: np.ndarray, b_xy: np.ndarray,
-             width_m: float, obstacle: np.ndarray) -> tuple[np.ndarray, float]:
+             width_m: float, grid: np.ndarray) -> tuple[np.ndarray, float]:
         """The corridor of the shortest optimistic disk paths from the points ``a_xy`` to ``b_xy``: fine cells
-        (flat indices) within ``width_m`` of a possible cell on one of them (``obstacle``: the cells the sweep
-        cannot cross), and the shortest length [m] (inf
-        when there is none). Ties of the coarse metric make "the" shortest path a thin bundle of paths."""
+        (flat indices) within ``width_m`` of a possible cell on one of them, not reached across an occupied
+        cell of ``grid``, and the shortest length [m] (inf when there is none). Ties of the coarse metric make
+        "the" shortest path a thin bundle of paths."""
         self._refresh(possible, version)
         sa = self._sources(np.asarray(a_xy, dtype=float).reshape(-1, 2))
         sb = self._sources(np.asarray(b_xy, dtype=float).reshape(-1, 2))
@@ -116,23 +118,20 @@ class DetourBands:
         if not np.isfinite(best):
             return np.empty(0, dtype=np.int64), np.inf
         db = self._distance_from(sb, limit=best + 0.5)     # only cells on a path no longer than the shortest
-        total = da + db
-        if not np.isfinite(best):
-            return np.empty(0, dtype=np.int64), np.inf
-        coarse = (total <= best + 0.25).reshape(self.shape)       # a quarter block: equal lengths up to rounding
-        cr, cc = np.nonzero(coarse)
+        coarse = (da + db <= best + 0.25).reshape(self.shape)    # a quarter block: equal lengths up to rounding
+        # the box of those blocks grown by the width, in whole blocks; every block on it holds a possible cell
         b, spec = self.b, self.spec
-        pad = int(math.ceil(width_m / spec.resolution_m)) + 1
-        r0, r1 = max(0, cr.min() * b - pad), min(spec.rows, (cr.max() + 1) * b + pad)
-        c0, c1 = max(0, cc.min() * b - pad), min(spec.cols, (cc.max() + 1) * b + pad)
-        centre = np.zeros((r1 - r0, c1 - c0), dtype=bool)
-        rr, cc2 = np.meshgrid(np.arange(r0, r1) // b, np.arange(c0, c1) // b, indexing="ij")
-        centre[:] = coarse[rr, cc2] & possible[r0:r1, c0:c1]
-        if not centre.any():
-            return np.empty(0, dtype=np.int64), best * b * spec.resolution_m
-        # the worker's sweep: within ``width_m`` of the centre without crossing an obstacle cell (geodesic
+        grow = -(-(int(math.ceil(width_m / spec.resolution_m)) + 1) // b)
+        rs, cs = np.nonzero(coarse)
+        R0, R1 = max(0, rs.min() - grow), min(self.shape[0], rs.max() + 1 + grow)
+        C0, C1 = max(0, cs.min() - grow), min(self.shape[1], cs.max() + 1 + grow)
+        r0, r1, c0, c1 = R0 * b, min(spec.rows, R1 * b), C0 * b, min(spec.cols, C1 * b)
+        blocks = np.repeat(np.repeat(coarse[R0:R1, C0:C1], b, axis=0), b, axis=1)[:r1 - r0, :c1 - c0]
+        centre = blocks & possible[r0:r1, c0:c1]
+        # the worker's sweep: within ``width_m`` of the centre without crossing an occupied cell (geodesic
         # dilation), so cells behind a wall the corridor runs along are not part of it
         steps = int(round(width_m / spec.resolution_m))
-        near = ndimage.binary_dilation(centre, iterations=steps, mask=~obstacle[r0:r1, c0:c1]) if steps else centre
-        r, c = np.nonzero(near)
+        if steps:
+            centre = ndimage.binary_dilation(centre, iterations=steps, mask=grid[r0:r1, c0:c1] != OCCUPIED)
+        r, c = np.nonzero(centre)
         return (r + r0) * spec.cols + (c + c0), best * b * spec.resolution_m

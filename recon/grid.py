@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 #: Ternary cell values, as nav_msgs/OccupancyGrid: -1 unknown, 0 free, 100 occupied.
 UNKNOWN = np.int8(-1)
@@ -118,6 +119,31 @@ def frontier_mask(cells: np.ndarray) -> np.ndarray:
     pad = np.pad(unknown, 1, constant_values=False)
     near_unknown = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
     return (cells == FREE) & near_unknown
+
+
+def observable_unknown(grid: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """The unknown flat ``cells`` a scan could still reach: those whose unknown 4-connected region, within the
+    cells' box, touches a free cell or leaves the box inside the map. Inside an obstacle seen from outside,
+    cells stay unknown for good, walled in by occupied ones (and the map edge)."""
+    if cells.size == 0:
+        return cells
+    rows, cols = grid.shape
+    r, c = np.divmod(cells, cols)
+    r0, r1 = max(0, int(r.min()) - 1), min(rows, int(r.max()) + 2)
+    c0, c1 = max(0, int(c.min()) - 1), min(cols, int(c.max()) + 2)
+    box = grid[r0:r1, c0:c1]
+    labels, _ = ndimage.label(box == UNKNOWN)
+    pad = np.pad(box == FREE, 1, constant_values=False)
+    seeds = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]      # a free 4-neighbour
+    # the box's sides that lie inside the map: the region may go on beyond them
+    seeds[0, :] |= r0 > 0
+    seeds[-1, :] |= r1 < rows
+    seeds[:, 0] |= c0 > 0
+    seeds[:, -1] |= c1 < cols
+    open_ = np.zeros(labels.max() + 1, dtype=bool)
+    open_[labels[seeds]] = True
+    open_[0] = False
+    return cells[open_[labels[r - r0, c - c0]]]
 
 
 def informative_cells(grid: np.ndarray, frontier_flat: np.ndarray) -> np.ndarray:

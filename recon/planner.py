@@ -14,7 +14,8 @@ from .detour import DetourBands
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .footprint import Footprint, FootprintMasks
 from .gains import informative_nodes, viewpoint_gains
-from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, informative_cells, unique_int
+from .grid import (FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, informative_cells,
+                   observable_unknown, unique_int)
 from .infeasibility import PossibleRegions, separated_goals
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
@@ -46,8 +47,6 @@ class PlannerConfig:
     planning_beams: int = 120
     bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
     strict_tiers: bool = True             # select within the highest gain tier present; False: J over all (paper)
-    strict_coverage: bool = False         # with strict_tiers: route coverage (tier 3) also outranks frontier
-                                          # visibility (tier 2); False: those two compete by J, Euclidean last
     euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
     progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
     refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
@@ -96,7 +95,8 @@ class Decision:
 @dataclass
 class _Phase2State:
     failed_attempts: int = 0
-    last_progress: tuple[int, int] | None = None
+    last_progress: tuple[int, int] | None = None     # the paper's attempt rule: the fewest goal groups so far
+    best: dict | None = None                          # ours: the best of each progress measure, per pair
 
 
 class ScoutPlanner:
@@ -148,10 +148,9 @@ class ScoutPlanner:
             if config.prove_infeasibility or config.detour_bands else None
         self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m) if config.detour_bands else None
         self._detour_width_m = worker_footprint.circumscribed_radius_m
-        self._proof_checked: np.ndarray | None = None      # the labels the goals were last checked against
+        self._proof_checked = -1                           # the regions' version the goals were last checked at
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
         self.proven_pairs: list[tuple[int, int]] = []      # goal pairs proven not joinable (0 = worker start)
-        self._band_progress: tuple = ()                    # (length, -unknown cells) of the active detour band
 
     # -- map ---------------------------------------------------------------------------------------------------
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
@@ -230,8 +229,8 @@ class ScoutPlanner:
             return Decision("finish", reason="infeasible_proven")
         if not self.config.phase2 or self.explore_all:
             return Decision("finish", reason="no_positive_gain_viewpoint")
-        target_sets = self._detour_targets(components) if self._detours is not None else []
-        if self._count_attempt(components):
+        target_sets, band = self._detour_targets(components) if self._detours is not None else ([], None)
+        if self._count_attempt(components, band):
             return Decision("finish", reason="reconnection_attempts_exhausted")
         # the detour corridor's cells, its likeliest-closed ones first, while a viewpoint observes them directly;
         # else the paper's F(H); else a viewpoint that faces or nears the corridor
@@ -248,9 +247,9 @@ class ScoutPlanner:
     def _proven_infeasible(self) -> bool:
         """Whether observed obstacles already separate consecutive goals for the worker (recon.infeasibility);
         checked again only when new occupied cells changed the regions (the only change that can close one)."""
-        labels = self._regions.labels()
-        if labels is not self._proof_checked:
-            self._proof_checked = labels
+        if self._regions.version != self._proof_checked:
+            self._proof_checked = self._regions.version
+            labels = self._regions.labels()
             pairs = separated_goals(labels, self.spec, np.asarray(self.goals_xy, dtype=float))
             if pairs:
                 self.proof_labels, self.proven_pairs = labels, pairs
@@ -292,12 +291,10 @@ class ScoutPlanner:
     def _select(self, gains: np.ndarray, tiers: np.ndarray, d_min_m: np.ndarray) -> Decision | None:
         """The policy's pick among the reachable unvisited candidates of the highest gain tier present.
 
-        The three gain attributes are prioritised (paper, eq. gain): with ``strict_tiers`` a candidate that is
-        merely near the targets (Euclidean tier) is picked only when none observes or faces them. Without it, a
-        large d* makes J prefer a nearby viewpoint with a vanishing Euclidean-tier gain, and the scout creeps
-        instead of going where the targets are. Candidates that observe targets and ones that face them compete
-        by J (``strict_coverage`` off): ranking the first strictly above the second sent the scout hundreds of
-        metres across urban_large for a few dozen cells past a neighbour facing them.
+        The three gain attributes are prioritised (paper, eq. gain): we read that as a lexicographic priority,
+        so a candidate that observes targets directly always wins over one that only faces them, and that one
+        over one that is merely near them. Without it, a large d* makes J prefer a nearby viewpoint with a
+        vanishing Euclidean-tier gain, and the scout creeps instead of going where the targets are.
 
         When only Euclidean-tier candidates are left (the targets are beyond every viewpoint's sight), psi_D =
         gamma / (1 + d_min)^2 is tiny for all of them and J = d* / (1 + eta psi) degenerates to d*: nearest-first
@@ -311,10 +308,7 @@ class ScoutPlanner:
         if cand.size == 0:
             return None
         if self.config.strict_tiers:
-            top = tiers[cand].max()
-            if not self.config.strict_coverage:
-                top = min(top, 2)
-            cand = cand[tiers[cand] >= top]
+            cand = cand[tiers[cand] == tiers[cand].max()]
         if self.config.euclidean_way and (tiers[cand] == 1).all():
             nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
             return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
@@ -404,58 +398,37 @@ class ScoutPlanner:
                 gains[mine], tiers[mine], d_min[mine] = g[mine], t[mine], dm[mine]
         return gains, tiers, d_min
 
-    def _detour_targets(self, components: Components) -> list[np.ndarray]:
+    def _detour_targets(self, components: Components) -> tuple[list[np.ndarray], tuple[float, int] | None]:
         """U_2 with ``detour_bands``: the unknown cells the worker would sweep (within its circumscribed radius) on
         the shortest open disk path (recon.detour) between the components of the active pair, and those around a
         goal of the pair that is not yet a worker vertex.
 
-        Returns target sets in priority order. With ``detour_walls_first``, the unknown cells of that corridor
-        within a worker radius of an observed obstacle come first when there are any: walls continue, so that is
-        where the connection is most likely to be closed, and an observation that closes it makes the rest of
-        the corridor moot. Only unknown cells a scan can still reach count (:meth:`_open_unknown`)."""
+        Returns the target sets in priority order and the corridor's (length, open unknown cells), or None when
+        there is no corridor. A goal that is not yet a worker vertex comes first: no corridor joins it before the
+        worker can stand there. Then, with ``detour_walls_first``, the corridor's unknown cells within a worker
+        radius of an observed obstacle: walls continue, so that is where the connection is most likely to be
+        closed, and an observation that closes it makes the rest of the corridor moot. Then all of them. Only
+        unknown cells a scan can still reach count (:func:`recon.grid.observable_unknown`)."""
         pair = self.active_pair(components)
         if pair is None:
-            return []
+            return [], None
         lab = components.goal_labels
         groups = self._goal_groups(components)
         a, b = (groups[int(lab[i])][0] if lab[i] >= 0 else self.goals_xy[i:i + 1] for i in pair)
         regions = self._regions
-        band, length = self._detours.band(regions.possible, regions.version, a, b, self._detour_width_m,
-                                          self.grid == OCCUPIED)
+        band, length = self._detours.band(regions.possible, regions.version, a, b, self._detour_width_m, self.grid)
+        corridor = observable_unknown(self.grid, band[self.grid.reshape(-1)[band] == UNKNOWN])
+        progress = (round(length, 6), int(corridor.size)) if np.isfinite(length) else None
         missing = [gi for gi in pair if lab[gi] < 0]
-        if missing:
-            band = unique_int(np.concatenate([band, turning_cells(self.spec, self.worker_masks,
-                                                                  self.goals_xy[missing])]))
-        cells = self._open_unknown(band[self.grid.reshape(-1)[band] == UNKNOWN])
-        self._band_progress = (round(length, 6), -int(cells.size))
-        if cells.size == 0:
-            return []
-        if self.config.detour_walls_first:
-            near = self._near_occupied(cells, self._detour_width_m)
+        goal_area = self._goal_area_unknown(missing) if missing else np.empty(0, dtype=np.int64)
+        sets = [goal_area] if goal_area.size else []
+        if self.config.detour_walls_first and corridor.size:
+            near = self._near_occupied(corridor, self._detour_width_m)
             if near.any() and not near.all():
-                return [cells[near], cells]
-        return [cells]
-
-    def _open_unknown(self, cells: np.ndarray) -> np.ndarray:
-        """The unknown ``cells`` that a scan could still reach: those whose unknown 4-connected region (in their
-        box) meets a frontier cell or the box edge. Inside an obstacle seen from outside, cells stay unknown for
-        good, walled in by occupied ones."""
-        if cells.size == 0:
-            return cells
-        r, c = np.divmod(cells, self.spec.cols)
-        r0, r1 = max(0, int(r.min()) - 1), min(self.spec.rows, int(r.max()) + 2)
-        c0, c1 = max(0, int(c.min()) - 1), min(self.spec.cols, int(c.max()) + 2)
-        labels, _ = ndimage.label(self.grid[r0:r1, c0:c1] == UNKNOWN)
-        edge = np.zeros(labels.shape, dtype=bool)
-        edge[[0, -1], :] = True
-        edge[:, [0, -1]] = True
-        edge &= ~((np.arange(r0, r1)[:, None] == 0) | (np.arange(r0, r1)[:, None] == self.spec.rows - 1) |
-                  (np.arange(c0, c1)[None, :] == 0) | (np.arange(c0, c1)[None, :] == self.spec.cols - 1))
-        seeds = self.frontier[r0:r1, c0:c1] | edge
-        open_ = np.zeros(labels.max() + 1, dtype=bool)
-        open_[labels[seeds]] = True
-        open_[0] = False
-        return cells[open_[labels[r - r0, c - c0]]]
+                sets.append(corridor[near])
+        if corridor.size:
+            sets.append(unique_int(np.concatenate([corridor, goal_area])))
+        return sets, progress
 
     def _near_occupied(self, cells: np.ndarray, radius_m: float) -> np.ndarray:
         """For flat cells: is an occupied cell within ``radius_m``? (One distance transform over their box.)"""
@@ -517,9 +490,10 @@ class ScoutPlanner:
         home[:] = owner[idx]
         if self.config.geodesic_homes and len(keys) > 1:
             best = np.full(n, np.inf)
+            nodes = cKDTree(self.graph.poses[:, :2])
             for k in keys:
                 points, ids = groups[k]
-                sources = ids if ids.size else cKDTree(self.graph.poses[:, :2]).query(points)[1]
+                sources = ids if ids.size else nodes.query(points)[1]
                 d = dijkstra(self.graph.adjacency(), directed=False, indices=np.unique(sources), min_only=True)
                 closer = d < best
                 best[closer], home[closer] = d[closer], k
@@ -538,14 +512,15 @@ class ScoutPlanner:
         d, _ = cKDTree(a).query(b, distance_upper_bound=reach)
         return bool(np.isfinite(d).any())
 
-    def _count_attempt(self, components: Components) -> bool:
+    def _count_attempt(self, components: Components, band: tuple[float, int] | None = None) -> bool:
         """Count a failed reconnection attempt; True when the budget is spent.
 
         A Phase 2 observation is a failed reconnection attempt (our reading of the paper) when the two components
         of the active connection are within the validator's bridging reach, so that its worker planner tried to
         join them and could not, and the observation made no progress: it neither reduced the number of goal
         components, nor grew the active ones, nor observed any of the unknown cells around a goal of the active
-        pair that is not yet a worker vertex. Progress resets the count. While the components are farther apart
+        pair that is not yet a worker vertex, nor changed or observed the detour corridor (``band``: its length
+        and open unknown cells, from :meth:`_detour_targets`). Progress resets the count. While the components are farther apart
         the scout is still searching for a detour, which is not an attempt; that search ends when no
         positive-gain viewpoint remains.
         """
@@ -565,20 +540,27 @@ class ScoutPlanner:
                 self._p2.failed_attempts = 0 if -n_groups > prev[0] else self._p2.failed_attempts + 1
             self._p2.last_progress = (-n_groups,) if prev is None or -n_groups > prev[0] else prev
             return self._p2.failed_attempts >= self.config.max_reconnect_attempts
-        # each measure against its own best so far; the band's unknown cells count only for the band of its length
-        band = self._band_progress or (0.0, 0)
-        state = (-n_groups, size, -unseen, band[0])
-        prev = self._p2.last_progress
-        if prev is None:
-            best, progress = state + (band[1],), False
+        # each measure against its own best so far, for the connection under search (the active pair can change);
+        # the corridor's unknown cells against the best for a corridor of its length (a new length, longer when a
+        # stretch closed or shorter when the components grew, is progress)
+        bests = self._p2.best if self._p2.best is not None else {}
+        now = {"size": size, "seen": -unseen}
+        first = not bests
+        progress = not first and -n_groups > bests["groups"]
+        bests["groups"] = max(-n_groups, bests.get("groups", -n_groups))
+        held = bests.get(pair)
+        if held is None:
+            bests[pair] = dict(now, corridor=band)
+            progress = progress or not first
         else:
-            same_band = band[0] == prev[3]
-            progress = any(a > b for a, b in zip(state, prev[:4])) or (same_band and band[1] > prev[4])
-            best = tuple(max(a, b) for a, b in zip(state, prev[:4])) + \
-                ((max(band[1], prev[4]) if same_band else band[1]) if band[0] >= prev[3] else prev[4],)
+            progress = progress or any(now[k] > held[k] for k in now)
+            held.update({k: max(now[k], held[k]) for k in now})
+            if band is not None and (held["corridor"] is None or held["corridor"][0] != band[0]
+                                     or band[1] < held["corridor"][1]):
+                progress, held["corridor"] = True, band
         if progress:
             self._p2.failed_attempts = 0
-        elif prev is not None and self._active_within_reach(components, pair):
+        elif not first and self._active_within_reach(components, pair):
             self._p2.failed_attempts += 1
-        self._p2.last_progress = best
+        self._p2.best = bests
         return self._p2.failed_attempts >= self.config.max_reconnect_attempts

@@ -100,7 +100,8 @@ class WorkerGraphBuilder:
     attach_radius_m: float
     bridge_radius_m: float
     max_bridges_per_build: int = 12
-    _edge_cache: dict = field(default_factory=dict)
+    _edge_cache: dict = field(default_factory=dict)     # ("bridge", u, v) -> "failed"
+    _bridges: dict = field(default_factory=dict)        # (u, v), u < v -> the waypoints (k, 2) of a bridge found
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edges: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edge_xy: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))   # ends of _free_edges [m]
@@ -146,6 +147,13 @@ class WorkerGraphBuilder:
         stale = touches(np.minimum(e[:, 0], e[:, 2]), np.minimum(e[:, 1], e[:, 3]),
                         np.maximum(e[:, 0], e[:, 2]), np.maximum(e[:, 1], e[:, 3]))
         self._free_edges, self._free_edge_xy = self._free_edges[~stale], e[~stale]
+        if self._bridges:
+            keys = list(self._bridges)
+            lo = np.array([self._bridges[k].min(axis=0) for k in keys])
+            hi = np.array([self._bridges[k].max(axis=0) for k in keys])
+            for k, gone in zip(keys, touches(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1])):
+                if gone:
+                    del self._bridges[k]
 
     def _lattice_classes(self, k: int, grid, clearance, flat: np.ndarray, x: np.ndarray, y: np.ndarray):
         """T of lattice class ``k`` (a heading, or turning in place) at the cells ``flat`` (centres x, y); a pose
@@ -215,8 +223,20 @@ class WorkerGraphBuilder:
         for u, v in g.edges:
             uf.union(u, v)
         wg = WorkerGraph(g, positions, uf, goal_ok)
+        self._reuse_bridges(wg)
         self._repair(wg, grid, clearance)
         return wg
+
+    def _reuse_bridges(self, wg: WorkerGraph) -> None:
+        """Bridges found by earlier builds whose ends are still vertices: they stay free until a free cell near
+        them turns occupied (:meth:`forget_free` drops them then), so the components do not depend on which
+        bridges this build's budget reaches first."""
+        for (u, v), path in self._bridges.items():
+            if u in wg.positions and v in wg.positions and np.allclose(path[0], wg.positions[u]) \
+                    and np.allclose(path[-1], wg.positions[v]):
+                length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+                wg.graph.add_edge(u, v, weight=length, path=path, bridge=True)
+                wg.components.union(u, v)
 
     def _vertex_states(self, grid, clearance, node_ids: np.ndarray, poses: np.ndarray) -> np.ndarray:
         """Which G_S nodes are worker vertices (free turning in place); cached by node id once free."""
@@ -267,9 +287,11 @@ class WorkerGraphBuilder:
                 self._edge_cache[key] = "failed"
                 continue
             length = float(np.hypot(*np.diff(path, axis=0).T).sum())
-            wg.graph.add_edge(u, v, weight=length, path=path if u < v else path[::-1].copy(), bridge=True)
+            path = path if u < v else path[::-1].copy()
+            wg.graph.add_edge(u, v, weight=length, path=path, bridge=True)
             wg.components.union(u, v)
             wg.bridges += 1
+            self._bridges[(min(u, v), max(u, v))] = path
 
     def _closest_goal_pair(self, wg: WorkerGraph) -> tuple[int, int] | None:
         sets = list(wg.components.to_sets())
@@ -296,7 +318,8 @@ class WorkerGraphBuilder:
         return None if best is None else (best[1], best[2])
 
     def plan(self, grid, clearance, start_xy: np.ndarray, goal_xy: np.ndarray) -> np.ndarray | None:
-        """Worker local planner on a heading lattice in a window around the two ends.
+        """Worker local planner: the straight segment when its swept footprint is free, else a heading lattice
+        in a window around the two ends.
 
         States are (cell, heading) for 8 headings (the grid's 8 neighbour directions). The worker drives straight
         to the neighbour cell its heading points at where its footprint at that heading is free in both cells,
@@ -306,6 +329,9 @@ class WorkerGraphBuilder:
         where the worker can turn (they are G_W vertices). Returns waypoints (k, 2) [m] or None.
         """
         spec = self.spec
+        ends = np.array([start_xy, goal_xy], dtype=float)
+        if classify_segments(grid, spec, self.masks, ends[:1], ends[1:], clearance)[0] == T_FREE:
+            return ends                                   # the straight sweep is free: no lattice needed
         (r0, r1), (c0, c1) = spec.cell_of(np.array([start_xy[0], goal_xy[0]]), np.array([start_xy[1], goal_xy[1]]))
         # room for a detour: half the gap, at least two footprint reaches, at most half the bridging radius
         gap = float(np.hypot(*(np.asarray(goal_xy) - np.asarray(start_xy))))

@@ -70,11 +70,15 @@ def run_task(task: BenchTask) -> dict:
         scenario = load_scenario(task.scenario_path)
         run = run_mission(scenario, method=task.method, seed=task.seed, start_index=task.start_index)
     except Exception as exc:                                        # reported per run, never stops the others
-        return {**task.identity(), "error": f"{type(exc).__name__}: {exc}",
-                "traceback": traceback.format_exc(limit=8)}
+        return error_record(task, exc)
     record = {**run.result, **task.identity()}
     draw_picture(record, run, scenario, task.figure_path)
     return record
+
+
+def error_record(task, exc: Exception) -> dict:
+    """The runs.jsonl record of a task whose mission raised (call it inside the ``except``)."""
+    return {**task.identity(), "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=8)}
 
 
 def draw_picture(record: dict, run, scenario, path: str | None) -> None:

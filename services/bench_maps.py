@@ -8,13 +8,12 @@ import math
 import shlex
 import sys
 import time
-import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from services.bench import draw_picture, execute
+from services.bench import draw_picture, error_record, execute
 from services.common import METHODS as ALL
 from services.mission import run_mission
 from sim.clairvoyant import clairvoyant
@@ -64,7 +63,7 @@ def run_map_task(task: MapTask) -> dict:
         scenario = load_scenario(task.scenario_path)
         run = run_mission(scenario, method=task.method, seed=task.seed)
     except Exception as exc:
-        return {**task.identity(), "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=8)}
+        return error_record(task, exc)
     record = {**run.result, **task.identity()}
     sim = run.nodes["bridge"].sim
     record["refused_motions"] = int(run.nodes["bridge"].refused)
@@ -95,7 +94,7 @@ def _reference_record(task: MapTask) -> dict:
                           worker_factor=lattice_factor(world.resolution_m, scenario.worker_footprint),
                           scout_factor=2 * lattice_factor(world.resolution_m, scenario.scout_footprint))
     except Exception as exc:
-        return {**task.identity(), "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=8)}
+        return error_record(task, exc)
     ok = ref.tour_m is not None
     route = ref.route_xy.round(6).tolist() if ref.route_xy is not None else None
     certified = None if route is None else certify_route(grid, scenario.worker_footprint, route) is None

@@ -73,7 +73,6 @@ class PlannerParams:
     refute_segments: bool = True
     detour_bands: bool = True
     detour_walls_first: bool = True
-    strict_coverage: bool = False
     variant: str = "default"
 
 

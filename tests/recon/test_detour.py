@@ -34,7 +34,7 @@ def _wall_with_gap(gap_rows: slice | None) -> np.ndarray:
 def _band(grid, a=LEFT, b=RIGHT, width_m=1.0, radius_m=1.0):
     regions = _regions(grid, radius_m)
     bands = DetourBands(SPEC, radius_m)
-    cells, length = bands.band(regions.possible, regions.version, a, b, width_m, grid == OCCUPIED)
+    cells, length = bands.band(regions.possible, regions.version, a, b, width_m, grid)
     return cells, length, regions
 
 
@@ -83,19 +83,36 @@ def test_coarse_blocks_never_join_the_two_sides_of_a_one_cell_wall():
     regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
     bands = DetourBands(spec, radius, max_nodes=10**9)
     _, length = bands.band(regions.possible, regions.version, np.array([[5.0, 10.0]]), np.array([[15.0, 10.0]]),
-                           0.5, grid == OCCUPIED)
+                           0.5, grid)
     assert length == math.inf
 
 
-def test_distances_are_kept_until_the_possible_cells_change():
+def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
+    import recon.detour
+    calls = []
+    real = recon.detour.dijkstra
+    monkeypatch.setattr(recon.detour, "dijkstra", lambda *a, **k: calls.append(1) or real(*a, **k))
     grid = _wall_with_gap(slice(80, 95))
     regions = _regions(grid)
     bands = DetourBands(SPEC, 1.0)
-    first = bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid == OCCUPIED)[1]
-    graph = bands._graph
-    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid == OCCUPIED)[1] == first
-    assert bands._graph is graph
+    first = bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid)[1]
+    assert len(calls) == 2                                            # from each end
+    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid)[1] == first
+    assert len(calls) == 2                                            # kept
     r = np.arange(80, 95)
     regions.close(SPEC.flat(r, np.full(r.shape, 50)))                 # the gap turns out to be wall
-    assert regions.version > 0
-    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid == OCCUPIED)[1] == math.inf
+    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid)[1] == math.inf
+    assert len(calls) == 3                                            # searched again; no path, no second search
+
+
+def test_the_corridor_does_not_reach_across_a_wall_it_runs_beside():
+    """A path along a wall (y = 10 m) with unknown space behind it: the corridor is as wide as asked on the
+    open side and stops at the wall."""
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[:49, :] = UNKNOWN                                            # behind the wall
+    grid[49, :] = OCCUPIED                                            # the wall, one cell thick, at y = 9.8 m
+    a, b = np.array([[4.0, 11.2]]), np.array([[16.0, 11.2]])          # 1.2 m from the wall: the disk just fits
+    cells, length, _ = _band(grid, a, b, width_m=2.0)
+    assert np.isfinite(length)
+    rows = np.divmod(cells, SPEC.cols)[0]
+    assert rows.min() >= 50 and rows.max() >= 64                      # nothing behind the wall; 2 m on the open side

@@ -111,3 +111,24 @@ def test_frontier_mask_diagonal_unknown_is_not_frontier_and_border_is_known():
     assert set(zip(*np.nonzero(got))) == {(0, 1), (1, 0)}      # (1, 1) touches it only diagonally
     assert not frontier_mask(np.full((3, 3), FREE, dtype=np.int8)).any()
     assert not frontier_mask(np.full((3, 3), UNKNOWN, dtype=np.int8)).any()
+
+
+def test_observable_unknown_drops_cells_walled_in_and_keeps_the_ones_a_scan_can_reach():
+    from recon.grid import observable_unknown
+    spec = GridSpec(20, 20, 0.1)
+    grid = np.full(spec.shape, FREE, dtype=np.int8)
+    grid[2:7, 2:7] = OCCUPIED
+    grid[3:6, 3:6] = UNKNOWN                       # an obstacle's inside, seen from outside
+    grid[10:13, 10:13] = UNKNOWN                   # a pocket among free cells: a scan reaches it
+    grid[15:, 15:] = UNKNOWN                       # unknown running to the map edge, bordered by free cells
+    grid[17:, :3] = OCCUPIED
+    grid[18:, :2] = UNKNOWN                        # walled in by an obstacle and the map edge
+    inside = spec.flat(np.array([3, 4, 5]), np.array([3, 4, 5]))
+    pocket = spec.flat(np.array([10, 11, 12]), np.array([12, 11, 10]))
+    corner = spec.flat(np.array([19]), np.array([19]))
+    edge = spec.flat(np.array([19, 18]), np.array([0, 1]))
+    kept = observable_unknown(grid, np.concatenate([inside, pocket, corner, edge]))
+    np.testing.assert_array_equal(np.sort(kept), np.sort(np.concatenate([pocket, corner])))
+    # a region that leaves the cells' box inside the map may go on to a frontier beyond it
+    only_middle = spec.flat(np.array([11]), np.array([11]))
+    np.testing.assert_array_equal(observable_unknown(grid, only_middle), only_middle)

@@ -163,43 +163,36 @@ def _start_and_goal_apart():
 
 def test_phase_2_targets_the_corridor_through_the_unseen_part_of_the_wall():
     p = _walled_planner(gap=True)
-    sets = p._detour_targets(_start_and_goal_apart())
-    assert sets
+    sets, (length, unknown) = p._detour_targets(_start_and_goal_apart())
+    assert len(sets) == 2                         # the cells beside the seen wall first, then the whole corridor
     rows, cols = np.divmod(sets[0], SPEC.cols)
     assert (p.grid.reshape(-1)[sets[0]] == UNKNOWN).all()
-    assert rows.min() >= 40                       # near the top of the wall, where the gap may be (row 48+)
+    assert rows.min() >= 44 and (cols <= 45).all()   # at the top of the wall, where the gap may be (row 48+)
+    assert unknown == sets[-1].size and length > math.hypot(12.0, 8.0)
     everything = np.divmod(sets[-1], SPEC.cols)
     assert (everything[1] > 40).any()             # and the whole corridor on to the goal, after it
 
 
 def test_a_wall_seen_whole_leaves_no_corridor_and_proves_the_goals_apart():
     p = _walled_planner(gap=False)
-    assert p._detour_targets(_start_and_goal_apart()) == []
+    assert p._detour_targets(_start_and_goal_apart()) == ([], None)
     assert p._proven_infeasible()
-
-
-def test_unknown_cells_walled_in_by_obstacles_are_not_targets():
-    p = _walled_planner(gap=True)
-    cells = np.full((5, 5), OCCUPIED, dtype=np.int8)
-    cells[1:4, 1:4] = UNKNOWN                     # an obstacle's inside, seen from outside
-    p.observe(p.apply_patch(20, 20, cells))
-    inside = SPEC.flat(np.array([21, 22, 23]), np.array([21, 22, 23]))
-    open_area = SPEC.flat(np.array([30]), np.array([60]))
-    kept = p._open_unknown(np.concatenate([inside, open_area]))
-    np.testing.assert_array_equal(kept, open_area)
 
 
 def test_observing_the_corridor_is_progress_for_the_attempt_rule():
     """While each observation shrinks the detour corridor's unknown cells, no failed attempt is counted, even
-    with the components within bridging reach; once it stops shrinking they count again."""
+    with the components within bridging reach; once it stops shrinking they count again. A corridor of another
+    length (longer: a stretch closed; shorter: the components grew) starts its own count of unknown cells."""
     import dataclasses
-    p = _walled_planner(gap=True)
-    p.config = dataclasses.replace(p.config, max_reconnect_attempts=2)
-    comps = _start_and_goal_apart()
-    p._active_within_reach = lambda components, pair: True
-    counts = []
-    for unknown in (900, 800, 700, 600, 600, 600):
-        p._band_progress = (20.0, -unknown)
-        counts.append(p._count_attempt(comps))
-    assert counts == [False, False, False, False, False, True]   # 600 twice more: two failed attempts
-    assert p._p2.failed_attempts == 2
+
+    def counts(bands, limit=2):
+        p = _walled_planner(gap=True)
+        p.config = dataclasses.replace(p.config, max_reconnect_attempts=limit)
+        p._active_within_reach = lambda components, pair: True
+        comps = _start_and_goal_apart()
+        return [p._count_attempt(comps, band) for band in bands], p._p2.failed_attempts
+
+    assert counts([(20.0, n) for n in (900, 800, 700, 600, 600, 600)]) == ([False] * 5 + [True], 2)
+    shorter = [(20.0, 900), (15.0, 500), (15.0, 400), (15.0, 300)]
+    assert counts(shorter, limit=1) == ([False] * 4, 0)
+    assert counts(shorter + [(15.0, 300)], limit=1) == ([False] * 4 + [True], 1)

@@ -273,3 +273,48 @@ def test_worker_plans_with_the_clearance_shortcuts_equal_plans_without():
             np.testing.assert_array_equal(got, want)
             found += 1
     assert found >= 2                                    # paths were found: the comparison is not vacuous
+
+
+def test_a_bridge_along_a_corridor_off_the_lattice_headings_is_the_straight_sweep():
+    """A corridor 0.8 m wide at 100 degrees, between two rooms: the worker (1.2 x 0.4 m) fits along it but cannot
+    turn in it, and no lattice heading (multiples of 45 degrees) keeps it inside for 5 m. The bridge is the
+    straight segment, certified by the swept check."""
+    spec = GridSpec(60, 40, 0.1)                                   # 4 x 6 m
+    masks = FootprintMasks(Rectangle(1.2, 0.4), 0.1)
+    a, b = np.array([2.4, 1.0]), np.array([1.6, 5.0])              # 4.08 m apart, heading ~101 deg
+    yy, xx = np.mgrid[0:60, 0:40]
+    x, y = (xx + 0.5) * 0.1, (yy + 0.5) * 0.1
+    d = b - a
+    t = np.clip(((x - a[0]) * d[0] + (y - a[1]) * d[1]) / (d @ d), 0, 1)
+    off = np.hypot(x - (a[0] + t * d[0]), y - (a[1] + t * d[1]))
+    grid = np.where(off <= 0.4, FREE, OCCUPIED).astype(np.int8)
+    grid[(np.hypot(x - a[0], y - a[1]) <= 0.9) | (np.hypot(x - b[0], y - b[1]) <= 0.9)] = FREE   # turning rooms
+    clearance = ClearanceField(grid, spec, clearance_cap_m(masks))
+    assert (classify_rotations(grid, spec, masks, np.array([a[0], b[0]]), np.array([a[1], b[1]]), clearance)
+            == T_FREE).all()
+    builder = WorkerGraphBuilder(spec, masks, np.array([a, b]), attach_radius_m=1.0, bridge_radius_m=6.0)
+    path = builder.plan(grid, clearance, a, b)
+    np.testing.assert_allclose(path, [a, b])
+    segs, _ = path_sweep_state(grid, spec, masks, path, clearance)
+    assert (segs == T_FREE).all()
+
+
+def test_a_bridge_found_is_kept_until_a_cell_near_it_turns_occupied():
+    """The components do not depend on which bridges one build's budget reaches: a later build with no bridge
+    budget left still has the bridge, until a free cell on its way turns occupied."""
+    grid = two_rooms()
+    builder, first = _bridge(grid)
+    assert first.bridges == 1 and first.all_goals_connected()
+    builder.max_bridges_per_build = 0
+    field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+    ids, edges = np.array([0, 1, 4]), np.array([[0, 1], [1, 4]])
+    again = builder.build(grid, field, ids, BRIDGE_POSES, edges)
+    assert again.bridges == 0 and again.all_goals_connected()
+    np.testing.assert_array_equal(again.edge_path(0, 1), first.edge_path(0, 1))
+    # the wide door closes: the kept bridge through it is dropped
+    rows, cols = np.meshgrid(np.arange(23, 36), np.arange(29, 31), indexing="ij")
+    closed = grid.copy()
+    closed[rows, cols] = OCCUPIED
+    builder.forget_free(rows.ravel(), cols.ravel())
+    field = ClearanceField(closed, SPEC, clearance_cap_m(WORKER))
+    assert not builder.build(closed, field, ids, BRIDGE_POSES, edges).all_goals_connected()
