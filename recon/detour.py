@@ -21,8 +21,10 @@ import numpy as np
 from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from .grid import OCCUPIED, GridSpec
+from .infeasibility import PossibleRegions
 
 #: Steps of the coarse graph (one of each opposite pair): 4- and 8-neighbours.
 _STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -63,26 +65,56 @@ class DetourBands:
         order = np.lexsort((dst, src))                             # CSR order, so weights can be set in place
         self._src, self._dst, self._w = src, dst, w
         self._src, self._dst, self._w = self._src[order], self._dst[order], self._w[order]
-        self._graph = csr_matrix((self._w.copy(), self._dst, np.searchsorted(self._src, np.arange(cr * cc + 1))),
-                                 shape=(cr * cc, cr * cc))
+        n = cr * cc
+        self._graph = csr_matrix((self._w.copy(), self._dst, np.searchsorted(self._src, np.arange(n + 1))),
+                                 shape=(n, n))
+        key = self._src * n + self._dst                            # sorted: CSR order
+        self._reverse = np.searchsorted(key, self._dst * n + self._src)   # the edge back, for closing a node
+        self._centres = np.stack(np.divmod(np.arange(n), cc), axis=1).astype(float)
         self._version: object = None
         self._passable: np.ndarray | None = None
         self._distances: dict[bytes, np.ndarray] = {}
+        self._last: dict | None = None                             # the last band's coarse cells, for reuse
+        self._closed_since = np.zeros(0, dtype=np.int64)           # coarse cells closed since the last band
+        self._hint = 0.0                                           # the last length found, as a search limit
 
     # -- the coarse graph --------------------------------------------------------------------------------------
-    def _coarse(self, possible: np.ndarray) -> np.ndarray:
+    def _coarse(self, possible: np.ndarray, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """Coarse cells holding a possible cell (flat), or only those of the blocks over the fine ``box``, as a
+        (rows, cols) array with its first block (R0, C0)."""
         b, (cr, cc) = self.b, self.shape
-        padded = np.zeros((cr * b, cc * b), dtype=bool)
-        padded[:possible.shape[0], :possible.shape[1]] = possible
-        return padded.reshape(cr, b, cc, b).any(axis=(1, 3)).reshape(-1)
+        r0, r1, c0, c1 = box if box is not None else (0, possible.shape[0], 0, possible.shape[1])
+        R0, R1, C0, C1 = r0 // b, -(-r1 // b), c0 // b, -(-c1 // b)
+        padded = np.zeros(((R1 - R0) * b, (C1 - C0) * b), dtype=bool)
+        part = possible[R0 * b:R1 * b, C0 * b:C1 * b]
+        padded[:part.shape[0], :part.shape[1]] = part
+        return padded.reshape(R1 - R0, b, C1 - C0, b).any(axis=(1, 3)), (R0, C0)
 
-    def _refresh(self, possible: np.ndarray, version: object) -> None:
-        if version == self._version and self._passable is not None:
+    def _refresh(self, regions: PossibleRegions) -> None:
+        """Bring the weights up to the possible cells. They only ever close, so only the blocks over the window
+        that changed are looked at, a coarse cell that closed has its edges set to inf both ways, and nothing
+        else changes."""
+        if regions.version == self._version and self._passable is not None:
             return
-        ok = self._coarse(possible)
-        self._graph.data[:] = np.where(ok[self._src] & ok[self._dst], self._w, np.inf)
+        if self._passable is None:
+            ok = self._coarse(regions.possible)[0].reshape(-1)
+            self._graph.data[:] = np.where(ok[self._src] & ok[self._dst], self._w, np.inf)
+            self._last = None
+        else:
+            ok = self._passable.copy()
+            box = regions.changed_since(self._version)
+            if box is not None:
+                part, (R0, C0) = self._coarse(regions.possible, box)
+                ok.reshape(self.shape)[R0:R0 + part.shape[0], C0:C0 + part.shape[1]] &= part
+            closed = np.flatnonzero(self._passable & ~ok)
+            indptr = self._graph.indptr
+            starts, counts = indptr[closed], indptr[closed + 1] - indptr[closed]
+            out = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+            self._graph.data[out] = np.inf
+            self._graph.data[self._reverse[out]] = np.inf
+            self._closed_since = np.concatenate([self._closed_since, closed])
         self._passable = ok
-        self._version = version
+        self._version = regions.version
         self._distances = {}
 
     def _sources(self, points_xy: np.ndarray) -> np.ndarray:
@@ -103,22 +135,56 @@ class DetourBands:
             self._distances[key] = d
         return self._distances[key]
 
+    def _coarse_band(self, sa: np.ndarray, sb: np.ndarray) -> tuple[np.ndarray, float]:
+        """The coarse cells on the shortest paths from ``sa`` to ``sb`` (to a quarter block) and their length.
+
+        The last band is kept while its sources are the same and none of its cells closed: closing cells off
+        every shortest path removes no shortest path and adds none. Otherwise the search from ``sa`` runs out to a
+        limit (from the straight-line distance, or the last length), doubled until it reaches ``sb``, and the
+        one from ``sb`` out to the length found: exact, and only the disk the paths can use is searched."""
+        key = sa.tobytes() + b"|" + sb.tobytes()
+        last = self._last
+        if last is not None and last["key"] == key and not last["coarse"][self._closed_since].any():
+            self._closed_since = self._closed_since[:0]
+            return last["coarse"].reshape(self.shape), last["best"]
+        best = np.inf
+        if sa.size and sb.size:
+            gap, _ = cKDTree(self._centres[sb]).query(self._centres[sa])
+            longest = math.sqrt(2) * float(self._passable.sum())          # no simple path is longer
+            limit = max(1.5 * float(gap.min()), self._hint) + 2.0
+            while True:
+                limit = limit if limit < longest else np.inf
+                da = self._distance_from(sa, limit)
+                best = float(da[sb].min())
+                if np.isfinite(best) or not np.isfinite(limit):
+                    break
+                limit *= 2.0
+        if not np.isfinite(best):
+            self._last = None
+            return np.zeros(self.shape, dtype=bool), best
+        if limit < best + 0.5:
+            da = self._distance_from(sa, best + 0.5)
+        db = self._distance_from(sb, limit=best + 0.5)     # only cells on a path no longer than the shortest
+        coarse = da + db <= best + 0.25                     # a quarter block: equal lengths up to rounding
+        self._hint = best
+        self._last = {"key": key, "coarse": coarse, "best": best}
+        self._closed_since = self._closed_since[:0]
+        return coarse.reshape(self.shape), best
+
     # -- bands -------------------------------------------------------------------------------------------------
-    def band(self, possible: np.ndarray, version: object, a_xy: np.ndarray, b_xy: np.ndarray,
-             width_m: float, grid: np.ndarray) -> tuple[np.ndarray, float]:
+    def band(self, regions: PossibleRegions, a_xy: np.ndarray, b_xy: np.ndarray, width_m: float,
+             grid: np.ndarray) -> tuple[np.ndarray, float]:
         """The corridor of the shortest optimistic disk paths from the points ``a_xy`` to ``b_xy``: fine cells
         (flat indices) within ``width_m`` of a possible cell on one of them, not reached across an occupied
         cell of ``grid``, and the shortest length [m] (inf when there is none). Ties of the coarse metric make
         "the" shortest path a thin bundle of paths."""
-        self._refresh(possible, version)
+        self._refresh(regions)
+        possible = regions.possible
         sa = self._sources(np.asarray(a_xy, dtype=float).reshape(-1, 2))
         sb = self._sources(np.asarray(b_xy, dtype=float).reshape(-1, 2))
-        da = self._distance_from(sa)
-        best = float(da[sb].min()) if sb.size else np.inf
+        coarse, best = self._coarse_band(sa, sb)
         if not np.isfinite(best):
             return np.empty(0, dtype=np.int64), np.inf
-        db = self._distance_from(sb, limit=best + 0.5)     # only cells on a path no longer than the shortest
-        coarse = (da + db <= best + 0.25).reshape(self.shape)    # a quarter block: equal lengths up to rounding
         # the box of those blocks grown by the width, in whole blocks; every block on it holds a possible cell
         b, spec = self.b, self.spec
         grow = -(-(int(math.ceil(width_m / spec.resolution_m)) + 1) // b)

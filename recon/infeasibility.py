@@ -54,6 +54,7 @@ class PossibleRegions:
             self.possible = ndimage.distance_transform_edt(~edge)[1:-1, 1:-1] * spec.resolution_m >= threshold
         self._labels: np.ndarray | None = None
         self.version = 0                                          # bumped whenever ``possible`` changes
+        self._boxes: list[tuple[int, int, int, int]] = []         # the window each version changed, in order
 
     def close(self, occupied_flat: np.ndarray) -> None:
         """Cells that turned occupied (flat indices): remove every cell within the threshold of them."""
@@ -71,6 +72,15 @@ class PossibleRegions:
             window &= ~near
             self._labels = None
             self.version += 1
+            self._boxes.append((r0, r1, c0, c1))
+
+    def changed_since(self, version: int) -> tuple[int, int, int, int] | None:
+        """The box (rows r0:r1, cols c0:c1) holding every cell that closed after ``version``; None when none did."""
+        boxes = self._boxes[max(0, version):]
+        if not boxes:
+            return None
+        b = np.array(boxes)
+        return int(b[:, 0].min()), int(b[:, 1].max()), int(b[:, 2].min()), int(b[:, 3].max())
 
     def labels(self) -> np.ndarray:
         """The regions' labels (int32, 0 = nowhere), recomputed only after a change."""

@@ -416,7 +416,7 @@ class ScoutPlanner:
         groups = self._goal_groups(components)
         a, b = (groups[int(lab[i])][0] if lab[i] >= 0 else self.goals_xy[i:i + 1] for i in pair)
         regions = self._regions
-        band, length = self._detours.band(regions.possible, regions.version, a, b, self._detour_width_m, self.grid)
+        band, length = self._detours.band(regions, a, b, self._detour_width_m, self.grid)
         corridor = observable_unknown(self.grid, band[self.grid.reshape(-1)[band] == UNKNOWN])
         progress = (round(length, 6), int(corridor.size)) if np.isfinite(length) else None
         missing = [gi for gi in pair if lab[gi] < 0]

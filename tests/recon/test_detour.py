@@ -34,7 +34,7 @@ def _wall_with_gap(gap_rows: slice | None) -> np.ndarray:
 def _band(grid, a=LEFT, b=RIGHT, width_m=1.0, radius_m=1.0):
     regions = _regions(grid, radius_m)
     bands = DetourBands(SPEC, radius_m)
-    cells, length = bands.band(regions.possible, regions.version, a, b, width_m, grid)
+    cells, length = bands.band(regions, a, b, width_m, grid)
     return cells, length, regions
 
 
@@ -82,7 +82,7 @@ def test_coarse_blocks_never_join_the_two_sides_of_a_one_cell_wall():
     regions = PossibleRegions(spec, radius)
     regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
     bands = DetourBands(spec, radius, max_nodes=10**9)
-    _, length = bands.band(regions.possible, regions.version, np.array([[5.0, 10.0]]), np.array([[15.0, 10.0]]),
+    _, length = bands.band(regions, np.array([[5.0, 10.0]]), np.array([[15.0, 10.0]]),
                            0.5, grid)
     assert length == math.inf
 
@@ -91,18 +91,48 @@ def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
     import recon.detour
     calls = []
     real = recon.detour.dijkstra
-    monkeypatch.setattr(recon.detour, "dijkstra", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(recon.detour, "dijkstra", lambda *a, **k: calls.append(k.get("limit")) or real(*a, **k))
     grid = _wall_with_gap(slice(80, 95))
     regions = _regions(grid)
     bands = DetourBands(SPEC, 1.0)
-    first = bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid)[1]
-    assert len(calls) == 2                                            # from each end
-    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid)[1] == first
-    assert len(calls) == 2                                            # kept
+    first = bands.band(regions, LEFT, RIGHT, 1.0, grid)[1]
+    searched = len(calls)
+    assert searched >= 2 and all(np.isfinite(limit) for limit in calls)   # from each end, never the whole map
+    assert bands.band(regions, LEFT, RIGHT, 1.0, grid)[1] == first
+    assert len(calls) == searched                                     # kept
+    regions.close(np.array([SPEC.flat(5, 5)]))                        # far from every shortest path
+    assert bands.band(regions, LEFT, RIGHT, 1.0, grid)[1] == first
+    assert len(calls) == searched                                     # the band is kept: no path was touched
     r = np.arange(80, 95)
     regions.close(SPEC.flat(r, np.full(r.shape, 50)))                 # the gap turns out to be wall
-    assert bands.band(regions.possible, regions.version, LEFT, RIGHT, 1.0, grid)[1] == math.inf
-    assert len(calls) == 3                                            # searched again; no path, no second search
+    assert bands.band(regions, LEFT, RIGHT, 1.0, grid)[1] == math.inf
+    assert len(calls) > searched                                      # searched again, out to the whole map
+    assert calls[-1] == math.inf
+
+
+def test_a_band_kept_up_to_date_equals_one_computed_afresh():
+    """Cells closing one batch at a time (the incremental weights, the kept band, the search limits) give the
+    same corridor and length as a new instance on the final cells, on random maps with walls appearing."""
+    rng = np.random.default_rng(7)
+    for trial in range(6):
+        grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+        regions = PossibleRegions(SPEC, 0.6)
+        kept = DetourBands(SPEC, 0.6)
+        a, b = rng.uniform(1, 19, size=(3, 2)), rng.uniform(1, 19, size=(2, 2))
+        for step in range(8):
+            r0, c0 = rng.integers(0, 100, size=2)
+            horizontal = rng.random() < 0.5
+            length = int(rng.integers(10, 60))
+            rr = np.full(length, r0) if horizontal else np.clip(r0 + np.arange(length), 0, 99)
+            cc = np.clip(c0 + np.arange(length), 0, 99) if horizontal else np.full(length, c0)
+            grid[rr, cc] = OCCUPIED
+            regions.close(SPEC.flat(rr, cc))
+            got = kept.band(regions, a, b, 0.6, grid)
+            afresh = DetourBands(SPEC, 0.6)
+            fresh = afresh.band(regions, a, b, 0.6, grid)
+            assert np.array_equal(kept._graph.data, afresh._graph.data)      # the weights, edge for edge
+            assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
+            assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
 
 
 def test_the_corridor_does_not_reach_across_a_wall_it_runs_beside():

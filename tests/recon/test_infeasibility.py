@@ -65,3 +65,24 @@ def test_kept_regions_equal_a_fresh_computation_over_a_reveal_sequence():
         a, b = kept.labels(), fresh
         pairs = np.unique(np.stack([a.ravel(), b.ravel()]), axis=1)
         assert len(np.unique(pairs[0])) == len(np.unique(pairs[1])) == pairs.shape[1]
+
+
+def test_changed_since_bounds_every_cell_that_closed_after_a_version():
+    rng = np.random.default_rng(11)
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    kept = PossibleRegions(SPEC, 1.0)
+    history = [kept.possible.copy()]
+    for _ in range(6):
+        new = rng.choice(grid.size, size=5, replace=False)
+        kept.close(new)
+        history.append(kept.possible.copy())
+    assert kept.changed_since(kept.version) is None
+    for since in range(kept.version):
+        r0, r1, c0, c1 = kept.changed_since(since)
+        closed = history[since] & ~kept.possible
+        rows, cols = np.nonzero(closed)
+        assert closed.any()
+        assert rows.min() >= r0 and rows.max() < r1 and cols.min() >= c0 and cols.max() < c1
+        outside = np.ones(SPEC.shape, dtype=bool)
+        outside[r0:r1, c0:c1] = False
+        assert not (closed & outside).any()
