@@ -21,8 +21,9 @@ from .traversability import (T_FREE, T_UNKNOWN, ClearanceField, classify_poses, 
 #: Edge keys u * _KEY + v; vertex ids lie in (-_KEY/2, _KEY/2).
 _KEY = np.int64(1 << 31)
 
-#: The planner lattice's per-cell classes: headings k * 45 deg for k < 8, turning in place at _TURN.
-_TURN, _LATTICE_CLASSES = 8, 9
+#: The planner lattice's per-cell classes: headings k * 45 deg for k < 8, turning in place at _TURN, and turning
+#: in place from heading k to k + 1 (45 deg, the footprint swept over that arc) at _SECTOR + k.
+_TURN, _SECTOR, _LATTICE_CLASSES = 8, 9, 17
 _UNSET = np.uint8(255)
 
 
@@ -174,6 +175,12 @@ class WorkerGraphBuilder:
         if todo.size:
             if k == _TURN:
                 got = classify_rotations(grid, self.spec, self.masks, x[todo], y[todo], clearance)
+            elif k >= _SECTOR:
+                # every heading bin of the arc (the bin masks are grown by half a bin's sweep): the worst decides
+                steps = int(math.ceil(self.masks.heading_bins / 8)) + 1
+                yaw = (k - _SECTOR) * math.pi / 4 + np.linspace(0.0, math.pi / 4, steps)
+                got = classify_poses(grid, self.spec, self.masks, np.repeat(x[todo], steps), np.repeat(y[todo], steps),
+                                     np.tile(yaw, todo.size), clearance).reshape(todo.size, steps).max(axis=1)
             else:
                 got = classify_poses(grid, self.spec, self.masks, x[todo], y[todo], np.full(todo.size, k * math.pi / 4),
                                      clearance)
@@ -367,6 +374,16 @@ class WorkerGraphBuilder:
                 src.append(k * n + spots)
                 dst.append(k2 * n + spots)
                 wts.append(np.full(spots.size, 1e-6))
+        # where the worker cannot turn the full circle, it may still turn 45 deg between two headings it fits at,
+        # where the footprint swept over that arc is free (a corner of a corridor just wide enough)
+        for k in range(8):
+            k2 = (k + 1) % 8
+            cells = np.flatnonzero(~turn_ok & free[k] & free[k2])
+            if cells.size:
+                ok = self._lattice_classes(_SECTOR + k, grid, clearance, flat[cells], x[cells], y[cells]) == T_FREE
+                src.append(k * n + cells[ok])
+                dst.append(k2 * n + cells[ok])
+                wts.append(np.full(int(ok.sum()), 1e-6))
         src, dst, wt = np.concatenate(src), np.concatenate(dst), np.concatenate(wts)
         graph = coo_matrix((wt, (src, dst)), shape=(8 * n, 8 * n)).tocsr()
         s = (r0 - win.row0) * w + (c0 - win.col0)

@@ -192,10 +192,13 @@ def _held_classes_match_the_map(builder, grid, field) -> int:
     held = builder._lattice
     k, rr, cc = np.nonzero((held != 255) & (held != T_UNKNOWN))
     x, y = SPEC.center_of(rr, cc)
-    turn = k == 8
+    turn, heading, sector = k == 8, k < 8, k > 8
     want = np.empty(k.size, dtype=np.uint8)
     want[turn] = classify_rotations(grid, SPEC, WORKER, x[turn], y[turn], field)
-    want[~turn] = classify_poses(grid, SPEC, WORKER, x[~turn], y[~turn], k[~turn] * np.pi / 4, field)
+    want[heading] = classify_poses(grid, SPEC, WORKER, x[heading], y[heading], k[heading] * np.pi / 4, field)
+    for i in np.flatnonzero(sector):                      # the arc from heading k - 9 to k - 8, bin by bin
+        yaw = (k[i] - 9) * np.pi / 4 + np.linspace(0, np.pi / 4, 10)
+        want[i] = classify_poses(grid, SPEC, WORKER, np.full(10, x[i]), np.full(10, y[i]), yaw, field).max()
     np.testing.assert_array_equal(held[k, rr, cc], want)
     return k.size
 
@@ -297,6 +300,40 @@ def test_a_bridge_along_a_corridor_off_the_lattice_headings_is_the_straight_swee
     np.testing.assert_allclose(path, [a, b])
     segs, _ = path_sweep_state(grid, spec, masks, path, clearance)
     assert (segs == T_FREE).all()
+
+
+def _l_corridor(width_m: float):
+    """Two turning rooms joined by an L-shaped corridor ``width_m`` wide with its corner at (4.6, 1.4) m."""
+    spec = GridSpec(60, 60, 0.1)                                   # 6 x 6 m
+    yy, xx = np.mgrid[0:60, 0:60]
+    x, y = (xx + 0.5) * 0.1, (yy + 0.5) * 0.1
+    rooms = (np.hypot(x - 1.4, y - 1.4) <= 1.3) | (np.hypot(x - 4.6, y - 4.6) <= 1.3)
+    arms = ((np.abs(y - 1.4) <= width_m / 2) & (x <= 4.6 + width_m / 2)) | \
+           ((np.abs(x - 4.6) <= width_m / 2) & (y >= 1.4 - width_m / 2))
+    return spec, np.where(rooms | arms, FREE, OCCUPIED).astype(np.int8), ~rooms
+
+
+def test_a_bridge_turns_a_corner_where_the_worker_cannot_turn_in_place():
+    """An L corridor 1.4 m wide for a 1.6 x 0.6 m worker: no corridor cell holds its turning disk (1.7 m across),
+    but at the corner the footprint swept through 45 degrees is free, twice. The bridge turns there and is
+    certified by the swept check of every segment and turn; a corridor too narrow for those arcs has none."""
+    masks = FootprintMasks(Rectangle(1.6, 0.6), 0.1)
+    a, b = np.array([1.4, 1.4]), np.array([4.6, 4.6])
+    spec, grid, corridor = _l_corridor(1.4)
+    clearance = ClearanceField(grid, spec, clearance_cap_m(masks))
+    rows, cols = np.nonzero(corridor & (grid == FREE))
+    x, y = spec.center_of(rows, cols)
+    assert not (classify_rotations(grid, spec, masks, x, y, clearance) == T_FREE).any()
+    builder = WorkerGraphBuilder(spec, masks, np.array([a, b]), attach_radius_m=1.0, bridge_radius_m=12.0)
+    path = builder.plan(grid, clearance, a, b)
+    assert path is not None
+    np.testing.assert_allclose(path[[0, -1]], [a, b])
+    segs, turns = path_sweep_state(grid, spec, masks, path, clearance)
+    assert (segs == T_FREE).all() and (turns == T_FREE).all() and turns.size >= 1
+    spec, narrow, _ = _l_corridor(1.0)
+    clearance = ClearanceField(narrow, spec, clearance_cap_m(masks))
+    assert WorkerGraphBuilder(spec, masks, np.array([a, b]), attach_radius_m=1.0,
+                              bridge_radius_m=12.0).plan(narrow, clearance, a, b) is None
 
 
 def test_a_bridge_found_is_kept_until_a_cell_near_it_turns_occupied():
