@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 import msgpack
 import numpy as np
 
+from protocol import limits
 from protocol.errors import DecodeError, FieldError
 from protocol.messages import MESSAGE_TYPES, FieldSpec, Message, message_fields
 
@@ -127,12 +128,15 @@ def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
         If ``data`` is not msgpack, not a map, has a missing, unknown or unsupported ``_type``,
         is not of type ``expected``, misses a field or has an extra one, holds a value of the
         wrong type, an array of the wrong dtype/ndim or whose data length disagrees with its
-        shape, or fails the message's own validation.
+        shape, or fails the message's own validation; or if it exceeds a bound of :mod:`protocol.limits`.
     """
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise TypeError(f"decode expects bytes, got {type(data).__name__}")
+    if len(data) > limits.MAX_PAYLOAD_BYTES:
+        raise DecodeError(None, None, f"payload of {len(data):,} bytes is larger than {limits.MAX_PAYLOAD_BYTES:,} "
+                                      "(protocol.limits)")
     try:
-        obj = msgpack.unpackb(data, raw=False)
+        obj = msgpack.unpackb(data, raw=False, max_str_len=limits.MAX_STRING_CHARS * 4)   # UTF-8: 4 bytes a char
     except Exception as exc:  # msgpack raises ValueError subclasses, UnicodeDecodeError, ...
         detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         raise DecodeError(None, None, f"not valid msgpack ({detail})") from exc

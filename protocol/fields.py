@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from protocol import limits
 from protocol.errors import FieldError
 
 if TYPE_CHECKING:
@@ -82,6 +83,8 @@ def _as_scalar(msg: Message, spec: FieldSpec, value: Any) -> Any:
     value = convert(value)
     if spec.kind == "int" and not _INT64_MIN <= value <= _INT64_MAX:
         fail(msg, spec.name, f"{value} does not fit in int64")
+    if spec.kind == "str" and len(value) > limits.MAX_STRING_CHARS:
+        fail(msg, spec.name, f"{len(value):,} characters, more than {limits.MAX_STRING_CHARS} (protocol.limits)")
     return value
 
 
@@ -98,24 +101,34 @@ def _as_tuple(msg: Message, spec: FieldSpec, value: Any) -> tuple[float, ...]:
     return out
 
 
-def _plain(msg: Message, field: str, value: Any, path: str) -> Any:
-    """Deep-copy ``value`` as plain msgpack-able data (tuples become lists)."""
+def _plain(msg: Message, field: str, value: Any, path: str, depth: int = 0) -> Any:
+    """Deep-copy ``value`` as plain msgpack-able data (tuples become lists), within protocol.limits."""
     if isinstance(value, int) and not isinstance(value, bool) and not (
             _INT64_MIN <= value <= _INT64_MAX):
         fail(msg, field, f"int at {path or 'top level'} does not fit in int64")
+    if isinstance(value, str) and len(value) > limits.MAX_STRING_CHARS:
+        fail(msg, field, f"str at {path or 'top level'} has {len(value):,} characters, more than "
+                         f"{limits.MAX_STRING_CHARS} (protocol.limits)")
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
+    if depth >= limits.MAX_DICT_NESTING:
+        fail(msg, field, f"nested deeper than {limits.MAX_DICT_NESTING} at {path[:60]}... (protocol.limits)")
     if isinstance(value, (list, tuple)):
-        return [_plain(msg, field, v, f"{path}[{i}]") for i, v in enumerate(value)]
+        return [_plain(msg, field, v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value)]
     if isinstance(value, dict):
         out = {}
         for k, v in value.items():
             if not isinstance(k, str):
-                fail(msg, field, f"key {k!r} at {path or 'top level'} is not a str")
-            out[k] = _plain(msg, field, v, f"{path}.{k}" if path else k)
+                fail(msg, field, f"key {_short(k)} at {path or 'top level'} is not a str")
+            out[k] = _plain(msg, field, v, f"{path}.{k}" if path else k, depth + 1)
         return out
     fail(msg, field, f"value at {path or 'top level'} has unsupported type {_kind_name(value)} "
                       "(plain str/int/float/bool/None/list/dict only)")
+
+
+def _short(value: Any, most: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= most else f"{text[:most]}... ({len(text)} characters)"
 
 
 def _as_dict(msg: Message, spec: FieldSpec, value: Any) -> dict[str, Any]:

@@ -19,6 +19,7 @@ from typing import Sequence
 import zenoh
 
 from protocol.errors import ProtocolError
+from protocol.limits import MAX_PAYLOAD_BYTES
 
 __all__ = [
     "ConfigError",
@@ -119,6 +120,7 @@ def make_config(
     payloads over 3072 bytes) is off unless ``shared_memory``: its first uses in a session cost
     5-11 ms per message (``python -m services.zenoh_ping`` vs ``--no-shm``), which lands on the
     first scans and patches of a mission, and between robot and base station it is never used.
+    A message larger than ``protocol.limits.MAX_PAYLOAD_BYTES`` is dropped by Zenoh on reception.
     """
     conf = _load_file(config_file) if config_file is not None else zenoh.Config()
     if mode is not None:
@@ -131,6 +133,9 @@ def make_config(
         _insert(conf, "listen/endpoints", [validate_endpoint(e, "listen") for e in listen])
     _insert(conf, "scouting/multicast/enabled", bool(multicast_scouting))
     _insert(conf, "transport/shared_memory/enabled", bool(shared_memory))
+    # Zenoh drops a fragmented message larger than this while reassembling it (its default: 1 GiB), so a
+    # payload the codec would refuse (protocol.limits) is never held whole in memory; the margin is headers
+    _insert(conf, "transport/link/rx/max_message_size", MAX_PAYLOAD_BYTES + 2**20)
     return conf
 
 

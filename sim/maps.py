@@ -13,6 +13,7 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
+from . import limits
 from .errors import MapLoadError
 
 log = logging.getLogger(__name__)
@@ -277,6 +278,13 @@ def occupancy_from_image(
     return np.flipud(cells.astype(np.int8))
 
 
+def _check_file_size(path: Path, label: Path) -> None:
+    """MapLoadError when the file is larger than ``limits.MAX_MAP_FILE_BYTES`` (FileNotFoundError if absent)."""
+    size = Path(path).stat().st_size
+    if size > limits.MAX_MAP_FILE_BYTES:
+        raise MapLoadError(f"{label}: {path} is {size:,} bytes, more than {limits.MAX_MAP_FILE_BYTES:,} (sim.limits)")
+
+
 def load_map_server(yaml_path) -> WorldMap:
     """Load a ROS ``map_server`` map (YAML + PGM/PNG/BMP/... image), following nav2 ``map_io``.
 
@@ -288,7 +296,12 @@ def load_map_server(yaml_path) -> WorldMap:
     params = _read_map_yaml(yaml_path)
     image_path = params["image_path"]
     try:
+        _check_file_size(image_path, yaml_path)
         with Image.open(image_path) as image:
+            width, height = image.size                        # from the header: nothing decoded yet
+            if width * height > limits.MAX_WORLD_CELLS:
+                raise MapLoadError(f"{yaml_path}: image {image_path} is {width} x {height} pixels, more than "
+                                   f"{limits.MAX_WORLD_CELLS:,} cells (sim.limits)")
             image.load()
             data = occupancy_from_image(
                 image,
@@ -299,7 +312,7 @@ def load_map_server(yaml_path) -> WorldMap:
             )
     except FileNotFoundError as exc:
         raise MapLoadError(f"{yaml_path}: image file {image_path} does not exist") from exc
-    except (UnidentifiedImageError, OSError, ValueError) as exc:
+    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, ValueError) as exc:
         detail = " ".join(str(exc).split())
         raise MapLoadError(f"{yaml_path}: cannot read image {image_path}: {detail}") from exc
     x, y, yaw = params["origin"]
@@ -358,6 +371,7 @@ def load_movingai(map_path, resolution_m: float) -> WorldMap:
     ):
         raise MapLoadError(f"{map_path}: resolution must be a positive number of metres, got {resolution_m!r}")
     try:
+        _check_file_size(map_path, map_path)
         raw = map_path.read_bytes()
     except FileNotFoundError as exc:
         raise MapLoadError(f"{map_path}: map file does not exist") from exc
@@ -365,6 +379,9 @@ def load_movingai(map_path, resolution_m: float) -> WorldMap:
         raise MapLoadError(f"{map_path}: cannot read map file: {exc.strerror or exc}") from exc
     lines = [line[:-1] if line.endswith(b"\r") else line for line in raw.split(b"\n")]
     height, width, first = _movingai_header(lines, map_path)
+    if height * width > limits.MAX_WORLD_CELLS:
+        raise MapLoadError(f"{map_path}: header says {width} x {height} cells, more than {limits.MAX_WORLD_CELLS:,} "
+                           "(sim.limits)")
     rows = lines[first:]
     while rows and not rows[-1].strip():
         rows.pop()

@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from . import limits
 from .errors import MapLoadError, ScenarioError
 from .maps import MOVINGAI_SUFFIXES, WorldMap, load_world
 
@@ -84,6 +85,14 @@ _PLANNER_BOUNDS = {
     "coverage_threshold": (0.0, False, 1.0),
     "candidate_spacing_m": (0.0, False, None),
     "bridge_radius_m": (0.0, True, None),
+}
+# name -> upper bound of the planner's integers (sim.limits)
+_PLANNER_INT_LIMITS = {
+    "heading_bins": limits.MAX_HEADING_BINS,
+    "candidates_per_update": limits.MAX_CANDIDATES_PER_UPDATE,
+    "planning_beams": limits.MAX_PLANNING_BEAMS,
+    "max_iterations": limits.MAX_ITERATIONS,
+    "max_reconnect_attempts": limits.MAX_ITERATIONS,
 }
 #: ``planner.variant``: ``paper`` follows the paper as written (recon.planner.PAPER_VARIANT).
 PLANNER_VARIANTS = ("default", "paper")
@@ -220,6 +229,8 @@ class _Parser:
         beams = self.integer(self.required(block, "beams", f"{field}.beams"), f"{field}.beams")
         if beams < 1:
             raise self.fail(f"{field}.beams", f"must be a positive integer, got {beams!r}")
+        if beams > limits.MAX_BEAMS:
+            raise self.fail(f"{field}.beams", f"must be <= {limits.MAX_BEAMS} (sim.limits), got {beams!r}")
         if "fov_deg" in block and "fov_rad" in block:
             raise self.fail(field, "give either fov_deg or fov_rad, not both")
         if "fov_rad" in block:
@@ -251,6 +262,9 @@ class _Parser:
                 least = 0 if key == "max_iterations" else 1           # 0: the budget scales with the map
                 if number < least:
                     raise self.fail(name, f"must be >= {least}, got {raw!r}")
+                most = _PLANNER_INT_LIMITS.get(key)
+                if most is not None and number > most:
+                    raise self.fail(name, f"must be <= {most} (sim.limits), got {raw!r}")
             else:
                 number = self.number(raw, name)
                 low, inclusive, high = _PLANNER_BOUNDS[key]
@@ -275,6 +289,35 @@ class _Parser:
         except MapLoadError as exc:
             raise self.fail("world.map", str(exc)) from exc
 
+    def within_limits(self, world: WorldMap, resolution_m: float, resolution_field: str,
+                      scout: FootprintSpec, sensor: SensorSpec, worker: FootprintSpec, planner: PlannerParams) -> None:
+        """The bounds of :mod:`sim.limits` that depend on several fields: what the services would allocate."""
+        width_m, height_m = world.size_m
+        cells = limits.grid_cells(width_m, height_m, resolution_m)
+        if cells > limits.MAX_GRID_CELLS:
+            raise self.fail(resolution_field, f"{resolution_m:g} m cells over the {width_m:g} x {height_m:g} m world "
+                                              f"make {cells:.3g} grid cells, more than {limits.MAX_GRID_CELLS:,} "
+                                              "(sim.limits); coarsen map_resolution")
+        along = sensor.beams * math.ceil(sensor.range_m / resolution_m)
+        if along > limits.MAX_SCAN_CELLS:
+            raise self.fail("scout.sensor", f"{sensor.beams} beams of {sensor.range_m:g} m at {resolution_m:g} m "
+                                            f"cells cross {along:.3g} cells per scan, more than "
+                                            f"{limits.MAX_SCAN_CELLS:,} (sim.limits)")
+        for field, fp in (("scout.footprint", scout), ("worker.footprint", worker)):
+            bins = 1 if fp.kind == "disk" else planner.heading_bins
+            masks = limits.footprint_mask_cells(_circumscribed_m(fp), resolution_m, bins)
+            # a worker-as-scout run explores with the worker's body, and every turn uses the circumscribed disk
+            if masks > limits.MAX_FOOTPRINT_MASK_CELLS:
+                raise self.fail(field, f"a circumscribed radius of {_circumscribed_m(fp):g} m, {bins} heading bin(s) and "
+                                       f"{resolution_m:g} m "
+                                       f"cells makes {masks:.3g} mask cells, more than "
+                                       f"{limits.MAX_FOOTPRINT_MASK_CELLS:,} (sim.limits); coarsen map_resolution "
+                                       "or use fewer planner.heading_bins")
+        if planner.candidate_spacing_m < resolution_m:
+            raise self.fail("planner.candidate_spacing_m",
+                            f"must be at least the map resolution ({resolution_m:g} m): viewpoints closer than a "
+                            f"cell are one viewpoint, got {planner.candidate_spacing_m!r}")
+
     def placed(self, world: WorldMap, xy: tuple[float, ...], field: str) -> None:
         """Check that a start or goal lies on a free cell of the ground truth."""
         x, y = xy[0], xy[1]
@@ -287,6 +330,16 @@ class _Parser:
 
 def _kind(value: Any) -> str:
     return "nothing" if value is None else type(value).__name__
+
+
+def _short(value: Any, most: int = 80) -> str:
+    """``repr`` cut to ``most`` characters: an error line stays one line whatever the value holds."""
+    text = repr(value)
+    return text if len(text) <= most else f"{text[:most - 15]}... ({len(text)} characters)"
+
+
+def _circumscribed_m(fp: FootprintSpec) -> float:
+    return fp.radius_m if fp.kind == "disk" else 0.5 * math.hypot(fp.length_m, fp.width_m)
 
 
 def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
@@ -310,7 +363,9 @@ def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
     if "starts" in scout:
         starts = scout["starts"]
         if not isinstance(starts, list) or not starts:
-            raise p.fail("scout.starts", f"must be a non-empty list of [x, y, yaw], got {starts!r}")
+            raise p.fail("scout.starts", f"must be a non-empty list of [x, y, yaw], got {_short(starts)}")
+        if len(starts) > limits.MAX_STARTS:
+            raise p.fail("scout.starts", f"at most {limits.MAX_STARTS} starts (sim.limits), got {len(starts)}")
         start_fields = [f"scout.starts[{i}]" for i in range(len(starts))]
     else:
         starts = [p.required(scout, "start", "scout.start")]
@@ -328,9 +383,13 @@ def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
 
     goals_raw = p.required(top, "goals", "goals")
     if not isinstance(goals_raw, list) or not goals_raw:
-        raise p.fail("goals", f"must be a non-empty list of [x, y], got {goals_raw!r}")
+        raise p.fail("goals", f"must be a non-empty list of [x, y], got {_short(goals_raw)}")
+    if len(goals_raw) > limits.MAX_GOALS:
+        raise p.fail("goals", f"at most {limits.MAX_GOALS} goals (sim.limits), got {len(goals_raw)}")
     goals = tuple(p.vector(g, f"goals[{i}]", "[x, y]") for i, g in enumerate(goals_raw))
     planner = p.planner(top.get("planner"), "planner")
+    p.within_limits(world, map_resolution_m, "map_resolution" if top.get("map_resolution") is not None
+                    else "world", scout_footprint, sensor, worker_footprint, planner)
 
     for pose, field in zip(scout_starts, start_fields):
         p.placed(world, pose, field)
@@ -356,6 +415,21 @@ def scenario_from_dict(d: dict, base_dir: Path, path_label: str) -> Scenario:
     return _build(d, base_dir, str(path_label), base_dir / path_label)
 
 
+class _BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader refusing collections nested deeper than ``limits.MAX_SCENARIO_NESTING``."""
+
+    def compose_node(self, parent, index):
+        self._depth = getattr(self, "_depth", 0) + 1
+        try:
+            if self._depth > limits.MAX_SCENARIO_NESTING:
+                mark = self.peek_event().start_mark
+                raise yaml.YAMLError(f"line {mark.line + 1}, column {mark.column + 1}: collections nested "
+                                     f"deeper than {limits.MAX_SCENARIO_NESTING} (sim.limits)")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
 def load_scenario(path) -> Scenario:
     """Load and validate a scenario YAML file; paths inside it are relative to the file.
 
@@ -365,13 +439,19 @@ def load_scenario(path) -> Scenario:
     path = Path(path)
     label = str(path)
     try:
+        size = path.stat().st_size
+        if size > limits.MAX_SCENARIO_BYTES:
+            raise ScenarioError(label, "<file>", f"is {size:,} bytes, more than {limits.MAX_SCENARIO_BYTES:,} "
+                                                 "(sim.limits)")
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
         raise ScenarioError(label, "<file>", "no such file") from exc
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(label, "<file>", f"cannot read: {getattr(exc, 'strerror', None) or exc}") from exc
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_BoundedLoader)
+    except RecursionError as exc:
+        raise ScenarioError(label, "<file>", "collections nested too deeply to read") from exc
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""

@@ -103,7 +103,8 @@ class BridgeNode:
         self._publish_scan(ok, err)
 
     def _on_status(self, key: str, status: MissionStatus) -> None:
-        if status.state != "running":
+        # a status before this bridge runs a mission is about one it never started (say a refused MissionSpec)
+        if self.sim is not None and status.state != "running":
             self.finished = True
 
     def _publish_scan(self, ok: bool, err: str) -> None:

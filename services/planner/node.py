@@ -9,6 +9,7 @@ import numpy as np
 
 from protocol.bus import Bus
 from protocol.keys import MissionKeys
+from protocol.limits import MAX_STRING_CHARS
 from protocol.messages import (MapPatch, MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutGraph, ScoutScan,
                                WorkerComponents)
 from recon.errors import ReconError
@@ -57,7 +58,9 @@ class PlannerNode:
                                         sc.worker_start[:2], sc.goals, sc.scout_start(spec.scout_start_index),
                                         config, policy, seed=spec.seed, explore_all=spec.method == "full")
         except (SimError, ReconError, ValueError) as exc:
-            self._fail(f"cannot start the planner: {exc}")
+            # the mission is refused, not the planner: it reports why and stays ready for the next MissionSpec
+            log.error("refusing the mission: %s", exc)
+            self._publish_status("failed", "planner_failed", PLANNER_FAILED, f"cannot start the planner: {exc}")
             return
         self.mirror = MapMirror(self.bus, self.keys, self.planner.apply_patch)
         # the state before the first scan (G_S = the start node): viewers show it at once, and the first
@@ -152,13 +155,8 @@ class PlannerNode:
         p = self.planner
         self.bus.publish(self.keys.status, MissionStatus(
             mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, phase=p.phase if p else 0, state=state,
-            reason=reason, error_code=code, error_msg=msg, coverage=float(p.coverage) if p else 0.0,
+            reason=reason, error_code=code, error_msg=msg[:MAX_STRING_CHARS], coverage=float(p.coverage) if p else 0.0,
             scout_distance_m=self.distance_m,
             phase1_distance_m=self.phase1_distance_m if self.phase1_distance_m is not None else self.distance_m,
             iterations=p.iterations if p else 0, decision_ms=self._decision_ms,
             scout_path=np.array(self.path_xy, dtype=float).reshape(-1, 2)))
-
-    def _fail(self, msg: str) -> None:
-        log.error("%s", msg)
-        self.done = True
-        self._publish_status("failed", "planner_failed", PLANNER_FAILED, msg)

@@ -307,3 +307,44 @@ def test_expected_type_is_enforced(samples):
 def test_decode_rejects_non_bytes():
     with pytest.raises(TypeError, match="^decode expects bytes, got str$"):
         decode("{}")
+
+
+# -- protocol.limits: refused while decoding, before anything is built from the payload -------------------------
+
+def _mission_spec_with(scenario_bytes: bytes) -> bytes:
+    """A MissionSpec payload whose ``scenario`` field is the raw msgpack ``scenario_bytes``."""
+    head = msgpack.packb({"_type": "sw.MissionSpec/1", "mission": "m", "stamp_ns": 1, "seed": 0, "method": "ours",
+                          "scout_start_index": 0})
+    assert head[0] == 0x86                                    # a fixmap of 6 entries: make it 7
+    return bytes([0x87]) + head[1:] + msgpack.packb("scenario") + scenario_bytes
+
+
+@pytest.mark.parametrize("depth", [33, 900, 1020, 5000])
+def test_a_dict_field_nested_too_deep_is_a_decode_error(depth):
+    """Depth 1020 once escaped as RecursionError from the field copy; 5000 is refused by msgpack itself."""
+    with pytest.raises(DecodeError) as err:
+        decode(_mission_spec_with(b"\x81\xa1a" * depth + b"\x80"))
+    assert "nested deeper than 32" in str(err.value) or "StackError" in str(err.value)
+
+
+def test_a_dict_field_nested_within_the_limit_decodes():
+    msg = decode(_mission_spec_with(b"\x81\xa1a" * 31 + b"\x80"))
+    assert isinstance(msg, MissionSpec)
+
+
+def test_long_strings_are_refused_before_and_after_msgpack():
+    huge = msgpack.packb({"_type": "sw.NodeState/1", "mission": "m", "stamp_ns": 1, "service": "x" * 50_000_000,
+                          "state": "active"})
+    with pytest.raises(DecodeError, match="exceeds max_str_len"):
+        decode(huge)
+    long = msgpack.packb({"_type": "sw.NodeState/1", "mission": "m", "stamp_ns": 1, "service": "x" * 5000,
+                          "state": "active"})
+    with pytest.raises(DecodeError, match="'service': 5,000 characters, more than 4096"):
+        decode(long)
+    with pytest.raises(DecodeError, match="str at name has 5,000 characters"):
+        decode(_mission_spec_with(msgpack.packb({"name": "x" * 5000})))
+
+
+def test_a_payload_larger_than_the_limit_is_refused_unread():
+    with pytest.raises(DecodeError, match="larger than 67,108,864"):
+        decode(b"\xc1" * (64 * 2**20 + 1))

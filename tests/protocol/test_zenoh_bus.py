@@ -337,3 +337,18 @@ def test_config_opens_a_session():
     conf = make_config(mode="peer", listen=[f"tcp/127.0.0.1:{free_port()}"], connect=[])
     with zenoh.open(conf) as session:
         assert not session.is_closed()
+
+
+def test_a_payload_over_the_limit_is_dropped_by_zenoh_before_it_reaches_us(pair):
+    """protocol.limits.MAX_PAYLOAD_BYTES is also Zenoh's reassembly limit: a larger message never reaches even a
+    raw subscriber (nothing holds it whole), and smaller ones on either side of it still arrive in order."""
+    from protocol.limits import MAX_PAYLOAD_BYTES
+    a, b = pair
+    got = []
+    b.subscribe_raw(K.scan, lambda key, data, stamp_ns: got.append(len(data)))
+    assert a.wait_for_subscribers(K.scan)
+    for size in (1000, MAX_PAYLOAD_BYTES + 2**21, 2000):
+        a.publish_raw(K.scan, b"\x00" * size)
+    spin_until(b, lambda: len(got) == 2, timeout_s=10.0)
+    b.spin_once(0.5)
+    assert got == [1000, 2000]

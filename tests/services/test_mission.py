@@ -101,6 +101,15 @@ def test_cli_mission_writes_result_and_figure(tmp_path, scenario_path):
     (lambda d: d["scout"]["footprint"].update(radius=-0.3), "scout.footprint.radius"),
     (lambda d: d.update(goals=[[1000.0, 5.0]]), "goals[0]"),
     (lambda d: d["world"].update(map="missing.yaml"), "world.map"),
+    # bounds of sim.limits, each of which once ran out of memory or hung (issue: limits before allocation)
+    (lambda d: d.update(map_resolution=0.0001), "map_resolution: 0.0001 m cells"),
+    (lambda d: d["scout"]["sensor"].update(beams=100_000_000), "scout.sensor.beams: must be <= 65536"),
+    (lambda d: d["scout"]["sensor"].update(range=1e6), "scout.sensor: 360 beams of 1e+06 m"),
+    (lambda d: d["scout"]["footprint"].update(radius=1e6), "scout.footprint: a circumscribed radius of 1e+06 m"),
+    (lambda d: d["worker"]["footprint"].update(length=400.0), "worker.footprint: a circumscribed radius"),
+    (lambda d: d["planner"].update(heading_bins=100_000_000), "planner.heading_bins: must be <= 720"),
+    (lambda d: d.update(goals=[[46.0, 18.2]] * 200_000), "goals: at most 1000 goals (sim.limits), got 200000"),
+    (lambda d: d["planner"].update(candidate_spacing_m=1e-6), "planner.candidate_spacing_m: must be at least the"),
 ])
 def test_cli_bad_scenario_exits_2_naming_the_field(edit, message, tmp_path, scenario_path, capsys):
     import shutil
@@ -116,6 +125,28 @@ def test_cli_bad_scenario_exits_2_naming_the_field(edit, message, tmp_path, scen
     assert main(["mission", str(bad), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.yaml" in err[0] and message in err[0] and "Traceback" not in err[0]
+
+
+def test_cli_scenario_nested_too_deep_exits_2(tmp_path, capsys):
+    bad = tmp_path / "deep.yaml"
+    bad.write_text("[" * 100_000)
+    assert main(["mission", str(bad), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "<file>: not valid YAML" in err[0] and "nested deeper than 32" in err[0]
+
+
+def test_cli_map_image_claiming_a_huge_size_exits_2_before_decoding(tmp_path, scenario_path, capsys):
+    """A PGM header of 2 000 000 x 2 000 000 pixels over 1 kB of data: refused from the header."""
+    import yaml
+    (tmp_path / "bomb.pgm").write_bytes(b"P5\n2000000 2000000\n255\n" + bytes(1000))
+    (tmp_path / "bomb.yaml").write_text("image: bomb.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\n"
+                                        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    doc = yaml.safe_load(scenario_path("single_passage").read_text())
+    doc["world"]["map"] = "bomb.yaml"
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(doc))
+    assert main(["mission", str(tmp_path / "s.yaml"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "world.map" in err[0] and "bomb.pgm" in err[0] and "Traceback" not in err[0]
 
 
 def test_cli_unknown_method_exits_2(capsys):
@@ -135,3 +166,44 @@ def test_published_worker_components_are_sorted_and_consistent(scenario_path):
     label_of = dict(zip(c.node_ids.tolist(), c.labels.tolist()))
     inner = e[(e >= 0).all(axis=1)]
     assert inner.size and all(label_of[u] == label_of[v] for u, v in inner.tolist())
+
+
+@pytest.mark.parametrize("edit, reason", [
+    (lambda d: d.update(goals=[[1000.0, 5.0]]), "goals[0]: position (1000.0, 5.0) m lies outside the map"),
+    (lambda d: d.update(map_resolution=1e-4), "map_resolution: 0.0001 m cells"),
+    (lambda d: d["planner"].update(heading_bins=100_000_000), "planner.heading_bins: must be <= 720"),
+])
+def test_a_refused_mission_is_reported_and_the_services_stay_ready_for_the_next(edit, reason, scenario_path):
+    """A MissionSpec that cannot run is reported on mission/status (failed, with the reason); every service
+    stays ready, and the next valid MissionSpec runs as if the refused one had never come (a goal outside the
+    map once left the planner done for good and the next mission hung)."""
+    from protocol.bus import InProcessBus
+    from protocol.keys import MissionKeys
+    from protocol.messages import MissionSpec
+    from services.bridge.node import BridgeNode
+    from services.mapper.node import MapperNode
+    from services.mission import MissionCollector, mission_spec
+    from services.planner.node import PlannerNode
+    from services.validator.node import ValidatorNode
+
+    scenario = load_scenario(scenario_path("single_passage"))
+    expected = run_mission(scenario, method="ours", seed=0).result
+    keys = MissionKeys("default")
+    bus = InProcessBus()
+    for node in (BridgeNode, MapperNode, PlannerNode, ValidatorNode):
+        node(bus, keys)                                  # each lives on through its subscriptions
+    doc = scenario.to_dict()
+    edit(doc)
+    refused = MissionCollector(bus, keys)
+    bus.publish(keys.mission, MissionSpec(mission=keys.name, stamp_ns=1, seed=0, method="ours", scout_start_index=0,
+                                          scenario=doc))
+    bus.spin(10_000)
+    assert refused.failed and reason in refused.failed
+    assert refused.status.state == "failed" and refused.status.reason == "planner_failed"
+    collector = MissionCollector(bus, keys)
+    bus.publish(keys.mission, mission_spec(scenario, keys, method="ours", seed=0, start_index=0))
+    bus.spin(2_000_000)
+    assert collector.done and not collector.failed
+    got = collector.result(scenario, "ours", 0, 0.0)
+    for field in ("status", "scout_distance_m", "iterations", "route", "termination", "scout_path"):
+        assert got[field] == expected[field], field

@@ -270,6 +270,8 @@ def test_movingai_crlf_and_trailing_blank_lines(tmp_path):
         ("@.\n", "type octile\nheight one\nwidth 2\nmap\n", "height must be a positive integer, got 'one'"),
         ("@.\n", "type octile\nheight 1\nwidth 2\nsize 3\n", "line 4: expected 'type octile', 'height H', "
          "'width W' or 'map', got 'size 3'"),
+        ("@.\n", "type octile\nheight 2000000\nwidth 2000000\nmap\n",
+         "header says 2000000 x 2000000 cells, more than 100,000,000 (sim.limits)"),
     ],
 )  # fmt: skip
 def test_movingai_errors(tmp_path, body, header, reason):

@@ -1,0 +1,16 @@
+"""Bounds on what the wire carries, checked while a payload is decoded, before a message is built from it.
+
+A payload larger than :data:`MAX_PAYLOAD_BYTES` is refused before msgpack reads it; msgpack itself refuses a
+string longer than :data:`MAX_STRING_CHARS` before it allocates one, and the message fields check the same
+bounds when a message is built in process. What a scenario may ask the services to allocate is bounded by
+:mod:`sim.limits`, which the services apply to ``MissionSpec.scenario`` exactly as to a scenario file.
+"""
+
+from __future__ import annotations
+
+#: One payload [bytes]: a map snapshot of sim.limits.MAX_GRID_CELLS one-byte cells is 25 MB.
+MAX_PAYLOAD_BYTES = 64 * 2**20
+#: One string field or string inside a dict field [characters]: names, reasons, map paths.
+MAX_STRING_CHARS = 4096
+#: How deep a dict field (``MissionSpec.scenario``) may nest (the scenario schema needs 3).
+MAX_DICT_NESTING = 32
