@@ -15,10 +15,11 @@ from dataclasses import dataclass, field
 from typing import IO, Sequence
 
 from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
+from protocol.keys import DEFAULT_MISSION, unique_mission
 from protocol.session import ConfigError, make_config, validate_endpoint
 
 __all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "loopback_of",
-           "resolve_endpoints", "wait_for_port"]
+           "port_taken", "resolve_endpoints", "wait_for_port", "with_free_port"]
 
 log = logging.getLogger(__name__)
 
@@ -51,6 +52,42 @@ def wait_for_port(endpoint: str, timeout_s: float) -> bool:
         except OSError:
             time.sleep(0.05)
     return False
+
+
+def _tcp_host_port(endpoint: str) -> tuple[str, int] | None:
+    proto, _, addr = endpoint.partition("/")
+    if proto != "tcp":
+        return None
+    host, _, port = addr.split("#")[0].split("?")[0].rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def port_taken(endpoint: str) -> bool:
+    """Whether something already listens on (or holds) a ``tcp/HOST:PORT`` listen endpoint (False otherwise)."""
+    hp = _tcp_host_port(endpoint)
+    if hp is None or hp[1] == 0:
+        return False
+    family = socket.AF_INET6 if ":" in hp[0] else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # a closed router's TIME_WAIT is not "taken"
+        try:
+            s.bind(hp)
+        except OSError:
+            return True
+    return False
+
+
+def with_free_port(endpoint: str) -> str:
+    """A ``tcp/HOST:0`` listen endpoint with port 0 replaced by one the OS reports free now; others unchanged."""
+    hp = _tcp_host_port(endpoint)
+    if hp is None or hp[1] != 0:
+        return endpoint
+    family = socket.AF_INET6 if ":" in hp[0] else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.bind((hp[0], 0))
+        port = s.getsockname()[1]
+    host = f"[{hp[0]}]" if family == socket.AF_INET6 else hp[0]
+    return f"tcp/{host}:{port}"
 
 
 def loopback_of(endpoint: str) -> str:
@@ -159,7 +196,11 @@ class Launcher:
         return [c.spec.name for c in self.children]
 
     def start(self) -> None:
-        """Start the router (and wait until it listens), then every other process."""
+        """Start the router (and wait until it listens), then every other process. A router endpoint that is
+        already taken fails at once: the processes would otherwise join whatever listens there."""
+        if any(c.spec.name == "router" for c in self.children) and port_taken(self.listen):
+            raise LaunchError(f"cannot start the router: {self.listen} is already taken (another launch or "
+                              "router?); stop it, or pass --listen with another port (port 0: a free one)")
         for child in self.children:
             self._spawn(child)
             if child.spec.name == "router" and not wait_for_port(self.listen, ROUTER_READY_S):
@@ -257,6 +298,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
     try:
         manifest = load_manifest(args.manifest)
         check_edges([manifest, *load_peers(manifest)])
+        picked = False
+        if args.listen is not None:
+            validate_endpoint(args.listen, "listen")
+            asked, args.listen = args.listen, with_free_port(args.listen)     # port 0: one the OS reports free
+            picked = args.listen != asked
         listen, endpoint = resolve_endpoints(manifest, listen=args.listen, connect=args.endpoint)
         if listen is not None:                                  # only with a router in the manifest
             validate_endpoint(listen, "listen")
@@ -270,12 +316,25 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if args.scenario:
         from services.cli_services import _load
         scenario = _load(args)
+    named = False
+    if args.mission is None:
+        # a launch that runs its own mission gets a name of its own, so two on one router never mix; services
+        # launched to wait for `mission start` answer the default name, as `mission start` uses it
+        args.mission = unique_mission(scenario.name) if scenario is not None else DEFAULT_MISSION
+        named = scenario is not None
     launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
                         hosts=args.hosts)
     from services.shell import install_stop_handlers
     stop = install_stop_handlers()
     try:
-        launcher.start()
+        try:
+            launcher.start()
+        except LaunchError as exc:
+            raise UserError(str(exc)) from None
+        if picked:
+            print(f"scoutworker: the router listens on {listen}", file=sys.stderr, flush=True)
+        if named:
+            print(f"scoutworker: mission {args.mission}", file=sys.stderr, flush=True)
         if scenario is None:
             while not stop.wait(0.2):
                 launcher.poll()

@@ -18,7 +18,7 @@ from protocol.errors import KeyExprError, UnknownKeyError
 from protocol.messages import (MapPatch, MapSnapshot, Message, MissionSpec, MissionStatus, NodeState,
                                RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
 
-__all__ = ["DEFAULT_MISSION", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "key_matches",
+__all__ = ["DEFAULT_MISSION", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "key_matches", "unique_mission",
            "message_type_for", "expect_message_type", "split_key", "check_key"]
 
 #: Mission name used when none is given on the command line.
@@ -41,6 +41,14 @@ KEY_TYPES: Mapping[str, type[Message]] = MappingProxyType({
     "mission/status": MissionStatus,
     "node/state": NodeState,
 })
+
+
+def unique_mission(prefix: str) -> str:
+    """A mission name no other launch will pick: ``prefix`` (its key-unsafe characters replaced) and 8 random
+    hex digits, e.g. ``single_passage-3f9a0c1d``."""
+    import secrets
+    safe = "".join("_" if ch in _FORBIDDEN_CHARS or ch.isspace() else ch for ch in prefix)[:64] or "mission"
+    return f"{safe}-{secrets.token_hex(4)}"
 
 
 def _check_chunk(what: str, name: str) -> None:

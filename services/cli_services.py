@@ -189,6 +189,7 @@ def cmd_start(args: argparse.Namespace) -> int:
 
     from protocol.zenoh_bus import ZenohBus
     scenario = _load(args)
+    args.mission = args.mission or DEFAULT_MISSION            # the name services started without --mission use
     conf = _zenoh_config(args)
     with zenoh.open(conf) as session:
         bus = ZenohBus(session)
@@ -249,7 +250,9 @@ def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
     p.add_argument("--result", help="write the result JSON here")
-    p.add_argument("--mission", default=DEFAULT_MISSION, help="mission name (key prefix sw/<mission>)")
+    p.add_argument("--mission", default=None,
+                   help=f"mission name (key prefix sw/<mission>; default: {DEFAULT_MISSION} for start, a unique "
+                        "name for launch --scenario)")
     p.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for the services [s]")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="mission time limit [s]")
     p.add_argument("--quiet", action="store_true", help="no progress display")

@@ -61,3 +61,39 @@ def test_wait_for_port_times_out_on_a_closed_port():
     endpoint = free_endpoint()
     assert not wait_for_port(endpoint, 0.3)
     assert wait_for_port("udp/127.0.0.1:1", 0.1)             # not a TCP endpoint: nothing to probe
+
+
+def test_a_launch_whose_router_endpoint_is_taken_fails_at_once_with_one_line(capsys):
+    """A second launch on a taken port used to go on with the first system's router and mix the two missions."""
+    import socket
+    from pathlib import Path
+
+    from services.cli import main
+    root = Path(__file__).resolve().parents[2]
+    with socket.socket() as held:
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        endpoint = f"tcp/127.0.0.1:{held.getsockname()[1]}"
+        t0 = time.monotonic()
+        assert main(["launch", str(root / "deploy" / "local.yaml"), "--listen", endpoint,
+                     "--scenario", str(root / "sim" / "scenarios" / "single_passage.yaml"), "--quiet"]) == 2
+        assert time.monotonic() - t0 < 5.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"scoutworker: cannot start the router: {endpoint} is already taken (another launch or router?); "
+                   "stop it, or pass --listen with another port (port 0: a free one)"]
+
+
+def test_port_taken_and_with_free_port():
+    import socket
+
+    from deploy.launcher import port_taken, with_free_port
+    free = with_free_port("tcp/127.0.0.1:0")
+    assert free != "tcp/127.0.0.1:0" and not port_taken(free)
+    host, port = free[4:].rsplit(":", 1)
+    with socket.socket() as s:
+        s.bind((host, int(port)))
+        s.listen()
+        assert port_taken(free)
+    assert not port_taken(free)                               # closed again (SO_REUSEADDR: TIME_WAIT is free)
+    assert with_free_port("tcp/127.0.0.1:7447") == "tcp/127.0.0.1:7447"
+    assert not port_taken("udp/127.0.0.1:7447")               # only tcp endpoints are checked

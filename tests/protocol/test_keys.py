@@ -125,3 +125,13 @@ def test_invalid_key_expressions():
     with pytest.raises(KeyExprError, match="^key expression 'sw/m/\\*': a concrete key is "
                                            "required here, not a wildcard expression$"):
         check_key("sw/m/*", concrete=True)
+
+
+def test_unique_mission_names_are_valid_keys_and_differ():
+    from protocol.keys import MissionKeys, unique_mission
+    names = {unique_mission("single_passage") for _ in range(50)}
+    assert len(names) == 50 and all(n.startswith("single_passage-") and len(n) == len("single_passage-") + 8
+                                    for n in names)
+    odd = unique_mission("a/b*c d")                          # key-unsafe characters are replaced
+    assert odd.startswith("a_b_c_d-")
+    MissionKeys(odd)                                         # a valid mission name

@@ -1,6 +1,7 @@
 """A mission over Zenoh processes (scoutworker launch) gives the same result JSON as the in-process bus."""
 
 import json
+import re
 import os
 import subprocess
 import sys
@@ -44,6 +45,11 @@ def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, t
     assert proc.stdout.splitlines()[0].startswith("single_passage [ours, seed 0]: validated")
     for service in ("router", "bridge", "mapper", "planner", "validator"):
         assert f"[{service}] " in proc.stderr
+    # a launch that runs its own mission names it uniquely (two launches on one router never mix)
+    named = re.findall(r"^scoutworker: mission (single_passage-[0-9a-f]{8})$", proc.stderr, re.M)
+    assert len(named) == 1
+    for service in ("bridge", "mapper", "planner", "validator"):
+        assert f"{service} ready on mission '{named[0]}'" in proc.stderr
 
 
 
