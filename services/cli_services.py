@@ -31,7 +31,22 @@ class MissionTimeout(RuntimeError):
     """The services did not come up, or the mission did not end, within the allowed time."""
 
 
+class MissionStalled(MissionTimeout):
+    """The mission made no progress (no status from the planner) for the allowed time: ``missing`` names the
+    services whose liveliness tokens are gone, ``iteration`` is the last one reported (-1: none)."""
+
+    def __init__(self, stall_s: float, missing: list[str], iteration: int):
+        self.stall_s, self.missing, self.iteration = stall_s, missing, iteration
+        where = f"after iteration {iteration}" if iteration >= 0 else "before the first iteration"
+        who = (f"services not alive: {', '.join(missing)}" if missing
+               else "every service is alive, so one of them is stuck")
+        super().__init__(f"no progress for {stall_s:.0f} s {where}; {who}")
+
+
 # -- the mission over Zenoh (shared by ``start`` and ``launch``) --------------------------------------------------
+
+#: Exit status of a mission that made no progress for ``--stall`` seconds (0 ran, 1 failed, 2 usage error).
+EXIT_STALLED = 3
 
 def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout_s: float = 10.0,
                       stop: threading.Event | None = None) -> None:
@@ -56,16 +71,19 @@ def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout
 
 def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
                       mission: str = DEFAULT_MISSION, on_status=None, services=MISSION_SERVICES,
-                      wait_s: float = 10.0, timeout_s: float = 600.0,
+                      wait_s: float = 10.0, timeout_s: float = 600.0, stall_s: float = 60.0,
                       stop: threading.Event | None = None) -> dict:
     """Publish a mission to running services, serve it as a queryable, and wait until it ends.
 
     Waits up to ``wait_s`` seconds for the liveliness tokens of ``services``, then publishes the
     MissionSpec and spins until the planner reports the end and the validator the final route, or
-    ``timeout_s`` seconds pass. Returns the result JSON object (``MissionCollector.result``).
+    ``timeout_s`` seconds pass, or ``stall_s`` seconds pass without a status from the planner (it reports
+    every iteration). Returns the result JSON object (``MissionCollector.result``).
 
     Raises
     ------
+    MissionStalled
+        No progress for ``stall_s`` seconds: which services are gone, or that all are alive and one is stuck.
     MissionTimeout
         Services missing, mission not over in time, or ``stop`` set.
     services.mission.MissionFailed
@@ -75,7 +93,13 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
 
     keys = MissionKeys(mission)
     spec = mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index)
-    collector = MissionCollector(bus, keys, on_status=on_status)
+    progress = [time.monotonic(), -1]                       # when the last status came, and its iteration
+
+    def heard(status) -> None:
+        progress[:] = [time.monotonic(), int(status.seq)]
+        if on_status is not None:
+            on_status(status)
+    collector = MissionCollector(bus, keys, on_status=heard)
     # Serve the spec only once every service is up: a service catching up by query while others still
     # start would run ahead (the bridge's first scan reaching a planner that has no mission yet).
     wait_for_services(bus, keys, services, wait_s, stop)
@@ -85,11 +109,16 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
         bus.publish(keys.mission, spec)
         log.info("published mission %r (%s, method %s, seed %d)", keys.name, scenario.name, method, seed)
         deadline = time.monotonic() + timeout_s
+        progress[0] = time.monotonic()
         while not collector.done:
             if stop is not None and stop.is_set():
                 raise MissionTimeout("interrupted before the mission ended")
             if time.monotonic() > deadline:
                 raise MissionTimeout(f"the mission did not end within {timeout_s:.0f} s")
+            if time.monotonic() - progress[0] > stall_s:
+                alive = set(bus.alive(keys.alive_all, timeout_s=0.5))
+                missing = sorted(s for s in services if keys.alive(s) not in alive)
+                raise MissionStalled(stall_s, missing, progress[1])
             bus.spin_once(0.05)
         wall_s = time.perf_counter() - t0
     finally:
@@ -173,7 +202,11 @@ def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> in
     try:
         result = run_zenoh_mission(bus, scenario, method=args.method, seed=args.seed, start_index=args.start_index,
                                    mission=args.mission, on_status=show, wait_s=args.wait, timeout_s=args.timeout,
-                                   stop=stop)
+                                   stall_s=args.stall, stop=stop)
+    except MissionStalled as exc:
+        end()
+        print(f"scoutworker: mission stalled: {exc}", file=sys.stderr)
+        return EXIT_STALLED
     except (MissionFailed, MissionTimeout) as exc:
         end()
         print(f"scoutworker: mission failed: {exc}", file=sys.stderr)
@@ -255,6 +288,8 @@ def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool
                         "name for launch --scenario)")
     p.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for the services [s]")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="mission time limit [s]")
+    p.add_argument("--stall", type=float, default=60.0, metavar="S",
+                   help=f"end the mission (exit {EXIT_STALLED}) after this long without progress [s]")
     p.add_argument("--quiet", action="store_true", help="no progress display")
 
 
