@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol, Union
 
 from protocol.codec import decode, encode
-from protocol.errors import BusClosedError, DecodeError
-from protocol.keys import check_key, key_matches, message_type_for
+from protocol.errors import BusClosedError, DecodeError, ProtocolError
+from protocol.keys import check_key, key_matches, message_type_for, split_key
 from protocol.messages import Message
 
 __all__ = ["Subscription", "Bus", "BusStats", "InProcessBus", "Callback", "QueryHandler"]
@@ -27,6 +27,23 @@ logger = logging.getLogger(__name__)
 Callback = Callable[[str, Message], None]
 #: Queryable handler: returns the reply message, or None for "no reply".
 QueryHandler = Callable[[], Union[Message, None]]
+
+
+def decode_on(key: str, payload: bytes) -> Message:
+    """Decode a payload that arrived on ``key``: of the type that key carries, and of the key's mission.
+
+    A message whose ``mission`` field names another mission than its key (a client of another mission, or one
+    forging a key) is refused like any malformed payload: :class:`DecodeError`, dropped and counted by the bus.
+    """
+    msg = decode(payload, message_type_for(key))
+    try:
+        mission = split_key(key)[0]
+    except ProtocolError:
+        return msg
+    if msg.mission != mission:
+        raise DecodeError(msg.TYPE, "mission", f"is {msg.mission[:64]!r}, but the key belongs to mission "
+                                               f"{mission!r}")
+    return msg
 
 
 class Subscription(Protocol):
@@ -274,7 +291,7 @@ class InProcessBus(Bus):
             msg = payload
         else:
             try:
-                msg = decode(payload, message_type_for(key))
+                msg = decode_on(key, payload)
             except DecodeError as exc:
                 logger.warning("dropping message on %s: %s", key, exc)
                 self.stats.record_dropped(key)

@@ -27,10 +27,10 @@ from typing import Any, Callable, Union
 
 import zenoh
 
-from protocol.bus import Bus, BusStats, Callback, QueryHandler, Subscription
+from protocol.bus import Bus, BusStats, Callback, QueryHandler, Subscription, decode_on
 from protocol.codec import ENCODING, decode, encode
 from protocol.errors import BusClosedError, DecodeError
-from protocol.keys import check_key, message_type_for
+from protocol.keys import check_key
 from protocol.messages import Message
 
 __all__ = ["RawCallback", "ZenohBus"]
@@ -417,7 +417,7 @@ class ZenohBus(Bus):
                 handle.target(event.key, event.data, event.stamp_ns)
             else:
                 try:
-                    msg = decode(event.data, message_type_for(event.key))
+                    msg = decode_on(event.key, event.data)
                 except DecodeError as exc:
                     self.stats.record_dropped(event.key)
                     # one warning per key and kind of fault per period: every distinct reason is logged

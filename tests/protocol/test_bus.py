@@ -149,6 +149,24 @@ def test_garbage_is_dropped_logged_and_counted(bus, samples, caplog):
     assert "sw.ScoutGoal/1" in messages[1] and len(messages) == 2
 
 
+def test_a_message_of_another_mission_on_this_missions_key_is_dropped_and_counted(bus, samples, caplog):
+    """A client of another mission (or one forging a key) cannot speak on this mission's keys."""
+    import dataclasses
+    log: list = []
+    bus.subscribe(K.all, Recorder(log, "all"))
+    ours = samples[ScoutScan]
+    assert ours.mission == K.name
+    foreign = dataclasses.replace(ours, mission="other")
+    bus.publish_raw(K.scan, encode(foreign))
+    bus.publish_raw(K.scan, encode(ours))
+    with caplog.at_level(logging.WARNING, logger="protocol.bus"):
+        assert bus.spin() == 1
+    assert len(log) == 1 and log[0][2].mission == K.name
+    assert bus.stats.dropped == {K.scan: 1}
+    assert caplog.records[0].getMessage() == (f"dropping message on {K.scan}: sw.ScoutScan/1: field 'mission': "
+                                              "is 'other', but the key belongs to mission 'm1'")
+
+
 def test_garbage_without_subscriber_is_not_decoded(bus):
     bus.subscribe(K.scout_goal, lambda key, msg: None)
     bus.publish_raw(K.scan, b"\xc1")

@@ -348,3 +348,59 @@ def test_long_strings_are_refused_before_and_after_msgpack():
 def test_a_payload_larger_than_the_limit_is_refused_unread():
     with pytest.raises(DecodeError, match="larger than 67,108,864"):
         decode(b"\xc1" * (64 * 2**20 + 1))
+
+
+# -- fuzzing: whatever arrives, decode returns a message or raises DecodeError, nothing else ----------------------
+
+#: Any msgpack-able value: what a hostile client can put in a field.
+_JUNK = st.recursive(
+    st.none() | st.booleans() | st.integers(min_value=-(2**63), max_value=2**64 - 1)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=20) | st.binary(max_size=40),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8) | st.integers(-2**31, 2**31),
+                                                                inner, max_size=4),
+    max_leaves=12)
+
+
+def _decodes_or_refuses(payload: bytes) -> None:
+    try:
+        msg = decode(payload)
+    except DecodeError:
+        return
+    assert type(msg) in MESSAGE_TYPES.values()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=256))
+def test_fuzz_random_bytes(payload):
+    _decodes_or_refuses(payload)
+
+
+@pytest.mark.parametrize("cls", list(STRATEGIES), ids=lambda c: c.__name__)
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_fuzz_one_field_replaced_by_anything(cls, data):
+    """A valid message with one field (or the type tag, or an array's dtype/shape/data) replaced by any msgpack
+    value, or a field dropped or added."""
+    obj = msgpack.unpackb(encode(data.draw(STRATEGIES[cls])), raw=False)
+    key = data.draw(st.sampled_from(sorted(obj)))
+    action = data.draw(st.sampled_from(["replace", "drop", "add", "array part"]))
+    if action == "replace":
+        obj[key] = data.draw(_JUNK)
+    elif action == "drop":
+        del obj[key]
+    elif action == "add":
+        obj[data.draw(st.text(max_size=8))] = data.draw(_JUNK)
+    elif isinstance(obj[key], dict) and {"dtype", "shape", "data"} <= set(obj[key]):
+        obj[key][data.draw(st.sampled_from(["dtype", "shape", "data"]))] = data.draw(_JUNK)
+    _decodes_or_refuses(msgpack.packb(obj, use_bin_type=True))
+
+
+@pytest.mark.parametrize("cls", list(STRATEGIES), ids=lambda c: c.__name__)
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_fuzz_bytes_flipped_or_cut(cls, data):
+    payload = bytearray(encode(data.draw(STRATEGIES[cls])))
+    for _ in range(data.draw(st.integers(1, 4))):
+        payload[data.draw(st.integers(0, len(payload) - 1))] = data.draw(st.integers(0, 255))
+    cut = data.draw(st.integers(1, len(payload)))
+    _decodes_or_refuses(bytes(payload[:cut]))
