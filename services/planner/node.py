@@ -23,6 +23,10 @@ log = logging.getLogger(__name__)
 
 #: error_code of a planner that could not run (Nav2 style: stable code + text).
 PLANNER_FAILED = 100
+#: How long the planner waits for the validator's components before it asks again [s]. The request or the
+#: answer may be lost (a link cut longer than Zenoh's lease, a validator restart); the validator answers a
+#: repeated request for the same iteration with the same components, and a late duplicate answer is ignored.
+COMPONENTS_RETRY_S = 2.0
 
 
 class PlannerNode:
@@ -35,6 +39,8 @@ class PlannerNode:
         self.seq = 0                       # the iteration being decided
         self.goal_node: int | None = None
         self.waiting_components = False
+        self._asked_at = 0.0               # when the components of this iteration were last asked for
+        self._asked = 0                    # how many times
         self.done = False
         self.phase1_distance_m = None
         self.distance_m = 0.0
@@ -92,6 +98,17 @@ class PlannerNode:
         self._decision_ms += (time.perf_counter() - t0) * 1e3
         self._act(decision)
 
+    def tick(self) -> None:
+        """Ask the validator again while its components are overdue (see COMPONENTS_RETRY_S)."""
+        if self.done or not self.waiting_components or time.monotonic() - self._asked_at < COMPONENTS_RETRY_S:
+            return
+        self._asked += 1
+        if self._asked in (2, 5) or self._asked % 30 == 0:
+            log.warning("no components from the validator for iteration %d after %.0f s; asking again",
+                        self.seq, (self._asked - 1) * COMPONENTS_RETRY_S)
+        self._asked_at = time.monotonic()
+        self._publish_graph("components")
+
     def _on_node_state(self, state: NodeState) -> None:
         """A validator that goes active while we wait for components has (re)started and missed our request."""
         if state.service == "validator" and state.state == "active" and self.waiting_components and not self.done:
@@ -125,6 +142,7 @@ class PlannerNode:
             self.phase1_distance_m = self.distance_m
         if decision.kind == "components":
             self.waiting_components = True
+            self._asked_at, self._asked = time.monotonic(), 1
             self._publish_graph("components")
             return
         if decision.kind == "finish":

@@ -23,6 +23,7 @@ class ValidatorNode:
         self.validator: WorkerValidator | None = None
         self.mirror: MapMirror | None = None
         self._pending: ScoutGraph | None = None
+        self._answered: tuple[tuple, list] | None = None   # the last request (seq, map version, kind) and answer
         self.lifecycle = Lifecycle(bus, keys, "validator")
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.map_patch, self._on_patch),
                       bus.subscribe(keys.scout_graph, self._on_graph)]
@@ -51,6 +52,14 @@ class ValidatorNode:
     def _on_graph(self, key: str, graph: ScoutGraph) -> None:
         if self.validator is None or not graph.request:
             return
+        last = self._answered
+        if last is not None and last[0] == (graph.seq, graph.map_version, graph.request):
+            # the planner asks again (its request or our answer was lost): the same answer, not a new build,
+            # whose bridge budget could join more components than the first one did
+            for msg in last[1]:
+                self.bus.publish(self.keys.worker_route if isinstance(msg, RouteStatus)
+                                 else self.keys.worker_components, msg)
+            return
         self._pending = graph
         self._serve()
 
@@ -72,15 +81,20 @@ class ValidatorNode:
         edges = np.array(list(wg.graph.edges), dtype=np.int64).reshape(-1, 2)
         edges.sort(axis=1)                                  # (u < v), rows in (u, v) order
         edges = edges[np.lexsort((edges[:, 1], edges[:, 0]))]
-        self.bus.publish(self.keys.worker_components, WorkerComponents(
+        components = WorkerComponents(
             mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, map_version=graph.map_version, node_ids=ids,
             labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,
-            bridges=wg.bridges, all_connected=wg.all_goals_connected()))
+            bridges=wg.bridges, all_connected=wg.all_goals_connected())
+        self.bus.publish(self.keys.worker_components, components)
+        answer = [components]
         final = graph.request == "final"
         if final or wg.all_goals_connected():
             r = v.route(wg)
             route = r.route if r.route is not None else np.empty((0, 2))
-            self.bus.publish(self.keys.worker_route, RouteStatus(
+            status = RouteStatus(
                 mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, status=r.status, route=route,
                 route_length_m=r.route_length_m, goal_indices_on_route=np.array(r.goal_indices_on_route, np.int64),
-                unresolved=np.array(r.unresolved, dtype=np.int64).reshape(-1, 2), final=final))
+                unresolved=np.array(r.unresolved, dtype=np.int64).reshape(-1, 2), final=final)
+            self.bus.publish(self.keys.worker_route, status)
+            answer.append(status)
+        self._answered = ((graph.seq, graph.map_version, graph.request), answer)

@@ -52,3 +52,77 @@ def test_a_validator_restarted_while_the_planner_waits_for_components_answers_it
     got = collector.result(scenario, "ours", 0, 0.0)
     for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
         assert got[field] == ref[field], field
+
+
+def _nodes(scenario):
+    spec = mission_spec(scenario, KEYS, method="ours", seed=0, start_index=0)
+    bus = InProcessBus()
+    bus.declare_queryable(KEYS.mission, lambda: spec)
+    BridgeNode(bus, KEYS)
+    MapperNode(bus, KEYS)
+    planner, validator = PlannerNode(bus, KEYS), ValidatorNode(bus, KEYS)
+    return spec, bus, planner, validator, MissionCollector(bus, KEYS)
+
+
+def _overdue(planner: PlannerNode) -> None:
+    """As if COMPONENTS_RETRY_S had passed since the planner asked."""
+    planner._asked_at -= 10.0
+    planner.tick()
+
+
+def test_a_lost_components_request_is_asked_again_and_the_mission_ends_as_uninterrupted(scenario_path):
+    """A request lost on the way (a link cut longer than Zenoh's lease) used to stall the mission for good."""
+    scenario = load_scenario(scenario_path("single_passage"))
+    spec, bus, planner, validator, collector = _nodes(scenario)
+    real, lost = validator._on_graph, []
+
+    def loses_the_first_request(key, graph):
+        if graph.request == "components" and not lost:
+            lost.append(graph.seq)
+            return
+        real(key, graph)
+
+    validator._subs[2].target = loses_the_first_request
+    bus.publish(KEYS.mission, spec)
+    bus.spin(100_000)
+    assert lost and planner.waiting_components and not collector.done
+    planner.tick()                                                      # not overdue yet: nothing sent
+    assert bus.spin(100) == 0
+    _overdue(planner)
+    bus.spin(2_000_000)
+    assert collector.done
+    ref = run_mission(scenario, seed=0).result
+    got = collector.result(scenario, "ours", 0, 0.0)
+    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
+        assert got[field] == ref[field], field
+
+
+def test_a_lost_answer_is_sent_again_unchanged_without_a_new_build(scenario_path):
+    scenario = load_scenario(scenario_path("single_passage"))
+    spec, bus, planner, validator, collector = _nodes(scenario)
+    real, lost = planner._on_components, []
+
+    def loses_the_first_answer(key, comp):
+        if not lost:
+            lost.append(comp)
+            return
+        real(key, comp)
+
+    planner._subs[3].target = loses_the_first_answer
+    bus.publish(KEYS.mission, spec)
+    bus.spin(100_000)
+    assert lost and planner.waiting_components
+    builds = []
+    evaluate = validator.validator.evaluate
+    validator.validator.evaluate = lambda *a: builds.append(1) or evaluate(*a)
+    _overdue(planner)
+    bus.spin(1)                                                         # the repeated request
+    bus.spin(1)                                                         # the answer, taken by the planner
+    assert builds == []                                                 # sent again as kept, not rebuilt
+    assert planner.seq > lost[0].seq or planner.done                    # and the mission moved on
+    bus.spin(2_000_000)
+    assert collector.done
+    ref = run_mission(scenario, seed=0).result
+    got = collector.result(scenario, "ours", 0, 0.0)
+    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
+        assert got[field] == ref[field], field
