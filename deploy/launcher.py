@@ -149,6 +149,9 @@ class Launcher:
         Where the router process listens (default: ``endpoint``).
     mission
         Mission name passed as ``--mission`` to the services.
+    uplink
+        Another router our router links to (the robot's router to the base station's); None leaves it to the
+        manifest's Zenoh config file.
     record
         MCAP output of the recorder; None leaves out processes marked ``optional``.
     hosts
@@ -159,10 +162,11 @@ class Launcher:
 
     def __init__(self, manifest: Manifest, *, endpoint: str | None, listen: str | None = None,
                  mission: str = "default", record: str | None = None, hosts: Sequence[str] | None = None,
-                 output: IO[str] | None = None) -> None:
+                 output: IO[str] | None = None, uplink: str | None = None) -> None:
         self.manifest = manifest
         self.endpoint = endpoint
         self.listen = listen or endpoint
+        self.uplink = uplink
         self.output = output if output is not None else sys.stderr
         self._lock = threading.Lock()
         self.children: list[_Child] = []
@@ -180,6 +184,8 @@ class Launcher:
             if self.listen is None:
                 raise LaunchError("the router needs a listen endpoint (--listen or the manifest's zenoh.listen)")
             argv += ["--listen", self.listen]
+            if self.uplink is not None:
+                argv += ["--connect", self.uplink]
         else:
             if spec.name == "recorder":
                 argv += ["-o", str(record), "--overwrite"]
@@ -285,7 +291,8 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", metavar="FILE.mcap", help="start the recorder, writing this file")
     p.add_argument("--hosts", nargs="+", choices=("robot", "base"), help="only start these host groups")
     p.add_argument("--endpoint", "--connect", dest="endpoint", metavar="ENDPOINT",
-                   help="router endpoint to connect to (default: the manifest's, else " + DEFAULT_ENDPOINT + ")")
+                   help="router endpoint to connect to (default: the manifest's, else " + DEFAULT_ENDPOINT + "); "
+                        "with a router in the manifest, the router ours links to (the robot's to the base's)")
     p.add_argument("--listen", metavar="ENDPOINT",
                    help="where our router listens (local processes connect to it, 0.0.0.0 as 127.0.0.1)")
     add_mission_arguments(p)
@@ -303,11 +310,16 @@ def cmd_launch(args: argparse.Namespace) -> int:
             validate_endpoint(args.listen, "listen")
             asked, args.listen = args.listen, with_free_port(args.listen)     # port 0: one the OS reports free
             picked = args.listen != asked
-        listen, endpoint = resolve_endpoints(manifest, listen=args.listen, connect=args.endpoint)
+        # with a router of our own, --connect names the router it links to; our processes connect to ours
+        uplink = args.endpoint if "router" in manifest.processes else None
+        listen, endpoint = resolve_endpoints(manifest, listen=args.listen,
+                                             connect=None if uplink is not None else args.endpoint)
         if listen is not None:                                  # only with a router in the manifest
             validate_endpoint(listen, "listen")
         if endpoint is not None:
             validate_endpoint(endpoint, "connect")
+        if uplink is not None:
+            validate_endpoint(uplink, "connect")
         if manifest.zenoh.get("config"):
             make_config(config_file=manifest.zenoh["config"])   # a config that does not parse: exit 2 now
     except (ManifestError, ConfigError) as exc:
@@ -323,7 +335,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         args.mission = unique_mission(scenario.name) if scenario is not None else DEFAULT_MISSION
         named = scenario is not None
     launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
-                        hosts=args.hosts)
+                        hosts=args.hosts, uplink=uplink)
     from services.shell import install_stop_handlers
     stop = install_stop_handlers()
     try:

@@ -1,15 +1,24 @@
-# The robot: the bridge (the simulated or real scout), the mapper and the scout-side planner.
+# The robot: its own router, the bridge (the simulated or real scout), the mapper and the scout-side planner.
 #   scoutworker launch deploy/robot.yaml [--connect tcp/BASE:7447]
-# No router here: every process is a client of the base station's router, at the address in
-# zenoh-robot.json5 unless --connect names another (the base runs deploy/base.yaml).
+# The robot's processes are clients of the robot's router (loopback), so the robot's own loop (scan, map patch,
+# goal) never crosses the radio and keeps running while the base station is out of reach. The router links to
+# the base station's router, at the address in zenoh-robot.json5 unless --connect names another (the base runs
+# deploy/base.yaml), and keeps trying to reach it for as long as it is away.
 # Keys are suffixes after sw/<mission>/ with the protocol message type tag carried there (protocol/keys.py).
 name: robot
-description: scout robot - bridge, mapper, planner; connects to the base station's router (deploy/base.yaml)
+description: scout robot - router, bridge, mapper, planner; its router links to the base station's (deploy/base.yaml)
 peers: [base.yaml]                     # checked together: every subscription has a publisher on some host
 zenoh:
-  config: zenoh-robot.json5            # the base station's endpoint; `--connect` overrides
+  listen: tcp/127.0.0.1:7448           # the robot's router, for the robot's processes only; `--listen` overrides
+  config: zenoh-robot.json5            # the base station's endpoint, for the router; `--connect` overrides
 
 processes:
+  router:
+    host: robot
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+
   bridge:
     host: robot
     parameters: {log_level: INFO}

@@ -16,7 +16,7 @@ DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 def test_robot_and_base_edges_close_only_together():
     robot, base = load_manifest(DEPLOY / "robot.yaml"), load_manifest(DEPLOY / "base.yaml")
     check_edges([robot, base])
-    assert list(robot.processes) == ["bridge", "mapper", "planner"]
+    assert list(robot.processes) == ["router", "bridge", "mapper", "planner"]
     assert list(base.processes) == ["router", "validator", "recorder"]
     assert robot.hosts() == {"robot"} and base.hosts() == {"base"}
     assert robot.peers == (DEPLOY / "base.yaml",) and base.peers == (DEPLOY / "robot.yaml",)
@@ -62,14 +62,15 @@ def test_zenoh_configs_parse(name, mode, connect, listen):
 def test_manifests_name_their_zenoh_configs():
     assert load_manifest(DEPLOY / "base.yaml").zenoh == {"listen": ["tcp/0.0.0.0:7447"],
                                                          "config": str(DEPLOY / "zenoh-base.json5")}
-    assert load_manifest(DEPLOY / "robot.yaml").zenoh == {"config": str(DEPLOY / "zenoh-robot.json5")}
+    assert load_manifest(DEPLOY / "robot.yaml").zenoh == {"listen": ["tcp/127.0.0.1:7448"],
+                                                          "config": str(DEPLOY / "zenoh-robot.json5")}
 
 
 @pytest.mark.parametrize("manifest, flags, expected", [
     ("base.yaml", {}, ("tcp/0.0.0.0:7447", "tcp/127.0.0.1:7447")),
     ("base.yaml", {"listen": "tcp/10.0.0.1:7000"}, ("tcp/10.0.0.1:7000", "tcp/10.0.0.1:7000")),
-    ("robot.yaml", {}, (None, None)),                         # the endpoint comes from zenoh-robot.json5
-    ("robot.yaml", {"connect": "tcp/10.0.0.1:7447"}, (None, "tcp/10.0.0.1:7447")),   # no router to listen
+    # the robot's own router, on loopback; the base's endpoint is its uplink (zenoh-robot.json5, or --connect)
+    ("robot.yaml", {}, ("tcp/127.0.0.1:7448", "tcp/127.0.0.1:7448")),
     ("local.yaml", {}, ("tcp/127.0.0.1:7447", "tcp/127.0.0.1:7447")),
     ("local.yaml", {"listen": "tcp/0.0.0.0:7500"}, ("tcp/0.0.0.0:7500", "tcp/127.0.0.1:7500")),
 ])
@@ -100,6 +101,11 @@ def test_launcher_command_lines_of_robot_and_base():
     assert argv["recorder"] == ["-m", "services.recorder", "--log-level", "INFO", "-o", "s.mcap", "--overwrite",
                                 "--mission", "default", "--mode", "client", "--connect", "tcp/127.0.0.1:7447",
                                 "--config", config]
-    robot = Launcher(load_manifest(DEPLOY / "robot.yaml"), endpoint=None)
-    assert robot.children[0].argv[1:] == ["-m", "services.bridge", "--log-level", "INFO", "--mission", "default",
-                                          "--mode", "client", "--config", str(DEPLOY / "zenoh-robot.json5")]
+    robot_config = str(DEPLOY / "zenoh-robot.json5")
+    robot = Launcher(load_manifest(DEPLOY / "robot.yaml"), endpoint="tcp/127.0.0.1:7448", listen="tcp/127.0.0.1:7448",
+                     uplink="tcp/10.0.0.1:7447")
+    argv = {c.spec.name: c.argv[1:] for c in robot.children}
+    assert argv["router"] == ["-m", "services.router", "--log-level", "INFO", "--listen", "tcp/127.0.0.1:7448",
+                              "--connect", "tcp/10.0.0.1:7447", "--config", robot_config]
+    assert argv["bridge"] == ["-m", "services.bridge", "--log-level", "INFO", "--mission", "default", "--mode",
+                              "client", "--connect", "tcp/127.0.0.1:7448", "--config", robot_config]

@@ -13,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,6 +63,7 @@ class NetnsPair:
     robot: str
     base_ip: str
     robot_ip: str
+    robot_dev: str = ""                 # the robot's end of the veth pair (set it down to cut the link)
 
     def exec(self, ns: str, *argv: str) -> list[str]:
         return ["ip", "netns", "exec", ns, *argv]
@@ -110,8 +112,8 @@ def _teardown(pair: NetnsPair, veth: str) -> None:
 def netns_pair():
     pid = os.getpid()
     x = pid % 250 + 1
-    pair = NetnsPair(f"swtest-base-{pid}", f"swtest-robot-{pid}", f"10.213.{x}.1", f"10.213.{x}.2")
     veth_base, veth_robot = f"swb{pid}", f"swr{pid}"         # interface names: at most 15 characters
+    pair = NetnsPair(f"swtest-base-{pid}", f"swtest-robot-{pid}", f"10.213.{x}.1", f"10.213.{x}.2", veth_robot)
     try:
         try:
             _ip("netns", "add", pair.base)
@@ -180,8 +182,8 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
 
     assert {"services.router", "services.validator", "services.recorder"} <= base_modules
     assert base_modules.isdisjoint({"services.bridge", "services.mapper", "services.planner"})
-    assert {"services.bridge", "services.mapper", "services.planner"} <= robot_modules
-    assert robot_modules.isdisjoint({"services.router", "services.validator", "services.recorder"})
+    assert {"services.router", "services.bridge", "services.mapper", "services.planner"} <= robot_modules
+    assert robot_modules.isdisjoint({"services.validator", "services.recorder"})
     assert alive.returncode == 0, alive.stderr[-2000:]
     assert alive.stdout.split() == [f"sw/default/alive/{s}"
                                     for s in ("bridge", "mapper", "planner", "recorder", "validator")]
@@ -189,5 +191,59 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
     assert recording.read_bytes()[:len(MCAP_MAGIC)] == MCAP_MAGIC
     for service in ("router", "validator", "recorder"):
         assert f"[{service}] " in base_out
-    for service in ("bridge", "mapper", "planner"):
+    for service in ("router", "bridge", "mapper", "planner"):
         assert f"[{service}] " in robot_out
+
+
+def _wait_alive(pair: NetnsPair, endpoint: str, env: dict, services: tuple[str, ...], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    want = [f"sw/default/alive/{s}" for s in services]
+    while time.monotonic() < deadline:
+        alive = subprocess.run(pair.exec(pair.base, sys.executable, "-c", ALIVE_SCRIPT, endpoint),
+                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=10)
+        if sorted(alive.stdout.split()) == want:
+            return
+        time.sleep(0.5)
+    raise AssertionError(f"services not all alive after {timeout_s:.0f} s")
+
+
+def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair, tmp_path):
+    """The link between robot and base goes down for 20 s, twice Zenoh's 10 s lease, while the mission runs
+    (a 15 s cut used to hang it for good). The robot's loop runs on the robot's own router meanwhile; the
+    planner asks the validator again until the link is back, and the mission ends as if never cut."""
+    pair = netns_pair
+    path = ROOT / "sim" / "scenarios" / "double_passage.yaml"
+    expected = run_mission(load_scenario(path), method="ours", seed=0).result
+    base_endpoint = f"tcp/{pair.base_ip}:{ROUTER_PORT}"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cli = [sys.executable, "-m", "services.cli"]
+    result = tmp_path / "out.json"
+
+    def launch(ns: str, *argv: str) -> subprocess.Popen:
+        return subprocess.Popen(pair.exec(ns, *cli, "launch", *argv), cwd=ROOT, env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+    base = launch(pair.base, str(DEPLOY / "base.yaml"))
+    robot = launch(pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
+    base_out = robot_out = ""
+    try:
+        _wait_alive(pair, f"tcp/127.0.0.1:{ROUTER_PORT}", env, ("bridge", "mapper", "planner", "validator"), 30.0)
+        operator = subprocess.Popen(
+            pair.exec(pair.base, *cli, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
+                      "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "120"),
+            cwd=ROOT, env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        time.sleep(1.0)                                   # the mission is under way
+        assert operator.poll() is None, "the mission ended before the cut"
+        _ip("-n", pair.robot, "link", "set", pair.robot_dev, "down")
+        time.sleep(20.0)
+        _ip("-n", pair.robot, "link", "set", pair.robot_dev, "up")
+        out, err = operator.communicate(timeout=100)
+    finally:
+        robot_out, base_out = _stop(robot), _stop(base)
+    logs = f"--- operator\n{err[-2000:]}\n--- base\n{base_out[-3000:]}\n--- robot\n{robot_out[-4000:]}"
+    assert operator.returncode == 0, logs
+    got = json.loads(result.read_text())
+    got.pop("timing_ms")
+    expected.pop("timing_ms")
+    assert got == expected, logs
+    assert "asking again" in robot_out, logs          # the planner did wait for the validator across the cut
