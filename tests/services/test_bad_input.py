@@ -160,3 +160,64 @@ def test_launch_of_the_robot_with_a_bad_connect_endpoint_exits_2(capsys):
     assert main(["launch", str(DEPLOY_LOCAL.with_name("robot.yaml")), "--connect", "tcp/base"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
         "scoutworker: invalid --connect endpoint 'tcp/base': tcp address must be <host>:<port>"]
+
+
+FLOOD_PER_KEY = 10_000
+
+
+def _flood(rng: np.random.Generator, tag: str, n: int) -> list[bytes]:
+    """``n`` random payloads for a key whose type tag is ``tag``: random bytes, and msgpack maps with the right
+    tag and random fields (each refused by the decoder for a different reason)."""
+    out = []
+    for i in range(n):
+        if i % 2:
+            out.append(rng.bytes(int(rng.integers(1, 200))))
+        else:
+            junk = {"_type": tag, "mission": MISSION, "stamp_ns": int(rng.integers(0, 2**62))}
+            for k in range(int(rng.integers(0, 6))):
+                junk[f"f{k}"] = [None, int(rng.integers(-9, 9)), float(rng.normal()), "x" * int(rng.integers(0, 9)),
+                                 rng.bytes(8), [1, 2], {"a": 1}][int(rng.integers(0, 7))]
+            out.append(msgpack.packb(junk))
+    return out
+
+
+def test_a_flood_of_random_messages_on_every_key_leaves_the_result_unchanged(scenario_path):
+    """10 000 random payloads on every key of the mission, sent at its start, change nothing: every service drops
+    them (counted) and the mission ends with the in-process result."""
+    from protocol.keys import message_type_for
+    scenario = load_scenario(scenario_path("single_passage"))
+    expected = run_mission(scenario, method="ours", seed=0).result
+    endpoint = free_endpoint()
+    out = io.StringIO()
+    launcher = Launcher(load_manifest(DEPLOY_LOCAL), endpoint=endpoint, mission=MISSION, output=out)
+    rng = np.random.default_rng(11)
+    floods = {key: _flood(rng, message_type_for(key).TYPE, FLOOD_PER_KEY) for key in KEYS.typed()}
+    sent = []
+    with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+        publishers = {key: session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                                     reliability=zenoh.Reliability.RELIABLE)
+                      for key in KEYS.typed()}
+        bus = ZenohBus(session)
+
+        def inject(status) -> None:
+            if sent:
+                return
+            for key, publisher in publishers.items():
+                for payload in floods[key]:
+                    publisher.put(payload)
+                sent.append(key)
+
+        try:
+            result = run_zenoh_mission(bus, scenario, mission=MISSION, on_status=inject, wait_s=20.0,
+                                       timeout_s=120.0)
+        finally:
+            bus.close()
+            for publisher in publishers.values():
+                publisher.undeclare()
+    logs = out.getvalue()
+    assert len(sent) == len(KEYS.typed())
+    result.pop("timing_ms")
+    expected.pop("timing_ms")
+    assert result == expected, logs[-3000:]
+    stopped = {m[0]: int(m[3]) for m in _STOPPED.findall(logs) if m[0] == m[1]}
+    assert stopped == {service: FLOOD_PER_KEY * len(keys) for service, keys in SUBSCRIBED.items()}, logs[-3000:]
