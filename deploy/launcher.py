@@ -87,7 +87,9 @@ def with_free_port(endpoint: str) -> str:
         s.bind((hp[0], 0))
         port = s.getsockname()[1]
     host = f"[{hp[0]}]" if family == socket.AF_INET6 else hp[0]
-    return f"tcp/{host}:{port}"
+    rest = endpoint.partition("/")[2]
+    tail = rest[min((i for i in (rest.find("?"), rest.find("#")) if i >= 0), default=len(rest)):]
+    return f"tcp/{host}:{port}{tail}"                 # metadata (?...) and config (#...) kept
 
 
 def loopback_of(endpoint: str) -> str:

@@ -236,7 +236,7 @@ class InProcessBus(Bus):
                 if reply is not None and not isinstance(reply, Message):
                     raise TypeError(f"reply is a {type(reply).__name__}, not a protocol message")
                 if reply is not None and self.roundtrip:
-                    reply = decode(encode(reply))
+                    reply = decode_on(key, encode(reply))
             except DecodeError as exc:
                 logger.warning("dropping reply of queryable %s to %s: %s",
                                queryable.key_expr, key, exc)

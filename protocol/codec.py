@@ -112,6 +112,10 @@ def _resolve(obj: Any) -> type[Message]:
     return cls
 
 
+class _TooManyItems(Exception):
+    """Raised from inside msgpack's hooks to stop an amplifying payload."""
+
+
 def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
     """Deserialise msgpack bytes into a message, strictly.
 
@@ -135,8 +139,20 @@ def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
     if len(data) > limits.MAX_PAYLOAD_BYTES:
         raise DecodeError(None, None, f"payload of {len(data):,} bytes is larger than {limits.MAX_PAYLOAD_BYTES:,} "
                                       "(protocol.limits)")
+    budget = [limits.MAX_CONTAINER_ITEMS]
+
+    def count(container):                                # called on every list and map msgpack builds
+        budget[0] -= len(container) + 1
+        if budget[0] < 0:
+            raise _TooManyItems
+        return container
     try:
-        obj = msgpack.unpackb(data, raw=False, max_str_len=limits.MAX_STRING_CHARS * 4)   # UTF-8: 4 bytes a char
+        obj = msgpack.unpackb(data, raw=False, max_str_len=limits.MAX_STRING_CHARS * 4,   # UTF-8: 4 bytes a char
+                              max_array_len=limits.MAX_CONTAINER_ITEMS, max_map_len=limits.MAX_CONTAINER_ITEMS,
+                              list_hook=count, object_hook=count)
+    except _TooManyItems:
+        raise DecodeError(None, None, f"more than {limits.MAX_CONTAINER_ITEMS:,} list and map entries "
+                                      "(protocol.limits)") from None
     except Exception as exc:  # msgpack raises ValueError subclasses, UnicodeDecodeError, ...
         detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         raise DecodeError(None, None, f"not valid msgpack ({detail})") from exc

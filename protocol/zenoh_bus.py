@@ -28,7 +28,7 @@ from typing import Any, Callable, Union
 import zenoh
 
 from protocol.bus import Bus, BusStats, Callback, QueryHandler, Subscription, decode_on
-from protocol.codec import ENCODING, decode, encode
+from protocol.codec import ENCODING, encode
 from protocol.errors import BusClosedError, DecodeError
 from protocol.keys import check_key
 from protocol.messages import Message
@@ -316,7 +316,7 @@ class ZenohBus(Bus):
             return None
         reply_key = str(sample.key_expr)
         try:
-            return decode(sample.payload.to_bytes())
+            return decode_on(reply_key, sample.payload.to_bytes())
         except DecodeError as exc:
             self.stats.record_dropped(reply_key)
             self._warnings.warn(reply_key, "dropping reply to query %s from %s: %s",

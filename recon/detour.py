@@ -79,7 +79,8 @@ class DetourBands:
         self._hint = 0.0                                           # the last length found, as a search limit
 
     # -- the coarse graph --------------------------------------------------------------------------------------
-    def _coarse(self, possible: np.ndarray, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    def _coarse(self, possible: np.ndarray,
+                box: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, tuple[int, int]]:
         """Coarse cells holding a possible cell (flat), or only those of the blocks over the fine ``box``, as a
         (rows, cols) array with its first block (R0, C0)."""
         b, (cr, cc) = self.b, self.shape

@@ -106,7 +106,7 @@ class WorkerGraphBuilder:
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edges: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edge_xy: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))   # ends of _free_edges [m]
-    _lattice: np.ndarray | None = None      # (9, rows, cols) class of each lattice pose, _UNSET until needed
+    _lattice: np.ndarray | None = None      # (17, rows, cols) class of each lattice pose, _UNSET until needed
     _dirty: list = field(default_factory=list)   # (x0, y0, x1, y1) [m] where free cells turned occupied
 
     def forget_free(self, rows: np.ndarray, cols: np.ndarray) -> None:

@@ -32,7 +32,7 @@ class MissionTimeout(RuntimeError):
 
 
 class MissionStalled(MissionTimeout):
-    """The mission made no progress (no status from the planner) for the allowed time: ``missing`` names the
+    """The mission made no progress (no planner status, no validator answer) for the allowed time: ``missing`` names the
     services whose liveliness tokens are gone, ``iteration`` is the last one reported (-1: none)."""
 
     def __init__(self, stall_s: float, missing: list[str], iteration: int):
@@ -78,7 +78,7 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
     Waits up to ``wait_s`` seconds for the liveliness tokens of ``services``, then publishes the
     MissionSpec and spins until the planner reports the end and the validator the final route, or
     ``timeout_s`` seconds pass, or ``stall_s`` seconds pass without a status from the planner (it reports
-    every iteration). Returns the result JSON object (``MissionCollector.result``).
+    every iteration) or an answer from the validator. Returns the result JSON object (``MissionCollector.result``).
 
     Raises
     ------
@@ -110,11 +110,16 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
         log.info("published mission %r (%s, method %s, seed %d)", keys.name, scenario.name, method, seed)
         deadline = time.monotonic() + timeout_s
         progress[0] = time.monotonic()
+        last_answers = (collector.components, collector.route)
         while not collector.done:
             if stop is not None and stop.is_set():
                 raise MissionTimeout("interrupted before the mission ended")
             if time.monotonic() > deadline:
                 raise MissionTimeout(f"the mission did not end within {timeout_s:.0f} s")
+            answers = (collector.components, collector.route)
+            if answers[0] is not last_answers[0] or answers[1] is not last_answers[1]:
+                # the validator's answers are progress too: a long build (Phase 2, the final route) is no stall
+                progress[0], last_answers = time.monotonic(), answers
             if time.monotonic() - progress[0] > stall_s:
                 alive = set(bus.alive(keys.alive_all, timeout_s=0.5))
                 missing = sorted(s for s in services if keys.alive(s) not in alive)

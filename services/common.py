@@ -13,6 +13,7 @@ from recon.baselines import METHODS  # noqa: F401 (re-exported: the one list of 
 from recon.grid import GridSpec
 from recon.planner import PAPER_VARIANT, PlannerConfig
 from recon.scout_graph import SensorModel
+from sim.errors import ScenarioError
 from sim.scenario import Scenario, scenario_from_dict
 from sim.world import footprint_of
 
@@ -24,8 +25,15 @@ def now_ns() -> int:
 
 
 def scenario_of(spec: MissionSpec) -> Scenario:
-    """The scenario carried by a MissionSpec (map paths in it are absolute)."""
-    return scenario_from_dict(spec.scenario, Path("/"), spec.scenario.get("name", "mission"))
+    """The scenario carried by a MissionSpec (map paths in it are absolute), with the spec's method and scout
+    start checked too: every service refuses the same MissionSpecs, for the same reason, so none is left
+    holding a mission the others refused. Raises ScenarioError."""
+    label = str(spec.scenario.get("name", "mission"))[:64]
+    scenario = scenario_from_dict(spec.scenario, Path("/"), label)
+    if spec.method not in METHODS:
+        raise ScenarioError(label, "method", f"unknown method {spec.method[:64]!r}; valid: {', '.join(METHODS)}")
+    scenario.scout_start(spec.scout_start_index)
+    return scenario
 
 
 def map_grid(scenario: Scenario) -> GridSpec:

@@ -7,6 +7,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from typing import Callable, Sequence
 
 import zenoh
@@ -26,6 +27,10 @@ log = logging.getLogger(__name__)
 SPIN_PERIOD_S = 0.05
 #: How long a starting service waits for an answer to its MissionSpec query [s].
 CATCH_UP_TIMEOUT_S = 1.0
+#: How often a service that has no mission yet asks for it again [s]: a MissionSpec published while this
+#: process could not hear it (a link cut longer than Zenoh's lease, a restart) is served by the operator's
+#: queryable, and a node ignores one it already has.
+MISSION_RETRY_S = 2.0
 #: Log line format of the services (the launcher prefixes the service name).
 LOG_FORMAT = "[%(asctime)s] [%(levelname)s] [%(name)s]: %(message)s"
 
@@ -75,14 +80,15 @@ def install_stop_handlers() -> threading.Event:
     return stop
 
 
-def catch_up(bus: Bus, keys: MissionKeys, node: object, timeout_s: float = CATCH_UP_TIMEOUT_S) -> bool:
+def catch_up(bus: Bus, keys: MissionKeys, node: object, timeout_s: float = CATCH_UP_TIMEOUT_S,
+             quiet: bool = False) -> bool:
     """Query the MissionSpec and hand it to the node's ``_on_mission`` handler; True if one answered.
 
     A node ignores a repeated MissionSpec, so a late query answer after a live publication is harmless.
     """
     spec = bus.get(keys.mission, timeout_s=timeout_s)
     if not isinstance(spec, MissionSpec):
-        log.info("no mission published yet on %s; waiting for one", keys.mission)
+        (log.debug if quiet else log.info)("no mission published yet on %s; waiting for one", keys.mission)
         return False
     handler = getattr(node, "_on_mission", None)
     if handler is None:
@@ -101,10 +107,14 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
     logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)
     tick = getattr(node, "tick", None)             # periodic work of a node (timeouts), if it has any
+    asked = time.monotonic()
     while not stop.is_set():
         bus.spin_once(SPIN_PERIOD_S)
         if tick is not None:
             tick()
+        if not getattr(node, "has_mission", True) and time.monotonic() - asked > MISSION_RETRY_S:
+            asked = time.monotonic()
+            catch_up(bus, keys, node, timeout_s=0.25, quiet=True)
     return node
 
 

@@ -48,9 +48,21 @@ def footprint_mask_cells(circumscribed_radius_m: float, resolution_m: float, hea
     of the footprint's reach (its circumscribed radius plus the masks' margins) for every heading bin and
     sub-cell bin. Computed in floats, so a huge radius gives a huge number instead of an allocation."""
     reach = circumscribed_radius_m / resolution_m + 3.0
+    if not math.isfinite(reach) or reach > 1e100:
+        return math.inf
     return float(heading_bins) * 16.0 * (2.0 * reach + 1.0) ** 2
 
 
 def grid_cells(width_m: float, height_m: float, resolution_m: float) -> float:
-    """Cells of a grid covering ``width_m`` x ``height_m`` at ``resolution_m`` (floats: no overflow)."""
-    return math.ceil(width_m / resolution_m) * math.ceil(height_m / resolution_m)
+    """Cells of a grid covering ``width_m`` x ``height_m`` at ``resolution_m``, as a float (inf when it
+    overflows: a resolution of 1e-320 m must be refused, not raise)."""
+    return _ceil(width_m / resolution_m) * _ceil(height_m / resolution_m)
+
+
+def scan_cells(beams: int, range_m: float, resolution_m: float) -> float:
+    """Cells one scan may traverse: beams x cells along a beam, as a float (inf when it overflows)."""
+    return float(beams) * _ceil(range_m / resolution_m)
+
+
+def _ceil(x: float) -> float:
+    return float(math.ceil(x)) if math.isfinite(x) else math.inf

@@ -169,10 +169,30 @@ def _number(doc: dict, key: str, where: Path) -> float:
     return float(value)
 
 
+class BoundedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader refusing collections nested deeper than ``limits.MAX_SCENARIO_NESTING`` (a file of
+    100 000 ``[`` would otherwise end in RecursionError)."""
+
+    def compose_node(self, parent, index):
+        self._depth = getattr(self, "_depth", 0) + 1
+        try:
+            if self._depth > limits.MAX_SCENARIO_NESTING:
+                mark = self.peek_event().start_mark
+                raise yaml.YAMLError(f"line {mark.line + 1}, column {mark.column + 1}: collections nested "
+                                     f"deeper than {limits.MAX_SCENARIO_NESTING} (sim.limits)")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
 def _read_map_yaml(yaml_path: Path) -> dict[str, Any]:
     """The parsed and type-checked keys of a map_server YAML, mirroring nav2 ``loadMapYaml``."""
     try:
-        doc = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
+        size = yaml_path.stat().st_size
+        if size > limits.MAX_SCENARIO_BYTES:
+            raise MapLoadError(f"{yaml_path}: map YAML is {size:,} bytes, more than {limits.MAX_SCENARIO_BYTES:,} "
+                               "(sim.limits)")
+        doc = yaml.load(yaml_path.read_text(encoding="utf-8"), Loader=BoundedLoader)
     except OSError as exc:
         raise MapLoadError(f"{yaml_path}: cannot read map YAML: {exc.strerror or exc}") from exc
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
@@ -377,11 +397,16 @@ def load_movingai(map_path, resolution_m: float) -> WorldMap:
         raise MapLoadError(f"{map_path}: map file does not exist") from exc
     except OSError as exc:
         raise MapLoadError(f"{map_path}: cannot read map file: {exc.strerror or exc}") from exc
-    lines = [line[:-1] if line.endswith(b"\r") else line for line in raw.split(b"\n")]
-    height, width, first = _movingai_header(lines, map_path)
+    # the header first, from its own few lines: the file is split into rows only once its size fits the grid
+    head = [line[:-1] if line.endswith(b"\r") else line for line in raw.split(b"\n", 4)[:4]]
+    height, width, first = _movingai_header(head, map_path)
     if height * width > limits.MAX_WORLD_CELLS:
         raise MapLoadError(f"{map_path}: header says {width} x {height} cells, more than {limits.MAX_WORLD_CELLS:,} "
                            "(sim.limits)")
+    most = (width + 2) * (height + 1) + sum(len(line) + 2 for line in head) + 4096   # CRLF rows, blank lines
+    if len(raw) > most:
+        raise MapLoadError(f"{map_path}: {len(raw):,} bytes, more than a {width} x {height} map can hold")
+    lines = [line[:-1] if line.endswith(b"\r") else line for line in raw.split(b"\n")]
     rows = lines[first:]
     while rows and not rows[-1].strip():
         rows.pop()

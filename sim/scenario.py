@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,7 +14,7 @@ import yaml
 
 from . import limits
 from .errors import MapLoadError, ScenarioError
-from .maps import MOVINGAI_SUFFIXES, WorldMap, load_world
+from .maps import MOVINGAI_SUFFIXES, BoundedLoader, WorldMap, load_world
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +125,7 @@ class Scenario:
         if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(self.scout_starts):
             raise ScenarioError(
                 str(self.path), "scout.starts",
-                f"start index {index!r} is out of range: the scenario has {len(self.scout_starts)} start(s)",
+                f"start index {_short(index)} is out of range: the scenario has {len(self.scout_starts)} start(s)",
             )
         return self.scout_starts[index]
 
@@ -179,20 +180,20 @@ class _Parser:
 
     def number(self, value: Any, field: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(field, f"must be a number, got {value!r}")
+            raise self.fail(field, f"must be a number, got {_short(value)}")
         if not math.isfinite(value):
-            raise self.fail(field, f"must be finite, got {value!r}")
+            raise self.fail(field, f"must be finite, got {_short(value)}")
         return float(value)
 
     def positive(self, value: Any, field: str) -> float:
         number = self.number(value, field)
         if number <= 0:
-            raise self.fail(field, f"must be positive, got {value!r}")
+            raise self.fail(field, f"must be positive, got {_short(value)}")
         return number
 
     def integer(self, value: Any, field: str) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(field, f"must be an integer, got {value!r}")
+            raise self.fail(field, f"must be an integer, got {_short(value)}")
         return value
 
     def vector(self, value: Any, field: str, form: str) -> tuple[float, ...]:
@@ -202,10 +203,10 @@ class _Parser:
             or len(value) != size
             or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
         ):
-            raise self.fail(field, f"must be {size} numbers {form}, got {value!r}")
+            raise self.fail(field, f"must be {size} numbers {form}, got {_short(value)}")
         for v in value:
             if not math.isfinite(v):
-                raise self.fail(field, f"must be finite numbers, got {value!r}")
+                raise self.fail(field, f"must be finite numbers, got {_short(value)}")
         return tuple(float(v) for v in value)
 
     def footprint(self, value: Any, field: str) -> FootprintSpec:
@@ -213,7 +214,7 @@ class _Parser:
             raise self.fail(field, f"must be a mapping, got {_kind(value)}")
         kind = self.required(value, "type", f"{field}.type")
         if kind not in FOOTPRINT_KINDS:
-            raise self.fail(f"{field}.type", f"must be one of {', '.join(FOOTPRINT_KINDS)}, got {kind!r}")
+            raise self.fail(f"{field}.type", f"must be one of {', '.join(FOOTPRINT_KINDS)}, got {_short(kind)}")
         self.mapping(value, field, _FOOTPRINT_KEYS[kind])
         sizes = {
             key: self.positive(self.required(value, key, f"{field}.{key}"), f"{field}.{key}")
@@ -228,19 +229,19 @@ class _Parser:
         range_m = self.positive(self.required(block, "range", f"{field}.range"), f"{field}.range")
         beams = self.integer(self.required(block, "beams", f"{field}.beams"), f"{field}.beams")
         if beams < 1:
-            raise self.fail(f"{field}.beams", f"must be a positive integer, got {beams!r}")
+            raise self.fail(f"{field}.beams", f"must be a positive integer, got {_short(beams)}")
         if beams > limits.MAX_BEAMS:
-            raise self.fail(f"{field}.beams", f"must be <= {limits.MAX_BEAMS} (sim.limits), got {beams!r}")
+            raise self.fail(f"{field}.beams", f"must be <= {limits.MAX_BEAMS} (sim.limits), got {_short(beams)}")
         if "fov_deg" in block and "fov_rad" in block:
             raise self.fail(field, "give either fov_deg or fov_rad, not both")
         if "fov_rad" in block:
             fov_rad = self.number(block["fov_rad"], f"{field}.fov_rad")
             if not 0.0 < fov_rad <= 2.0 * math.pi:
-                raise self.fail(f"{field}.fov_rad", f"must be in (0, 2 pi] radians, got {block['fov_rad']!r}")
+                raise self.fail(f"{field}.fov_rad", f"must be in (0, 2 pi] radians, got {_short(block['fov_rad'])}")
         else:
             fov_deg = self.number(block.get("fov_deg", 360.0), f"{field}.fov_deg")
             if not 0.0 < fov_deg <= 360.0:
-                raise self.fail(f"{field}.fov_deg", f"must be in (0, 360] degrees, got {block['fov_deg']!r}")
+                raise self.fail(f"{field}.fov_deg", f"must be in (0, 360] degrees, got {_short(block['fov_deg'])}")
             fov_rad = math.radians(fov_deg)
         return SensorSpec(range_m=range_m, fov_rad=fov_rad, beams=beams)
 
@@ -251,27 +252,27 @@ class _Parser:
             name = f"{field}.{key}"
             if _PLANNER_FIELDS[key] is str:
                 if raw not in PLANNER_VARIANTS:
-                    raise self.fail(name, f"must be one of {', '.join(PLANNER_VARIANTS)}, got {raw!r}")
+                    raise self.fail(name, f"must be one of {', '.join(PLANNER_VARIANTS)}, got {_short(raw)}")
                 number = raw
             elif _PLANNER_FIELDS[key] is bool:
                 if not isinstance(raw, bool):
-                    raise self.fail(name, f"must be true or false, got {raw!r}")
+                    raise self.fail(name, f"must be true or false, got {_short(raw)}")
                 number = raw
             elif _PLANNER_FIELDS[key] is int:
                 number = self.integer(raw, name)
                 least = 0 if key == "max_iterations" else 1           # 0: the budget scales with the map
                 if number < least:
-                    raise self.fail(name, f"must be >= {least}, got {raw!r}")
+                    raise self.fail(name, f"must be >= {least}, got {_short(raw)}")
                 most = _PLANNER_INT_LIMITS.get(key)
                 if most is not None and number > most:
-                    raise self.fail(name, f"must be <= {most} (sim.limits), got {raw!r}")
+                    raise self.fail(name, f"must be <= {most} (sim.limits), got {_short(raw)}")
             else:
                 number = self.number(raw, name)
                 low, inclusive, high = _PLANNER_BOUNDS[key]
                 if high is not None and not (low < number <= high):
-                    raise self.fail(name, f"must be in ({low:g}, {high:g}], got {raw!r}")
+                    raise self.fail(name, f"must be in ({low:g}, {high:g}], got {_short(raw)}")
                 if number < low or (number == low and not inclusive):
-                    raise self.fail(name, f"must be {'>=' if inclusive else '>'} {low:g}, got {raw!r}")
+                    raise self.fail(name, f"must be {'>=' if inclusive else '>'} {low:g}, got {_short(raw)}")
             params[key] = number
         return PlannerParams(**params)
 
@@ -279,7 +280,7 @@ class _Parser:
         block = self.mapping(value, "world", ("map", "resolution"))
         name = self.required(block, "map", "world.map")
         if not isinstance(name, str) or not name:
-            raise self.fail("world.map", f"must be a path to a map file, got {name!r}")
+            raise self.fail("world.map", f"must be a path to a map file, got {_short(name)}")
         if Path(name).suffix.lower() in MOVINGAI_SUFFIXES:
             self.positive(self.required(block, "resolution", "world.resolution"), "world.resolution")
         elif "resolution" in block:
@@ -298,7 +299,7 @@ class _Parser:
             raise self.fail(resolution_field, f"{resolution_m:g} m cells over the {width_m:g} x {height_m:g} m world "
                                               f"make {cells:.3g} grid cells, more than {limits.MAX_GRID_CELLS:,} "
                                               "(sim.limits); coarsen map_resolution")
-        along = sensor.beams * math.ceil(sensor.range_m / resolution_m)
+        along = limits.scan_cells(sensor.beams, sensor.range_m, resolution_m)
         if along > limits.MAX_SCAN_CELLS:
             raise self.fail("scout.sensor", f"{sensor.beams} beams of {sensor.range_m:g} m at {resolution_m:g} m "
                                             f"cells cross {along:.3g} cells per scan, more than "
@@ -322,20 +323,25 @@ class _Parser:
         """Check that a start or goal lies on a free cell of the ground truth."""
         x, y = xy[0], xy[1]
         if not world.contains(x, y):
-            raise self.fail(field, f"position ({x!r}, {y!r}) m lies outside the map")
+            raise self.fail(field, f"position ({_short(x)}, {_short(y)}) m lies outside the map")
         row, col = world.cell_of(x, y)
         if world.obstacles[row, col]:
-            raise self.fail(field, f"position ({x!r}, {y!r}) m is on an obstacle cell (row {row}, col {col})")
+            raise self.fail(field, f"position ({_short(x)}, {_short(y)}) m is on an obstacle cell (row {row}, col {col})")
 
 
 def _kind(value: Any) -> str:
     return "nothing" if value is None else type(value).__name__
 
 
-def _short(value: Any, most: int = 80) -> str:
-    """``repr`` cut to ``most`` characters: an error line stays one line whatever the value holds."""
-    text = repr(value)
-    return text if len(text) <= most else f"{text[:most - 15]}... ({len(text)} characters)"
+_REPR = reprlib.Repr()                          # keyword arguments only from Python 3.12
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 6, 6, 6
+_REPR.maxstring, _REPR.maxother, _REPR.maxlong = 60, 60, 40
+
+
+def _short(value: Any) -> str:
+    """A bounded ``repr``: an error line stays one short line whatever the value holds (a YAML alias bomb, a
+    huge list), and building it costs no more than the few items it shows."""
+    return _REPR.repr(value)
 
 
 def _circumscribed_m(fp: FootprintSpec) -> float:
@@ -349,7 +355,7 @@ def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
     top = p.mapping(doc, "", _TOP_KEYS)
     name = p.required(top, "name", "name")
     if not isinstance(name, str) or not name:
-        raise p.fail("name", f"must be a non-empty string, got {name!r}")
+        raise p.fail("name", f"must be a non-empty string, got {_short(name)}")
 
     world = p.world(p.required(top, "world", "world"), base_dir)
     if top.get("map_resolution") is None:
@@ -415,21 +421,6 @@ def scenario_from_dict(d: dict, base_dir: Path, path_label: str) -> Scenario:
     return _build(d, base_dir, str(path_label), base_dir / path_label)
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """PyYAML's safe loader refusing collections nested deeper than ``limits.MAX_SCENARIO_NESTING``."""
-
-    def compose_node(self, parent, index):
-        self._depth = getattr(self, "_depth", 0) + 1
-        try:
-            if self._depth > limits.MAX_SCENARIO_NESTING:
-                mark = self.peek_event().start_mark
-                raise yaml.YAMLError(f"line {mark.line + 1}, column {mark.column + 1}: collections nested "
-                                     f"deeper than {limits.MAX_SCENARIO_NESTING} (sim.limits)")
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-
 def load_scenario(path) -> Scenario:
     """Load and validate a scenario YAML file; paths inside it are relative to the file.
 
@@ -449,7 +440,7 @@ def load_scenario(path) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(label, "<file>", f"cannot read: {getattr(exc, 'strerror', None) or exc}") from exc
     try:
-        doc = yaml.load(text, Loader=_BoundedLoader)
+        doc = yaml.load(text, Loader=BoundedLoader)
     except RecursionError as exc:
         raise ScenarioError(label, "<file>", "collections nested too deeply to read") from exc
     except yaml.YAMLError as exc:

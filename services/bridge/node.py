@@ -49,6 +49,11 @@ class BridgeNode:
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scout_goal, self._on_goal),
                       bus.subscribe(keys.status, self._on_status), bus.subscribe(keys.node_state, self._on_state)]
 
+    @property
+    def has_mission(self) -> bool:
+        """Whether this service runs a mission (the shell asks for one again while not)."""
+        return self.sim is not None
+
     def _on_mission(self, key: str, spec: MissionSpec) -> None:
         if self.sim is not None:
             log.info("mission already running; ignoring a repeated MissionSpec")
@@ -58,7 +63,7 @@ class BridgeNode:
             # worker-as-scout explores with the worker's body: the simulated robot is the worker
             body = scenario.worker_footprint if spec.method.startswith("worker-as-scout") else scenario.scout_footprint
             self.sim = SimpleSim(scenario, spec.scout_start_index, footprint=body)
-        except SimError as exc:
+        except (SimError, ArithmeticError) as exc:
             log.error("cannot start the simulator: %s", exc)
             return
         self.mission = spec.mission
@@ -104,8 +109,13 @@ class BridgeNode:
 
     def _on_status(self, key: str, status: MissionStatus) -> None:
         # a status before this bridge runs a mission is about one it never started (say a refused MissionSpec)
-        if self.sim is not None and status.state != "running":
-            self.finished = True
+        if self.sim is None or status.state == "running":
+            return
+        if status.state == "failed" and not self.started:
+            log.error("the mission was refused before it started: %s", status.error_msg)
+            self.sim = None                                  # ready for the next MissionSpec
+            return
+        self.finished = True
 
     def _publish_scan(self, ok: bool, err: str) -> None:
         angles, ranges = self.sim.scan_around() if self.seq == 0 else self.sim.scan()

@@ -59,13 +59,18 @@ class MapperNode:
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
                       bus.declare_queryable(keys.map_snapshot, self.snapshot)]
 
+    @property
+    def has_mission(self) -> bool:
+        """Whether this service runs a mission (the shell asks for one again while not)."""
+        return self.grid is not None
+
     def _on_mission(self, key: str, spec: MissionSpec) -> None:
         if self.grid is not None:
             return
         try:
             scenario = scenario_of(spec)
             self.spec = map_grid(scenario)
-        except SimError as exc:
+        except (SimError, ArithmeticError) as exc:
             log.error("cannot read the mission: %s", exc)
             return
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)

@@ -52,6 +52,11 @@ class PlannerNode:
                       bus.subscribe(keys.worker_components, self._on_components)]
 
     # -- inputs ------------------------------------------------------------------------------------------------
+    @property
+    def has_mission(self) -> bool:
+        """Whether this service runs a mission (the shell asks for one again while not)."""
+        return self.planner is not None
+
     def _on_mission(self, key: str, spec: MissionSpec) -> None:
         if self.planner is not None:
             return
@@ -63,7 +68,7 @@ class PlannerNode:
             self.planner = ScoutPlanner(map_grid(sc), models.scout, sensor_model(sc), models.worker,
                                         sc.worker_start[:2], sc.goals, sc.scout_start(spec.scout_start_index),
                                         config, policy, seed=spec.seed, explore_all=spec.method == "full")
-        except (SimError, ReconError, ValueError) as exc:
+        except (SimError, ReconError, ValueError, ArithmeticError) as exc:
             # the mission is refused, not the planner: it reports why and stays ready for the next MissionSpec
             log.error("refusing the mission: %s", exc)
             self._publish_status("failed", "planner_failed", PLANNER_FAILED, f"cannot start the planner: {exc}")

@@ -28,6 +28,11 @@ class ValidatorNode:
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.map_patch, self._on_patch),
                       bus.subscribe(keys.scout_graph, self._on_graph)]
 
+    @property
+    def has_mission(self) -> bool:
+        """Whether this service runs a mission (the shell asks for one again while not)."""
+        return self.validator is not None
+
     def _on_mission(self, key: str, spec: MissionSpec) -> None:
         if self.validator is not None:
             return
@@ -38,7 +43,7 @@ class ValidatorNode:
                                              heading_bins=sc.planner.heading_bins,
                                              attach_radius_m=3.0 * sc.planner.candidate_spacing_m,
                                              bridge_radius_m=bridge_radius_m(sc))
-        except (SimError, ReconError, ValueError) as exc:
+        except (SimError, ReconError, ValueError, ArithmeticError) as exc:
             log.error("cannot start the validator: %s", exc)
             return
         self.mirror = MapMirror(self.bus, self.keys, self.validator.apply_patch)
@@ -60,7 +65,12 @@ class ValidatorNode:
                 self.bus.publish(self.keys.worker_route if isinstance(msg, RouteStatus)
                                  else self.keys.worker_components, msg)
             return
+        repeated = self._pending is not None and self._pending.seq == graph.seq
         self._pending = graph
+        if repeated and self.mirror.version < graph.map_version:
+            # asked again while still waiting for the map the planner decided on: the patches we wait for
+            # were lost (a link cut), and in lock-step no later patch would reveal the gap
+            self.mirror.catch_up(graph.map_version)
         self._serve()
 
     def _serve(self) -> None:

@@ -96,4 +96,6 @@ def test_port_taken_and_with_free_port():
         assert port_taken(free)
     assert not port_taken(free)                               # closed again (SO_REUSEADDR: TIME_WAIT is free)
     assert with_free_port("tcp/127.0.0.1:7447") == "tcp/127.0.0.1:7447"
+    kept = with_free_port("tcp/127.0.0.1:0#iface=lo")
+    assert kept.startswith("tcp/127.0.0.1:") and kept.endswith("#iface=lo") and ":0#" not in kept
     assert not port_taken("udp/127.0.0.1:7447")               # only tcp endpoints are checked

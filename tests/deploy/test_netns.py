@@ -29,6 +29,23 @@ ROUTER_PORT = 7447                      # base.yaml's default listen port; free 
 STOP_TIMEOUT_S = 10.0                   # the launcher's grace: 5 s for the services, 5 s for the router
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
+# Runs inside a namespace: exit 0 once the mission's planner has reported an iteration.
+STATUS_SCRIPT = """
+import sys, time, zenoh
+from protocol.keys import MissionKeys
+from protocol.session import make_config
+from protocol.zenoh_bus import ZenohBus
+with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
+    bus = ZenohBus(session)
+    seen = []
+    bus.subscribe(MissionKeys("default").status, lambda key, msg: seen.append(msg.seq))
+    deadline = time.monotonic() + 30.0
+    while not any(seq >= 2 for seq in seen) and time.monotonic() < deadline:
+        bus.spin_once(0.05)
+    bus.close()
+    sys.exit(0 if seen else 1)
+"""
+
 # Runs inside a namespace: print the liveliness tokens of the mission, one per line.
 ALIVE_SCRIPT = """
 import sys, zenoh
@@ -232,7 +249,10 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
             pair.exec(pair.base, *cli, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
                       "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "120"),
             cwd=ROOT, env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        time.sleep(1.0)                                   # the mission is under way
+        under_way = subprocess.run(pair.exec(pair.base, sys.executable, "-c", STATUS_SCRIPT,
+                                             f"tcp/127.0.0.1:{ROUTER_PORT}"),
+                                   cwd=ROOT, env=env, capture_output=True, text=True, timeout=40)
+        assert under_way.returncode == 0, under_way.stderr[-2000:]      # iteration 2 reported: mid-mission
         assert operator.poll() is None, "the mission ended before the cut"
         _ip("-n", pair.robot, "link", "set", pair.robot_dev, "down")
         time.sleep(20.0)

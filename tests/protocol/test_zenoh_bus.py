@@ -14,7 +14,7 @@ import zenoh
 from protocol.codec import ENCODING, encode
 from protocol.errors import BusClosedError, KeyExprError
 from protocol.keys import MissionKeys
-from protocol.messages import MapPatch, MissionSpec, ScoutGoal
+from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutGoal
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, make_config
 from protocol.zenoh_bus import ZenohBus
 from protocol.session import free_tcp_endpoint
@@ -179,12 +179,35 @@ def test_queryable_answered_by_remote_spin(pair):
     assert calls == [spinner.ident]  # the handler ran on a's spinning thread
 
 
+def _spec() -> MissionSpec:
+    return MissionSpec(mission="zt", stamp_ns=STAMP_NS, seed=3, method="nbv", scout_start_index=0,
+                       scenario={"name": "corridor"})
+
+
+def _snapshot(mission: str = "zt") -> MapSnapshot:
+    return MapSnapshot(mission=mission, stamp_ns=STAMP_NS, version=4, cells=np.zeros((2, 3), np.int8),
+                       resolution_m=0.2, origin_xy_m=(0.0, 0.0))
+
+
 def test_get_answers_own_queryable_without_spinning(pair):
     a, _ = pair
-    a.declare_queryable(K.map_snapshot, lambda: goal(5))
+    a.declare_queryable(K.map_snapshot, _snapshot)
     started = time.monotonic()
-    assert a.get(K.map_snapshot, timeout_s=2.0) == goal(5)
+    assert a.get(K.map_snapshot, timeout_s=2.0) == _snapshot()
     assert time.monotonic() - started < 1.0
+
+
+def test_a_reply_of_another_type_or_mission_is_dropped(pair):
+    """Replies are checked as samples are: the type their key carries, the mission their key names."""
+    a, _ = pair                                                          # own queryables: answered at once
+    a.declare_queryable(K.map_snapshot, lambda: goal(5))
+    assert a.get(K.map_snapshot, timeout_s=1.0) is None
+    a.declare_queryable(K.mission, lambda: _snapshot())
+    assert a.get(K.mission, timeout_s=1.0) is None
+    c = MissionKeys("other")
+    a.declare_queryable(c.map_snapshot, lambda: _snapshot("zt"))      # a snapshot of mission zt on other's key
+    assert a.get(c.map_snapshot, timeout_s=1.0) is None
+    assert a.stats.dropped == {K.map_snapshot: 1, K.mission: 1, c.map_snapshot: 1}
 
 
 def test_get_without_reply_returns_none(pair):
@@ -200,9 +223,9 @@ def test_samples_received_during_get_are_kept_for_spin(pair):
     a, b = pair
     got = []
     a.subscribe(K.scout_goal, lambda key, msg: got.append(msg))
-    a.declare_queryable(K.mission, lambda: goal(9))
+    a.declare_queryable(K.mission, _spec)
     a.publish(K.scout_goal, goal(1))  # local delivery, queued before the query
-    assert a.get(K.mission, timeout_s=2.0) == goal(9)
+    assert a.get(K.mission, timeout_s=2.0) == _spec()
     assert got == []
     spin_until(a, lambda: got == [goal(1)])
 
@@ -217,12 +240,12 @@ def test_get_from_a_callback_keeps_delivery_order(pair):
             replies.append(a.get(K.mission, timeout_s=2.0))
 
     a.subscribe(K.scout_goal, on_goal)
-    a.declare_queryable(K.mission, lambda: goal(9))
+    a.declare_queryable(K.mission, _spec)
     for seq in range(4):
         a.publish(K.scout_goal, goal(seq))
     spin_until(a, lambda: len(got) == 4)
     assert got == [0, 1, 2, 3]
-    assert replies == [goal(9)]
+    assert replies == [_spec()]
 
 
 def test_liveliness_token_visible_to_other_session(pair):

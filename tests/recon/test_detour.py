@@ -110,29 +110,39 @@ def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
     assert calls[-1] == math.inf
 
 
-def test_a_band_kept_up_to_date_equals_one_computed_afresh():
-    """Cells closing one batch at a time (the incremental weights, the kept band, the search limits) give the
-    same corridor and length as a new instance on the final cells, on random maps with walls appearing."""
+@pytest.mark.parametrize("radius", [0.6, 1.5])       # coarse blocks of 1 and 4 cells
+def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
+    """Cells closing one batch at a time (the incremental weights over the changed window, the kept band, the
+    search limits and their doubling) give the same corridor and length as a new instance on the final cells,
+    on random maps with walls appearing, some of which cut the map in two (no path)."""
     rng = np.random.default_rng(7)
+    assert (block_cells(SPEC, radius, 65536) > 1) == (radius > 1)
+    no_path = 0
     for trial in range(6):
         grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
-        regions = PossibleRegions(SPEC, 0.6)
-        kept = DetourBands(SPEC, 0.6)
+        regions = PossibleRegions(SPEC, radius)
+        kept = DetourBands(SPEC, radius)
         a, b = rng.uniform(1, 19, size=(3, 2)), rng.uniform(1, 19, size=(2, 2))
         for step in range(8):
             r0, c0 = rng.integers(0, 100, size=2)
             horizontal = rng.random() < 0.5
             length = int(rng.integers(10, 60))
+            if rng.random() < 0.25:                                    # a wall across the whole map
+                length, r0, c0 = 100, (0 if not horizontal else r0), (0 if horizontal else c0)
             rr = np.full(length, r0) if horizontal else np.clip(r0 + np.arange(length), 0, 99)
             cc = np.clip(c0 + np.arange(length), 0, 99) if horizontal else np.full(length, c0)
             grid[rr, cc] = OCCUPIED
             regions.close(SPEC.flat(rr, cc))
-            got = kept.band(regions, a, b, 0.6, grid)
-            afresh = DetourBands(SPEC, 0.6)
-            fresh = afresh.band(regions, a, b, 0.6, grid)
+            if rng.random() < 0.3:                                     # versions skipped between calls
+                continue
+            got = kept.band(regions, a, b, radius, grid)
+            afresh = DetourBands(SPEC, radius)
+            fresh = afresh.band(regions, a, b, radius, grid)
+            no_path += fresh[1] == math.inf
             assert np.array_equal(kept._graph.data, afresh._graph.data)      # the weights, edge for edge
             assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
             assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
+    assert no_path > 0                                                 # the no-path case was met
 
 
 def test_the_corridor_does_not_reach_across_a_wall_it_runs_beside():

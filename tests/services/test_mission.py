@@ -172,6 +172,8 @@ def test_published_worker_components_are_sorted_and_consistent(scenario_path):
     (lambda d: d.update(goals=[[1000.0, 5.0]]), "goals[0]: position (1000.0, 5.0) m lies outside the map"),
     (lambda d: d.update(map_resolution=1e-4), "map_resolution: 0.0001 m cells"),
     (lambda d: d["planner"].update(heading_bins=100_000_000), "planner.heading_bins: must be <= 720"),
+    ("nope", "method: unknown method 'nope'"),                  # once refused by the planner alone
+    (7, "start index 7 is out of range"),                       # once refused by the bridge and planner only
 ])
 def test_a_refused_mission_is_reported_and_the_services_stay_ready_for_the_next(edit, reason, scenario_path):
     """A MissionSpec that cannot run is reported on mission/status (failed, with the reason); every service
@@ -192,11 +194,16 @@ def test_a_refused_mission_is_reported_and_the_services_stay_ready_for_the_next(
     bus = InProcessBus()
     for node in (BridgeNode, MapperNode, PlannerNode, ValidatorNode):
         node(bus, keys)                                  # each lives on through its subscriptions
-    doc = scenario.to_dict()
-    edit(doc)
+    doc, method, start = scenario.to_dict(), "ours", 0
+    if isinstance(edit, str):
+        method = edit
+    elif isinstance(edit, int):
+        start = edit
+    else:
+        edit(doc)
     refused = MissionCollector(bus, keys)
-    bus.publish(keys.mission, MissionSpec(mission=keys.name, stamp_ns=1, seed=0, method="ours", scout_start_index=0,
-                                          scenario=doc))
+    bus.publish(keys.mission, MissionSpec(mission=keys.name, stamp_ns=1, seed=0, method=method,
+                                          scout_start_index=start, scenario=doc))
     bus.spin(10_000)
     assert refused.failed and reason in refused.failed
     assert refused.status.state == "failed" and refused.status.reason == "planner_failed"

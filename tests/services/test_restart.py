@@ -126,3 +126,30 @@ def test_a_lost_answer_is_sent_again_unchanged_without_a_new_build(scenario_path
     got = collector.result(scenario, "ours", 0, 0.0)
     for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
         assert got[field] == ref[field], field
+
+
+def test_a_map_patch_lost_to_the_validator_is_made_good_from_the_snapshot_when_asked_again(scenario_path):
+    """In lock-step no later patch reveals the gap of a lost one: the validator waits for a map version that is
+    not coming, until the planner asks again and it catches up from the mapper's snapshot."""
+    scenario = load_scenario(scenario_path("single_passage"))
+    spec, bus, planner, validator, collector = _nodes(scenario)
+    real, lost = validator._on_patch, []
+
+    def loses_one_patch(key, patch):
+        if patch.seq == 9 and not lost:                                 # mid-mission, in Phase 2
+            lost.append(patch.version)
+            return
+        real(key, patch)
+
+    validator._subs[1].target = loses_one_patch
+    bus.publish(KEYS.mission, spec)
+    bus.spin(2_000_000)
+    assert lost and planner.waiting_components and not collector.done
+    assert validator.mirror.version == lost[0] - 1                      # still waiting for it
+    _overdue(planner)
+    bus.spin(2_000_000)
+    assert collector.done
+    ref = run_mission(scenario, seed=0).result
+    got = collector.result(scenario, "ours", 0, 0.0)
+    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
+        assert got[field] == ref[field], field
