@@ -4,8 +4,9 @@ A payload larger than :data:`MAX_PAYLOAD_BYTES` is refused before msgpack reads 
 refuses a string of more than 4 x :data:`MAX_STRING_CHARS` bytes (UTF-8) before allocating it, and decoding
 stops once the payload has built more than :data:`MAX_CONTAINER_ITEMS` list and map entries (a payload of
 empty lists would otherwise cost some 70 bytes of memory per byte). The message fields then check
-:data:`MAX_STRING_CHARS` itself, also when a message is built in process. What a scenario may ask the services to allocate is bounded by
-:mod:`sim.limits`, which the services apply to ``MissionSpec.scenario`` exactly as to a scenario file.
+:data:`MAX_STRING_CHARS` itself, also when a message is built in process. What a scenario may ask the
+services to allocate is bounded by :mod:`sim.limits`, which the services apply to ``MissionSpec.scenario``
+exactly as to a scenario file.
 """
 
 from __future__ import annotations

@@ -309,8 +309,8 @@ class _Parser:
             masks = limits.footprint_mask_cells(_circumscribed_m(fp), resolution_m, bins)
             # a worker-as-scout run explores with the worker's body, and every turn uses the circumscribed disk
             if masks > limits.MAX_FOOTPRINT_MASK_CELLS:
-                raise self.fail(field, f"a circumscribed radius of {_circumscribed_m(fp):g} m, {bins} heading bin(s) and "
-                                       f"{resolution_m:g} m "
+                raise self.fail(field, f"a circumscribed radius of {_circumscribed_m(fp):g} m, {bins} heading "
+                                       f"bin(s) and {resolution_m:g} m "
                                        f"cells makes {masks:.3g} mask cells, more than "
                                        f"{limits.MAX_FOOTPRINT_MASK_CELLS:,} (sim.limits); coarsen map_resolution "
                                        "or use fewer planner.heading_bins")
@@ -326,7 +326,8 @@ class _Parser:
             raise self.fail(field, f"position ({_short(x)}, {_short(y)}) m lies outside the map")
         row, col = world.cell_of(x, y)
         if world.obstacles[row, col]:
-            raise self.fail(field, f"position ({_short(x)}, {_short(y)}) m is on an obstacle cell (row {row}, col {col})")
+            raise self.fail(field, f"position ({_short(x)}, {_short(y)}) m is on an obstacle cell "
+                                   f"(row {row}, col {col})")
 
 
 def _kind(value: Any) -> str:
