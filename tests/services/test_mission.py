@@ -214,3 +214,22 @@ def test_a_refused_mission_is_reported_and_the_services_stay_ready_for_the_next(
     got = collector.result(scenario, "ours", 0, 0.0)
     for field in ("status", "scout_distance_m", "iterations", "route", "termination", "scout_path"):
         assert got[field] == expected[field], field
+
+
+def test_cli_scenario_with_a_yaml_alias_bomb_exits_2_at_once(tmp_path, scenario_path, capsys):
+    """goals[0] holds anchors a0..a9, each repeating the one before nine times: 9^9 pairs if anything expanded
+    it (the error message once did, and ran out of memory). The one-line error shows a bounded repr."""
+    import time
+
+    import yaml
+    doc = yaml.safe_load(scenario_path("single_passage").read_text())
+    doc["world"]["map"] = str(scenario_path("single_passage").with_name("single_passage_map.yaml"))
+    doc.pop("goals")
+    anchors = ["&a0 [1.0, 2.0]"] + [f"&a{i} [{', '.join([f'*a{i - 1}'] * 9)}]" for i in range(1, 10)]
+    bad = tmp_path / "bomb.yaml"
+    bad.write_text(yaml.safe_dump(doc) + f"goals: [[{', '.join(anchors)}]]\n")
+    t0 = time.monotonic()
+    assert main(["mission", str(bad), "--quiet"]) == 2
+    assert time.monotonic() - t0 < 10.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "goals[0]: must be 2 numbers [x, y]" in err[0] and len(err[0]) < 400, err
