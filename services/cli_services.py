@@ -32,8 +32,8 @@ class MissionTimeout(RuntimeError):
 
 
 class MissionStalled(MissionTimeout):
-    """The mission made no progress (no planner status, no validator answer) for the allowed time: ``missing`` names the
-    services whose liveliness tokens are gone, ``iteration`` is the last one reported (-1: none)."""
+    """The mission made no progress (no planner status, no validator answer) for the allowed time: ``missing``
+    names the services whose liveliness tokens are gone, ``iteration`` is the last one reported (-1: none)."""
 
     def __init__(self, stall_s: float, missing: list[str], iteration: int):
         self.stall_s, self.missing, self.iteration = stall_s, missing, iteration
@@ -78,7 +78,8 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
     Waits up to ``wait_s`` seconds for the liveliness tokens of ``services``, then publishes the
     MissionSpec and spins until the planner reports the end and the validator the final route, or
     ``timeout_s`` seconds pass, or ``stall_s`` seconds pass without a status from the planner (it reports
-    every iteration) or an answer from the validator. Returns the result JSON object (``MissionCollector.result``).
+    every iteration) or an answer from the validator. Returns the result JSON object
+    (``MissionCollector.result``).
 
     Raises
     ------

@@ -23,7 +23,7 @@ class ValidatorNode:
         self.validator: WorkerValidator | None = None
         self.mirror: MapMirror | None = None
         self._pending: ScoutGraph | None = None
-        self._answered: tuple[tuple, list] | None = None   # the last request (seq, map version, kind) and answer
+        self._answered: tuple[tuple, list] | None = None   # last request (seq, map version, kind), (key, answer)s
         self.lifecycle = Lifecycle(bus, keys, "validator")
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.map_patch, self._on_patch),
                       bus.subscribe(keys.scout_graph, self._on_graph)]
@@ -61,9 +61,8 @@ class ValidatorNode:
         if last is not None and last[0] == (graph.seq, graph.map_version, graph.request):
             # the planner asks again (its request or our answer was lost): the same answer, not a new build,
             # whose bridge budget could join more components than the first one did
-            for msg in last[1]:
-                self.bus.publish(self.keys.worker_route if isinstance(msg, RouteStatus)
-                                 else self.keys.worker_components, msg)
+            for key, msg in last[1]:
+                self.bus.publish(key, msg)
             return
         repeated = self._pending is not None and self._pending.seq == graph.seq
         self._pending = graph
@@ -96,7 +95,7 @@ class ValidatorNode:
             labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,
             bridges=wg.bridges, all_connected=wg.all_goals_connected())
         self.bus.publish(self.keys.worker_components, components)
-        answer = [components]
+        answer = [(self.keys.worker_components, components)]
         final = graph.request == "final"
         if final or wg.all_goals_connected():
             r = v.route(wg)
@@ -106,5 +105,5 @@ class ValidatorNode:
                 route_length_m=r.route_length_m, goal_indices_on_route=np.array(r.goal_indices_on_route, np.int64),
                 unresolved=np.array(r.unresolved, dtype=np.int64).reshape(-1, 2), final=final)
             self.bus.publish(self.keys.worker_route, status)
-            answer.append(status)
+            answer.append((self.keys.worker_route, status))
         self._answered = ((graph.seq, graph.map_version, graph.request), answer)

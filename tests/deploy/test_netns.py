@@ -148,6 +148,16 @@ def netns_pair():
         _teardown(pair, veth_base)
 
 
+ENV = dict(os.environ, PYTHONUNBUFFERED="1")
+CLI = [sys.executable, "-m", "services.cli"]
+
+
+def _launch(pair: NetnsPair, ns: str, *argv: str) -> subprocess.Popen:
+    """``scoutworker launch ARGV`` inside namespace ``ns``, its output piped."""
+    return subprocess.Popen(pair.exec(ns, *CLI, "launch", *argv), cwd=ROOT, env=ENV, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
 def _stop(proc: subprocess.Popen) -> str:
     """SIGINT a launcher, wait for it, return its output."""
     if proc.poll() is None:
@@ -165,28 +175,22 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
     path = SCENARIO
     expected = run_mission(load_scenario(path), method="ours", seed=0).result
     base_endpoint = f"tcp/{pair.base_ip}:{ROUTER_PORT}"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    cli = [sys.executable, "-m", "services.cli"]
     recording, result = tmp_path / "session.mcap", tmp_path / "out.json"
 
-    def launch(ns: str, *argv: str) -> subprocess.Popen:
-        return subprocess.Popen(pair.exec(ns, *cli, "launch", *argv), cwd=ROOT, env=env, text=True,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-
     # The base uses base.yaml's defaults (router on tcp/0.0.0.0:7447); the robot is told where the base is.
-    base = launch(pair.base, str(DEPLOY / "base.yaml"), "--record", str(recording))
-    robot = launch(pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
+    base = _launch(pair, pair.base, str(DEPLOY / "base.yaml"), "--record", str(recording))
+    robot = _launch(pair, pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
     base_out = robot_out = ""
     try:
         operator = subprocess.run(
             # The base's own config: a client of the local router, waiting for it to come up.
-            pair.exec(pair.base, *cli, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
+            pair.exec(pair.base, *CLI, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
                       "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "30"),
-            cwd=ROOT, env=env, capture_output=True, text=True, timeout=50)
+            cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=50)
         # While everything still runs: which namespace holds which service, and which tokens are alive.
         base_modules, robot_modules = _modules_in(pair.base), _modules_in(pair.robot)
         alive = subprocess.run(pair.exec(pair.robot, sys.executable, "-c", ALIVE_SCRIPT, base_endpoint),
-                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=10)
+                               cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=10)
     finally:
         robot_out, base_out = _stop(robot), _stop(base)
     logs = f"--- operator\n{operator.stderr[-2000:]}\n--- base\n{base_out[-3000:]}\n--- robot\n{robot_out[-3000:]}"
@@ -212,12 +216,12 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
         assert f"[{service}] " in robot_out
 
 
-def _wait_alive(pair: NetnsPair, endpoint: str, env: dict, services: tuple[str, ...], timeout_s: float) -> None:
+def _wait_alive(pair: NetnsPair, endpoint: str, services: tuple[str, ...], timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     want = [f"sw/default/alive/{s}" for s in services]
     while time.monotonic() < deadline:
         alive = subprocess.run(pair.exec(pair.base, sys.executable, "-c", ALIVE_SCRIPT, endpoint),
-                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=10)
+                               cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=10)
         if sorted(alive.stdout.split()) == want:
             return
         time.sleep(0.5)
@@ -232,26 +236,20 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
     path = ROOT / "sim" / "scenarios" / "double_passage.yaml"
     expected = run_mission(load_scenario(path), method="ours", seed=0).result
     base_endpoint = f"tcp/{pair.base_ip}:{ROUTER_PORT}"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    cli = [sys.executable, "-m", "services.cli"]
     result = tmp_path / "out.json"
 
-    def launch(ns: str, *argv: str) -> subprocess.Popen:
-        return subprocess.Popen(pair.exec(ns, *cli, "launch", *argv), cwd=ROOT, env=env, text=True,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-
-    base = launch(pair.base, str(DEPLOY / "base.yaml"))
-    robot = launch(pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
+    base = _launch(pair, pair.base, str(DEPLOY / "base.yaml"))
+    robot = _launch(pair, pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
     base_out = robot_out = ""
     try:
-        _wait_alive(pair, f"tcp/127.0.0.1:{ROUTER_PORT}", env, ("bridge", "mapper", "planner", "validator"), 30.0)
+        _wait_alive(pair, f"tcp/127.0.0.1:{ROUTER_PORT}", ("bridge", "mapper", "planner", "validator"), 30.0)
         operator = subprocess.Popen(
-            pair.exec(pair.base, *cli, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
+            pair.exec(pair.base, *CLI, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
                       "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "120"),
-            cwd=ROOT, env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            cwd=ROOT, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         under_way = subprocess.run(pair.exec(pair.base, sys.executable, "-c", STATUS_SCRIPT,
                                              f"tcp/127.0.0.1:{ROUTER_PORT}"),
-                                   cwd=ROOT, env=env, capture_output=True, text=True, timeout=40)
+                                   cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=40)
         assert under_way.returncode == 0, under_way.stderr[-2000:]      # iteration 2 reported: mid-mission
         assert operator.poll() is None, "the mission ended before the cut"
         _ip("-n", pair.robot, "link", "set", pair.robot_dev, "down")

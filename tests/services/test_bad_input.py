@@ -66,38 +66,45 @@ def test_garbage_payloads_decode_to_the_documented_reasons():
         assert str(err.value) == reason
 
 
-def test_garbage_on_every_key_during_a_mission_is_dropped_and_the_mission_completes(scenario_path):
-    scenario = load_scenario(scenario_path("single_passage"))
-    expected = run_mission(scenario, method="ours", seed=0).result
+def _mission_with(payloads: dict[str, list[bytes]], scenario, timeout_s: float = 60.0):
+    """Run the mission over Zenoh (deploy/local.yaml) and, at its first MissionStatus, put ``payloads`` on their
+    keys in order. Returns (result, the services' logs, the operator's dropped counts, payloads sent)."""
     endpoint = free_endpoint()
     out = io.StringIO()
     launcher = Launcher(load_manifest(DEPLOY_LOCAL), endpoint=endpoint, mission=MISSION, output=out)
-    sent: list[str] = []
+    sent = []
     with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
         publishers = {key: session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
                                                      reliability=zenoh.Reliability.RELIABLE)
-                      for key in KEYS.typed()}
+                      for key in payloads}
         bus = ZenohBus(session)
 
         def inject(status) -> None:                    # on the first MissionStatus: mid-mission
             if sent:
                 return
             for key, publisher in publishers.items():
-                start = KINDS.index(FIRST_KIND[key])
-                for kind in KINDS[start:] + KINDS[:start]:
-                    publisher.put(GARBAGE[kind][0])
+                for payload in payloads[key]:
+                    publisher.put(payload)
                     sent.append(key)
 
         try:
             result = run_zenoh_mission(bus, scenario, mission=MISSION, on_status=inject, wait_s=20.0,
-                                       timeout_s=60.0)
+                                       timeout_s=timeout_s)
         finally:
             bus.close()
             for publisher in publishers.values():
                 publisher.undeclare()
-        operator_dropped = dict(bus.stats.dropped)
-    logs = out.getvalue()
-    assert len(sent) == 4 * len(KEYS.typed())
+    return result, out.getvalue(), dict(bus.stats.dropped), len(sent)
+
+
+def test_garbage_on_every_key_during_a_mission_is_dropped_and_the_mission_completes(scenario_path):
+    scenario = load_scenario(scenario_path("single_passage"))
+    expected = run_mission(scenario, method="ours", seed=0).result
+    rotated = {key: KINDS[KINDS.index(FIRST_KIND[key]):] + KINDS[:KINDS.index(FIRST_KIND[key])]
+               for key in KEYS.typed()}
+    result, logs, operator_dropped, sent = _mission_with(
+        {key: [GARBAGE[kind][0] for kind in kinds] for key, kinds in rotated.items()}, scenario)
+    assert sent == 4 * len(KEYS.typed())
     result.pop("timing_ms")
     expected.pop("timing_ms")
     assert result == expected, logs[-3000:]
@@ -187,35 +194,10 @@ def test_a_flood_of_random_messages_on_every_key_leaves_the_result_unchanged(sce
     from protocol.keys import message_type_for
     scenario = load_scenario(scenario_path("single_passage"))
     expected = run_mission(scenario, method="ours", seed=0).result
-    endpoint = free_endpoint()
-    out = io.StringIO()
-    launcher = Launcher(load_manifest(DEPLOY_LOCAL), endpoint=endpoint, mission=MISSION, output=out)
     rng = np.random.default_rng(11)
     floods = {key: _flood(rng, message_type_for(key).TYPE, FLOOD_PER_KEY) for key in KEYS.typed()}
-    sent = []
-    with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
-        publishers = {key: session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
-                                                     reliability=zenoh.Reliability.RELIABLE)
-                      for key in KEYS.typed()}
-        bus = ZenohBus(session)
-
-        def inject(status) -> None:
-            if sent:
-                return
-            for key, publisher in publishers.items():
-                for payload in floods[key]:
-                    publisher.put(payload)
-                sent.append(key)
-
-        try:
-            result = run_zenoh_mission(bus, scenario, mission=MISSION, on_status=inject, wait_s=20.0,
-                                       timeout_s=120.0)
-        finally:
-            bus.close()
-            for publisher in publishers.values():
-                publisher.undeclare()
-    logs = out.getvalue()
-    assert len(sent) == len(KEYS.typed())
+    result, logs, _, sent = _mission_with(floods, scenario, timeout_s=120.0)
+    assert sent == FLOOD_PER_KEY * len(KEYS.typed())
     result.pop("timing_ms")
     expected.pop("timing_ms")
     assert result == expected, logs[-3000:]

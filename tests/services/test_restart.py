@@ -21,6 +21,29 @@ def _kill(node: ValidatorNode) -> None:
         sub.undeclare()
 
 
+def _assert_as_uninterrupted(collector: MissionCollector, scenario) -> None:
+    """The mission's result equals that of the same mission never interrupted."""
+    ref = run_mission(scenario, seed=0).result
+    got = collector.result(scenario, "ours", 0, 0.0)
+    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
+        assert got[field] == ref[field], field
+
+
+def _lose_first(subscription, matches) -> list:
+    """The first message ``matches(msg)`` accepts never reaches the subscriber (lost on the wire); returns the
+    list that then holds it."""
+    real, lost = subscription.target, []
+
+    def target(key, msg):
+        if not lost and matches(msg):
+            lost.append(msg)
+            return
+        real(key, msg)
+
+    subscription.target = target
+    return lost
+
+
 def test_a_validator_restarted_while_the_planner_waits_for_components_answers_it(scenario_path):
     scenario = load_scenario(scenario_path("single_passage"))
     spec = mission_spec(scenario, KEYS, method="ours", seed=0, start_index=0)
@@ -48,10 +71,7 @@ def test_a_validator_restarted_while_the_planner_waits_for_components_answers_it
     assert catch_up(bus, KEYS, second, timeout_s=0.1)                  # mission by query, then active
     bus.spin(2_000_000)
     assert collector.done and second.mirror.version == mapper.version
-    ref = run_mission(scenario, seed=0).result                         # the same mission, never interrupted
-    got = collector.result(scenario, "ours", 0, 0.0)
-    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
-        assert got[field] == ref[field], field
+    _assert_as_uninterrupted(collector, scenario)
 
 
 def _nodes(scenario):
@@ -74,15 +94,7 @@ def test_a_lost_components_request_is_asked_again_and_the_mission_ends_as_uninte
     """A request lost on the way (a link cut longer than Zenoh's lease) used to stall the mission for good."""
     scenario = load_scenario(scenario_path("single_passage"))
     spec, bus, planner, validator, collector = _nodes(scenario)
-    real, lost = validator._on_graph, []
-
-    def loses_the_first_request(key, graph):
-        if graph.request == "components" and not lost:
-            lost.append(graph.seq)
-            return
-        real(key, graph)
-
-    validator._subs[2].target = loses_the_first_request
+    lost = _lose_first(validator._subs[2], lambda graph: graph.request == "components")
     bus.publish(KEYS.mission, spec)
     bus.spin(100_000)
     assert lost and planner.waiting_components and not collector.done
@@ -91,24 +103,13 @@ def test_a_lost_components_request_is_asked_again_and_the_mission_ends_as_uninte
     _overdue(planner)
     bus.spin(2_000_000)
     assert collector.done
-    ref = run_mission(scenario, seed=0).result
-    got = collector.result(scenario, "ours", 0, 0.0)
-    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
-        assert got[field] == ref[field], field
+    _assert_as_uninterrupted(collector, scenario)
 
 
 def test_a_lost_answer_is_sent_again_unchanged_without_a_new_build(scenario_path):
     scenario = load_scenario(scenario_path("single_passage"))
     spec, bus, planner, validator, collector = _nodes(scenario)
-    real, lost = planner._on_components, []
-
-    def loses_the_first_answer(key, comp):
-        if not lost:
-            lost.append(comp)
-            return
-        real(key, comp)
-
-    planner._subs[3].target = loses_the_first_answer
+    lost = _lose_first(planner._subs[3], lambda comp: True)
     bus.publish(KEYS.mission, spec)
     bus.spin(100_000)
     assert lost and planner.waiting_components
@@ -122,10 +123,7 @@ def test_a_lost_answer_is_sent_again_unchanged_without_a_new_build(scenario_path
     assert planner.seq > lost[0].seq or planner.done                    # and the mission moved on
     bus.spin(2_000_000)
     assert collector.done
-    ref = run_mission(scenario, seed=0).result
-    got = collector.result(scenario, "ours", 0, 0.0)
-    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
-        assert got[field] == ref[field], field
+    _assert_as_uninterrupted(collector, scenario)
 
 
 def test_a_map_patch_lost_to_the_validator_is_made_good_from_the_snapshot_when_asked_again(scenario_path):
@@ -133,23 +131,12 @@ def test_a_map_patch_lost_to_the_validator_is_made_good_from_the_snapshot_when_a
     not coming, until the planner asks again and it catches up from the mapper's snapshot."""
     scenario = load_scenario(scenario_path("single_passage"))
     spec, bus, planner, validator, collector = _nodes(scenario)
-    real, lost = validator._on_patch, []
-
-    def loses_one_patch(key, patch):
-        if patch.seq == 9 and not lost:                                 # mid-mission, in Phase 2
-            lost.append(patch.version)
-            return
-        real(key, patch)
-
-    validator._subs[1].target = loses_one_patch
+    lost = _lose_first(validator._subs[1], lambda patch: patch.seq == 9)      # mid-mission, in Phase 2
     bus.publish(KEYS.mission, spec)
     bus.spin(2_000_000)
     assert lost and planner.waiting_components and not collector.done
-    assert validator.mirror.version == lost[0] - 1                      # still waiting for it
+    assert validator.mirror.version == lost[0].version - 1              # still waiting for it
     _overdue(planner)
     bus.spin(2_000_000)
     assert collector.done
-    ref = run_mission(scenario, seed=0).result
-    got = collector.result(scenario, "ours", 0, 0.0)
-    for field in ("status", "scout_distance_m", "iterations", "route_length_m", "route"):
-        assert got[field] == ref[field], field
+    _assert_as_uninterrupted(collector, scenario)
