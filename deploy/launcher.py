@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import IO, Sequence
 
 from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
@@ -29,6 +32,8 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 STOP_GRACE_S = 5.0
 #: How long the router may take to accept connections [s].
 ROUTER_READY_S = 10.0
+#: The services that journal what they are handed and resume from it when respawned (services/shell.py).
+JOURNALED = ("bridge", "mapper", "planner", "validator")
 
 
 class LaunchError(RuntimeError):
@@ -158,14 +163,19 @@ class Launcher:
         MCAP output of the recorder; None leaves out processes marked ``optional``.
     hosts
         Host groups to start (default: all of the manifest).
+    state_dir
+        Where the mission services journal what they are handed (``--state-dir``), so one that is respawned
+        resumes where it died; None: no journals (a respawned service starts over).
     output
         Stream the prefixed child log lines go to (default: ``sys.stderr``).
     """
 
     def __init__(self, manifest: Manifest, *, endpoint: str | None, listen: str | None = None,
                  mission: str = "default", record: str | None = None, hosts: Sequence[str] | None = None,
-                 output: IO[str] | None = None, uplink: str | None = None) -> None:
+                 output: IO[str] | None = None, uplink: str | None = None,
+                 state_dir: str | Path | None = None) -> None:
         self.manifest = manifest
+        self.state_dir = state_dir
         self.endpoint = endpoint
         self.listen = listen or endpoint
         self.uplink = uplink
@@ -191,6 +201,8 @@ class Launcher:
         else:
             if spec.name == "recorder":
                 argv += ["-o", str(record), "--overwrite"]
+            elif self.state_dir is not None and spec.name in JOURNALED:
+                argv += ["--state-dir", str(self.state_dir)]
             argv += ["--mission", mission, "--mode", "client"]
             if self.endpoint is not None:
                 argv += ["--connect", self.endpoint]
@@ -297,6 +309,10 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
                         "with a router in the manifest, the router ours links to (the robot's to the base's)")
     p.add_argument("--listen", metavar="ENDPOINT",
                    help="where our router listens (local processes connect to it, 0.0.0.0 as 127.0.0.1)")
+    p.add_argument("--state-dir", metavar="DIR",
+                   help="where the mission services journal what they are handed, so a respawned one resumes "
+                        "where it died (default: a new temporary directory, removed when the launch ends; a "
+                        "directory given here is kept, and a launch with the same --mission resumes from it)")
     add_mission_arguments(p)
 
 
@@ -336,8 +352,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
         # launched to wait for `mission start` answer the default name, as `mission start` uses it
         args.mission = unique_mission(scenario.name) if scenario is not None else DEFAULT_MISSION
         named = scenario is not None
+    state_dir = args.state_dir or tempfile.mkdtemp(prefix="scoutworker-")
     launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
-                        hosts=args.hosts, uplink=uplink)
+                        hosts=args.hosts, uplink=uplink, state_dir=state_dir)
     from services.shell import install_stop_handlers
     stop = install_stop_handlers()
     try:
@@ -357,6 +374,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     finally:
         codes = launcher.stop()
         log.info("stopped: %s", ", ".join(f"{n} {c}" for n, c in codes.items()))
+        if args.state_dir is None:
+            shutil.rmtree(state_dir, ignore_errors=True)
 
 
 def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endpoint: str,

@@ -8,18 +8,21 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 from typing import Callable, Sequence
 
 import zenoh
 
 from protocol.bus import Bus
 from protocol.errors import KeyExprError
+from protocol.journal import Journal, JournalBus, JournalError
 from protocol.keys import DEFAULT_MISSION, MissionKeys
 from protocol.messages import MissionSpec
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
 from protocol.zenoh_bus import ZenohBus
 
-__all__ = ["SPIN_PERIOD_S", "CATCH_UP_TIMEOUT_S", "LOG_FORMAT", "build_parser", "catch_up", "install_stop_handlers", "run_node", "serve"]
+__all__ = ["SPIN_PERIOD_S", "CATCH_UP_TIMEOUT_S", "LOG_FORMAT", "build_parser", "catch_up", "install_stop_handlers",
+           "journal_path", "resume", "run_node", "serve"]
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +48,9 @@ def build_parser(service: str) -> argparse.ArgumentParser:
     parser.add_argument("--mission", default=DEFAULT_MISSION, help="Mission name (key prefix sw/<mission>).")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                         help="Logging level.")
+    parser.add_argument("--state-dir", metavar="DIR",
+                        help="journal what this service is handed under DIR/<mission>/, and resume from the "
+                             "journal there when it is restarted (`scoutworker launch` gives each launch one)")
     add_zenoh_arguments(parser)
     return parser
 
@@ -94,27 +100,55 @@ def catch_up(bus: Bus, keys: MissionKeys, node: object, timeout_s: float = CATCH
     if handler is None:
         return False
     log.info("caught up with mission %r (method %s, seed %d)", spec.mission, spec.method, spec.seed)
-    handler(keys.mission, spec)
+    if isinstance(bus, JournalBus):
+        bus.call(handler, keys.mission, spec)
+    else:
+        handler(keys.mission, spec)
+    return True
+
+
+def journal_path(state_dir: str | Path, keys: MissionKeys, service: str) -> Path:
+    """Where ``service`` journals mission ``keys.name`` under ``state_dir``."""
+    return Path(state_dir) / keys.name / f"{service}.journal"
+
+
+def resume(bus: JournalBus, node: object, service: str) -> bool:
+    """Bring a new node to where the journal ends (a restarted process); False when the journal is empty."""
+    if not bus.journal.entries:
+        return False
+    t0 = time.perf_counter()
+    handed = bus.replay(getattr(node, "_on_mission"))
+    logging.getLogger(f"services.{service}").warning(
+        "%s resumed from its journal %s: %d messages handed again in %.2f s", service, bus.journal.path, handed,
+        time.perf_counter() - t0)
     return True
 
 
 def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
-          stop: threading.Event) -> object:
-    """Attach ``node_cls`` to ``bus``, catch up, declare the liveliness token, spin until ``stop`` is set."""
+          stop: threading.Event, state_dir: str | Path | None = None) -> object:
+    """Attach ``node_cls`` to ``bus``, catch up (or resume from the journal under ``state_dir``), declare the
+    liveliness token, spin until ``stop`` is set."""
+    if state_dir is not None:
+        bus = JournalBus(bus, Journal(journal_path(state_dir, keys, service)))
     node = node_cls(bus, keys)
     bus.declare_publishers(k for k in keys.typed() if k != keys.map_snapshot)   # the snapshot is a queryable
-    catch_up(bus, keys, node)
+    if not (isinstance(bus, JournalBus) and resume(bus, node, service)):
+        catch_up(bus, keys, node)
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
     logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)
     tick = getattr(node, "tick", None)             # periodic work of a node (timeouts), if it has any
     asked = time.monotonic()
-    while not stop.is_set():
-        bus.spin_once(SPIN_PERIOD_S)
-        if tick is not None:
-            tick()
-        if not getattr(node, "has_mission", True) and time.monotonic() - asked > MISSION_RETRY_S:
-            asked = time.monotonic()
-            catch_up(bus, keys, node, timeout_s=0.25, quiet=True)
+    try:
+        while not stop.is_set():
+            bus.spin_once(SPIN_PERIOD_S)
+            if tick is not None:
+                tick()
+            if not getattr(node, "has_mission", True) and time.monotonic() - asked > MISSION_RETRY_S:
+                asked = time.monotonic()
+                catch_up(bus, keys, node, timeout_s=0.25, quiet=True)
+    finally:
+        if isinstance(bus, JournalBus):
+            bus.journal.close()
     return node
 
 
@@ -134,7 +168,10 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
         with zenoh.open(conf) as session:
             bus = ZenohBus(session)
             try:
-                serve(bus, keys, node_cls, service, stop)
+                serve(bus, keys, node_cls, service, stop, args.state_dir)
+            except JournalError as exc:
+                log.error("%s", exc)
+                return 1
             finally:
                 bus.close()
                 logging.getLogger(f"services.{service}").info("%s stopped: %d messages published, %d dropped", service,

@@ -22,6 +22,10 @@ log = logging.getLogger(__name__)
 MISSION_SERVICES = ("mapper", "planner", "validator")
 #: After this long [s] without them the bridge starts anyway (and says which are missing).
 READY_TIMEOUT_S = 10.0
+#: How long the bridge waits for the goal of its last scan before it sends the scan again [s]. The scan, the map
+#: patch it makes or the goal may be lost (a router restart, a link cut longer than Zenoh's lease, a process
+#: restart); the mapper answers a repeated scan with its patch again and the planner with its goal again.
+SCAN_RETRY_S = 2.0
 
 
 class BridgeNode:
@@ -46,6 +50,9 @@ class BridgeNode:
         self.active: set[str] = set()
         self.ready_timeout_s = float(ready_timeout_s)
         self._waiting_since = 0.0
+        self._last_scan: ScoutScan | None = None
+        self._sent_at = 0.0                                # when the last scan was last sent
+        self._sent = 0                                     # how many times
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scout_goal, self._on_goal),
                       bus.subscribe(keys.status, self._on_status), bus.subscribe(keys.node_state, self._on_state)]
 
@@ -79,8 +86,20 @@ class BridgeNode:
             self._start_if_ready()
 
     def tick(self) -> None:
-        """Start without the missing services once the ready timeout has passed."""
-        if self.sim is None or self.started or time.monotonic() - self._waiting_since < self.ready_timeout_s:
+        """Start without the missing services once the ready timeout has passed; send the last scan again while
+        its goal is overdue (SCAN_RETRY_S)."""
+        if self.sim is None:
+            return
+        if self.started:
+            if not self.finished and self._last_scan is not None and time.monotonic() - self._sent_at > SCAN_RETRY_S:
+                self._sent += 1
+                if self._sent in (2, 5) or self._sent % 30 == 0:
+                    log.warning("no goal for scan %d after %.0f s; sending it again", self.seq,
+                                (self._sent - 1) * SCAN_RETRY_S)
+                self._sent_at = time.monotonic()
+                self.bus.publish(self.keys.scan, self._last_scan)
+            return
+        if time.monotonic() - self._waiting_since < self.ready_timeout_s:
             return
         log.warning("%s not active after %.0f s; starting the mission without waiting for them",
                     ", ".join(sorted(self.wait_for - self.active)), self.ready_timeout_s)
@@ -97,6 +116,7 @@ class BridgeNode:
     def _on_goal(self, key: str, goal: ScoutGoal) -> None:
         if self.sim is None or self.finished or goal.seq != self.seq:
             return                                         # stale or duplicate goal: lock-step ignores it
+        self.started = True                                # (a bridge resuming from its journal)
         try:
             self.sim.move(goal.path)
             ok, err = True, ""
@@ -119,7 +139,9 @@ class BridgeNode:
 
     def _publish_scan(self, ok: bool, err: str) -> None:
         angles, ranges = self.sim.scan_around() if self.seq == 0 else self.sim.scan()
-        self.bus.publish(self.keys.scan, self._scan(angles, ranges, ok, err))
+        self._last_scan = self._scan(angles, ranges, ok, err)
+        self._sent_at, self._sent = time.monotonic(), 1
+        self.bus.publish(self.keys.scan, self._last_scan)
 
     def _scan(self, angles, ranges, ok: bool, err: str) -> ScoutScan:
         return ScoutScan(

@@ -55,6 +55,7 @@ class MapperNode:
         self.free_range_m = float("inf")
         self.version = 0
         self._last_seq = -1
+        self._last_patch: MapPatch | None = None
         self.lifecycle = Lifecycle(bus, keys, "mapper")
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
                       bus.declare_queryable(keys.map_snapshot, self.snapshot)]
@@ -91,14 +92,20 @@ class MapperNode:
             encode(self._patch(scratch, win, 0))
 
     def _on_scan(self, key: str, scan: ScoutScan) -> None:
-        if self.grid is None or scan.seq <= self._last_seq:
+        if self.grid is None or scan.seq < self._last_seq:
+            return
+        if scan.seq == self._last_seq:
+            # the bridge sends a scan again when its goal is overdue: the patch of it may have been lost
+            if self._last_patch is not None:
+                self.bus.publish(self.keys.map_patch, self._last_patch)
             return
         self._last_seq = scan.seq
         win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
                              scan.ranges_m.astype(float), scan.range_max_m, whole_cells=self.whole_cells,
                              free_range_m=self.free_range_m)
         self.version += 1
-        self.bus.publish(self.keys.map_patch, self._patch(self.grid, win, scan.seq))
+        self._last_patch = self._patch(self.grid, win, scan.seq)
+        self.bus.publish(self.keys.map_patch, self._last_patch)
 
     def _patch(self, grid: np.ndarray, win, seq: int) -> MapPatch:
         return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), seq=seq, version=self.version, row0=win.row0,

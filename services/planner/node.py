@@ -42,10 +42,12 @@ class PlannerNode:
         self._asked_at = 0.0               # when the components of this iteration were last asked for
         self._asked = 0                    # how many times
         self.done = False
+        self._reason = ""                  # why the mission finished
         self.phase1_distance_m = None
         self.distance_m = 0.0
         self.path_xy: list[tuple[float, float]] = []
         self._decision_ms = 0.0
+        self._last_goal: ScoutGoal | None = None
         self.lifecycle = Lifecycle(bus, keys, "planner", on_state=self._on_node_state)
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
                       bus.subscribe(keys.map_patch, self._on_patch),
@@ -81,10 +83,23 @@ class PlannerNode:
         self.lifecycle.activate()
 
     def _on_scan(self, key: str, scan: ScoutScan) -> None:
-        if self.planner is None or self.done or scan.seq < self.seq:
+        if self.planner is None:
+            return
+        if self.done or scan.seq < self.seq or (scan.seq == self.seq and self.waiting_components):
+            self._answer_again(scan.seq)
             return
         self.scans[scan.seq] = scan
         self._step()
+
+    def _answer_again(self, seq: int) -> None:
+        """The bridge sent scan ``seq`` again, its goal overdue: send what we made of it again, in case it was lost
+        (the goal; when the mission is over, the final graph and status). Waiting for the validator, nothing: the
+        components are asked for again by :meth:`tick`."""
+        if self.done and seq == self.seq:
+            self._publish_graph("final")
+            self._publish_status("finished", self._reason, REASONS[self._reason], "")
+        elif self._last_goal is not None and seq == self._last_goal.seq and seq == self.seq - 1:
+            self.bus.publish(self.keys.scout_goal, self._last_goal)
 
     def _on_patch(self, key: str, patch: MapPatch) -> None:
         if self.mirror is None or self.done:
@@ -151,13 +166,14 @@ class PlannerNode:
             self._publish_graph("components")
             return
         if decision.kind == "finish":
-            self.done = True
+            self.done, self._reason = True, decision.reason
             self._publish_graph("final")
             self._publish_status("finished", decision.reason, REASONS[decision.reason], "")
             return
         self.goal_node = decision.node_id
-        self.bus.publish(self.keys.scout_goal, ScoutGoal(mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq,
-                                                         node_id=decision.node_id, path=decision.path))
+        self._last_goal = ScoutGoal(mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, node_id=decision.node_id,
+                                    path=decision.path)
+        self.bus.publish(self.keys.scout_goal, self._last_goal)
         self._publish_graph("")
         self._publish_status("running", "", 0, "")
         self.seq += 1
