@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import IO, Sequence
 
 from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
+from deploy.security import identity, write_access_control
 from protocol.keys import DEFAULT_MISSION, unique_mission
-from protocol.session import ConfigError, make_config, validate_endpoint
+from protocol.session import ConfigError, certificate_files, make_config, validate_endpoint
 
 __all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "loopback_of",
            "port_taken", "resolve_endpoints", "wait_for_port", "with_free_port"]
@@ -40,10 +41,15 @@ class LaunchError(RuntimeError):
     """A process of the manifest could not be started (e.g. the router never listened)."""
 
 
+#: Transports over a TCP port (TLS is TCP underneath): what the port checks below look at.
+_TCP_PROTOCOLS = ("tcp", "tls")
+
+
 def wait_for_port(endpoint: str, timeout_s: float) -> bool:
-    """Poll until a TCP ``tcp/HOST:PORT`` endpoint accepts connections; True if it did (other transports: True)."""
+    """Poll until a ``tcp/HOST:PORT`` (or ``tls/``) endpoint accepts connections; True if it did (other
+    transports: True)."""
     proto, _, addr = endpoint.partition("/")
-    if proto != "tcp":
+    if proto not in _TCP_PROTOCOLS:
         return True
     host, _, port = addr.split("#")[0].split("?")[0].rpartition(":")
     host = host.strip("[]")
@@ -61,7 +67,7 @@ def wait_for_port(endpoint: str, timeout_s: float) -> bool:
 
 def _tcp_host_port(endpoint: str) -> tuple[str, int] | None:
     proto, _, addr = endpoint.partition("/")
-    if proto != "tcp":
+    if proto not in _TCP_PROTOCOLS:
         return None
     host, _, port = addr.split("#")[0].split("?")[0].rpartition(":")
     return host.strip("[]"), int(port)
@@ -92,9 +98,9 @@ def with_free_port(endpoint: str) -> str:
         s.bind((hp[0], 0))
         port = s.getsockname()[1]
     host = f"[{hp[0]}]" if family == socket.AF_INET6 else hp[0]
-    rest = endpoint.partition("/")[2]
+    proto, _, rest = endpoint.partition("/")
     tail = rest[min((i for i in (rest.find("?"), rest.find("#")) if i >= 0), default=len(rest)):]
-    return f"tcp/{host}:{port}{tail}"                 # metadata (?...) and config (#...) kept
+    return f"{proto}/{host}:{port}{tail}"             # metadata (?...) and config (#...) kept
 
 
 def loopback_of(endpoint: str) -> str:
@@ -166,6 +172,10 @@ class Launcher:
     state_dir
         Where the mission services journal what they are handed (``--state-dir``), so one that is respawned
         resumes where it died; None: no journals (a respawned service starts over).
+    certs
+        Certificates of the secure profile (``--certs``, deploy/security.py; default: the manifest's
+        ``zenoh.certs``): every process presents its role's, and the router enforces the access control made
+        from the manifest and its peers (written under ``state_dir``). None: the open profile.
     output
         Stream the prefixed child log lines go to (default: ``sys.stderr``).
     """
@@ -173,9 +183,16 @@ class Launcher:
     def __init__(self, manifest: Manifest, *, endpoint: str | None, listen: str | None = None,
                  mission: str = "default", record: str | None = None, hosts: Sequence[str] | None = None,
                  output: IO[str] | None = None, uplink: str | None = None,
-                 state_dir: str | Path | None = None) -> None:
+                 state_dir: str | Path | None = None, certs: str | Path | None = None) -> None:
         self.manifest = manifest
         self.state_dir = state_dir
+        self.certs = certs if certs is not None else manifest.zenoh.get("certs")
+        self.acl: Path | None = None
+        if self.certs is not None and "router" in manifest.processes:
+            where = Path(state_dir) if state_dir is not None else Path(tempfile.mkdtemp(prefix="scoutworker-"))
+            where.mkdir(parents=True, exist_ok=True)
+            self.acl = write_access_control(where / f"access_control-{manifest.name}.json", manifest,
+                                            load_peers(manifest))
         self.endpoint = endpoint
         self.listen = listen or endpoint
         self.uplink = uplink
@@ -192,6 +209,10 @@ class Launcher:
 
     def _argv(self, spec: ProcessSpec, mission: str, record: str | None) -> list[str]:
         argv = [sys.executable, "-m", spec.module, *spec.arguments()]
+        if self.certs is not None:
+            argv += ["--certs", str(self.certs), "--identity", identity(spec.name, spec.host)]
+            if spec.name == "router" and self.acl is not None:
+                argv += ["--acl", str(self.acl)]
         if spec.name == "router":
             if self.listen is None:
                 raise LaunchError("the router needs a listen endpoint (--listen or the manifest's zenoh.listen)")
@@ -309,6 +330,9 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
                         "with a router in the manifest, the router ours links to (the robot's to the base's)")
     p.add_argument("--listen", metavar="ENDPOINT",
                    help="where our router listens (local processes connect to it, 0.0.0.0 as 127.0.0.1)")
+    p.add_argument("--certs", metavar="DIR",
+                   help="the secure profile's certificates (`scoutworker certs DIR`; default: the manifest's "
+                        "zenoh.certs): TLS with mutual authentication, and access control from the manifest")
     p.add_argument("--state-dir", metavar="DIR",
                    help="where the mission services journal what they are handed, so a respawned one resumes "
                         "where it died (default: a new temporary directory, removed when the launch ends; a "
@@ -353,8 +377,22 @@ def cmd_launch(args: argparse.Namespace) -> int:
         args.mission = unique_mission(scenario.name) if scenario is not None else DEFAULT_MISSION
         named = scenario is not None
     state_dir = args.state_dir or tempfile.mkdtemp(prefix="scoutworker-")
-    launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
-                        hosts=args.hosts, uplink=uplink, state_dir=state_dir)
+    try:
+        launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
+                            hosts=args.hosts, uplink=uplink, state_dir=state_dir, certs=args.certs)
+        if launcher.certs is not None:
+            for child in launcher.children:                   # every certificate there before anything starts
+                certificate_files(launcher.certs, identity(child.spec.name, child.spec.host))
+            if args.scenario:
+                certificate_files(launcher.certs, "operator")
+        else:
+            log.warning("%s is the open profile: anyone who reaches %s can read and steer the mission (the secure "
+                        "profile: deploy/secure-*.yaml, docs/security.md)", manifest.name, listen or endpoint
+                        or "its router")
+    except ConfigError as exc:
+        if args.state_dir is None:
+            shutil.rmtree(state_dir, ignore_errors=True)
+        raise UserError(str(exc)) from None
     from services.shell import install_stop_handlers
     stop = install_stop_handlers()
     try:
@@ -386,7 +424,8 @@ def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endp
     from services.cli_services import MISSION_SERVICES, mission_over_zenoh
 
     conf = make_config(mode="client", connect=None if endpoint is None else [endpoint],
-                       config_file=launcher.manifest.zenoh.get("config"))
+                       config_file=launcher.manifest.zenoh.get("config"), certs=launcher.certs,
+                       identity="operator")
     with zenoh.open(conf) as session:
         bus = ZenohBus(session)
         watchdog = threading.Thread(target=_watch, args=(launcher, stop), name="respawn", daemon=True)

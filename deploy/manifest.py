@@ -24,8 +24,10 @@ KNOWN_SERVICES: Mapping[str, str] = {
 HOST_GROUPS = ("robot", "base")
 _PROCESS_FIELDS = frozenset({"host", "parameters", "publishes", "subscribes", "respawn", "respawn_limit",
                              "optional"})
-_TOP_FIELDS = frozenset({"name", "description", "peers", "zenoh", "operator", "processes"})
-_ZENOH_FIELDS = frozenset({"connect", "listen", "config"})
+_TOP_FIELDS = frozenset({"name", "description", "extends", "peers", "zenoh", "operator", "processes"})
+_ZENOH_FIELDS = frozenset({"connect", "listen", "config", "certs"})
+#: How many manifests one may extend in a chain.
+_MAX_EXTENDS = 4
 
 
 class ManifestError(ValueError):
@@ -99,8 +101,9 @@ class Manifest:
         Keys the operator side (``scoutworker launch --scenario`` / ``scoutworker start``) publishes
         and subscribes, as ``{"publishes": {...}, "subscribes": {...}}``.
     zenoh
-        Session settings of the manifest's processes: ``connect``/``listen`` endpoint lists, ``config`` file
-        (resolved relative to the manifest).
+        Session settings of the manifest's processes: ``connect``/``listen`` endpoint lists, ``config`` file and
+        ``certs`` directory (TLS with mutual authentication and access control, deploy/security.py), both
+        resolved relative to the manifest.
     peers
         Manifests of the other host groups of one deployment (robot <-> base), resolved relative to this
         one; ``scoutworker launch`` checks the edges of this manifest together with its peers.
@@ -133,9 +136,7 @@ def load_peers(manifest: Manifest) -> list[Manifest]:
     return [load_manifest(p) for p in manifest.peers]
 
 
-def parse_manifest(text: str, path: Path | None = None) -> Manifest:
-    """Parse and validate manifest YAML ``text`` (``path`` names it in errors and anchors relative files)."""
-    where = str(path) if path is not None else "<manifest>"
+def _document(text: str, where: str) -> dict:
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -145,6 +146,40 @@ def parse_manifest(text: str, path: Path | None = None) -> Manifest:
     if not isinstance(doc, dict):
         raise ManifestError(f"{where}: a manifest is a mapping with a 'processes' block")
     _no_unknown(where, "manifest", doc, _TOP_FIELDS)
+    return doc
+
+
+def _extended(doc: dict, path: Path | None, where: str, depth: int = 0) -> dict:
+    """``doc`` over the manifest it ``extends`` (relative to it): each top-level field of ``doc`` replaces the
+    base's, and relative files of the base stay anchored at the base's folder."""
+    if "extends" not in doc:
+        return doc
+    if depth >= _MAX_EXTENDS:
+        raise ManifestError(f"{where}: extends: more than {_MAX_EXTENDS} manifests deep")
+    name = doc["extends"]
+    if not isinstance(name, str) or not name:
+        raise ManifestError(f"{where}: extends: must name a manifest file")
+    base_path = ((path.parent if path is not None else Path.cwd()) / name).resolve()
+    try:
+        base_text = base_path.read_text()
+    except OSError as exc:
+        raise ManifestError(f"{where}: extends: cannot read {base_path}: {exc.strerror}") from None
+    base = _extended(_document(base_text, str(base_path)), base_path, str(base_path), depth + 1)
+    here = path.parent.resolve() if path is not None else Path.cwd()
+    if base_path.parent != here:                   # the base's relative files, seen from here
+        for field in ("config", "certs"):
+            value = (base.get("zenoh") or {}).get(field)
+            if isinstance(value, str) and not Path(value).expanduser().is_absolute():
+                base["zenoh"][field] = str(base_path.parent / value)
+        base["peers"] = [str(base_path.parent / p) for p in base.get("peers") or [] if isinstance(p, str)]
+    merged = {**base, **{k: v for k, v in doc.items() if k != "extends"}}
+    return merged
+
+
+def parse_manifest(text: str, path: Path | None = None) -> Manifest:
+    """Parse and validate manifest YAML ``text`` (``path`` names it in errors and anchors relative files)."""
+    where = str(path) if path is not None else "<manifest>"
+    doc = _extended(_document(text, where), path, where)
     raw_procs = doc.get("processes")
     if not isinstance(raw_procs, dict) or not raw_procs:
         raise ManifestError(f"{where}: 'processes' must be a non-empty mapping of service name -> block")
@@ -163,9 +198,10 @@ def parse_manifest(text: str, path: Path | None = None) -> Manifest:
         value = zenoh_block.get(kind)
         if value is not None:
             zenoh_conf[kind] = [value] if isinstance(value, str) else [str(v) for v in value]
-    if zenoh_block.get("config"):
-        base = path.parent if path is not None else Path.cwd()
-        zenoh_conf["config"] = str((base / str(zenoh_block["config"])).resolve())
+    for field in ("config", "certs"):
+        if zenoh_block.get(field):
+            base = path.parent if path is not None else Path.cwd()
+            zenoh_conf[field] = str((base / Path(str(zenoh_block[field])).expanduser()).resolve())
     peers = doc.get("peers") or []
     if not isinstance(peers, list) or not all(isinstance(p, str) and p for p in peers):
         raise ManifestError(f"{where}: peers: must be a list of manifest paths")

@@ -22,9 +22,11 @@ from protocol.errors import ProtocolError
 from protocol.limits import MAX_PAYLOAD_BYTES
 
 __all__ = [
+    "CA_CERTIFICATE",
     "ConfigError",
     "MODES",
     "add_zenoh_arguments",
+    "certificate_files",
     "config_from_args",
     "make_config",
     "validate_endpoint",
@@ -42,12 +44,28 @@ _HOST_PORT_RE = re.compile(r"^(?P<host>\[[0-9A-Fa-f:.]+\]|[^:\[\]]+):(?P<port>[0
 _RUST_LOCATION_RE = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
 
 
+#: The CA certificate every process of a secure deployment checks the others against (in ``--certs DIR``).
+CA_CERTIFICATE = "ca.pem"
+
+
 class ConfigError(ProtocolError):
     """The Zenoh configuration (file, flag or endpoint) is invalid."""
 
 
-def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add the Zenoh session flags to ``parser`` (in their own argument group) and return it."""
+def certificate_files(directory: str | Path, identity: str) -> tuple[Path, Path, Path]:
+    """(CA certificate, ``identity``'s certificate, its key) under ``directory``; ConfigError naming the first
+    one missing."""
+    d = Path(directory).expanduser()
+    files = (d / CA_CERTIFICATE, d / f"{identity}.pem", d / f"{identity}.key")
+    for f in files:
+        if not f.is_file():
+            raise ConfigError(f"no {f.name} in {d} (`scoutworker certs {d}` makes development certificates)")
+    return files
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser, identity: str | None = None) -> argparse.ArgumentParser:
+    """Add the Zenoh session flags to ``parser`` (in their own argument group) and return it; ``identity`` is
+    the default certificate of ``--certs`` (the service's role)."""
     group = parser.add_argument_group("zenoh")
     group.add_argument(
         "--mode", "-m", choices=MODES, default=None, help="Zenoh session mode (default: peer)."
@@ -71,6 +89,16 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     group.add_argument(
         "--config", "-c", metavar="FILE.json5", default=None, help="Zenoh configuration file."
     )
+    group.add_argument(
+        "--certs", metavar="DIR", default=None,
+        help="TLS with mutual authentication: the CA ca.pem and this process's IDENTITY.pem / IDENTITY.key "
+             "in DIR (`scoutworker certs DIR`); use tls/ endpoints")
+    group.add_argument(
+        "--identity", metavar="ROLE", default=identity,
+        help=f"which certificate of --certs this process presents (default: {identity or 'none'})")
+    group.add_argument(
+        "--acl", metavar="FILE.json", default=None,
+        help="Zenoh access_control block (JSON) for a router (`scoutworker launch` makes it from the manifest)")
     _on_off(group, "multicast-scouting", "multicast scouting", "use explicit endpoints")
     _on_off(group, "shared-memory", "Zenoh's shared-memory transport",
             "its first uses delay a session's first 3 kB messages")
@@ -101,6 +129,9 @@ def config_from_args(args: argparse.Namespace) -> zenoh.Config:
         config_file=getattr(args, "config", None),
         multicast_scouting=bool(getattr(args, "multicast_scouting", False)),
         shared_memory=bool(getattr(args, "shared_memory", False)),
+        certs=getattr(args, "certs", None),
+        identity=getattr(args, "identity", None),
+        acl=getattr(args, "acl", None),
     )
 
 
@@ -112,6 +143,9 @@ def make_config(
     config_file: str | Path | None = None,
     multicast_scouting: bool = False,
     shared_memory: bool = False,
+    certs: str | Path | None = None,
+    identity: str | None = None,
+    acl: str | Path | None = None,
 ) -> zenoh.Config:
     """Build a :class:`zenoh.Config` from plain values (the programmatic twin of the flags).
 
@@ -121,6 +155,10 @@ def make_config(
     5-11 ms per message (``python -m services.zenoh_ping`` vs ``--no-shm``), which lands on the
     first scans and patches of a mission, and between robot and base station it is never used.
     A message larger than ``protocol.limits.MAX_PAYLOAD_BYTES`` is dropped by Zenoh on reception.
+
+    ``certs`` (a directory) turns on TLS with mutual authentication: the process checks its peers against the
+    CA there and presents ``identity``'s certificate, on the links it opens and, a router, on those it
+    accepts. ``acl`` is a JSON file holding a Zenoh ``access_control`` block (deploy/security.py).
     """
     conf = _load_file(config_file) if config_file is not None else zenoh.Config()
     if mode is not None:
@@ -136,6 +174,22 @@ def make_config(
     # Zenoh drops a fragmented message larger than this while reassembling it (its default: 1 GiB), so a
     # payload the codec would refuse (protocol.limits) is never held whole in memory; the margin is headers
     _insert(conf, "transport/link/rx/max_message_size", MAX_PAYLOAD_BYTES + 2**20)
+    if certs is not None:
+        if not identity:
+            raise ConfigError("--certs needs --identity: which certificate this process presents")
+        ca, cert, key = (str(f.resolve()) for f in certificate_files(certs, identity))
+        tls = {"root_ca_certificate": ca, "enable_mtls": True, "verify_name_on_connect": True,
+               "connect_certificate": cert, "connect_private_key": key}
+        if mode == "router":
+            tls.update(listen_certificate=cert, listen_private_key=key)
+        _insert(conf, "transport/link/tls", tls)
+    if acl is not None:
+        path = Path(acl)
+        try:
+            block = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot read the access control {path}: {exc}") from None
+        _insert(conf, "access_control", block)
     return conf
 
 

@@ -309,13 +309,13 @@ def register(sub, commands: dict) -> None:
     p = sub.add_parser("start", help="publish a mission to running services (alias: mission start)")
     p.add_argument("scenario", help="scenario YAML")
     add_mission_arguments(p)
-    add_zenoh_arguments(p)
+    add_zenoh_arguments(p, identity="operator")
     commands["start"] = cmd_start
 
     p = sub.add_parser("echo", help="decode and print live messages, like ros2 topic echo")
     p.add_argument("key_expr", nargs="?", default="sw/**", help="key expression (default: sw/**)")
     p.add_argument("--count", type=int, default=None, help="exit after this many messages")
-    add_zenoh_arguments(p)
+    add_zenoh_arguments(p, identity="recorder")                    # reads everything, writes nothing
     commands["echo"] = cmd_echo
 
     try:
@@ -327,3 +327,30 @@ def register(sub, commands: dict) -> None:
     p = sub.add_parser("launch", help="start the processes of a launch manifest")
     add_launch_arguments(p)
     commands["launch"] = cmd_launch
+
+    p = sub.add_parser("certs", help="make a development CA and a certificate per role (the secure profile)")
+    p.add_argument("directory", help="where to write them (deploy/secure-*.yaml look in deploy/certs)")
+    p.add_argument("--host", action="append", default=[], metavar="NAME_OR_IP",
+                   help="a name or address the routers are reached at, besides localhost and 127.0.0.1 "
+                        "(repeatable; the base station's address for deploy/secure-robot.yaml)")
+    p.add_argument("--role", action="append", default=None, metavar="ROLE",
+                   help="only these roles (default: every role of the shipped manifests); the CA is kept if "
+                        "DIRECTORY has one")
+    p.add_argument("--days", type=int, default=365, help="validity (default: 365)")
+    commands["certs"] = cmd_certs
+
+
+def cmd_certs(args) -> int:
+    """``scoutworker certs DIR``: write the CA (unless there) and a certificate and key per role."""
+    from deploy.security import ROLES, make_certificates
+    from services.cli import UserError
+
+    if args.days < 1:
+        raise UserError(f"--days: must be at least 1, got {args.days}")
+    try:
+        written = make_certificates(args.directory, args.role or ROLES, hosts=args.host, days=args.days)
+    except OSError as exc:
+        raise UserError(f"cannot write certificates to {args.directory}: {exc.strerror or exc}") from None
+    for path in written:
+        print(path)
+    return 0

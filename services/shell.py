@@ -51,7 +51,7 @@ def build_parser(service: str) -> argparse.ArgumentParser:
     parser.add_argument("--state-dir", metavar="DIR",
                         help="journal what this service is handed under DIR/<mission>/, and resume from the "
                              "journal there when it is restarted (`scoutworker launch` gives each launch one)")
-    add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser, identity=service)
     return parser
 
 

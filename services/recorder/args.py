@@ -35,7 +35,7 @@ def add_record_arguments(p: argparse.ArgumentParser) -> None:
                    help="split into FILE_0.mcap, FILE_1.mcap, ... at this size (10^6 bytes)")
     p.add_argument("--max-duration", type=_positive, metavar="S", help="split when a file spans S seconds")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    add_zenoh_arguments(p)
+    add_zenoh_arguments(p, identity="recorder")
 
 
 def add_replay_arguments(p: argparse.ArgumentParser) -> None:
