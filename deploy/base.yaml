@@ -45,4 +45,6 @@ processes:
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
     host: base
     optional: true
-    parameters: {log_level: INFO}       # no respawn: a restarted recorder would overwrite its file
+    parameters: {log_level: INFO}
+    respawn: true                      # a respawned recorder goes on with its file (--resume)
+    respawn_limit: 3

@@ -281,6 +281,8 @@ class Launcher:
                             child.respawns, child.spec.respawn_limit)
                 if child.reader is not None:
                     child.reader.join(timeout=1.0)
+                if child.spec.name == "recorder":          # go on with the recording, do not replace it
+                    child.argv = [("--resume" if a == "--overwrite" else a) for a in child.argv]
                 self._spawn(child)
             else:
                 child.finished = True

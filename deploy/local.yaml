@@ -88,3 +88,5 @@ processes:
     host: base
     optional: true
     parameters: {log_level: INFO}
+    respawn: true                      # a respawned recorder goes on with its file (--resume)
+    respawn_limit: 3

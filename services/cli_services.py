@@ -77,8 +77,8 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
 
     Waits up to ``wait_s`` seconds for the liveliness tokens of ``services``, then publishes the
     MissionSpec and spins until the planner reports the end and the validator the final route, or
-    ``timeout_s`` seconds pass, or ``stall_s`` seconds pass without a status from the planner (it reports
-    every iteration) or an answer from the validator. Returns the result JSON object
+    ``timeout_s`` seconds pass, or ``stall_s`` seconds (0: no limit) pass without a status from the planner (it
+    reports every iteration) or an answer from the validator. Returns the result JSON object
     (``MissionCollector.result``).
 
     Raises
@@ -121,7 +121,7 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
             if answers[0] is not last_answers[0] or answers[1] is not last_answers[1]:
                 # the validator's answers are progress too: a long build (Phase 2, the final route) is no stall
                 progress[0], last_answers = time.monotonic(), answers
-            if time.monotonic() - progress[0] > stall_s:
+            if stall_s > 0 and time.monotonic() - progress[0] > stall_s:
                 alive = set(bus.alive(keys.alive_all, timeout_s=0.5))
                 missing = sorted(s for s in services if keys.alive(s) not in alive)
                 raise MissionStalled(stall_s, missing, progress[1])
@@ -295,7 +295,8 @@ def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool
     p.add_argument("--wait", type=float, default=15.0, metavar="S", help="how long to wait for the services [s]")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="mission time limit [s]")
     p.add_argument("--stall", type=float, default=60.0, metavar="S",
-                   help=f"end the mission (exit {EXIT_STALLED}) after this long without progress [s]")
+                   help=f"end the mission (exit {EXIT_STALLED}) after this long without progress [s]; 0: never (an "
+                        "operator across a radio link that may be out of range for longer)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
 
 

@@ -71,7 +71,7 @@ def run_record(args: argparse.Namespace) -> int:
     stop = _stop_on_signals()
     with zenoh.open(conf) as session:
         recorder = Recorder(session, args.output, keys=keys, max_size_mb=args.max_size,
-                            max_duration_s=args.max_duration, overwrite=args.overwrite)
+                            max_duration_s=args.max_duration, overwrite=args.overwrite, resume=args.resume)
         try:
             recorder.bus.declare_token(mission.alive("recorder"))
             while not stop.is_set():

@@ -35,6 +35,8 @@ def add_record_arguments(p: argparse.ArgumentParser) -> None:
                    help="split into FILE_0.mcap, FILE_1.mcap, ... at this size (10^6 bytes)")
     p.add_argument("--max-duration", type=_positive, metavar="S", help="split when a file spans S seconds")
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
+    p.add_argument("--resume", action="store_true",
+                   help="go on with a recording whose recorder was killed (its complete messages are kept)")
     add_zenoh_arguments(p, identity="recorder")
 
 

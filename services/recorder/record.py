@@ -22,6 +22,7 @@ missing summary. With ``max_size_mb`` or ``max_duration_s`` the recording is spl
 from __future__ import annotations
 
 import logging
+import os
 import struct
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,8 @@ from typing import IO, Any, Sequence
 
 import zenoh
 import zstandard
+from mcap.records import Channel
+from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 from mcap.exceptions import McapError
 from mcap.well_known import SchemaEncoding
@@ -239,6 +242,10 @@ class Recorder:
         Finish the current chunk and flush it to the OS at least this often, seconds.
     overwrite
         Replace existing output files instead of raising :class:`RecordingExistsError`.
+    resume
+        Go on with a recording whose recorder was killed (the launcher respawns it so): the complete messages of
+        its last file are written into it again, in order and with their times, and recording continues after
+        them; earlier split files are kept as they are. Nothing there: a new recording.
 
     The recorder writes from the bus's spin: call :meth:`spin_once` (it spins the bus and
     flushes on time) or, when the bus is spun elsewhere, call :meth:`poll` regularly.
@@ -255,6 +262,7 @@ class Recorder:
         flush_period_s: float = 1.0,
         chunk_size_bytes: int = 1024 * 1024,
         overwrite: bool = False,
+        resume: bool = False,
     ) -> None:
         if isinstance(keys, str):
             keys = (keys,)
@@ -280,7 +288,10 @@ class Recorder:
         self.summary = RecordingSummary()
         self._file: _McapFile | None = None
         self._closed = False
-        self._open_file()
+        if resume:
+            self._resume()
+        else:
+            self._open_file()
         self._subscriptions: list[Subscription] = [self._subscribe(k) for k in self.keys]
         logger.info("recording %s to %s", " ".join(self.keys), self._file.path)
 
@@ -311,6 +322,38 @@ class Recorder:
             raise RecordingExistsError(path)
         self._file = _McapFile(path, index, self.keys, self._chunk_size)
         self.summary.files.append(path)
+
+    def _resume(self) -> None:
+        """Open the last file of the recording again, with the complete messages a killed writer left in it."""
+        last = self.path
+        if self._split:
+            index = 0
+            while split_path(self.path, index + 1).exists():
+                index += 1
+            self.summary.files += [split_path(self.path, i) for i in range(index)]
+            last = split_path(self.path, index)
+        aside = last.with_name(last.name + ".interrupted")
+        if last.exists() and not aside.exists():
+            os.replace(last, aside)                 # (already aside: a resume was itself cut short; ``last`` is partial)
+        self._overwrite = True
+        self._open_file()
+        if not aside.exists():
+            return
+        topics: dict[int, str] = {}
+        kept = 0
+        with open(aside, "rb") as stream:
+            records = RecordStream(stream)
+            for record in records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, McapMessage) and record.channel_id in topics:
+                    self.write(topics[record.channel_id], record.data, record.log_time)
+                    kept += 1
+        self._file.writer.add_metadata(METADATA_NAME, {"keys": " ".join(self.keys), "resumed_ns": str(time.time_ns())})
+        self._file.flush()
+        aside.unlink()
+        logger.warning("resumed the recording %s: %d messages kept%s", last, kept,
+                       f" (the killed writer's last chunk was torn: {records.reason})" if records.truncated else "")
 
     def _roll(self) -> None:
         assert self._file is not None

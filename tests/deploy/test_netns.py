@@ -1,7 +1,6 @@
 """Robot and base station in two network namespaces joined by a veth pair: the mission crosses the link.
 
-Needs root and iproute2 (``ip netns``); skipped otherwise. The namespaces ``swtest-base-<pid>`` and
-``swtest-robot-<pid>`` and their addresses (10.213.<x>.1/30 base, .2/30 robot) are created here and always
+Needs root and iproute2 (``ip netns``); skipped otherwise. The namespaces are made by ``deploy.netns`` and always
 removed, with every process left in them, by the fixture.
 """
 
@@ -9,16 +8,16 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
+from deploy.netns import NetnsError, NetnsPair, modules_in, skip_reason
+from deploy.netns import netns_pair as make_netns_pair
 from services.mission import run_mission
 from sim.scenario import load_scenario
 
@@ -59,93 +58,20 @@ with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
 """
 
 
-def _skip_reason() -> str | None:
-    if sys.platform != "linux":
-        return "network namespaces need Linux"
-    if os.geteuid() != 0:
-        return "creating network namespaces needs root (ip netns add)"
-    if shutil.which("ip") is None:
-        return "iproute2 ('ip') is not installed"
-    return None
-
-
-pytestmark = pytest.mark.skipif(_skip_reason() is not None, reason=_skip_reason() or "")
-
-
-@dataclass(frozen=True)
-class NetnsPair:
-    """Two namespaces joined by a veth pair; addresses are dotted quads without prefix length."""
-
-    base: str
-    robot: str
-    base_ip: str
-    robot_ip: str
-    robot_dev: str = ""                 # the robot's end of the veth pair (set it down to cut the link)
-
-    def exec(self, ns: str, *argv: str) -> list[str]:
-        return ["ip", "netns", "exec", ns, *argv]
-
-
-def _ip(*argv: str) -> None:
-    proc = subprocess.run(["ip", *argv], capture_output=True, text=True, timeout=10)
-    if proc.returncode != 0:
-        raise RuntimeError(f"ip {' '.join(argv)}: {proc.stderr.strip()}")
-
-
-def _pids_in(ns: str) -> list[int]:
-    proc = subprocess.run(["ip", "netns", "pids", ns], capture_output=True, text=True, timeout=10)
-    return [int(p) for p in proc.stdout.split()] if proc.returncode == 0 else []
-
-
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-    except OSError:
-        return ""
-
-
-def _modules_in(ns: str) -> set[str]:
-    """The ``python -m services.X`` modules of the processes in ``ns``."""
-    found = set()
-    for pid in _pids_in(ns):
-        argv = _cmdline(pid).split()
-        if "-m" in argv[:-1]:
-            found.add(argv[argv.index("-m") + 1])
-    return found
-
-
-def _teardown(pair: NetnsPair, veth: str) -> None:
-    for ns in (pair.base, pair.robot):
-        for pid in _pids_in(ns):                   # only our own processes live in our namespaces
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=10)
-    subprocess.run(["ip", "link", "del", veth], capture_output=True, timeout=10)  # if never moved
+pytestmark = pytest.mark.skipif(skip_reason() is not None, reason=skip_reason() or "")
 
 
 @pytest.fixture
 def netns_pair():
-    pid = os.getpid()
-    x = pid % 250 + 1
-    veth_base, veth_robot = f"swb{pid}", f"swr{pid}"         # interface names: at most 15 characters
-    pair = NetnsPair(f"swtest-base-{pid}", f"swtest-robot-{pid}", f"10.213.{x}.1", f"10.213.{x}.2", veth_robot)
+    ctx = make_netns_pair()
     try:
-        try:
-            _ip("netns", "add", pair.base)
-            _ip("netns", "add", pair.robot)
-        except RuntimeError as exc:
-            pytest.skip(f"cannot create network namespaces here: {exc}")
-        _ip("link", "add", veth_base, "type", "veth", "peer", "name", veth_robot)
-        for ns, dev, addr in ((pair.base, veth_base, pair.base_ip), (pair.robot, veth_robot, pair.robot_ip)):
-            _ip("link", "set", dev, "netns", ns)
-            _ip("-n", ns, "addr", "add", f"{addr}/30", "dev", dev)
-            _ip("-n", ns, "link", "set", dev, "up")
-            _ip("-n", ns, "link", "set", "lo", "up")
+        pair = ctx.__enter__()
+    except NetnsError as exc:
+        pytest.skip(f"cannot create network namespaces here: {exc}")
+    try:
         yield pair
     finally:
-        _teardown(pair, veth_base)
+        ctx.__exit__(None, None, None)
 
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -188,7 +114,7 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
                       "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "30"),
             cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=50)
         # While everything still runs: which namespace holds which service, and which tokens are alive.
-        base_modules, robot_modules = _modules_in(pair.base), _modules_in(pair.robot)
+        base_modules, robot_modules = modules_in(pair.base), modules_in(pair.robot)
         alive = subprocess.run(pair.exec(pair.robot, sys.executable, "-c", ALIVE_SCRIPT, base_endpoint),
                                cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=10)
     finally:
@@ -252,9 +178,9 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
                                    cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=40)
         assert under_way.returncode == 0, under_way.stderr[-2000:]      # iteration 2 reported: mid-mission
         assert operator.poll() is None, "the mission ended before the cut"
-        _ip("-n", pair.robot, "link", "set", pair.robot_dev, "down")
+        pair.link(up=False)
         time.sleep(20.0)
-        _ip("-n", pair.robot, "link", "set", pair.robot_dev, "up")
+        pair.link(up=True)
         out, err = operator.communicate(timeout=100)
     finally:
         robot_out, base_out = _stop(robot), _stop(base)

@@ -275,9 +275,9 @@ def test_recover_rebuilds_truncated_file(tmp_path):
         recover(path, path, overwrite=True)
 
 
-def start_recorder(out: Path, endpoint: str) -> subprocess.Popen:
+def start_recorder(out: Path, endpoint: str, *flags: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "services.recorder", "-o", str(out), "--mission", "rt",
-           "--connect", endpoint, "--mode", "peer"]
+           "--connect", endpoint, "--mode", "peer", *flags]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -354,6 +354,55 @@ def test_recorder_killed_then_recovered(listener, tmp_path):
     assert must_have >= 20
     assert counts.messages >= must_have
     assert [m.data for _, _, m in records] == [data for _, data in sent[:counts.messages]]
+
+
+def _publish_for(bus, seconds: float, first: int) -> list[bytes]:
+    sent, t0, i = [], time.monotonic(), first
+    while time.monotonic() - t0 < seconds:
+        sent.append(encode(goal(i)))
+        bus.publish_raw(K.scout_goal, sent[-1])
+        i += 1
+        time.sleep(0.01)
+    return sent
+
+
+@pytest.mark.parametrize("split", [False, True])
+def test_a_recorder_killed_and_started_again_with_resume_goes_on_with_its_recording(listener, tmp_path, split):
+    """What the launcher does with a recorder that dies: the new one keeps the complete messages of the killed
+    one's file and records after them into the same recording, which ends complete and in order."""
+    bus, endpoint = listener
+    out = tmp_path / "resumed.mcap"
+    flags = ("--max-size", "0.01") if split else ()
+    first = start_recorder(out, endpoint, *flags)
+    try:
+        wait_for_recorder(bus, first)
+        before = _publish_for(bus, 2.5, 0)
+        first.send_signal(signal.SIGKILL)
+        first.communicate(timeout=30)
+    finally:
+        first.kill()
+    second = start_recorder(out, endpoint, "--resume", *flags)
+    try:
+        wait_for_recorder(bus, second)
+        after = _publish_for(bus, 0.5, len(before))
+        time.sleep(0.3)
+        second.send_signal(signal.SIGINT)
+        _, err = second.communicate(timeout=30)
+    finally:
+        second.kill()
+    assert second.returncode == 0, err
+    assert "resumed the recording" in err
+    data = []
+    for file in recording_files(out):
+        summary, records = read_all(file)                        # every file complete: the official reader
+        assert summary.statistics.message_count == len(records)
+        data += [m.data for _, _, m in records]
+    if split:
+        assert len(recording_files(out)) >= 3
+    kept = len(data) - len(after)
+    assert data[kept:] == after                                  # everything after the restart
+    assert data[:kept] == before[:kept] and kept >= len(before) - 150    # all but the last unflushed second
+    assert not list(tmp_path.glob("*.interrupted"))
 
 
 def test_cli_info_recover_and_config_error(tmp_path, capsys):

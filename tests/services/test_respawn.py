@@ -1,6 +1,6 @@
 """kill -9 of any process of a mission over Zenoh, the router included: the launcher respawns it, it resumes
 from its journal (or, the router, the others reconnect and send again what was in flight), and the mission
-ends with the result it has in process (issue 10, item 1)."""
+ends with the result it has in process (issue 10, item 1); a respawned recorder goes on with its file."""
 
 from __future__ import annotations
 
@@ -11,18 +11,19 @@ import threading
 from pathlib import Path
 
 import zenoh
+from mcap.reader import make_reader
 
 from deploy.launcher import Launcher
 from deploy.manifest import load_manifest
 from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
-from services.cli_services import run_zenoh_mission
+from services.cli_services import MISSION_SERVICES, run_zenoh_mission
 from services.mission import run_mission
 from sim.scenario import load_scenario
 
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
 #: iteration -> process killed when the planner reports it: each process once, in Phase 1 and in Phase 2
-KILLS = {10: "bridge", 25: "mapper", 40: "planner", 70: "validator", 85: "router", 100: "planner"}
+KILLS = {10: "bridge", 25: "mapper", 40: "planner", 55: "recorder", 70: "validator", 85: "router", 100: "planner"}
 
 
 def test_every_process_killed_once_mid_mission_and_the_result_is_the_in_process_one(scenario_path, tmp_path):
@@ -30,8 +31,9 @@ def test_every_process_killed_once_mid_mission_and_the_result_is_the_in_process_
     ref = run_mission(scenario, seed=0).result
     endpoint = free_tcp_endpoint()
     out = io.StringIO()
+    recording = tmp_path / "session.mcap"
     launcher = Launcher(load_manifest(DEPLOY_LOCAL), endpoint=endpoint, mission="respawn", output=out,
-                        state_dir=tmp_path)
+                        state_dir=tmp_path, record=str(recording))
     children = {c.spec.name: c for c in launcher.children}
     killed: list[tuple[int, str, int]] = []
     stop = threading.Event()
@@ -52,17 +54,22 @@ def test_every_process_killed_once_mid_mission_and_the_result_is_the_in_process_
         bus = ZenohBus(session)
         try:
             got = run_zenoh_mission(bus, scenario, mission="respawn", on_status=fault, wait_s=20.0, timeout_s=240.0,
-                                    stall_s=60.0)
+                                    stall_s=60.0, services=(*MISSION_SERVICES, "recorder"))
         finally:
             stop.set()
             bus.close()
     assert [name for _, name, _ in killed] == list(KILLS.values())
     assert {phase for _, _, phase in killed} == {1, 2}
     assert {c.spec.name: c.respawns for c in launcher.children if c.respawns} == {
-        "bridge": 1, "mapper": 1, "planner": 2, "validator": 1, "router": 1}
+        "bridge": 1, "mapper": 1, "planner": 2, "recorder": 1, "validator": 1, "router": 1}
     log = out.getvalue()
     for name in ("bridge", "mapper", "planner", "validator"):
         assert f"{name} resumed from its journal" in log, name
+    assert "resumed the recording" in log
+    with open(recording, "rb") as stream:                          # one complete recording, before and after
+        summary = make_reader(stream).get_summary()
+    statuses = [c.id for c in summary.channels.values() if c.topic == "sw/respawn/mission/status"]
+    assert summary.statistics.channel_message_counts[statuses[0]] > ref["iterations"] / 2
     for field in ("status", "termination", "scout_distance_m", "iterations", "route_length_m", "route",
                   "unresolved", "phase1_distance_m", "coverage"):
         assert got[field] == ref[field], field
