@@ -118,7 +118,8 @@ def kills(scenario_name: str, workdir: Path) -> list[str]:
     n = ref["iterations"]
     points = (max(1, n // 10), n // 2, max(1, n - n // 8))
     rows = [f"Scenario `{scenario_name}`, seed 0: {ref['status']}, {ref['scout_distance_m']:.1f} m, {n} iterations "
-            f"in process. Uninterrupted over Zenoh: {_same(base, ref) if isinstance(base, dict) else base}, "
+            f"in process. Uninterrupted over Zenoh: "
+            f"{_same(base, ref).replace('uninterrupted', 'in process') if isinstance(base, dict) else base}, "
             f"{base_wall:.1f} s, longest pause between two statuses {pauses['gap']:.1f} s, "
             f"{_recorded_statuses(base_rec)} statuses recorded. Killed when the operator hears the planner's status of "
             "that iteration; the launcher respawns within 0.2 s.", "",
