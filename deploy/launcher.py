@@ -20,7 +20,7 @@ from typing import IO, Sequence
 from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
 from deploy.security import identity, write_access_control
 from protocol.keys import DEFAULT_MISSION, unique_mission
-from protocol.session import ConfigError, certificate_files, make_config, validate_endpoint
+from protocol.session import LOCAL_ROUTER, ConfigError, certificate_files, make_config, validate_endpoint
 
 __all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments", "cmd_launch", "loopback_of",
            "port_taken", "resolve_endpoints", "wait_for_port", "with_free_port"]
@@ -28,7 +28,7 @@ __all__ = ["DEFAULT_ENDPOINT", "Launcher", "LaunchError", "add_launch_arguments"
 log = logging.getLogger(__name__)
 
 #: Router endpoint when neither ``--listen`` nor the manifest names one.
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_ENDPOINT = LOCAL_ROUTER
 #: Grace period between SIGINT to the children and SIGKILL [s].
 STOP_GRACE_S = 5.0
 #: How long the router may take to accept connections [s].

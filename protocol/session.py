@@ -23,6 +23,10 @@ from protocol.limits import MAX_PAYLOAD_BYTES
 
 __all__ = [
     "CA_CERTIFICATE",
+    "LOCAL_ROUTER",
+    "ROUTER_ENV",
+    "connection_of",
+    "local_router",
     "ConfigError",
     "MODES",
     "add_zenoh_arguments",
@@ -30,6 +34,7 @@ __all__ = [
     "config_from_args",
     "make_config",
     "validate_endpoint",
+    "zenoh_error_line",
 ]
 
 #: Zenoh session modes accepted by ``--mode``.
@@ -46,6 +51,18 @@ _RUST_LOCATION_RE = re.compile(r"\s+at\s+\S+\.rs:\d+\.?")
 
 #: The CA certificate every process of a secure deployment checks the others against (in ``--certs DIR``).
 CA_CERTIFICATE = "ca.pem"
+#: Where a process connects when no flag says otherwise: the local router (``scoutworker run router``, the router
+#: of ``scoutworker launch deploy/local.yaml``), so services started one by one find each other with no flags.
+#: The environment variable ``SCOUTWORKER_ROUTER`` names another (:func:`local_router`).
+LOCAL_ROUTER = "tcp/127.0.0.1:7447"
+ROUTER_ENV = "SCOUTWORKER_ROUTER"
+
+
+def local_router() -> str:
+    """The local router's endpoint: ``$SCOUTWORKER_ROUTER`` if set, else :data:`LOCAL_ROUTER`."""
+    import os
+    value = os.environ.get(ROUTER_ENV, "").strip()
+    return validate_endpoint(value, "connect") if value else LOCAL_ROUTER
 
 
 class ConfigError(ProtocolError):
@@ -68,7 +85,9 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, identity: str | None = 
     the default certificate of ``--certs`` (the service's role)."""
     group = parser.add_argument_group("zenoh")
     group.add_argument(
-        "--mode", "-m", choices=MODES, default=None, help="Zenoh session mode (default: peer)."
+        "--mode", "-m", choices=MODES, default=None,
+        help=f"Zenoh session mode (default: client of the local router, {LOCAL_ROUTER} or ${ROUTER_ENV}, when no "
+             "other Zenoh flag is given; else peer)."
     )
     group.add_argument(
         "--connect",
@@ -114,14 +133,32 @@ def _on_off(group, name: str, what: str, why_off: str) -> None:
     pair.add_argument(f"--no-{name}", dest=dest, action="store_false", help=f"Disable {what} (the default).")
 
 
+def connection_of(args: argparse.Namespace) -> str:
+    """Where the flags make a session connect, in words: ``client of tcp/127.0.0.1:7447`` and the like."""
+    if getattr(args, "config", None) and not (getattr(args, "connect", None) or getattr(args, "listen", None)):
+        return f"as {args.config} says"
+    mode = getattr(args, "mode", None) or "peer"
+    parts = [f"{mode}"]
+    if getattr(args, "connect", None):
+        parts.append("of " + ", ".join(args.connect))
+    if getattr(args, "listen", None):
+        parts.append("listening on " + ", ".join(args.listen))
+    return " ".join(parts)
+
+
 def config_from_args(args: argparse.Namespace) -> zenoh.Config:
     """Build a :class:`zenoh.Config` from flags added by :func:`add_zenoh_arguments`.
+
+    With none of ``--mode``, ``--connect``, ``--listen`` and ``--config``, the session is a client of
+    :data:`LOCAL_ROUTER` (and ``args`` says so, for :func:`connection_of`).
 
     Raises
     ------
     ConfigError
         If the config file is missing or does not parse, or an endpoint is malformed.
     """
+    if not any(getattr(args, name, None) for name in ("mode", "connect", "listen", "config")):
+        args.mode, args.connect = "client", [local_router()]
     return make_config(
         mode=getattr(args, "mode", None),
         connect=getattr(args, "connect", None),
@@ -236,6 +273,11 @@ def _insert(conf: zenoh.Config, key: str, value: object) -> None:
         conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
         raise ConfigError(f"invalid zenoh config value {key}={value!r}: {_one_line(exc)}") from exc
+
+
+def zenoh_error_line(exc: BaseException) -> str:
+    """A Zenoh error (possibly multi-line, Rust-flavoured) as one readable line."""
+    return _one_line(exc)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -8,7 +8,13 @@ import logging
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+import zenoh
+
+from services.common import METHODS
+
+from services.exit_codes import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_UNREACHABLE, EXIT_USAGE, UNREACHABLE_HINT
+
+__all__ = ["EXIT_INTERNAL", "EXIT_OK", "EXIT_USAGE", "UserError", "build_parser", "main", "version"]
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "sim" / "scenarios" / "single_passage.yaml"
 
@@ -17,10 +23,20 @@ class UserError(Exception):
     """Bad input from the user: printed as one line, exit status 2."""
 
 
+def version() -> str:
+    """The installed distribution's version (``unknown`` from a checkout that was never installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as dist_version
+    try:
+        return dist_version("scoutworker")
+    except PackageNotFoundError:
+        return "unknown"
+
+
 def _mission_parser(sub) -> None:
     p = sub.add_parser("mission", help="run a whole mission in one process (in-process bus)")
     p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario YAML (default: single_passage)")
-    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | worker-as-scout-paper | full")
+    p.add_argument("--method", default="ours", choices=METHODS, help="the planner (default: ours)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
     p.add_argument("--result", help="write the result JSON here")
@@ -50,7 +66,6 @@ def _progress(quiet: bool):
 
 def scenario_from_args(args):
     """The scenario of ``args.scenario`` checked against ``args.method`` and ``args.start_index``; UserError."""
-    from services.common import METHODS
     from sim.errors import ScenarioError
     from sim.scenario import load_scenario
 
@@ -92,6 +107,7 @@ def cmd_mission(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scoutworker", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"scoutworker {version()}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
     sub = parser.add_subparsers(dest="command", required=True)
     _mission_parser(sub)
@@ -132,7 +148,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"scoutworker: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
+    except zenoh.ZError as exc:                          # a session that could not open: no router there
+        from protocol.session import connection_of, zenoh_error_line
+        print(f"scoutworker: cannot reach the Zenoh router ({connection_of(args)}): {zenoh_error_line(exc)}; "
+              f"{UNREACHABLE_HINT}", file=sys.stderr)
+        return EXIT_UNREACHABLE
     except Exception:                                   # an internal failure: keep the traceback for the report
         logging.getLogger("scoutworker").exception("internal failure")
         return EXIT_INTERNAL

@@ -41,7 +41,6 @@ def _run(function, args: argparse.Namespace, *, progress: bool = False) -> int:
     """
     import zenoh
 
-    from services.cli import EXIT_INTERNAL
     from services.figure import FigureRecordError
     from services.recorder import RecorderError
 
@@ -54,8 +53,11 @@ def _run(function, args: argparse.Namespace, *, progress: bool = False) -> int:
     except (IsADirectoryError, NotADirectoryError, PermissionError, FileNotFoundError) as exc:
         return _user_error(f"{exc.filename or args.command}: {exc.strerror}")
     except zenoh.ZError as exc:
-        print(f"scoutworker: zenoh session failed: {exc}", file=sys.stderr)
-        return EXIT_INTERNAL
+        from protocol.session import connection_of, zenoh_error_line
+        from services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
+        print(f"scoutworker: cannot reach the Zenoh router ({connection_of(args)}): {zenoh_error_line(exc)}; "
+              f"{UNREACHABLE_HINT}", file=sys.stderr)
+        return EXIT_UNREACHABLE
 
 
 # -- command functions --------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from protocol.errors import DecodeError, KeyExprError
 from protocol.keys import DEFAULT_MISSION, MissionKeys, check_key
 from protocol.messages import MapPatch, MapSnapshot, Message, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from services.exit_codes import EXIT_MISSION_FAILED, EXIT_OK, EXIT_SERVICES_MISSING, EXIT_STALLED
 
 __all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "register", "run_zenoh_mission", "summarize",
            "wait_for_services"]
@@ -31,6 +32,10 @@ class MissionTimeout(RuntimeError):
     """The services did not come up, or the mission did not end, within the allowed time."""
 
 
+class ServicesMissing(MissionTimeout):
+    """Some of the mission's services were not alive (no liveliness token) within the allowed time."""
+
+
 class MissionStalled(MissionTimeout):
     """The mission made no progress (no planner status, no validator answer) for the allowed time: ``missing``
     names the services whose liveliness tokens are gone, ``iteration`` is the last one reported (-1: none)."""
@@ -45,8 +50,6 @@ class MissionStalled(MissionTimeout):
 
 # -- the mission over Zenoh (shared by ``start`` and ``launch``) --------------------------------------------------
 
-#: Exit status of a mission that made no progress for ``--stall`` seconds (0 ran, 1 failed, 2 usage error).
-EXIT_STALLED = 3
 
 def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout_s: float = 10.0,
                       stop: threading.Event | None = None) -> None:
@@ -54,7 +57,7 @@ def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout
 
     Raises
     ------
-    MissionTimeout
+    ServicesMissing
         Naming the services still missing after ``timeout_s`` seconds.
     """
     wanted = {keys.alive(s) for s in services}
@@ -65,7 +68,7 @@ def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout
             return
         if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
             names = sorted(k.rsplit("/", 1)[1] for k in missing)
-            raise MissionTimeout(f"services not alive after {timeout_s:.0f} s: {', '.join(names)}")
+            raise ServicesMissing(f"services not alive after {timeout_s:.0f} s: {', '.join(names)}")
         bus.spin_once(0.1)
 
 
@@ -162,15 +165,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         argv = argv[1:]
     if args.service == "router":
         from services.router import main
-        return main(argv)
+        return main(argv, prog="scoutworker run router")
     if args.service == "recorder":
         from services.recorder.__main__ import main
-        return main(argv)
+        return main(argv, prog="scoutworker run recorder")
     import importlib
     from services.shell import run_node
     node_module = importlib.import_module(f"services.{args.service}.node")
     node_cls = getattr(node_module, f"{args.service.capitalize()}Node")
-    return run_node(node_cls, args.service, argv)
+    return run_node(node_cls, args.service, argv, prog=f"scoutworker run {args.service}")
 
 
 def _load(args: argparse.Namespace):
@@ -201,7 +204,7 @@ def report_result(result: dict, path: str | None) -> None:
 
 def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> int:
     """Run the mission of ``args`` on ``bus`` with the progress display; the exit status."""
-    from services.cli import EXIT_INTERNAL, EXIT_OK, _progress
+    from services.cli import _progress
     from services.mission import MissionFailed
 
     show, end = _progress(getattr(args, "quiet", False))
@@ -213,10 +216,15 @@ def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> in
         end()
         print(f"scoutworker: mission stalled: {exc}", file=sys.stderr)
         return EXIT_STALLED
+    except ServicesMissing as exc:
+        end()
+        print(f"scoutworker: {exc} (started with the same --mission? `scoutworker echo 'sw/**'` shows who is "
+              "there)", file=sys.stderr)
+        return EXIT_SERVICES_MISSING
     except (MissionFailed, MissionTimeout) as exc:
         end()
         print(f"scoutworker: mission failed: {exc}", file=sys.stderr)
-        return EXIT_INTERNAL
+        return EXIT_MISSION_FAILED
     end()
     report_result(result, args.result)
     return EXIT_OK
@@ -285,8 +293,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool = True) -> None:
     """Flags of a mission over Zenoh (shared by ``start`` and ``launch``)."""
-    p.add_argument("--method", default="ours", help="ours | greedy | nsga2 | worker-as-scout | worker-as-scout-paper | full")
-    p.add_argument("--seed", type=int, default=0)
+    from services.common import METHODS
+    p.add_argument("--method", default="ours", choices=METHODS, help="the planner (default: ours)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the planner (default: 0)")
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
     p.add_argument("--result", help="write the result JSON here")
     p.add_argument("--mission", default=None,

@@ -1,6 +1,6 @@
 """The fault table of docs/reliability.md: faults injected into real missions, what happened and what was lost.
 
-    python -m services.faults [--parts kills cuts attacks files] [--scenario indoor] [--out FILE.md]
+    python -m services.faults [--parts kills cuts attacks files journals] [--scenario indoor] [--out FILE.md]
 
 kills    each of the six processes of deploy/local.yaml killed with SIGKILL at three iterations of one mission
          (the launcher respawns it); against the same mission uninterrupted, over Zenoh and in process
@@ -9,6 +9,8 @@ cuts     the robot-base link cut for 5, 30 and 120 s during a mission of deploy/
 attacks  a client of the open and of the secure profile answering every scan with a goal and a fake "finished",
          MissionSpecs the services must refuse, a 50 MB string, a client without a certificate
 files    the bad scenario files measured at 1715895: exit status, lines printed, time, peak memory
+journals what a restart costs: each service's journal at the end of a mission (size, records) and the time to
+         hand it to a new node (in process, on indoor and urban_large)
 
 Prints the tables as Markdown (and writes them to ``--out``). Every mission runs on this machine; a run takes
 several minutes per part.
@@ -454,8 +456,48 @@ def files(workdir: Path) -> list[str]:
     return rows
 
 
+def journals(workdir: Path, scenarios=("indoor", "urban_large")) -> list[str]:
+    from protocol.bus import InProcessBus
+    from protocol.journal import Journal, JournalBus
+    from services.bridge.node import BridgeNode
+    from services.mapper.node import MapperNode
+    from services.mission import MissionCollector
+    from services.planner.node import PlannerNode
+    from services.shell import catch_up, journal_path, resume
+    from services.validator.node import ValidatorNode
+
+    nodes = {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
+    rows = ["Each service journaled a whole mission in process (seed 0); then a new node is handed the journal, as "
+            "a respawned process is.", "", "| scenario | service | journal | records | replay |", "|---|---|---|---|---|"]
+    for name in scenarios:
+        scenario = load_scenario(SCENARIOS / f"{name}.yaml")
+        keys = MissionKeys(f"journal-{name}")
+        bus = InProcessBus()
+        spec = mission_spec(scenario, keys, method="ours", seed=0, start_index=0)
+        bus.declare_queryable(keys.mission, lambda spec=spec: spec)
+        for service, cls in nodes.items():
+            jbus = JournalBus(bus, Journal(journal_path(workdir, keys, service)))
+            catch_up(jbus, keys, cls(jbus, keys), timeout_s=0.1)
+        collector = MissionCollector(bus, keys)
+        bus.publish(keys.mission, spec)
+        bus.spin(2_000_000)
+        assert collector.done, name
+        for service, cls in nodes.items():
+            path = journal_path(workdir, keys, service)
+            jbus = JournalBus(InProcessBus(), Journal(path))
+            node = cls(jbus, keys)
+            t0 = time.perf_counter()
+            resume(jbus, node, service)
+            took = time.perf_counter() - t0
+            rows.append(f"| {name} ({collector.status.iterations} iterations) | {service} | "
+                        f"{path.stat().st_size / 1e6:.1f} MB | {len(jbus.journal.entries)} | {took:.2f} s |")
+            jbus.journal.close()
+            print(rows[-1], flush=True)
+    return rows
+
+
 PARTS = {"kills": "Kill -9 of each process", "cuts": "Robot-base link cuts", "attacks": "Attacker cases",
-         "files": "Bad scenario files"}
+         "files": "Bad scenario files", "journals": "What a restart costs"}
 
 
 def main(argv=None) -> int:
@@ -472,7 +514,8 @@ def main(argv=None) -> int:
         for part in args.parts:
             print(f"## {PARTS[part]}\n", flush=True)
             rows = {"kills": lambda: kills(args.scenario, workdir), "cuts": lambda: cuts(workdir, args.cuts),
-                    "attacks": lambda: attacks(workdir), "files": lambda: files(workdir)}[part]()
+                    "attacks": lambda: attacks(workdir), "files": lambda: files(workdir),
+                    "journals": lambda: journals(workdir)}[part]()
             out += [f"## {PARTS[part]}", "", *rows, ""]
             print("\n".join(rows) + "\n", flush=True)
     finally:

@@ -9,20 +9,17 @@ from typing import Sequence
 
 import zenoh
 
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, local_router
 from services.shell import LOG_FORMAT, install_stop_handlers
 
-__all__ = ["DEFAULT_LISTEN", "build_parser", "main"]
+__all__ = ["build_parser", "main"]
 
 log = logging.getLogger("services.router")
 
-#: Where the router listens unless ``--listen`` (or the config file) says otherwise.
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
-
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     """Router flags: ``--log-level`` plus the Zenoh session flags (``--mode`` is forced to router)."""
-    parser = argparse.ArgumentParser(prog="python -m services.router",
+    parser = argparse.ArgumentParser(prog=prog or "python -m services.router",
                                      description="A Zenoh router for scoutworker services.")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                         help="Logging level.")
@@ -30,15 +27,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     """Route until SIGINT/SIGTERM; 0 clean exit, 1 the session failed (port taken), 2 bad configuration."""
-    parser = build_parser()
+    parser = build_parser(prog)
     args = parser.parse_args(None if argv is None else list(argv))
     logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
     logging.getLogger().setLevel(args.log_level)
     args.mode = "router"
     if args.listen is None and args.config is None:
-        args.listen = [DEFAULT_LISTEN]
+        args.listen = [local_router()]                 # where every process connects by default
     try:
         conf = config_from_args(args)
     except ConfigError as exc:

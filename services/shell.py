@@ -18,7 +18,8 @@ from protocol.errors import KeyExprError
 from protocol.journal import Journal, JournalBus, JournalError
 from protocol.keys import DEFAULT_MISSION, MissionKeys
 from protocol.messages import MissionSpec
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, connection_of, zenoh_error_line
+from services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, UNREACHABLE_HINT
 from protocol.zenoh_bus import ZenohBus
 
 __all__ = ["SPIN_PERIOD_S", "CATCH_UP_TIMEOUT_S", "LOG_FORMAT", "build_parser", "catch_up", "install_stop_handlers",
@@ -41,9 +42,10 @@ LOG_FORMAT = "[%(asctime)s] [%(levelname)s] [%(name)s]: %(message)s"
 NodeFactory = Callable[[Bus, MissionKeys], object]
 
 
-def build_parser(service: str) -> argparse.ArgumentParser:
-    """``--mission`` and ``--log-level`` plus the Zenoh session flags of :mod:`protocol.session`."""
-    parser = argparse.ArgumentParser(prog=f"python -m services.{service}",
+def build_parser(service: str, prog: str | None = None) -> argparse.ArgumentParser:
+    """``--mission`` and ``--log-level`` plus the Zenoh session flags of :mod:`protocol.session`; ``prog`` is the
+    command the user typed (default ``python -m services.<service>``)."""
+    parser = argparse.ArgumentParser(prog=prog or f"python -m services.{service}",
                                      description=f"The scoutworker {service} service over Zenoh.")
     parser.add_argument("--mission", default=DEFAULT_MISSION, help="Mission name (key prefix sw/<mission>).")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
@@ -152,9 +154,10 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     return node
 
 
-def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = None) -> int:
-    """Run one service until SIGINT/SIGTERM; returns the exit status (0 clean, 2 bad flags or config)."""
-    parser = build_parser(service)
+def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = None, prog: str | None = None) -> int:
+    """Run one service until SIGINT/SIGTERM; returns the exit status (services.exit_codes: 0 clean, 2 bad flags or
+    config, 4 the router cannot be reached)."""
+    parser = build_parser(service, prog)
     args = parser.parse_args(None if argv is None else list(argv))
     logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
     logging.getLogger().setLevel(args.log_level)  # also when a CLI configured logging first
@@ -164,8 +167,15 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
     except (ConfigError, KeyExprError) as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     stop = install_stop_handlers()
+    logging.getLogger(f"services.{service}").info("%s connecting: %s", service, connection_of(args))
     try:
-        with zenoh.open(conf) as session:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        log.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
+                  UNREACHABLE_HINT)
+        return EXIT_UNREACHABLE
+    try:
+        with session:
             bus = ZenohBus(session)
             try:
                 serve(bus, keys, node_cls, service, stop, args.state_dir)
@@ -177,8 +187,8 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
                 logging.getLogger(f"services.{service}").info("%s stopped: %d messages published, %d dropped", service,
                          bus.stats.total("published"), bus.stats.total("dropped"))
     except zenoh.ZError as exc:
-        log.error("zenoh session failed: %s", exc)
-        return 1
+        log.error("zenoh session failed: %s", zenoh_error_line(exc))
+        return EXIT_INTERNAL
     return 0
 
 

@@ -26,7 +26,7 @@ import zenoh
 
 from protocol.errors import KeyExprError
 from protocol.keys import MissionKeys
-from protocol.session import ConfigError, config_from_args
+from protocol.session import ConfigError, config_from_args, connection_of, zenoh_error_line
 from protocol.zenoh_bus import ZenohBus
 from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
                                    add_replay_arguments)
@@ -34,18 +34,21 @@ from services.recorder.info import format_info, info
 from services.recorder.record import Recorder, RecorderError, recording_files
 from services.recorder.recover import recover
 from services.recorder.replay import replay
+from services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
 
 logger = logging.getLogger("services.recorder")
 
 SUBCOMMANDS = ("record", "info", "replay", "recover")
 #: Receive timeout of one spin of the record loop, seconds (bounds the reaction to signals).
 SPIN_PERIOD_S = 0.1
+#: How often a recorder that has received nothing says so [s].
+QUIET_WARNING_S = 10.0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with its four subcommands."""
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser with its four subcommands (``prog``: the command the user typed)."""
     parser = argparse.ArgumentParser(
-        prog="python -m services.recorder",
+        prog=prog or "python -m services.recorder",
         description="Record scoutworker traffic to MCAP, and inspect, replay or repair files.")
     parser.add_argument("--log-level", default="INFO",
                         choices=("DEBUG", "INFO", "WARNING", "ERROR"), help="Logging level.")
@@ -74,8 +77,14 @@ def run_record(args: argparse.Namespace) -> int:
                             max_duration_s=args.max_duration, overwrite=args.overwrite, resume=args.resume)
         try:
             recorder.bus.declare_token(mission.alive("recorder"))
+            logger.info("recording %s (%s)", " ".join(keys), connection_of(args))
+            quiet_since = time.monotonic()
             while not stop.is_set():
                 recorder.spin_once(SPIN_PERIOD_S)
+                if recorder.summary.messages == 0 and time.monotonic() - quiet_since > QUIET_WARNING_S:
+                    quiet_since = time.monotonic()
+                    logger.warning("nothing received on %s yet (a mission running under another --mission? "
+                                   "`scoutworker echo 'sw/**'` shows what is there)", " ".join(keys))
         finally:
             summary = recorder.close()
     for key, count in sorted(summary.per_key.items()):
@@ -129,14 +138,14 @@ _RUNNERS = {"record": run_record, "info": run_info, "replay": run_replay,
             "recover": run_recover}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status."""
+def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
+    """Entry point; returns the exit status (services.exit_codes)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     # ``record`` is the default: ``-o FILE ...`` without a subcommand records.
     first = _first_non_global(argv)
     if first == len(argv) or argv[first] not in (*SUBCOMMANDS, "-h", "--help"):
         argv.insert(first, "record")
-    parser = build_parser()
+    parser = build_parser(prog)
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level,
                         format="[%(asctime)s] [%(levelname)s] [%(name)s]: %(message)s")
@@ -147,6 +156,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RecorderError, OSError) as exc:
         logger.error("%s", exc)
         return 1
+    except zenoh.ZError as exc:
+        logger.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
+                     UNREACHABLE_HINT)
+        return EXIT_UNREACHABLE
     return 0
 
 

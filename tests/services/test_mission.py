@@ -150,8 +150,11 @@ def test_cli_map_image_claiming_a_huge_size_exits_2_before_decoding(tmp_path, sc
 
 
 def test_cli_unknown_method_exits_2(capsys):
-    assert main(["mission", "--method", "nope", "--quiet"]) == 2
-    assert "unknown method" in capsys.readouterr().err
+    import pytest
+    with pytest.raises(SystemExit) as exc:
+        main(["mission", "--method", "nope", "--quiet"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'nope'" in capsys.readouterr().err
 
 
 def test_published_worker_components_are_sorted_and_consistent(scenario_path):

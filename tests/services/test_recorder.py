@@ -381,6 +381,9 @@ def test_a_recorder_killed_and_started_again_with_resume_goes_on_with_its_record
         first.communicate(timeout=30)
     finally:
         first.kill()
+    deadline = time.monotonic() + 15.0                           # the killed one's token gone, so that the
+    while bus.alive(K.alive("recorder"), timeout_s=0.2) and time.monotonic() < deadline:   # wait below is
+        time.sleep(0.1)                                                                     # for the new one
     second = start_recorder(out, endpoint, "--resume", *flags)
     try:
         wait_for_recorder(bus, second)

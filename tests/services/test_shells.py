@@ -103,4 +103,4 @@ def test_scoutworker_run_router_rejects_bad_listen():
                           capture_output=True, text=True, env=ENV, timeout=30)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1] == (
-        "python -m services.router: error: invalid --listen endpoint 'tcp/1.2.3.4:99999': port 99999 not in 0..65535")
+        "scoutworker run router: error: invalid --listen endpoint 'tcp/1.2.3.4:99999': port 99999 not in 0..65535")

@@ -1,0 +1,87 @@
+"""CLI conventions (issue 11, item 5): services started one by one with no Zenoh flags find each other through the
+local router; an unreachable router and missing services are one line each with their own exit status."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from protocol.session import ROUTER_ENV, free_tcp_endpoint
+from services.exit_codes import EXIT_SERVICES_MISSING, EXIT_UNREACHABLE
+from services.mission import run_mission
+from sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENARIO = ROOT / "sim" / "scenarios" / "single_passage.yaml"
+CLI = [sys.executable, "-m", "services.cli"]
+
+
+def _env(endpoint: str) -> dict:
+    return dict(os.environ, PYTHONUNBUFFERED="1", **{ROUTER_ENV: endpoint})
+
+
+def test_services_started_one_by_one_without_flags_run_a_mission(tmp_path):
+    """As in separate terminals: `scoutworker run router`, then each service, then `scoutworker mission start`,
+    none with a Zenoh flag (the local router's endpoint comes from $SCOUTWORKER_ROUTER, a free port here)."""
+    env = _env(free_tcp_endpoint())
+    procs = [subprocess.Popen([*CLI, "run", "router"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)]
+    try:
+        import time
+        time.sleep(1.0)
+        procs += [subprocess.Popen([*CLI, "run", name], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   text=True) for name in ("bridge", "mapper", "planner", "validator")]
+        out = tmp_path / "out.json"
+        start = subprocess.run([*CLI, "mission", "start", str(SCENARIO), "--quiet", "--result", str(out),
+                                "--wait", "30", "--timeout", "60"], env=env, capture_output=True, text=True,
+                               timeout=120)
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        logs = [p.communicate(timeout=20)[0] for p in procs]
+    assert start.returncode == 0, start.stderr + "\n".join(log[-1500:] for log in logs)
+    got, ref = json.loads(out.read_text()), run_mission(load_scenario(SCENARIO), seed=0).result
+    for field in ("status", "scout_distance_m", "iterations", "route"):
+        assert got[field] == ref[field], field
+    assert "mapper connecting: client of tcp/127.0.0.1:" in logs[2]          # it says where it connects
+
+
+def test_no_router_is_one_line_and_exit_4_for_services_and_clients():
+    env = _env(free_tcp_endpoint())                                          # nothing listens there
+    for argv in (["run", "mapper"], ["mission", "start", str(SCENARIO), "--quiet"], ["echo", "--count", "1"],
+                 ["record", "-o", "/nonexistent/x.mcap"]):
+        proc = subprocess.run([*CLI, *argv], env=env, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == EXIT_UNREACHABLE, (argv, proc.stderr)
+        errors = [line for line in proc.stderr.splitlines() if "cannot reach the Zenoh router" in line]
+        assert len(errors) == 1 and "Traceback" not in proc.stderr and "is a router running?" in errors[0], argv
+
+
+def test_missing_services_are_one_line_and_exit_5():
+    env = _env(free_tcp_endpoint())
+    router = subprocess.Popen([*CLI, "run", "router"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        import time
+        time.sleep(1.0)
+        proc = subprocess.run([*CLI, "mission", "start", str(SCENARIO), "--quiet", "--wait", "1"], env=env,
+                              capture_output=True, text=True, timeout=60)
+    finally:
+        router.send_signal(signal.SIGINT)
+        router.wait(timeout=20)
+    assert proc.returncode == EXIT_SERVICES_MISSING, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "services not alive after 1 s: bridge, mapper, planner, validator" in lines[0]
+
+
+def test_version_and_method_choices(capsys):
+    from services.cli import main
+    for argv in (["--version"], ["mission", "--method", "nope"]):
+        try:
+            main(argv)
+        except SystemExit as exc:
+            assert exc.code in (0, 2)
+    out = capsys.readouterr()
+    assert out.out.startswith("scoutworker ") and "invalid choice: 'nope'" in out.err and "worker-as-scout" in out.err
