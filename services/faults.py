@@ -344,6 +344,15 @@ def _ca_only(endpoint: str, certs: Path) -> zenoh.Config:
     return conf
 
 
+def _next_mission(bus, keys: MissionKeys, scenario, ref: dict) -> str:
+    """Run a valid mission on services that just took a hostile message; how its result compares."""
+    from services.mission import MissionCollector
+    collector = MissionCollector(bus, keys)
+    bus.publish(keys.mission, mission_spec(scenario, keys, method="ours", seed=0, start_index=0))
+    bus.spin(2_000_000)
+    return _same(collector.result(scenario, "ours", 0, 0.0), ref) if collector.done else "**hung**"
+
+
 def _refusals(scenario, ref: dict) -> list[str]:
     """MissionSpecs the services must refuse, then a valid one; a NodeState with a 50 MB string. In process."""
     from protocol.bus import InProcessBus
@@ -372,10 +381,7 @@ def _refusals(scenario, ref: dict) -> list[str]:
                                               scout_start_index=0, scenario=doc))
         bus.spin(10_000)
         took = time.perf_counter() - t0
-        collector = MissionCollector(bus, keys)
-        bus.publish(keys.mission, mission_spec(scenario, keys, method="ours", seed=0, start_index=0))
-        bus.spin(2_000_000)
-        nxt = _same(collector.result(scenario, "ours", 0, 0.0), ref) if collector.done else "**hung**"
+        nxt = _next_mission(bus, keys, scenario, ref)
         rows.append(f"| {label} | any | refused in {took * 1e3:.0f} ms on `mission/status`: "
                     f"\"{refused.failed[:90]}...\"; the next mission: {nxt} | nothing |")
     keys = MissionKeys("default")
@@ -386,12 +392,9 @@ def _refusals(scenario, ref: dict) -> list[str]:
     bus.publish_raw(keys.node_state, payload)
     bus.spin(100)
     dropped = bus.stats.total("dropped")
-    collector = MissionCollector(bus, keys)
-    bus.publish(keys.mission, mission_spec(scenario, keys, method="ours", seed=0, start_index=0))
-    bus.spin(2_000_000)
-    nxt = _same(collector.result(scenario, "ours", 0, 0.0), ref) if collector.done else "**hung**"
-    rows.append(f"| a NodeState with a 50 MB string | any | dropped by every service ({dropped} drops), msgpack "
-                f"refusing the string from its header; the mission after it: {nxt} | nothing |")
+    nxt = _next_mission(bus, keys, scenario, ref)
+    rows.append(f"| a NodeState with a 50 MB string | any | dropped before any service saw it ({dropped} drop), "
+                f"msgpack refusing the string from its header; the mission after it: {nxt} | nothing |")
     del nodes
     return rows
 
