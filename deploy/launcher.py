@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import IO, Sequence
 
 from deploy.manifest import Manifest, ManifestError, ProcessSpec, check_edges, load_manifest, load_peers
-from deploy.security import identity, write_access_control
+from deploy.security import SecurityError, identity, write_access_control
 from protocol.keys import DEFAULT_MISSION, unique_mission
 from protocol.session import LOCAL_ROUTER, ConfigError, certificate_files, make_config, validate_endpoint
 
@@ -188,8 +188,11 @@ class Launcher:
         self.state_dir = state_dir
         self.certs = certs if certs is not None else manifest.zenoh.get("certs")
         self.acl: Path | None = None
+        self._own_dir: Path | None = None
         if self.certs is not None and "router" in manifest.processes:
-            where = Path(state_dir) if state_dir is not None else Path(tempfile.mkdtemp(prefix="scoutworker-"))
+            if state_dir is None:
+                self._own_dir = Path(tempfile.mkdtemp(prefix="scoutworker-"))     # removed by stop()
+            where = Path(state_dir) if state_dir is not None else self._own_dir
             where.mkdir(parents=True, exist_ok=True)
             self.acl = write_access_control(where / f"access_control-{manifest.name}.json", manifest,
                                             load_peers(manifest))
@@ -310,6 +313,8 @@ class Launcher:
         for child in self.children:
             if child.reader is not None:
                 child.reader.join(timeout=1.0)
+        if self._own_dir is not None:
+            shutil.rmtree(self._own_dir, ignore_errors=True)
         return {c.spec.name: (c.proc.returncode if c.proc is not None else None) for c in self.children}
 
     def __enter__(self) -> Launcher:
@@ -318,6 +323,15 @@ class Launcher:
 
     def __exit__(self, *exc_info: object) -> None:
         self.stop()
+
+
+def _writable(directory: str | Path) -> None:
+    """Make ``directory`` and check that files can be written in it (the journals); OSError otherwise."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    probe = d / ".scoutworker-write-test"
+    probe.write_bytes(b"")
+    probe.unlink()
 
 
 def add_launch_arguments(p: argparse.ArgumentParser) -> None:
@@ -380,6 +394,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         named = scenario is not None
     state_dir = args.state_dir or tempfile.mkdtemp(prefix="scoutworker-")
     try:
+        _writable(state_dir)
         launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
                             hosts=args.hosts, uplink=uplink, state_dir=state_dir, certs=args.certs)
         if launcher.certs is not None:
@@ -391,9 +406,11 @@ def cmd_launch(args: argparse.Namespace) -> int:
             log.warning("%s is the open profile: anyone who reaches %s can read and steer the mission (the secure "
                         "profile: deploy/secure-*.yaml, docs/security.md)", manifest.name, listen or endpoint
                         or "its router")
-    except ConfigError as exc:
+    except (ConfigError, SecurityError, OSError) as exc:
         if args.state_dir is None:
             shutil.rmtree(state_dir, ignore_errors=True)
+        if isinstance(exc, OSError) and not isinstance(exc, ConfigError):
+            raise UserError(f"--state-dir {state_dir}: {exc.strerror or exc}") from None
         raise UserError(str(exc)) from None
     from services.shell import install_stop_handlers
     stop = install_stop_handlers()

@@ -36,7 +36,7 @@ _VALID_DAYS = 365
 
 
 class SecurityError(ValueError):
-    """A manifest the access control cannot be made for; the message is one line."""
+    """A manifest the access control cannot be made for, or certificates that cannot be made; one line."""
 
 
 def identity(name: str, host: str) -> str:
@@ -65,14 +65,21 @@ def make_certificates(directory: str | Path, roles: Iterable[str] = ROLES, hosts
                           x509.NameAttribute(NameOID.COMMON_NAME, cn)])
 
     def write_key(path: Path, key) -> None:
-        path.write_bytes(key.private_bytes(pem, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()))
-        os.chmod(path, 0o600)
+        data = key.private_bytes(pem, serialization.PrivateFormat.PKCS8, serialization.NoEncryption())
+        if path.exists():
+            path.unlink()
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)    # never readable by others
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
 
     written: list[Path] = []
     ca_pem, ca_key_path = d / CA_CERTIFICATE, d / "ca.key"
     if ca_pem.is_file() and ca_key_path.is_file():
         ca_key = serialization.load_pem_private_key(ca_key_path.read_bytes(), password=None)
         ca = x509.load_pem_x509_certificate(ca_pem.read_bytes())
+    elif ca_pem.is_file():
+        raise SecurityError(f"{ca_pem} is there without ca.key: make the certificates where the CA's key is (a new "
+                            "CA here would cut this machine off from the others); remove ca.pem for a new CA")
     else:
         ca_key = ec.generate_private_key(ec.SECP256R1())
         subject = name("scoutworker development CA")

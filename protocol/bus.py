@@ -132,6 +132,11 @@ class Bus(ABC):
     def close(self) -> None:
         """Undeclare everything and release the transport; idempotent."""
 
+    def run_event(self, name: str, handler: Callable[[], None]) -> None:
+        """Run a node's timer decision ``handler`` (its method ``name``); a journaling bus records it
+        (protocol.journal), so that a node rebuilt from its inputs takes it at the same point."""
+        handler()
+
     def __enter__(self) -> Bus:
         return self
 

@@ -33,7 +33,7 @@ __all__ = ["Journal", "JournalBus", "JournalError"]
 
 log = logging.getLogger(__name__)
 
-_SUB, _CALL, _GET = "sub", "call", "get"
+_SUB, _CALL, _GET, _EVENT = "sub", "call", "get", "event"
 
 
 class JournalError(RuntimeError):
@@ -59,29 +59,36 @@ class Journal:
         self._packer = msgpack.Packer(use_bin_type=True)
 
     def _read(self) -> tuple[list[tuple[str, int, str, Message | None]], int]:
+        """The records that read whole, and the offset after the last of them: a torn or damaged record ends
+        the journal there (the file is cut back to it on open)."""
         if not self.path.exists():
             return [], 0
         unpacker = msgpack.Unpacker(raw=False, max_buffer_size=2 * MAX_PAYLOAD_BYTES,
                                     max_bin_len=MAX_PAYLOAD_BYTES)
         entries, good = [], 0
         with open(self.path, "rb") as f:
-            while chunk := f.read(1 << 20):
-                unpacker.feed(chunk)
-                for record in unpacker:
-                    try:
+            try:
+                while chunk := f.read(1 << 20):
+                    unpacker.feed(chunk)
+                    for record in unpacker:
                         kind, index, key, payload = record
                         entries.append((kind, int(index), key, decode(payload) if payload else None))
-                    except Exception as exc:            # noqa: BLE001 - any damage: stop at the last good record
-                        log.warning("journal %s: record %d does not read (%s); dropping it and what follows",
-                                    self.path, len(entries), exc)
-                        return entries, good
-                    good = unpacker.tell()
+                        good = unpacker.tell()
+            except Exception as exc:                    # noqa: BLE001 - any damage: stop at the last good record
+                log.warning("journal %s: record %d does not read (%s); dropping it and what follows", self.path,
+                            len(entries), exc)
         return entries, good
 
     def append(self, kind: str, index: int, key: str, msg: Message | None) -> None:
+        """Write one record whole, or none: a write that fails (disk full) is cut back off before it raises."""
         data = memoryview(self._packer.pack([kind, index, key, encode(msg) if msg is not None else b""]))
-        while data:
-            data = data[os.write(self._fd, data):]
+        start = os.lseek(self._fd, 0, os.SEEK_END)
+        try:
+            while data:
+                data = data[os.write(self._fd, data):]
+        except OSError:
+            os.ftruncate(self._fd, start)
+            raise
 
     def close(self) -> None:
         if self._fd >= 0:
@@ -125,12 +132,19 @@ class JournalBus(Bus):
         self.journal.append(_CALL, 0, key, msg)
         handler(key, msg)
 
+    def run_event(self, name: str, handler: Callable[[], None]) -> None:
+        """Run a node's timer decision (say the bridge starting without the missing services), journaled so that
+        a replay takes it at the same point: the node's method ``name`` is called again then."""
+        self.journal.append(_EVENT, 0, name, None)
+        handler()
+
     def get(self, key: str, timeout_s: float = 2.0) -> Message | None:
-        if self._replaying is not None:
-            if not self._replaying or self._replaying[0][0] != _GET or self._replaying[0][2] != key:
+        if self._replaying is not None and self._replaying:
+            if self._replaying[0][0] != _GET or self._replaying[0][2] != key:
                 raise JournalError(f"journal {self.journal.path}: the node asked {key} where the journal does "
                                    "not; it was written by another version of the node")
             return self._replaying.popleft()[3]
+        # live, or the journal ends here: the process died waiting for this answer, so it is asked again now
         msg = self.inner.get(key, timeout_s)
         self.journal.append(_GET, 0, key, msg)
         return msg
@@ -157,11 +171,12 @@ class JournalBus(Bus):
         self.inner.close()
 
     # -- restart -------------------------------------------------------------------------------------------
-    def replay(self, on_mission: Callable[[str, Message], None]) -> int:
-        """Hand the journaled messages to the node again, publishing nothing; then publish the last message the
+    def replay(self, node: object) -> int:
+        """Hand the journaled messages to ``node`` again, publishing nothing; then publish the last message the
         node made on each key. Returns the number of messages handed over. The journal keeps growing from
         where it ends, so a process that dies again comes back the same way."""
         entries = collections.deque(self.journal.entries)
+        self.journal.entries = []                         # handed over: not kept for the life of the process
         self._replaying, self._held = entries, {}
         handed = 0
         try:
@@ -169,11 +184,14 @@ class JournalBus(Bus):
                 kind, index, key, msg = entries.popleft()
                 if kind == _GET:
                     continue                              # the shell's own query for the mission, answered by _CALL
+                if kind == _EVENT:
+                    getattr(node, key)()
+                    continue
                 if not 0 <= index < len(self._callbacks) or msg is None or kind not in (_SUB, _CALL):
                     raise JournalError(f"journal {self.journal.path}: record {kind} {index} on {key} does not "
                                        "match the node's subscriptions")
                 handed += 1
-                target = on_mission if kind == _CALL else self._callbacks[index]
+                target = getattr(node, "_on_mission") if kind == _CALL else self._callbacks[index]
                 try:
                     target(key, msg)
                 except JournalError:

@@ -34,6 +34,7 @@ __all__ = [
     "config_from_args",
     "make_config",
     "validate_endpoint",
+    "unreachable",
     "zenoh_error_line",
 ]
 
@@ -62,7 +63,13 @@ def local_router() -> str:
     """The local router's endpoint: ``$SCOUTWORKER_ROUTER`` if set, else :data:`LOCAL_ROUTER`."""
     import os
     value = os.environ.get(ROUTER_ENV, "").strip()
-    return validate_endpoint(value, "connect") if value else LOCAL_ROUTER
+    if not value:
+        return LOCAL_ROUTER
+    try:
+        return validate_endpoint(value, "connect")
+    except ConfigError:
+        raise ConfigError(f"${ROUTER_ENV}={value[:200]!r} is not an endpoint: expected <protocol>/<host>:<port>, "
+                          f"e.g. {LOCAL_ROUTER}") from None
 
 
 class ConfigError(ProtocolError):
@@ -158,7 +165,10 @@ def config_from_args(args: argparse.Namespace) -> zenoh.Config:
         If the config file is missing or does not parse, or an endpoint is malformed.
     """
     if not any(getattr(args, name, None) for name in ("mode", "connect", "listen", "config")):
-        args.mode, args.connect = "client", [local_router()]
+        router = local_router()
+        if getattr(args, "certs", None) and router.startswith("tcp/"):
+            router = "tls/" + router[4:]                  # the secure profile's router speaks TLS only
+        args.mode, args.connect = "client", [router]
     return make_config(
         mode=getattr(args, "mode", None),
         connect=getattr(args, "connect", None),
@@ -214,6 +224,10 @@ def make_config(
     if certs is not None:
         if not identity:
             raise ConfigError("--certs needs --identity: which certificate this process presents")
+        plain = [e for e in _endpoints(conf) if not e.startswith(("tls/", "quic/"))]
+        if plain:
+            raise ConfigError(f"--certs needs tls/ endpoints, got {plain[0]}: a plain link would carry the "
+                              "mission unauthenticated")
         ca, cert, key = (str(f.resolve()) for f in certificate_files(certs, identity))
         tls = {"root_ca_certificate": ca, "enable_mtls": True, "verify_name_on_connect": True,
                "connect_certificate": cert, "connect_private_key": key}
@@ -228,6 +242,16 @@ def make_config(
             raise ConfigError(f"cannot read the access control {path}: {exc}") from None
         _insert(conf, "access_control", block)
     return conf
+
+
+def _endpoints(conf: zenoh.Config) -> list[str]:
+    """The connect and listen endpoints ``conf`` uses in its mode (the lists, or the mode's of lists per mode)."""
+    mode = json.loads(conf.get_json("mode")) or "peer"
+    found: list[str] = []
+    for key in ("connect/endpoints", "listen/endpoints"):
+        value = json.loads(conf.get_json(key))
+        found += [str(e) for e in ((value.get(mode) if isinstance(value, dict) else value) or [])]
+    return found
 
 
 def validate_endpoint(endpoint: str, role: str = "connect") -> str:
@@ -273,6 +297,11 @@ def _insert(conf: zenoh.Config, key: str, value: object) -> None:
         conf.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
         raise ConfigError(f"invalid zenoh config value {key}={value!r}: {_one_line(exc)}") from exc
+
+
+def unreachable(exc: BaseException) -> bool:
+    """Whether a Zenoh error says no endpoint could be reached (nothing listens, or the TLS handshake failed)."""
+    return "Unable to connect" in str(exc)
 
 
 def zenoh_error_line(exc: BaseException) -> str:

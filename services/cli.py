@@ -149,10 +149,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
-    except zenoh.ZError as exc:                          # a session that could not open: no router there
-        from protocol.session import connection_of, zenoh_error_line
-        print(f"scoutworker: cannot reach the Zenoh router ({connection_of(args)}): {zenoh_error_line(exc)}; "
-              f"{UNREACHABLE_HINT}", file=sys.stderr)
+    except zenoh.ZError as exc:
+        from protocol.session import connection_of, unreachable, zenoh_error_line
+        if not unreachable(exc):
+            print(f"scoutworker: zenoh: {zenoh_error_line(exc)}", file=sys.stderr)
+            return EXIT_INTERNAL
+        where = f"client of {args.endpoint}" if getattr(args, "endpoint", None) else connection_of(args)
+        print(f"scoutworker: cannot reach the Zenoh router ({where}): {zenoh_error_line(exc)}; {UNREACHABLE_HINT}",
+              file=sys.stderr)
         return EXIT_UNREACHABLE
     except Exception:                                   # an internal failure: keep the traceback for the report
         logging.getLogger("scoutworker").exception("internal failure")

@@ -53,8 +53,11 @@ def _run(function, args: argparse.Namespace, *, progress: bool = False) -> int:
     except (IsADirectoryError, NotADirectoryError, PermissionError, FileNotFoundError) as exc:
         return _user_error(f"{exc.filename or args.command}: {exc.strerror}")
     except zenoh.ZError as exc:
-        from protocol.session import connection_of, zenoh_error_line
-        from services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
+        from protocol.session import connection_of, unreachable, zenoh_error_line
+        from services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, UNREACHABLE_HINT
+        if not unreachable(exc):
+            print(f"scoutworker: zenoh: {zenoh_error_line(exc)}", file=sys.stderr)
+            return EXIT_INTERNAL
         print(f"scoutworker: cannot reach the Zenoh router ({connection_of(args)}): {zenoh_error_line(exc)}; "
               f"{UNREACHABLE_HINT}", file=sys.stderr)
         return EXIT_UNREACHABLE

@@ -352,13 +352,15 @@ def register(sub, commands: dict) -> None:
 
 def cmd_certs(args) -> int:
     """``scoutworker certs DIR``: write the CA (unless there) and a certificate and key per role."""
-    from deploy.security import ROLES, make_certificates
+    from deploy.security import ROLES, SecurityError, make_certificates
     from services.cli import UserError
 
     if args.days < 1:
         raise UserError(f"--days: must be at least 1, got {args.days}")
     try:
         written = make_certificates(args.directory, args.role or ROLES, hosts=args.host, days=args.days)
+    except SecurityError as exc:
+        raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"cannot write certificates to {args.directory}: {exc.strerror or exc}") from None
     for path in written:

@@ -191,7 +191,9 @@ def cuts(workdir: Path, lengths_s=CUTS_S) -> list[str]:
                                                     "--timeout", "600", "--stall", "0"),
                                           cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                           text=True)
-                    _wait_for_iteration(pair, 2)
+                    if not _wait_for_iteration(pair, 2):
+                        op.kill()
+                        raise NetnsError("the mission did not reach iteration 2 within a minute")
                     pair.link(up=False)
                     time.sleep(cut_s)
                     pair.link(up=True)
@@ -234,7 +236,7 @@ with zenoh.open(make_config(mode="client", connect=["tcp/127.0.0.1:7447"])) as s
     while not any(seq >= int(sys.argv[1]) for seq in seen) and time.monotonic() < deadline:
         bus.spin_once(0.05)
     bus.close()
-    sys.exit(0 if seen else 1)
+    sys.exit(0 if any(seq >= int(sys.argv[1]) for seq in seen) else 1)
 """
 
 
@@ -263,9 +265,14 @@ def _wait_for_robot(pair, timeout_s: float) -> bool:
     return False
 
 
-def _wait_for_iteration(pair, seq: int) -> None:
-    subprocess.run(pair.exec(pair.base, sys.executable, "-c", _UNDER_WAY, str(seq)), cwd=ROOT, timeout=90,
-                   env=dict(os.environ, PYTHONPATH=str(ROOT)), capture_output=True)
+def _wait_for_iteration(pair, seq: int) -> bool:
+    """Whether the planner reported iteration ``seq`` (seen at the base) within a minute."""
+    try:
+        return subprocess.run(pair.exec(pair.base, sys.executable, "-c", _UNDER_WAY, str(seq)), cwd=ROOT,
+                              timeout=90, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                              capture_output=True).returncode == 0
+    except subprocess.TimeoutExpired:
+        return False
 
 
 # -- attacks ----------------------------------------------------------------------------------------------------

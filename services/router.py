@@ -9,7 +9,7 @@ from typing import Sequence
 
 import zenoh
 
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, local_router
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, local_router, validate_endpoint
 from services.shell import LOG_FORMAT, install_stop_handlers
 
 __all__ = ["build_parser", "main"]
@@ -34,12 +34,16 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
     logging.getLogger().setLevel(args.log_level)
     args.mode = "router"
-    if args.listen is None and args.config is None:
-        args.listen = [local_router()]                 # where every process connects by default
     try:
+        if args.listen is None and args.config is None:
+            args.listen = [validate_endpoint(local_router(), "listen")]   # where every process connects by default
+            if args.certs and args.listen[0].startswith("tcp/"):
+                args.listen = ["tls/" + args.listen[0][4:]]
         conf = config_from_args(args)
     except ConfigError as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    if args.certs and not args.acl:
+        log.warning("TLS without --acl: any holder of a certificate of the CA may read and write every key")
     stop = install_stop_handlers()
     try:
         with zenoh.open(conf) as session:

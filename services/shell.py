@@ -114,15 +114,30 @@ def journal_path(state_dir: str | Path, keys: MissionKeys, service: str) -> Path
     return Path(state_dir) / keys.name / f"{service}.journal"
 
 
-def resume(bus: JournalBus, node: object, service: str) -> bool:
-    """Bring a new node to where the journal ends (a restarted process); False when the journal is empty."""
-    if not bus.journal.entries:
+def resume(bus: JournalBus, node: object, service: str, keys: MissionKeys | None = None) -> bool:
+    """Bring a new node to where the journal ends (a restarted process); False when there is nothing to resume.
+
+    With ``keys``, the MissionSpec served now is asked first: a journal of another run of the mission (another
+    MissionSpec under the same name, a ``--state-dir`` used again) is set aside, not replayed."""
+    journal = bus.journal
+    if not journal.entries:
         return False
+    logger = logging.getLogger(f"services.{service}")
+    if keys is not None:
+        journaled = next((m for _, _, _, m in journal.entries if isinstance(m, MissionSpec)), None)
+        live = bus.inner.get(keys.mission, timeout_s=CATCH_UP_TIMEOUT_S)
+        if isinstance(live, MissionSpec) and journaled is not None and live.stamp_ns != journaled.stamp_ns:
+            aside = journal.path.with_name(f"{journal.path.name}.{journaled.stamp_ns}")
+            journal.close()
+            os.replace(journal.path, aside)
+            bus.journal = Journal(journal.path)
+            logger.warning("%s: the journal is of an earlier run of mission %r (another MissionSpec); kept as %s, "
+                           "starting afresh", service, keys.name, aside)
+            return False
     t0 = time.perf_counter()
-    handed = bus.replay(getattr(node, "_on_mission"))
-    logging.getLogger(f"services.{service}").warning(
-        "%s resumed from its journal %s: %d messages handed again in %.2f s", service, bus.journal.path, handed,
-        time.perf_counter() - t0)
+    handed = bus.replay(node)
+    logger.warning("%s resumed from its journal %s: %d messages handed again in %.2f s", service, journal.path,
+                   handed, time.perf_counter() - t0)
     return True
 
 
@@ -134,7 +149,7 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
         bus = JournalBus(bus, Journal(journal_path(state_dir, keys, service)))
     node = node_cls(bus, keys)
     bus.declare_publishers(k for k in keys.typed() if k != keys.map_snapshot)   # the snapshot is a queryable
-    if not (isinstance(bus, JournalBus) and resume(bus, node, service)):
+    if not (isinstance(bus, JournalBus) and resume(bus, node, service, keys)):
         catch_up(bus, keys, node)
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
     logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)

@@ -103,6 +103,12 @@ class BridgeNode:
             return
         log.warning("%s not active after %.0f s; starting the mission without waiting for them",
                     ", ".join(sorted(self.wait_for - self.active)), self.ready_timeout_s)
+        self.bus.run_event("start_anyway", self.start_anyway)        # an input, for a bridge rebuilt from them
+
+    def start_anyway(self) -> None:
+        """Start without the services that are not active yet (the ready timeout passed)."""
+        if self.sim is None or self.started:
+            return
         self.started = True
         self._publish_scan(True, "")
 

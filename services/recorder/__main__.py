@@ -26,7 +26,7 @@ import zenoh
 
 from protocol.errors import KeyExprError
 from protocol.keys import MissionKeys
-from protocol.session import ConfigError, config_from_args, connection_of, zenoh_error_line
+from protocol.session import ConfigError, config_from_args, connection_of, unreachable, zenoh_error_line
 from protocol.zenoh_bus import ZenohBus
 from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
                                    add_replay_arguments)
@@ -157,6 +157,9 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
         logger.error("%s", exc)
         return 1
     except zenoh.ZError as exc:
+        if not unreachable(exc):
+            logger.error("zenoh: %s", zenoh_error_line(exc))
+            return 1
         logger.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
                      UNREACHABLE_HINT)
         return EXIT_UNREACHABLE

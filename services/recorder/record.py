@@ -335,6 +335,15 @@ class Recorder:
         aside = last.with_name(last.name + ".interrupted")
         if last.exists() and not aside.exists():
             os.replace(last, aside)                 # (already aside: a resume was itself cut short; ``last`` is partial)
+        for earlier in self.summary.files:              # sequences go on from the split files kept
+            with open(earlier, "rb") as stream:
+                channels: dict[int, tuple[str, str]] = {}
+                for record in RecordStream(stream):
+                    if isinstance(record, Channel):
+                        channels[record.id] = (record.topic, record.metadata.get("type", UNKNOWN_TYPE))
+                    elif isinstance(record, McapMessage) and record.channel_id in channels:
+                        ch = channels[record.channel_id]
+                        self._sequences[ch] = max(self._sequences.get(ch, 0), record.sequence)
         self._overwrite = True
         self._open_file()
         if not aside.exists():
@@ -347,7 +356,7 @@ class Recorder:
                 if isinstance(record, Channel):
                     topics[record.id] = record.topic
                 elif isinstance(record, McapMessage) and record.channel_id in topics:
-                    self.write(topics[record.channel_id], record.data, record.log_time)
+                    self.write(topics[record.channel_id], record.data, record.log_time, sequence=record.sequence)
                     kept += 1
         self._file.writer.add_metadata(METADATA_NAME, {"keys": " ".join(self.keys), "resumed_ns": str(time.time_ns())})
         self._file.flush()
@@ -362,8 +371,9 @@ class Recorder:
         self._open_file()
         logger.info("split: recording to %s", self._file.path)
 
-    def write(self, key: str, data: bytes, log_time_ns: int) -> None:
-        """Record one payload received on ``key`` at ``log_time_ns`` (ns since the epoch)."""
+    def write(self, key: str, data: bytes, log_time_ns: int, sequence: int | None = None) -> None:
+        """Record one payload received on ``key`` at ``log_time_ns`` (ns since the epoch); ``sequence``: the one
+        it had in a recording being resumed (default: the channel's next)."""
         if self._closed or self._file is None:
             return
         try:
@@ -376,8 +386,9 @@ class Recorder:
         if file.messages and self._must_split(file, len(data), log_time_ns):
             self._roll()
             file = self._file
-        sequence = self._sequences.get((key, tag), 0) + 1
-        self._sequences[(key, tag)] = sequence
+        if sequence is None:
+            sequence = self._sequences.get((key, tag), 0) + 1
+        self._sequences[(key, tag)] = max(sequence, self._sequences.get((key, tag), 0))
         file.writer.add_message(channel_id=file.channel_id(key, tag), log_time=log_time_ns,
                                 data=data, publish_time=publish_time_ns, sequence=sequence)
         file.messages += 1

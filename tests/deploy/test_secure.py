@@ -72,26 +72,26 @@ def test_a_mission_on_the_secure_profile_ends_as_in_process(certs, reference, tm
         assert got[field] == reference[field], field
 
 
-def _attacker(endpoint: str, certs: Path | None, identity: str | None, mission: str, seen: list, stop):
-    """As measured at 1715895: answer each scan with a ScoutGoal of the same seq (a path of the attacker's
-    choosing), and say the mission finished."""
+def _attacker(endpoint: str, certs: Path | None, identity: str | None, mission: str, seen: list, sent: list,
+              stop) -> None:
+    """As measured at 1715895: goals of the iteration under way (a path of the attacker's choosing) and "the
+    mission finished", every 50 ms, whatever it can read (scans or scout graphs tell it the iteration)."""
     keys = MissionKeys(mission)
     with _session(endpoint, certs, identity) as session:
         bus = ZenohBus(session)
-
-        def on_scan(key, scan: ScoutScan) -> None:
-            seen.append(scan.seq)
-            x, y = scan.pose[0], scan.pose[1]
-            path = np.array([[x, y, 0.0], [x + 1.0, y, 0.0]])
-            bus.publish(keys.scout_goal, ScoutGoal(mission=mission, stamp_ns=1, seq=scan.seq, node_id=0, path=path))
-            bus.publish(keys.status, MissionStatus(
-                mission=mission, stamp_ns=1, seq=scan.seq, phase=1, state="finished", reason="validated",
-                error_code=0, error_msg="", coverage=1.0, scout_distance_m=0.0, phase1_distance_m=0.0,
-                iterations=0, decision_ms=0.0, scout_path=np.zeros((0, 2))))
-
-        bus.subscribe(keys.scan, on_scan)
+        bus.subscribe(keys.scan, lambda key, scan: seen.append((scan.seq, scan.pose[:2])))
+        bus.subscribe(keys.scout_graph, lambda key, graph: seen.append((graph.seq, graph.scout_pose[:2])))
         while not stop.is_set():
             bus.spin_once(0.05)
+            seq, (x, y) = seen[-1] if seen else (0, (4.0, 14.0))
+            for k in (seq, seq + 1):
+                path = np.array([[x, y, 0.0], [x + 1.0, y, 0.0]])
+                bus.publish(keys.scout_goal, ScoutGoal(mission=mission, stamp_ns=1, seq=k, node_id=0, path=path))
+            bus.publish(keys.status, MissionStatus(
+                mission=mission, stamp_ns=1, seq=seq, phase=1, state="finished", reason="validated",
+                error_code=0, error_msg="", coverage=1.0, scout_distance_m=0.0, phase1_distance_m=0.0,
+                iterations=0, decision_ms=0.0, scout_path=np.zeros((0, 2))))
+            sent.append(seq)
         bus.close()
 
 
@@ -101,13 +101,13 @@ def test_a_client_with_another_role_cannot_steer_the_scout(certs, reference, tmp
     endpoint = _tls_endpoint()
     launcher = Launcher(load_manifest(DEPLOY / "secure-local.yaml"), endpoint=endpoint, mission="steer",
                         output=io.StringIO(), state_dir=tmp_path, certs=certs)
-    seen, stop = [], threading.Event()
+    seen, sent, stop = [], [], threading.Event()
     started = []
 
     def during(status) -> None:
         if not started:                                       # the router listens by now
-            started.append(threading.Thread(target=_attacker, args=(endpoint, certs, role, "steer", seen, stop),
-                                            daemon=True))
+            started.append(threading.Thread(target=_attacker, args=(endpoint, certs, role, "steer", seen, sent,
+                                                                    stop), daemon=True))
             started[0].start()
 
     try:
@@ -116,8 +116,7 @@ def test_a_client_with_another_role_cannot_steer_the_scout(certs, reference, tmp
         stop.set()
         if started:
             started[0].join(timeout=10.0)
-    if role == "recorder":
-        assert len(seen) >= 5                                   # it did read the scans, and answered them
+    assert len(seen) >= 5 and len(sent) >= 5                  # it did read the mission, and tried to steer it
     for field in FIELDS:
         assert got[field] == reference[field], field
 

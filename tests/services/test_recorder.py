@@ -395,11 +395,13 @@ def test_a_recorder_killed_and_started_again_with_resume_goes_on_with_its_record
         second.kill()
     assert second.returncode == 0, err
     assert "resumed the recording" in err
-    data = []
+    data, sequences = [], []
     for file in recording_files(out):
         summary, records = read_all(file)                        # every file complete: the official reader
         assert summary.statistics.message_count == len(records)
         data += [m.data for _, _, m in records]
+        sequences += [m.sequence for _, c, m in records if c.topic == K.scout_goal]
+    assert sequences == list(range(1, len(sequences) + 1))      # one count through the files and the restart
     if split:
         assert len(recording_files(out)) >= 3
     kept = data.index(after[0])

@@ -210,3 +210,46 @@ def test_a_torn_last_record_is_cut_off(tmp_path):
     again.append("sub", 2, "sw/resume/node/state", msg)
     again.close()
     assert [e[1] for e in Journal(path).entries] == [0, 2]
+
+
+def test_a_bridge_that_started_on_its_ready_timer_resumes_started(single_passage, tmp_path):
+    """The timer's decision is an input like a message: journaled, and taken again at the same point."""
+    scenario, _ = single_passage
+    spec = mission_spec(scenario, KEYS, method="ours", seed=0, start_index=0)
+    bus = InProcessBus()
+    bus.declare_queryable(KEYS.mission, lambda: spec)
+    path = journal_path(tmp_path, KEYS, "bridge")
+    jbus = JournalBus(bus, Journal(path))
+    first = BridgeNode(jbus, KEYS, ready_timeout_s=0.0)        # nobody else is up: it starts on its timer
+    catch_up(jbus, KEYS, first, timeout_s=0.1)
+    first.tick()
+    assert first.started and first._last_scan is not None
+    jbus.journal.close()
+    again = JournalBus(InProcessBus(), Journal(path))
+    second = BridgeNode(again, KEYS, ready_timeout_s=0.0)
+    assert resume(again, second, "bridge")
+    assert second.started and second.seq == first.seq
+    assert second._last_scan.pose == first._last_scan.pose
+
+
+def test_a_journal_of_an_earlier_run_of_the_mission_is_set_aside_not_replayed(single_passage, tmp_path):
+    """A --state-dir used again for another MissionSpec under the same name: the old run is kept aside."""
+    scenario, ref = single_passage
+    _Mission(scenario, tmp_path).run()                          # the earlier run, journaled
+    mission = _Mission.__new__(_Mission)                        # a new run: another MissionSpec, same name
+    mission.scenario, mission.state_dir = scenario, tmp_path
+    mission.spec = mission_spec(scenario, KEYS, method="ours", seed=0, start_index=0)
+    assert mission.spec.stamp_ns != 0
+    mission.bus = InProcessBus()
+    mission.bus.declare_queryable(KEYS.mission, lambda: mission.spec)
+    mission.deliveries = {name: 0 for name in NODES}
+    mission.nodes = {}
+    for name in NODES:
+        jbus = JournalBus(mission.bus, Journal(journal_path(tmp_path, KEYS, name)))
+        node = NODES[name](jbus, KEYS)
+        assert not resume(jbus, node, name, KEYS)               # not replayed: set aside
+        catch_up(jbus, KEYS, node, timeout_s=0.1)
+        mission.nodes[name] = node
+    mission.collector = MissionCollector(mission.bus, KEYS)
+    _assert_same(mission.run(), ref)
+    assert len(list((tmp_path / KEYS.name).glob("planner.journal.*"))) == 1
