@@ -15,11 +15,44 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Iterable, Iterator
 
-__all__ = ["NetnsError", "NetnsPair", "ip", "modules_in", "netns_pair", "skip_reason"]
+ROOT = Path(__file__).resolve().parent.parent
+_ENV = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
+
+# Run inside a namespace (argv: endpoint, mission, then the iteration): exit 0 once the planner reported it.
+_ITERATION_SCRIPT = """
+import sys, time, zenoh
+from protocol.keys import MissionKeys
+from protocol.session import make_config
+from protocol.zenoh_bus import ZenohBus
+with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
+    bus = ZenohBus(session)
+    seen = []
+    bus.subscribe(MissionKeys(sys.argv[2]).status, lambda key, msg: seen.append(msg.seq))
+    deadline = time.monotonic() + float(sys.argv[4])
+    while not any(seq >= int(sys.argv[3]) for seq in seen) and time.monotonic() < deadline:
+        bus.spin_once(0.05)
+    bus.close()
+    sys.exit(0 if any(seq >= int(sys.argv[3]) for seq in seen) else 1)
+"""
+# Run inside a namespace (argv: endpoint, mission): print the mission's liveliness tokens, one per line.
+_ALIVE_SCRIPT = """
+import sys, zenoh
+from protocol.keys import MissionKeys
+from protocol.session import make_config
+from protocol.zenoh_bus import ZenohBus
+with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
+    bus = ZenohBus(session)
+    print("\\n".join(bus.alive(MissionKeys(sys.argv[2]).alive_all, timeout_s=2.0)))
+    bus.close()
+"""
+
+__all__ = ["NetnsError", "NetnsPair", "alive_in", "ip", "modules_in", "netns_pair", "skip_reason", "wait_alive",
+           "wait_for_iteration"]
 
 
 class NetnsError(RuntimeError):
@@ -43,6 +76,36 @@ class NetnsPair:
     def link(self, up: bool) -> None:
         """Bring the robot's end of the link up or down (a radio in and out of range)."""
         ip("-n", self.robot, "link", "set", self.robot_dev, "up" if up else "down")
+
+
+def alive_in(pair: NetnsPair, ns: str, endpoint: str, mission: str = "default") -> list[str]:
+    """The liveliness tokens of ``mission`` seen from namespace ``ns`` through ``endpoint``."""
+    proc = subprocess.run(pair.exec(ns, sys.executable, "-c", _ALIVE_SCRIPT, endpoint, mission), cwd=ROOT,
+                          env=_ENV, capture_output=True, text=True, timeout=30)
+    return proc.stdout.split()
+
+
+def wait_alive(pair: NetnsPair, ns: str, endpoint: str, services: Iterable[str], timeout_s: float,
+               mission: str = "default") -> bool:
+    """Whether every one of ``services`` had its liveliness token seen from ``ns`` within ``timeout_s``."""
+    want = {f"sw/{mission}/alive/{s}" for s in services}
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if want <= set(alive_in(pair, ns, endpoint, mission)):
+            return True
+        time.sleep(0.5)
+    return False
+
+
+def wait_for_iteration(pair: NetnsPair, ns: str, endpoint: str, seq: int, timeout_s: float,
+                       mission: str = "default") -> bool:
+    """Whether the planner reported iteration ``seq`` (seen from ``ns``) within ``timeout_s``."""
+    try:
+        return subprocess.run(pair.exec(ns, sys.executable, "-c", _ITERATION_SCRIPT, endpoint, mission, str(seq),
+                                        str(timeout_s)), cwd=ROOT, env=_ENV, capture_output=True,
+                              timeout=timeout_s + 30).returncode == 0
+    except subprocess.TimeoutExpired:
+        return False
 
 
 def skip_reason() -> str | None:

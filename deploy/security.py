@@ -117,7 +117,7 @@ def make_certificates(directory: str | Path, roles: Iterable[str] = ROLES, hosts
 
 # -- access control ---------------------------------------------------------------------------------------------
 def _role_rules(role: str, publishes: Iterable[str], subscribes: Iterable[str], *, reads_all: bool = False,
-                watches_alive: bool = False, token: str | None = None) -> list[dict]:
+                watches_alive: bool = False, tokens: Iterable[str] = ()) -> list[dict]:
     """Zenoh ACL rules (ingress: what the role sends the router; egress: what the router sends it) of one role."""
     def key(suffix: str) -> str:
         return f"sw/*/{suffix}"
@@ -141,8 +141,8 @@ def _role_rules(role: str, publishes: Iterable[str], subscribes: Iterable[str], 
     if reads_all:
         rules.append(("ingress", ["declare_subscriber"], ["sw/**"]))
         rules.append(("egress", ["put"], ["sw/**"]))
-    if token is not None:
-        rules.append(("ingress", ["liveliness_token"], [key(f"alive/{token}")]))
+    if tokens:
+        rules.append(("ingress", ["liveliness_token"], [key(f"alive/{t}") for t in sorted(tokens)]))
     if watches_alive:
         rules.append(("ingress", ["liveliness_query", "declare_liveliness_subscriber"], [key("alive/*")]))
         rules.append(("egress", ["liveliness_token", "reply"], [key("alive/*")]))
@@ -191,13 +191,8 @@ def access_control(manifest: Manifest, peers: Sequence[Manifest] = ()) -> dict:
             grants[identity("router", peer_router.host)] = _merged(_roles_of(peer))
     rules, subjects, policies = [], [], []
     for role, g in grants.items():
-        mine = []
-        for token in sorted(g["tokens"]):
-            mine += _role_rules(role, (), (), token=token)
-        mine += _role_rules(role, g["publishes"], g["subscribes"], reads_all=g["reads_all"],
-                            watches_alive=g["watches_alive"])
-        for i, rule in enumerate(mine):
-            rule["id"] = f"{role}:{i}"
+        mine = _role_rules(role, g["publishes"], g["subscribes"], reads_all=g["reads_all"],
+                           watches_alive=g["watches_alive"], tokens=g["tokens"])
         rules += mine
         subjects.append({"id": role, "cert_common_names": [role]})
         policies.append({"id": role, "rules": [r["id"] for r in mine], "subjects": [role]})

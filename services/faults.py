@@ -157,7 +157,7 @@ def kills(scenario_name: str, workdir: Path) -> list[str]:
 
 # -- link cuts --------------------------------------------------------------------------------------------------
 def cuts(workdir: Path, lengths_s=CUTS_S) -> list[str]:
-    from deploy.netns import NetnsError, netns_pair, skip_reason
+    from deploy.netns import NetnsError, netns_pair, skip_reason, wait_alive, wait_for_iteration
     why = skip_reason()
     if why is not None:
         return [f"Left out on this machine: {why}."]
@@ -182,7 +182,8 @@ def cuts(workdir: Path, lengths_s=CUTS_S) -> list[str]:
                                                    "--connect", base_ep), cwd=ROOT, env=env,
                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 try:
-                    if not _wait_for_robot(pair, 60.0):
+                    local = "tcp/127.0.0.1:7447"
+                    if not wait_alive(pair, pair.base, local, MISSION_SERVICES, 60.0):
                         raise NetnsError("the robot's services never reached the base within 60 s")
                     t0 = time.monotonic()
                     op = subprocess.Popen(pair.exec(pair.base, *cli, "start", str(path), "--config",
@@ -191,7 +192,7 @@ def cuts(workdir: Path, lengths_s=CUTS_S) -> list[str]:
                                                     "--timeout", "600", "--stall", "0"),
                                           cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                           text=True)
-                    if not _wait_for_iteration(pair, 2):
+                    if not wait_for_iteration(pair, pair.base, local, 2, 60.0):
                         op.kill()
                         raise NetnsError("the mission did not reach iteration 2 within a minute")
                     pair.link(up=False)
@@ -221,58 +222,6 @@ def cuts(workdir: Path, lengths_s=CUTS_S) -> list[str]:
             rows.append(f"| {cut_s:.0f} s | not run: {exc} | | | |")
         print(rows[-1], flush=True)
     return rows
-
-
-_UNDER_WAY = """
-import sys, time, zenoh
-from protocol.keys import MissionKeys
-from protocol.session import make_config
-from protocol.zenoh_bus import ZenohBus
-with zenoh.open(make_config(mode="client", connect=["tcp/127.0.0.1:7447"])) as session:
-    bus = ZenohBus(session)
-    seen = []
-    bus.subscribe(MissionKeys("default").status, lambda key, msg: seen.append(msg.seq))
-    deadline = time.monotonic() + 60.0
-    while not any(seq >= int(sys.argv[1]) for seq in seen) and time.monotonic() < deadline:
-        bus.spin_once(0.05)
-    bus.close()
-    sys.exit(0 if any(seq >= int(sys.argv[1]) for seq in seen) else 1)
-"""
-
-
-_ALIVE = """
-import sys, zenoh
-from protocol.keys import MissionKeys
-from protocol.session import make_config
-from protocol.zenoh_bus import ZenohBus
-with zenoh.open(make_config(mode="client", connect=["tcp/127.0.0.1:7447"])) as session:
-    bus = ZenohBus(session)
-    print(" ".join(bus.alive(MissionKeys("default").alive_all, timeout_s=2.0)))
-    bus.close()
-"""
-
-
-def _wait_for_robot(pair, timeout_s: float) -> bool:
-    """Whether every mission service's liveliness token reached the base within ``timeout_s``."""
-    keys = MissionKeys("default")
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        proc = subprocess.run(pair.exec(pair.base, sys.executable, "-c", _ALIVE), cwd=ROOT, capture_output=True,
-                              text=True, timeout=30, env=dict(os.environ, PYTHONPATH=str(ROOT)))
-        if {keys.alive(s) for s in MISSION_SERVICES} <= set(proc.stdout.split()):
-            return True
-        time.sleep(0.5)
-    return False
-
-
-def _wait_for_iteration(pair, seq: int) -> bool:
-    """Whether the planner reported iteration ``seq`` (seen at the base) within a minute."""
-    try:
-        return subprocess.run(pair.exec(pair.base, sys.executable, "-c", _UNDER_WAY, str(seq)), cwd=ROOT,
-                              timeout=90, env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                              capture_output=True).returncode == 0
-    except subprocess.TimeoutExpired:
-        return False
 
 
 # -- attacks ----------------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from deploy.netns import NetnsError, NetnsPair, modules_in, skip_reason
+from deploy.netns import NetnsError, NetnsPair, alive_in, modules_in, skip_reason, wait_alive, wait_for_iteration
 from deploy.netns import netns_pair as make_netns_pair
 from services.mission import run_mission
 from sim.scenario import load_scenario
@@ -27,36 +27,6 @@ SCENARIO = ROOT / "sim" / "scenarios" / "single_passage.yaml"
 ROUTER_PORT = 7447                      # base.yaml's default listen port; free in a fresh namespace
 STOP_TIMEOUT_S = 10.0                   # the launcher's grace: 5 s for the services, 5 s for the router
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-# Runs inside a namespace: exit 0 once the mission's planner has reported an iteration.
-STATUS_SCRIPT = """
-import sys, time, zenoh
-from protocol.keys import MissionKeys
-from protocol.session import make_config
-from protocol.zenoh_bus import ZenohBus
-with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
-    bus = ZenohBus(session)
-    seen = []
-    bus.subscribe(MissionKeys("default").status, lambda key, msg: seen.append(msg.seq))
-    deadline = time.monotonic() + 30.0
-    while not any(seq >= 2 for seq in seen) and time.monotonic() < deadline:
-        bus.spin_once(0.05)
-    bus.close()
-    sys.exit(0 if seen else 1)
-"""
-
-# Runs inside a namespace: print the liveliness tokens of the mission, one per line.
-ALIVE_SCRIPT = """
-import sys, zenoh
-from protocol.keys import MissionKeys
-from protocol.session import make_config
-from protocol.zenoh_bus import ZenohBus
-with zenoh.open(make_config(mode="client", connect=[sys.argv[1]])) as session:
-    bus = ZenohBus(session)
-    print("\\n".join(bus.alive(MissionKeys("default").alive_all, timeout_s=2.0)))
-    bus.close()
-"""
-
 
 pytestmark = pytest.mark.skipif(skip_reason() is not None, reason=skip_reason() or "")
 
@@ -96,6 +66,17 @@ def _stop(proc: subprocess.Popen) -> str:
     return out
 
 
+def _result(operator, path: Path, expected: dict, logs: str) -> dict:
+    """The operator's result, checked to be ``expected`` (timing aside)."""
+    assert operator.returncode == 0, logs
+    got = json.loads(path.read_text())
+    got.pop("timing_ms")
+    expected = dict(expected)
+    expected.pop("timing_ms")
+    assert got == expected, logs
+    return got
+
+
 def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
     pair = netns_pair
     path = SCENARIO
@@ -115,43 +96,24 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
             cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=50)
         # While everything still runs: which namespace holds which service, and which tokens are alive.
         base_modules, robot_modules = modules_in(pair.base), modules_in(pair.robot)
-        alive = subprocess.run(pair.exec(pair.robot, sys.executable, "-c", ALIVE_SCRIPT, base_endpoint),
-                               cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=10)
+        alive = alive_in(pair, pair.robot, base_endpoint)
     finally:
         robot_out, base_out = _stop(robot), _stop(base)
     logs = f"--- operator\n{operator.stderr[-2000:]}\n--- base\n{base_out[-3000:]}\n--- robot\n{robot_out[-3000:]}"
-    assert operator.returncode == 0, logs
-    got = json.loads(result.read_text())
-    got.pop("timing_ms")
-    expected.pop("timing_ms")
-    assert got == expected
+    got = _result(operator, result, expected, logs)
     assert got["status"] == "validated"
 
     assert {"services.router", "services.validator", "services.recorder"} <= base_modules
     assert base_modules.isdisjoint({"services.bridge", "services.mapper", "services.planner"})
     assert {"services.router", "services.bridge", "services.mapper", "services.planner"} <= robot_modules
     assert robot_modules.isdisjoint({"services.validator", "services.recorder"})
-    assert alive.returncode == 0, alive.stderr[-2000:]
-    assert alive.stdout.split() == [f"sw/default/alive/{s}"
-                                    for s in ("bridge", "mapper", "planner", "recorder", "validator")]
+    assert alive == [f"sw/default/alive/{s}" for s in ("bridge", "mapper", "planner", "recorder", "validator")]
 
     assert recording.read_bytes()[:len(MCAP_MAGIC)] == MCAP_MAGIC
     for service in ("router", "validator", "recorder"):
         assert f"[{service}] " in base_out
     for service in ("router", "bridge", "mapper", "planner"):
         assert f"[{service}] " in robot_out
-
-
-def _wait_alive(pair: NetnsPair, endpoint: str, services: tuple[str, ...], timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    want = [f"sw/default/alive/{s}" for s in services]
-    while time.monotonic() < deadline:
-        alive = subprocess.run(pair.exec(pair.base, sys.executable, "-c", ALIVE_SCRIPT, endpoint),
-                               cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=10)
-        if sorted(alive.stdout.split()) == want:
-            return
-        time.sleep(0.5)
-    raise AssertionError(f"services not all alive after {timeout_s:.0f} s")
 
 
 def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair, tmp_path):
@@ -168,15 +130,14 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
     robot = _launch(pair, pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
     base_out = robot_out = ""
     try:
-        _wait_alive(pair, f"tcp/127.0.0.1:{ROUTER_PORT}", ("bridge", "mapper", "planner", "validator"), 30.0)
+        local = f"tcp/127.0.0.1:{ROUTER_PORT}"
+        assert wait_alive(pair, pair.base, local, ("bridge", "mapper", "planner", "validator"), 30.0), \
+            "services not all alive after 30 s"
         operator = subprocess.Popen(
             pair.exec(pair.base, *CLI, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
                       "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "120"),
             cwd=ROOT, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-        under_way = subprocess.run(pair.exec(pair.base, sys.executable, "-c", STATUS_SCRIPT,
-                                             f"tcp/127.0.0.1:{ROUTER_PORT}"),
-                                   cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=40)
-        assert under_way.returncode == 0, under_way.stderr[-2000:]      # iteration 2 reported: mid-mission
+        assert wait_for_iteration(pair, pair.base, local, 2, 30.0)      # iteration 2 reported: mid-mission
         assert operator.poll() is None, "the mission ended before the cut"
         pair.link(up=False)
         time.sleep(20.0)
@@ -185,9 +146,5 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
     finally:
         robot_out, base_out = _stop(robot), _stop(base)
     logs = f"--- operator\n{err[-2000:]}\n--- base\n{base_out[-3000:]}\n--- robot\n{robot_out[-4000:]}"
-    assert operator.returncode == 0, logs
-    got = json.loads(result.read_text())
-    got.pop("timing_ms")
-    expected.pop("timing_ms")
-    assert got == expected, logs
+    _result(operator, result, expected, logs)
     assert "asking again" in robot_out, logs          # the planner did wait for the validator across the cut

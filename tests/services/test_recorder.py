@@ -299,6 +299,15 @@ def wait_for_recorder(bus: ZenohBus, proc: subprocess.Popen) -> None:
     assert bus.wait_for_subscribers(K.scout_goal)
 
 
+def _interrupted(proc: subprocess.Popen, settle_s: float) -> str:
+    """SIGINT a recorder once ``settle_s`` has let the last messages arrive; its stderr, after a clean exit."""
+    time.sleep(settle_s)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 0, stderr
+    return stderr
+
+
 def test_recorder_process_stops_cleanly_on_sigint(listener, tmp_path):
     bus, endpoint = listener
     out = tmp_path / "clean.mcap"
@@ -308,12 +317,9 @@ def test_recorder_process_stops_cleanly_on_sigint(listener, tmp_path):
         payloads = [encode(goal(i)) for i in range(3)]
         for data in payloads:
             bus.publish_raw(K.scout_goal, data)
-        time.sleep(0.3)
-        proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=30)
+        stderr = _interrupted(proc, 0.3)
     finally:
         proc.kill()
-    assert proc.returncode == 0, stderr
     assert "recorded 3 messages" in stderr
     assert [m.data for _, _, m in read_all(out)[1]] == payloads
 
@@ -388,12 +394,9 @@ def test_a_recorder_killed_and_started_again_with_resume_goes_on_with_its_record
     try:
         wait_for_recorder(bus, second)
         after = _publish_for(bus, 0.5, len(before))
-        time.sleep(0.5)
-        second.send_signal(signal.SIGINT)
-        _, err = second.communicate(timeout=30)
+        err = _interrupted(second, 0.5)
     finally:
         second.kill()
-    assert second.returncode == 0, err
     assert "resumed the recording" in err
     data, sequences = [], []
     for file in recording_files(out):

@@ -46,7 +46,7 @@ class _Mission:
         jbus = JournalBus(self.bus, Journal(journal_path(self.state_dir, KEYS, name)))
         node = NODES[name](jbus, KEYS)
         node._jbus = jbus
-        if not resume(jbus, node, name):
+        if not resume(jbus, node, name, KEYS):                       # as services.shell.serve does
             catch_up(jbus, KEYS, node, timeout_s=0.1)
         self._count(name, jbus)
         return node
@@ -235,21 +235,11 @@ def test_a_bridge_that_started_on_its_ready_timer_resumes_started(single_passage
 def test_a_journal_of_an_earlier_run_of_the_mission_is_set_aside_not_replayed(single_passage, tmp_path):
     """A --state-dir used again for another MissionSpec under the same name: the old run is kept aside."""
     scenario, ref = single_passage
-    _Mission(scenario, tmp_path).run()                          # the earlier run, journaled
-    mission = _Mission.__new__(_Mission)                        # a new run: another MissionSpec, same name
-    mission.scenario, mission.state_dir = scenario, tmp_path
-    mission.spec = mission_spec(scenario, KEYS, method="ours", seed=0, start_index=0)
-    assert mission.spec.stamp_ns != 0
-    mission.bus = InProcessBus()
-    mission.bus.declare_queryable(KEYS.mission, lambda: mission.spec)
-    mission.deliveries = {name: 0 for name in NODES}
-    mission.nodes = {}
+    earlier = _Mission(scenario, tmp_path)
+    earlier.run()                                               # journaled to its end
+    again = _Mission(scenario, tmp_path)                        # another MissionSpec (a new stamp), same name
+    assert again.spec.stamp_ns != earlier.spec.stamp_ns
+    assert again.nodes["planner"].seq == 0 and not again.nodes["planner"].done    # started afresh, not replayed
+    _assert_same(again.run(), ref)                              # replayed, the old run would end at once, done
     for name in NODES:
-        jbus = JournalBus(mission.bus, Journal(journal_path(tmp_path, KEYS, name)))
-        node = NODES[name](jbus, KEYS)
-        assert not resume(jbus, node, name, KEYS)               # not replayed: set aside
-        catch_up(jbus, KEYS, node, timeout_s=0.1)
-        mission.nodes[name] = node
-    mission.collector = MissionCollector(mission.bus, KEYS)
-    _assert_same(mission.run(), ref)
-    assert len(list((tmp_path / KEYS.name).glob("planner.journal.*"))) == 1
+        assert len(list((tmp_path / KEYS.name).glob(f"{name}.journal.*"))) == 1, name
