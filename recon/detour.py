@@ -8,6 +8,13 @@ the cheapest connections the map still allows. Their unknown cells are what the 
 observation either confirms a stretch of the connection or closes it, and the next shortest one takes over.
 When none is left the goals are separated (``infeasible_proven``).
 
+The disk is a loose test for a rectangular worker, and the proof's margins make it looser (a disk fits any
+opening within two cell diagonals of its diameter). With the worker's masks, a corridor cell whose
+surroundings are all observed is closed when no pose of the validator's worker fits there at any heading: a
+doorway narrower than the worker, seen whole, stops drawing the scout, and the next shortest connection
+takes over. Such a cell can hold no pose of a certified route, so the test only steers; the proof keeps the
+disk.
+
 Distances run on a coarse copy of the possible cells, 8-connected, so a decision pays for a small graph. A coarse cell is passable when any of its fine cells is possible
 (optimistic), and coarse cells are no wider than keeps possible cells on the two sides of a one-cell wall in
 blocks that are not neighbours, unless the map is so large that the coarse graph would exceed its node cap.
@@ -23,7 +30,8 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from .grid import OCCUPIED, GridSpec
+from .footprint import FootprintMasks
+from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec
 from .infeasibility import PossibleRegions
 
 #: Steps of the coarse graph (one of each opposite pair): 4- and 8-neighbours.
@@ -47,8 +55,10 @@ class DetourBands:
     weights are refreshed (inf where an end closed), and distances from a source set are kept until then.
     """
 
-    def __init__(self, spec: GridSpec, radius_m: float, *, max_nodes: int = 65536):
+    def __init__(self, spec: GridSpec, radius_m: float, *, max_nodes: int = 65536,
+                 masks: FootprintMasks | None = None):
         self.spec = spec
+        self._fit = _FitTest(spec, masks) if masks is not None and masks.footprint.heading_dependent else None
         self.b = block_cells(spec, radius_m, max_nodes)
         self.shape = (-(-spec.rows // self.b), -(-spec.cols // self.b))
         cr, cc = self.shape
@@ -107,13 +117,7 @@ class DetourBands:
             if box is not None:
                 part, (R0, C0) = self._coarse(regions.possible, box)
                 ok.reshape(self.shape)[R0:R0 + part.shape[0], C0:C0 + part.shape[1]] &= part
-            closed = np.flatnonzero(self._passable & ~ok)
-            indptr = self._graph.indptr
-            starts, counts = indptr[closed], indptr[closed + 1] - indptr[closed]
-            out = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
-            self._graph.data[out] = np.inf
-            self._graph.data[self._reverse[out]] = np.inf
-            self._closed_since = np.concatenate([self._closed_since, closed])
+            self._close_coarse(np.flatnonzero(self._passable & ~ok))
         self._passable = ok
         self._version = regions.version
         self._distances = {}
@@ -139,15 +143,14 @@ class DetourBands:
     def _coarse_band(self, sa: np.ndarray, sb: np.ndarray) -> tuple[np.ndarray, float]:
         """The coarse cells on the shortest paths from ``sa`` to ``sb`` (to a quarter block) and their length.
 
-        The last band is kept while its sources are the same and none of its cells closed: closing cells off
-        every shortest path removes no shortest path and adds none. Otherwise the search from ``sa`` runs out to a
-        limit (from the straight-line distance, or the last length), doubled until it reaches ``sb``, and the
+        The last band is reused where that is exact (:meth:`_reuse`). Otherwise the search from ``sa`` runs out to
+        a limit (from the straight-line distance, or the last length), doubled until it reaches ``sb``, and the
         one from ``sb`` out to the length found: exact, and only the disk the paths can use is searched."""
-        key = sa.tobytes() + b"|" + sb.tobytes()
-        last = self._last
-        if last is not None and last["key"] == key and not last["coarse"][self._closed_since].any():
+        if self._last is not None:
+            kept = self._reuse(self._last, sa, sb)
             self._closed_since = self._closed_since[:0]
-            return last["coarse"].reshape(self.shape), last["best"]
+            if kept is not None:
+                return kept
         best = np.inf
         if sa.size and sb.size:
             gap, _ = cKDTree(self._centres[sb]).query(self._centres[sa])
@@ -168,9 +171,79 @@ class DetourBands:
         db = self._distance_from(sb, limit=best + 0.5)     # only cells on a path no longer than the shortest
         coarse = da + db <= best + 0.25                     # a quarter block: equal lengths up to rounding
         self._hint = best
-        self._last = {"key": key, "coarse": coarse, "best": best}
-        self._closed_since = self._closed_since[:0]
+        self._last = {"sa": sa, "sb": sb, "coarse": coarse, "best": best, "da": da, "db": db}
         return coarse.reshape(self.shape), best
+
+    def _reuse(self, last: dict, sa: np.ndarray, sb: np.ndarray) -> tuple[np.ndarray, float] | None:
+        """The band from the last one where that is exact, else None. Cells only ever close, so the last
+        searches' distances are lower bounds of today's, and a path no longer than the last shortest lies in
+        the last band. Hence, when the sources only grew (one end at a time) and the new ones lie farther than
+        the band's slack from the other end, no new path is as short; and when cells of the band closed, the
+        paths left of the same length, if any, are found within the band alone, a graph of a few blocks."""
+        best = last["best"]
+        for now, then, other_now, other_then, reach in ((sa, last["sa"], sb, last["sb"], last["db"]),
+                                                        (sb, last["sb"], sa, last["sa"], last["da"])):
+            if np.array_equal(now, then):
+                continue
+            if reach is None or not np.array_equal(other_now, other_then) or not np.isin(then, now).all():
+                return None                                  # a source gone, both ends grew, or no bound kept
+            if (reach[np.setdiff1d(now, then)] <= best + 0.25).any():
+                return None                                  # a new source may start a path as short
+        coarse = last["coarse"]
+        if coarse[self._closed_since].any():
+            cells = np.flatnonzero(coarse & self._passable)
+            at = np.full(coarse.size, -1, dtype=np.int64)
+            at[cells] = np.arange(cells.size)
+            ia, ib = at[sa], at[sb]
+            ia, ib = ia[ia >= 0], ib[ib >= 0]
+            if ia.size == 0 or ib.size == 0:
+                return None
+            sub = self._graph[cells][:, cells]
+            da = dijkstra(sub, directed=True, indices=ia, min_only=True, limit=best + 0.5)
+            if not da[ib].min() <= best * (1 + 1e-12):
+                return None                                  # every shortest path closed: search the graph
+            db = dijkstra(sub, directed=True, indices=ib, min_only=True, limit=best + 0.5)
+            coarse = np.zeros(coarse.size, dtype=bool)
+            coarse[cells[da + db <= best + 0.25]] = True
+        # distances from an end that grew no longer bound those from its sources
+        self._last = dict(last, sa=sa, sb=sb, coarse=coarse,
+                          da=last["da"] if np.array_equal(sa, last["sa"]) else None,
+                          db=last["db"] if np.array_equal(sb, last["sb"]) else None)
+        return coarse.reshape(self.shape), best
+
+    def _close_misfits(self, coarse: np.ndarray, possible: np.ndarray, grid: np.ndarray) -> bool:
+        """Test the possible cells of the band's blocks for the worker's fit (see the module text) and close the
+        blocks left without a cell it fits in; True when one closed (the band must be searched again)."""
+        b = self.b
+        rs, cs = np.nonzero(coarse)
+        di, dj = np.divmod(np.arange(b * b), b)
+        fine_r = (rs[:, None] * b + di[None, :]).reshape(-1)
+        fine_c = (cs[:, None] * b + dj[None, :]).reshape(-1)
+        inside = (fine_r < self.spec.rows) & (fine_c < self.spec.cols)
+        fine_r, fine_c = fine_r[inside], fine_c[inside]
+        keep = possible[fine_r, fine_c]
+        if not self._fit.test(grid, fine_r[keep] * self.spec.cols + fine_c[keep]):
+            return False
+        ok = (possible[fine_r, fine_c] & ~self._fit.misfit[fine_r, fine_c]).reshape(-1)
+        block = np.repeat(rs * self.shape[1] + cs, b * b)[inside]
+        alive = np.zeros(self._passable.size, dtype=bool)
+        alive[block[ok]] = True
+        closed = np.unique(block[~alive[block]])
+        if closed.size == 0:
+            return False
+        self._close_coarse(closed)
+        return True
+
+    def _close_coarse(self, closed: np.ndarray) -> None:
+        """Close coarse cells: their edges to inf both ways, kept distances dropped."""
+        indptr = self._graph.indptr
+        starts, counts = indptr[closed], indptr[closed + 1] - indptr[closed]
+        out = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(counts.sum())
+        self._graph.data[out] = np.inf
+        self._graph.data[self._reverse[out]] = np.inf
+        self._passable[closed] = False
+        self._closed_since = np.concatenate([self._closed_since, closed])
+        self._distances = {}
 
     # -- bands -------------------------------------------------------------------------------------------------
     def band(self, regions: PossibleRegions, a_xy: np.ndarray, b_xy: np.ndarray, width_m: float,
@@ -183,7 +256,11 @@ class DetourBands:
         possible = regions.possible
         sa = self._sources(np.asarray(a_xy, dtype=float).reshape(-1, 2))
         sb = self._sources(np.asarray(b_xy, dtype=float).reshape(-1, 2))
-        coarse, best = self._coarse_band(sa, sb)
+        while True:
+            coarse, best = self._coarse_band(sa, sb)
+            if not np.isfinite(best) or self._fit is None or not self._close_misfits(coarse, possible, grid):
+                break
+            sa, sb = sa[self._passable[sa]], sb[self._passable[sb]]
         if not np.isfinite(best):
             return np.empty(0, dtype=np.int64), np.inf
         # the box of those blocks grown by the width, in whole blocks; every block on it holds a possible cell
@@ -195,6 +272,8 @@ class DetourBands:
         r0, r1, c0, c1 = R0 * b, min(spec.rows, R1 * b), C0 * b, min(spec.cols, C1 * b)
         blocks = np.repeat(np.repeat(coarse[R0:R1, C0:C1], b, axis=0), b, axis=1)[:r1 - r0, :c1 - c0]
         centre = blocks & possible[r0:r1, c0:c1]
+        if self._fit is not None:
+            centre &= ~self._fit.misfit[r0:r1, c0:c1]
         # the worker's sweep: within ``width_m`` of the centre without crossing an occupied cell (geodesic
         # dilation), so cells behind a wall the corridor runs along are not part of it
         steps = int(round(width_m / spec.resolution_m))
@@ -202,3 +281,62 @@ class DetourBands:
             centre = ndimage.binary_dilation(centre, iterations=steps, mask=grid[r0:r1, c0:c1] != OCCUPIED)
         r, c = np.nonzero(centre)
         return (r + r0) * spec.cols + (c + c0), best * b * spec.resolution_m
+
+
+class _FitTest:
+    """Where no pose of the worker fits at any heading (see the module text), for cells whose surroundings are
+    observed: such a verdict is final, since occupied cells stay occupied and observed cells stay observed, so
+    each cell is tested once.
+
+    A cell misfits when, at every heading bin, the cells that every mask of the bin covers (whatever the pose's
+    place in the cell) hold an occupied cell: then every pose of the cell's bins meets one."""
+
+    def __init__(self, spec: GridSpec, masks: FootprintMasks):
+        self.spec = spec
+        h, n = masks.heading_bins, masks.subcells
+        cores = []
+        for k in range(h):
+            common = None
+            for sy in range(n):
+                for sx in range(n):
+                    m = masks.offsets[k, sy, sx, :masks.lengths[k, sy, sx]]
+                    cells = set(map(tuple, m.tolist()))
+                    common = cells if common is None else common & cells
+            cores.append(sorted(common))
+        width = max(len(c) for c in cores)
+        self._cores = np.array([c + [c[0]] * (width - len(c)) for c in cores], dtype=np.int64)   # (H, M, 2)
+        self._around = np.array(sorted(set().union(*map(set, cores))), dtype=np.int64)   # every cell tested
+        self.misfit = np.zeros(spec.shape, dtype=bool)
+        self._done = np.zeros(spec.shape, dtype=bool)
+
+    def test(self, grid: np.ndarray, cells: np.ndarray) -> bool:
+        """Test the cells (flat) not tested yet whose surroundings hold no unknown cell; True when one misfits."""
+        spec = self.spec
+        r, c = np.divmod(cells, spec.cols)
+        todo = ~self._done[r, c] & (grid[r, c] == FREE)        # an unknown cell's surroundings are not observed
+        r, c = r[todo], c[todo]
+        if r.size == 0:
+            return False
+        known = np.ones(r.size, dtype=bool)
+        for part in np.array_split(np.arange(r.size), max(1, r.size // 256)):
+            rr = r[part, None] + self._around[None, :, 0]
+            cc = c[part, None] + self._around[None, :, 1]
+            inside = (rr >= 0) & (rr < spec.rows) & (cc >= 0) & (cc < spec.cols)
+            values = grid[np.clip(rr, 0, spec.rows - 1), np.clip(cc, 0, spec.cols - 1)]
+            known[part] = ~((values == UNKNOWN) & inside).any(axis=1)
+        r, c = r[known], c[known]
+        if r.size == 0:
+            return False
+        self._done[r, c] = True
+        misfit = np.ones(r.size, dtype=bool)
+        for k in range(self._cores.shape[0]):
+            still = np.flatnonzero(misfit)
+            if still.size == 0:
+                break
+            rr = r[still, None] + self._cores[None, k, :, 0]
+            cc = c[still, None] + self._cores[None, k, :, 1]
+            outside = (rr < 0) | (rr >= spec.rows) | (cc < 0) | (cc >= spec.cols)
+            hit = (grid[np.clip(rr, 0, spec.rows - 1), np.clip(cc, 0, spec.cols - 1)] == OCCUPIED) | outside
+            misfit[still[~hit.any(axis=1)]] = False
+        self.misfit[r[misfit], c[misfit]] = True
+        return bool(misfit.any())

@@ -146,7 +146,8 @@ class ScoutPlanner:
         # infeasible_proven: the worker disk's possible regions, kept as occupied cells appear
         self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m) \
             if config.prove_infeasibility or config.detour_bands else None
-        self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m) if config.detour_bands else None
+        self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m, masks=worker_masks) \
+            if config.detour_bands else None
         self._detour_width_m = worker_footprint.circumscribed_radius_m
         self._proof_checked = -1                           # the regions' version the goals were last checked at
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven

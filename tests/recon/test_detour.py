@@ -113,17 +113,26 @@ def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
 @pytest.mark.parametrize("radius", [0.6, 1.5])       # coarse blocks of 1 and 4 cells
 def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
     """Cells closing one batch at a time (the incremental weights over the changed window, the kept band, the
-    search limits and their doubling) give the same corridor and length as a new instance on the final cells,
-    on random maps with walls appearing, some of which cut the map in two (no path)."""
+    search limits and their doubling, the band reused as components grow or found again within itself) give the
+    same corridor and length as a new instance on the final cells, on random maps with walls appearing, some of
+    which cut the map in two (no path)."""
     rng = np.random.default_rng(7)
     assert (block_cells(SPEC, radius, 65536) > 1) == (radius > 1)
-    no_path = 0
-    for trial in range(6):
+    grow = np.random.default_rng(11)                   # the components' growth, apart from the walls' draws
+    no_path, reused = 0, []
+    for trial in range(10):
         grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
         regions = PossibleRegions(SPEC, radius)
         kept = DetourBands(SPEC, radius)
+        real_reuse = kept._reuse
+        kept._reuse = lambda *args: reused.append(real_reuse(*args)) or reused[-1]
         a, b = rng.uniform(1, 19, size=(3, 2)), rng.uniform(1, 19, size=(2, 2))
         for step in range(8):
+            if grow.random() < 0.3:                                    # a component grows (one end at a time)
+                if grow.random() < 0.5:
+                    a = np.vstack([a, grow.uniform(1, 19, size=(1, 2))])
+                else:
+                    b = np.vstack([b, grow.uniform(1, 19, size=(1, 2))])
             r0, c0 = rng.integers(0, 100, size=2)
             horizontal = rng.random() < 0.5
             length = int(rng.integers(10, 60))
@@ -143,6 +152,7 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
             assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
             assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
     assert no_path > 0                                                 # the no-path case was met
+    assert sum(r is not None for r in reused) > 0 and sum(r is None for r in reused) > 0
 
 
 def test_the_corridor_does_not_reach_across_a_wall_it_runs_beside():
@@ -156,3 +166,44 @@ def test_the_corridor_does_not_reach_across_a_wall_it_runs_beside():
     assert np.isfinite(length)
     rows = np.divmod(cells, SPEC.cols)[0]
     assert rows.min() >= 50 and rows.max() >= 64                      # nothing behind the wall; 2 m on the open side
+
+
+def _two_openings(narrow_rows: slice) -> np.ndarray:
+    """A known map cut at x = 10 m by a wall with an opening ``narrow_rows`` on the straight line and a 4.2 m one
+    near the top edge."""
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[:, 50] = OCCUPIED
+    grid[narrow_rows, 50] = FREE
+    grid[78:99, 50] = FREE
+    return grid
+
+
+def _worker_band(grid, masks):
+    regions = _regions(grid, 1.0)                       # the worker's inscribed disk (3 x 2 m: r = 1 m)
+    return DetourBands(SPEC, 1.0, masks=masks).band(regions, LEFT, RIGHT, 1.0, grid)
+
+
+def test_an_opening_the_disk_passes_but_the_worker_fits_at_no_heading_is_closed_once_seen_whole():
+    """A 1.6 m opening: the proof's disk of the 2 m wide worker passes it (its margins allow two cell diagonals),
+    no pose of the worker does. With the worker's masks the band takes the 4.2 m opening instead; while the
+    opening's surroundings are partly unknown it stays open."""
+    from recon.footprint import FootprintMasks, Rectangle
+    masks = FootprintMasks(Rectangle(3.0, 2.0), SPEC.resolution_m, heading_bins=72)
+    grid = _two_openings(slice(46, 54))
+    disk_only = _worker_band(grid, None)
+    assert disk_only[1] == pytest.approx(12.0, abs=0.5)                # straight through the narrow opening
+    cells, length = _worker_band(grid, masks)
+    assert length > 16.0                                               # up to the wide opening and back
+    at_wall = divmod_rows(cells, 50)
+    assert at_wall.size and at_wall.min() >= 78
+    partly_unknown = grid.copy()
+    partly_unknown[40:60, 53:60] = UNKNOWN                             # beyond the opening, unseen
+    assert _worker_band(partly_unknown, masks)[1] == pytest.approx(12.0, abs=0.5)
+    wide_enough = _two_openings(slice(42, 58))                         # 3.2 m: the worker fits across it
+    assert _worker_band(wide_enough, masks)[1] == pytest.approx(12.0, abs=0.5)
+
+
+def divmod_rows(cells: np.ndarray, col: int) -> np.ndarray:
+    """The rows of the flat cells that lie in column ``col``."""
+    r, c = np.divmod(cells, SPEC.cols)
+    return r[c == col]
