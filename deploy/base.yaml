@@ -12,12 +12,12 @@ zenoh:
 
 operator:                              # scoutworker launch --scenario / scoutworker start
   publishes:
-    mission: sw.MissionSpec/1
+    mission: sw.MissionSpec/2
   subscribes:
-    mission/status: sw.MissionStatus/1
-    worker/route: sw.RouteStatus/1
-    scout/graph: sw.ScoutGraph/1
-    worker/components: sw.WorkerComponents/1
+    mission/status: sw.MissionStatus/2
+    worker/route: sw.RouteStatus/2
+    scout/graph: sw.ScoutGraph/2
+    worker/components: sw.WorkerComponents/2
 
 processes:
   router:
@@ -32,15 +32,15 @@ processes:
     respawn: true
     respawn_limit: 3
     publishes:
-      worker/components: sw.WorkerComponents/1
-      worker/route: sw.RouteStatus/1
-      node/state: sw.NodeState/1        # lifecycle: active once set up
+      worker/components: sw.WorkerComponents/2
+      worker/route: sw.RouteStatus/2
+      node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:
-      mission: sw.MissionSpec/1
-      map/patch: sw.MapPatch/1
-      map/snapshot: sw.MapSnapshot/1
-      scout/graph: sw.ScoutGraph/1
-      node/state: sw.NodeState/1        # waiting (bridge) / active
+      mission: sw.MissionSpec/2
+      map/patch: sw.MapPatch/2
+      map/snapshot: sw.MapSnapshot/2
+      scout/graph: sw.ScoutGraph/2
+      node/state: sw.NodeState/2        # waiting (bridge) / active
 
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
     host: base

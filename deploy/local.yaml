@@ -8,12 +8,12 @@ zenoh:
 
 operator:                              # scoutworker launch --scenario / scoutworker start
   publishes:
-    mission: sw.MissionSpec/1
+    mission: sw.MissionSpec/2
   subscribes:
-    mission/status: sw.MissionStatus/1
-    worker/route: sw.RouteStatus/1
-    scout/graph: sw.ScoutGraph/1
-    worker/components: sw.WorkerComponents/1
+    mission/status: sw.MissionStatus/2
+    worker/route: sw.RouteStatus/2
+    scout/graph: sw.ScoutGraph/2
+    worker/components: sw.WorkerComponents/2
 
 processes:
   router:
@@ -28,13 +28,13 @@ processes:
     respawn: true
     respawn_limit: 3
     publishes:
-      scout/scan: sw.ScoutScan/1
-      node/state: sw.NodeState/1        # lifecycle: active once set up
+      scout/scan: sw.ScoutScan/2
+      node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:
-      mission: sw.MissionSpec/1
-      scout/goal: sw.ScoutGoal/1
-      mission/status: sw.MissionStatus/1
-      node/state: sw.NodeState/1        # waiting (bridge) / active
+      mission: sw.MissionSpec/2
+      scout/goal: sw.ScoutGoal/2
+      mission/status: sw.MissionStatus/2
+      node/state: sw.NodeState/2        # waiting (bridge) / active
 
   mapper:
     host: robot
@@ -42,13 +42,13 @@ processes:
     respawn: true
     respawn_limit: 3
     publishes:
-      map/patch: sw.MapPatch/1
-      map/snapshot: sw.MapSnapshot/1   # queryable: late joiners and restarts
-      node/state: sw.NodeState/1        # lifecycle: active once set up
+      map/patch: sw.MapPatch/2
+      map/snapshot: sw.MapSnapshot/2   # queryable: late joiners and restarts
+      node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:
-      mission: sw.MissionSpec/1
-      scout/scan: sw.ScoutScan/1
-      node/state: sw.NodeState/1        # waiting (bridge) / active
+      mission: sw.MissionSpec/2
+      scout/scan: sw.ScoutScan/2
+      node/state: sw.NodeState/2        # waiting (bridge) / active
 
   planner:
     host: robot
@@ -56,17 +56,17 @@ processes:
     respawn: true
     respawn_limit: 3
     publishes:
-      scout/goal: sw.ScoutGoal/1
-      scout/graph: sw.ScoutGraph/1
-      mission/status: sw.MissionStatus/1
-      node/state: sw.NodeState/1        # lifecycle: active once set up
+      scout/goal: sw.ScoutGoal/2
+      scout/graph: sw.ScoutGraph/2
+      mission/status: sw.MissionStatus/2
+      node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:
-      mission: sw.MissionSpec/1
-      scout/scan: sw.ScoutScan/1
-      map/patch: sw.MapPatch/1
-      map/snapshot: sw.MapSnapshot/1
-      worker/components: sw.WorkerComponents/1
-      node/state: sw.NodeState/1        # waiting (bridge) / active (a respawned validator: ask again)
+      mission: sw.MissionSpec/2
+      scout/scan: sw.ScoutScan/2
+      map/patch: sw.MapPatch/2
+      map/snapshot: sw.MapSnapshot/2
+      worker/components: sw.WorkerComponents/2
+      node/state: sw.NodeState/2        # waiting (bridge) / active (a respawned validator: ask again)
 
   validator:
     host: base
@@ -74,15 +74,15 @@ processes:
     respawn: true
     respawn_limit: 3
     publishes:
-      worker/components: sw.WorkerComponents/1
-      worker/route: sw.RouteStatus/1
-      node/state: sw.NodeState/1        # lifecycle: active once set up
+      worker/components: sw.WorkerComponents/2
+      worker/route: sw.RouteStatus/2
+      node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:
-      mission: sw.MissionSpec/1
-      map/patch: sw.MapPatch/1
-      map/snapshot: sw.MapSnapshot/1
-      scout/graph: sw.ScoutGraph/1
-      node/state: sw.NodeState/1        # waiting (bridge) / active
+      mission: sw.MissionSpec/2
+      map/patch: sw.MapPatch/2
+      map/snapshot: sw.MapSnapshot/2
+      scout/graph: sw.ScoutGraph/2
+      node/state: sw.NodeState/2        # waiting (bridge) / active
 
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
     host: base

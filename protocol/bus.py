@@ -66,12 +66,15 @@ class BusStats:
         Encoded payload bytes published per key (not counted when nothing is encoded).
     dropped
         Payloads that failed to decode on delivery, per key.
+    stale
+        Messages of another run of the mission, dropped by the node they were delivered to, per key.
     """
 
     published: dict[str, int] = field(default_factory=dict)
     delivered: dict[str, int] = field(default_factory=dict)
     bytes: dict[str, int] = field(default_factory=dict)
     dropped: dict[str, int] = field(default_factory=dict)
+    stale: dict[str, int] = field(default_factory=dict)
 
     def record_published(self, key: str, nbytes: int | None) -> None:
         """Count one publication on ``key`` of ``nbytes`` encoded bytes (None: not encoded)."""
@@ -88,8 +91,12 @@ class BusStats:
         """Count one payload on ``key`` that could not be decoded."""
         self.dropped[key] = self.dropped.get(key, 0) + 1
 
+    def record_stale(self, key: str) -> None:
+        """Count one message on ``key`` of another run, dropped by its node."""
+        self.stale[key] = self.stale.get(key, 0) + 1
+
     def total(self, counter: str) -> int:
-        """Sum of one counter (``"published" "delivered" "bytes" "dropped"``) over all keys."""
+        """Sum of one counter (``"published" "delivered" "bytes" "dropped" "stale"``) over all keys."""
         return sum(getattr(self, counter).values())
 
 

@@ -1,10 +1,12 @@
 """Strict msgpack codec for protocol messages; numpy arrays travel as (dtype, shape, bytes).
 
 Wire format of one message: a msgpack map with ``"_type"`` (the versioned tag, e.g.
-``"sw.ScoutScan/1"``) and one entry per dataclass field. Tuples travel as lists; arrays as maps
+``"sw.ScoutScan/2"``) and one entry per dataclass field. Tuples travel as lists; arrays as maps
 ``{"dtype": "float32", "shape": [360], "data": <bytes>}`` holding the little-endian, C-order
 buffer. Decoding accepts exactly that and nothing else: any deviation raises
-:class:`~protocol.errors.DecodeError` naming the tag, the field and the reason.
+:class:`~protocol.errors.DecodeError` naming the tag, the field and the reason. Payloads of version 1
+(``"sw.ScoutScan/1"``: the same fields but ``run``) still decode, with ``run=""``, so older recordings and
+journals can be read; encoding always writes the current version.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy as np
 
 from protocol import limits
 from protocol.errors import DecodeError, FieldError
-from protocol.messages import MESSAGE_TYPES, FieldSpec, Message, message_fields
+from protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, FieldSpec, Message, message_fields
 
 __all__ = ["ENCODING", "MCAP_ENCODING", "encode", "decode", "type_tag"]
 
@@ -34,7 +36,7 @@ _KNOWN_NAMES = {tag.rpartition("/")[0]: tag for tag in MESSAGE_TYPES}
 
 
 def type_tag(msg_or_cls: Message | type[Message]) -> str:
-    """Return the versioned type tag (``"sw.ScoutScan/1"``) of a message or message class."""
+    """Return the versioned type tag (``"sw.ScoutScan/2"``) of a message or message class."""
     cls = msg_or_cls if isinstance(msg_or_cls, type) else type(msg_or_cls)
     if not issubclass(cls, Message) or not cls.TYPE:
         raise TypeError(f"{cls.__name__} is not a protocol message type")
@@ -95,7 +97,8 @@ def _decode_array(tag: str, spec: FieldSpec, value: Any) -> np.ndarray:
     return np.frombuffer(data, dtype=wire).reshape(shape).astype(spec.dtype, copy=False)
 
 
-def _resolve(obj: Any) -> type[Message]:
+def _resolve(obj: Any) -> tuple[type[Message], bool]:
+    """The message class of a decoded map and whether its tag is of version 1 (:data:`LEGACY_TYPES`)."""
     if not isinstance(obj, dict):
         raise DecodeError(None, None, f"expected a msgpack map, got {_kind_name(obj)}")
     if "_type" not in obj:
@@ -104,12 +107,14 @@ def _resolve(obj: Any) -> type[Message]:
     if not isinstance(tag, str):
         raise DecodeError(None, "_type", f"expected str, got {_kind_name(tag)}")
     cls = MESSAGE_TYPES.get(tag)
-    if cls is None:
-        known = _KNOWN_NAMES.get(tag.rpartition("/")[0])
-        if known is not None:
-            raise DecodeError(tag, None, f"unsupported version (this build reads {known})")
-        raise DecodeError(tag, None, "unknown message type")
-    return cls
+    if cls is not None:
+        return cls, False
+    if tag in LEGACY_TYPES:
+        return LEGACY_TYPES[tag], True
+    known = _KNOWN_NAMES.get(tag.rpartition("/")[0])
+    if known is not None:
+        raise DecodeError(tag, None, f"unsupported version (this build reads {known} and version 1)")
+    raise DecodeError(tag, None, "unknown message type")
 
 
 class _TooManyItems(Exception):
@@ -156,11 +161,13 @@ def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
     except Exception as exc:  # msgpack raises ValueError subclasses, UnicodeDecodeError, ...
         detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         raise DecodeError(None, None, f"not valid msgpack ({detail})") from exc
-    cls = _resolve(obj)
-    tag = cls.TYPE
+    cls, legacy = _resolve(obj)
+    tag = obj["_type"]
     if expected is not None and cls is not expected:
         raise DecodeError(tag, None, f"expected {type_tag(expected)}")
     specs = message_fields(cls)
+    if legacy:
+        specs = tuple(spec for spec in specs if spec.name != "run")      # version 1 had no run
     names = {spec.name for spec in specs}
     for spec in specs:
         if spec.name not in obj:

@@ -22,7 +22,7 @@ class DecodeError(ProtocolError):
     Parameters
     ----------
     type_tag
-        Versioned type tag of the payload (``"sw.MapPatch/1"``), or None when the tag itself is
+        Versioned type tag of the payload (``"sw.MapPatch/2"``), or None when the tag itself is
         missing or unreadable.
     field
         Name of the offending field, or None when the problem is not tied to one field.
@@ -31,8 +31,8 @@ class DecodeError(ProtocolError):
 
     Examples
     --------
-    >>> str(DecodeError("sw.MapPatch/1", "cells", "expected ndarray int8 2-D, got float32 1-D"))
-    "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got float32 1-D"
+    >>> str(DecodeError("sw.MapPatch/2", "cells", "expected ndarray int8 2-D, got float32 1-D"))
+    "sw.MapPatch/2: field 'cells': expected ndarray int8 2-D, got float32 1-D"
     >>> str(DecodeError(None, None, "expected a msgpack map, got list"))
     'payload: expected a msgpack map, got list'
     """

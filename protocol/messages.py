@@ -1,7 +1,9 @@
 """Message types that cross the wire: frozen dataclasses with versioned type tags and array schemas.
 
-Every message carries ``mission`` (the mission name) and ``stamp_ns`` (sender's wall clock,
-``time.time_ns()``, integer nanoseconds since the Unix epoch), then its own fields. All fields are
+Every message carries ``mission`` (the mission name), ``stamp_ns`` (sender's wall clock,
+``time.time_ns()``, integer nanoseconds since the Unix epoch) and ``run`` (the run id of the MissionSpec it
+belongs to: every launch of a mission name is a run of its own, and a service drops what another run sends;
+``""`` when the mission was given none), then its own fields. All fields are
 keyword-only. Lengths are metres, angles radians, poses ``(x_m, y_m, yaw_rad)`` in the map frame
 (REP-103).
 
@@ -19,6 +21,7 @@ NaN). Messages are not hashable.
 from __future__ import annotations
 
 import math
+import secrets
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
@@ -29,7 +32,7 @@ from protocol.fields import NORMALISERS, FieldSpec, fail, message_fields, messag
 __all__ = [
     "Message", "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
     "WorkerComponents", "RouteStatus", "MissionStatus", "NodeState", "MESSAGE_TYPES", "FieldSpec",
-    "message_fields", "messages_equal", "OCCUPANCY_VALUES",
+    "message_fields", "messages_equal", "OCCUPANCY_VALUES", "LEGACY_TYPES", "new_run_id",
 ]
 
 #: Ternary occupancy values of map cells: unknown, free, occupied (as in nav_msgs/OccupancyGrid).
@@ -40,7 +43,7 @@ _message = dataclass(frozen=True, eq=False, kw_only=True)
 
 @_message
 class Message:
-    """Base of all wire messages: ``mission`` name and sender ``stamp_ns`` (ns since epoch)."""
+    """Base of all wire messages: ``mission`` name, sender ``stamp_ns`` (ns since epoch) and ``run`` id."""
 
     TYPE: ClassVar[str] = ""
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {}
@@ -48,6 +51,7 @@ class Message:
 
     mission: str
     stamp_ns: int
+    run: str = ""
 
     def __post_init__(self) -> None:
         for spec in message_fields(type(self)):
@@ -106,9 +110,10 @@ class Message:
 
 @_message
 class MissionSpec(Message):
-    """The mission: scenario (plain dict, checked by the scenario loader), method and seed."""
+    """The mission: scenario (plain dict, checked by the scenario loader), method and seed. Its ``run`` names this
+    run of the mission (:func:`new_run_id`); every message the services make for it carries the same."""
 
-    TYPE: ClassVar[str] = "sw.MissionSpec/1"
+    TYPE: ClassVar[str] = "sw.MissionSpec/2"
 
     seed: int
     method: str
@@ -124,7 +129,7 @@ class MissionSpec(Message):
 class ScoutScan(Message):
     """One lidar scan of iteration ``seq`` taken at ``pose``; ``inf`` range = no return."""
 
-    TYPE: ClassVar[str] = "sw.ScoutScan/1"
+    TYPE: ClassVar[str] = "sw.ScoutScan/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "angles_rad": ("float32", 1), "ranges_m": ("float32", 1)}
 
@@ -149,7 +154,7 @@ class ScoutScan(Message):
 class MapPatch(Message):
     """The window ``[row0:row0+h, col0:col0+w]`` of the ternary grid that scan ``seq`` changed."""
 
-    TYPE: ClassVar[str] = "sw.MapPatch/1"
+    TYPE: ClassVar[str] = "sw.MapPatch/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"cells": ("int8", 2)}
 
     seq: int
@@ -176,7 +181,7 @@ class MapPatch(Message):
 class MapSnapshot(Message):
     """The whole ternary grid at map ``version``; row 0 is the bottom row (y = origin y)."""
 
-    TYPE: ClassVar[str] = "sw.MapSnapshot/1"
+    TYPE: ClassVar[str] = "sw.MapSnapshot/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"cells": ("int8", 2)}
 
     version: int
@@ -194,7 +199,7 @@ class MapSnapshot(Message):
 class ScoutGoal(Message):
     """The planner's answer to scan ``seq``: drive ``path`` (n, 3) poses to ``node_id``."""
 
-    TYPE: ClassVar[str] = "sw.ScoutGoal/1"
+    TYPE: ClassVar[str] = "sw.ScoutGoal/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"path": ("float64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"path": 3}
 
@@ -211,7 +216,7 @@ class ScoutGoal(Message):
 class ScoutGraph(Message):
     """The scout graph G_S after iteration ``seq``; ``request`` asks the validator for work."""
 
-    TYPE: ClassVar[str] = "sw.ScoutGraph/1"
+    TYPE: ClassVar[str] = "sw.ScoutGraph/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "node_ids": ("int64", 1), "poses": ("float64", 2), "visited": ("bool", 1),
         "gains": ("float64", 1), "edges": ("int64", 2)}
@@ -245,7 +250,7 @@ class ScoutGraph(Message):
 class WorkerComponents(Message):
     """Components of the worker graph G_W; goal vertex i has id ``-1 - i`` in ``edges``."""
 
-    TYPE: ClassVar[str] = "sw.WorkerComponents/1"
+    TYPE: ClassVar[str] = "sw.WorkerComponents/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "node_ids": ("int64", 1), "labels": ("int64", 1), "goal_labels": ("int64", 1),
         "edges": ("int64", 2)}
@@ -276,7 +281,7 @@ class WorkerComponents(Message):
 class RouteStatus(Message):
     """The worker route through every goal (``validated``) or the goal pairs still unresolved."""
 
-    TYPE: ClassVar[str] = "sw.RouteStatus/1"
+    TYPE: ClassVar[str] = "sw.RouteStatus/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "route": ("float64", 2), "goal_indices_on_route": ("int64", 1),
         "unresolved": ("int64", 2)}
@@ -308,7 +313,7 @@ class RouteStatus(Message):
 class MissionStatus(Message):
     """Mission progress: phase, coverage in [0, 1], scout travel (m) and decision time (ms)."""
 
-    TYPE: ClassVar[str] = "sw.MissionStatus/1"
+    TYPE: ClassVar[str] = "sw.MissionStatus/2"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"scout_path": ("float64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"scout_path": 2}
     STATES: ClassVar[tuple[str, ...]] = ("running", "finished", "failed")
@@ -342,7 +347,7 @@ class NodeState(Message):
     until the services it needs are active. Every active service answers a ``waiting`` by publishing its state
     again, so a bridge that starts late still learns who is up."""
 
-    TYPE: ClassVar[str] = "sw.NodeState/1"
+    TYPE: ClassVar[str] = "sw.NodeState/2"
     STATES: ClassVar[tuple[str, ...]] = ("waiting", "active")
 
     service: str
@@ -357,3 +362,12 @@ class NodeState(Message):
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.TYPE: cls for cls in (MissionSpec, ScoutScan, MapPatch, MapSnapshot, ScoutGoal,
                               ScoutGraph, WorkerComponents, RouteStatus, MissionStatus, NodeState)}
+
+#: Tags of the first protocol version -> message class. Version 1 had no ``run``; its payloads (recordings,
+#: journals made before version 2) decode with ``run=""``, and nothing is sent in it any more.
+LEGACY_TYPES: dict[str, type[Message]] = {cls.TYPE[:-2] + "/1": cls for cls in MESSAGE_TYPES.values()}
+
+
+def new_run_id() -> str:
+    """A new run id: 16 random hex digits, unique among the runs of a mission name."""
+    return secrets.token_hex(8)

@@ -103,7 +103,7 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
         progress[:] = [time.monotonic(), int(status.seq)]
         if on_status is not None:
             on_status(status)
-    collector = MissionCollector(bus, keys, on_status=heard)
+    collector = MissionCollector(bus, keys, on_status=heard, run=spec.run)
     # Serve the spec only once every service is up: a service catching up by query while others still
     # start would run ahead (the bridge's first scan reaching a planner that has no mission yet).
     wait_for_services(bus, keys, services, wait_s, stop)
@@ -111,7 +111,8 @@ def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, sta
     try:
         t0 = time.perf_counter()
         bus.publish(keys.mission, spec)
-        log.info("published mission %r (%s, method %s, seed %d)", keys.name, scenario.name, method, seed)
+        log.info("published mission %r (%s, method %s, seed %d, run %s)", keys.name, scenario.name, method, seed,
+                 spec.run)
         deadline = time.monotonic() + timeout_s
         progress[0] = time.monotonic()
         last_answers = (collector.components, collector.route)

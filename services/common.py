@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from dataclasses import dataclass
@@ -80,15 +81,63 @@ def robot_models(scenario: Scenario, method: str) -> RobotModels:
     return RobotModels(scout, worker)
 
 
+class RunGate:
+    """The run a node serves (the ``run`` of the MissionSpec it took) and the check of what it is handed.
+
+    A message of another run under the same mission name (a process of an earlier launch still publishing, a
+    recording played back) is dropped and counted in the bus's ``stats.stale``, with a warning the first time on
+    each key. Until the node takes a mission everything passes: a node without one ignores it anyway.
+    """
+
+    def __init__(self, bus, service: str):
+        self.bus, self.service = bus, service
+        self.run: str | None = None
+        self._warned: set[str] = set()
+
+    def take(self, spec: MissionSpec) -> None:
+        """The node runs ``spec`` from now on."""
+        self.run = spec.run
+
+    def release(self) -> None:
+        """The node is ready for another mission (its MissionSpec was refused)."""
+        self.run = None
+
+    def admit(self, key: str, msg) -> bool:
+        """True when ``msg`` belongs to the run served (or none is yet); else drop it and count it."""
+        if self.run is None or msg.run == self.run:
+            return True
+        self.bus.stats.record_stale(key)
+        if key not in self._warned:
+            self._warned.add(key)
+            logging.getLogger(f"services.{self.service}").warning(
+                "dropping messages on %s of another run (%r; this one is %r): an earlier launch of mission %r still "
+                "publishing, or a recording played back; counted as stale",
+                key, msg.run[:32], self.run, msg.mission[:64])
+        return False
+
+    def wrap(self, callback):
+        """``callback(key, msg)`` called only for messages :meth:`admit` lets through."""
+        def gated(key, msg):
+            if self.admit(key, msg):
+                callback(key, msg)
+        return gated
+
+    @property
+    def stamp(self) -> str:
+        """The ``run`` field of what the node publishes."""
+        return self.run or ""
+
+
 class MapMirror:
     """A service's copy of the mapper's grid, kept by applying patches in version order.
 
     A gap in versions (a lost or late patch, a late join) is repaired by asking the mapper for a snapshot.
     """
 
-    def __init__(self, bus, keys, apply):
+    def __init__(self, bus, keys, apply, gate: RunGate | None = None):
         self.bus, self.keys = bus, keys
         self._apply = apply               # apply(row0, col0, cells) -> Window
+        self._gate = gate                 # a snapshot of another run is not this map
         self.version = 0
 
     def on_patch(self, patch):
@@ -109,7 +158,8 @@ class MapMirror:
         if version <= self.version:
             return None
         snap = self.bus.get(self.keys.map_snapshot)
-        if snap is None or snap.version < version:
+        if snap is None or snap.version < version or (self._gate is not None
+                                                        and not self._gate.admit(self.keys.map_snapshot, snap)):
             return None
         self.version = snap.version
         self._apply(0, 0, snap.cells)
@@ -124,11 +174,12 @@ class Lifecycle:
     restarted) still learns which services are up.
     """
 
-    def __init__(self, bus, keys, service: str, on_state=None):
+    def __init__(self, bus, keys, service: str, on_state=None, gate: RunGate | None = None):
         self.bus, self.keys, self.service = bus, keys, service
         self.active = False
         self._on_other = on_state                    # on_state(NodeState): the node hears the other services
-        self._sub = bus.subscribe(keys.node_state, self._on_state)
+        self.gate = gate if gate is not None else RunGate(bus, service)
+        self._sub = bus.subscribe(keys.node_state, self.gate.wrap(self._on_state))
 
     def activate(self) -> None:
         self.active = True
@@ -141,5 +192,5 @@ class Lifecycle:
             self._on_other(msg)
 
     def _publish(self) -> None:
-        self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
+        self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp,
                                                          service=self.service, state="active"))

@@ -226,7 +226,8 @@ def cuts(workdir: Path, lengths_s=CUTS_S) -> list[str]:
 
 # -- attacks ----------------------------------------------------------------------------------------------------
 def _steer(endpoint: str, certs: Path | None, mission: str, stop: threading.Event, seen: list) -> None:
-    """Answer each scan with a goal of the same seq and a fake finished status (as measured at 1715895)."""
+    """Answer each scan with a goal of the same seq and run and a fake finished status (as measured at 1715895; the
+    run is copied from the scan: it tells runs apart, it is no credential)."""
     keys = MissionKeys(mission)
     try:
         session = zenoh.open(make_config(mode="client", connect=[endpoint], certs=certs,
@@ -239,10 +240,10 @@ def _steer(endpoint: str, certs: Path | None, mission: str, stop: threading.Even
         def on_scan(key, scan: ScoutScan) -> None:
             seen.append(scan.seq)
             x, y = scan.pose[0], scan.pose[1]
-            bus.publish(keys.scout_goal, ScoutGoal(mission=mission, stamp_ns=1, seq=scan.seq, node_id=0,
+            bus.publish(keys.scout_goal, ScoutGoal(mission=mission, stamp_ns=1, run=scan.run, seq=scan.seq, node_id=0,
                                                    path=np.array([[x, y, 0.0], [x + 0.5, y, 0.0]])))
             bus.publish(keys.status, MissionStatus(
-                mission=mission, stamp_ns=1, seq=scan.seq, phase=1, state="finished", reason="validated",
+                mission=mission, stamp_ns=1, run=scan.run, seq=scan.seq, phase=1, state="finished", reason="validated",
                 error_code=0, error_msg="", coverage=1.0, scout_distance_m=0.0, phase1_distance_m=0.0, iterations=0,
                 decision_ms=0.0, scout_path=np.zeros((0, 2))))
 
@@ -277,6 +278,8 @@ def attacks(workdir: Path) -> list[str]:
         rows.append(f"| a goal for every scan and a fake `finished` status ({len(seen)} scans answered) | {profile} | "
                     f"{what} ({wall:.1f} s) | {'nothing' if what == 'same as uninterrupted' else 'the mission'} |")
         print(rows[-1], flush=True)
+    rows.append(_earlier_run_row(scenario, ref))
+    print(rows[-1], flush=True)
     rows += _refusals(scenario, ref)
     endpoint = free_tcp_endpoint().replace("tcp/", "tls/")
     launcher = Launcher(load_manifest(DEPLOY / "secure-local.yaml"), endpoint=endpoint, mission="anon",
@@ -303,21 +306,84 @@ def _ca_only(endpoint: str, certs: Path) -> zenoh.Config:
 def _next_mission(bus, keys: MissionKeys, scenario, ref: dict) -> str:
     """Run a valid mission on services that just took a hostile message; how its result compares."""
     from services.mission import MissionCollector
-    collector = MissionCollector(bus, keys)
-    bus.publish(keys.mission, mission_spec(scenario, keys, method="ours", seed=0, start_index=0))
+    spec = mission_spec(scenario, keys, method="ours", seed=0, start_index=0)
+    collector = MissionCollector(bus, keys, run=spec.run)
+    bus.publish(keys.mission, spec)
     bus.spin(2_000_000)
     return _same(collector.result(scenario, "ours", 0, 0.0), ref) if collector.done else "**hung**"
+
+
+def recorded_run(scenario, keys: MissionKeys) -> list:
+    """Every (key, message) of one whole in-process run of ``scenario`` under ``keys``, in the order published."""
+    from protocol.bus import InProcessBus
+    from services.mission import MissionCollector
+    bus = InProcessBus()
+    for cls in _mission_nodes().values():
+        cls(bus, keys)
+    heard = []
+    bus.subscribe(keys.all, lambda key, msg: heard.append((key, msg)))
+    spec = mission_spec(scenario, keys, method="ours", seed=0, start_index=0)
+    collector = MissionCollector(bus, keys, run=spec.run)
+    bus.publish(keys.mission, spec)
+    bus.spin(2_000_000)
+    if not collector.done:
+        raise RuntimeError(f"the recorded run of {scenario.name} did not end")
+    return heard
+
+
+def earlier_run_played_back(scenario, earlier, keys: MissionKeys):
+    """A mission of ``scenario`` while every message of an earlier run under the same mission name (of the
+    scenario ``earlier``, whose messages would steer it) is published again each time the live run publishes on
+    that key, in process. Returns the result, the messages played back and those dropped as stale, per key, and
+    the nodes."""
+    from protocol.bus import InProcessBus
+    from services.mission import MissionCollector
+    by_key: dict[str, list] = {}
+    for key, msg in recorded_run(earlier, keys):
+        if not isinstance(msg, MissionSpec):
+            by_key.setdefault(key, []).append(msg)
+    bus = InProcessBus()
+    nodes = {name: cls(bus, keys) for name, cls in _mission_nodes().items()}
+    spec = mission_spec(scenario, keys, method="ours", seed=0, start_index=0)
+    collector = MissionCollector(bus, keys, run=spec.run)
+    sent = dict.fromkeys(by_key, 0)
+
+    def play_back(key, msg):
+        if msg.run == spec.run and by_key.get(key):
+            bus.publish(key, by_key[key][sent[key] % len(by_key[key])])
+            sent[key] += 1
+    bus.subscribe(keys.all, play_back)
+    bus.publish(keys.mission, spec)
+    bus.spin(2_000_000)
+    result = collector.result(scenario, "ours", 0, 0.0) if collector.done else None
+    return result, sent, dict(bus.stats.stale), nodes
+
+
+def _mission_nodes() -> dict:
+    from services.bridge.node import BridgeNode
+    from services.mapper.node import MapperNode
+    from services.planner.node import PlannerNode
+    from services.validator.node import ValidatorNode
+    return {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
+
+
+def _earlier_run_row(scenario, ref: dict) -> str:
+    t0 = time.perf_counter()
+    got, sent, stale, _ = earlier_run_played_back(scenario, load_scenario(SCENARIOS / "double_passage.yaml"),
+                                                  MissionKeys("default"))
+    took = time.perf_counter() - t0
+    what = _same(got, ref) if got is not None else "**hung**"
+    return (f"| an earlier run of the same mission name (double_passage) played back in step, "
+            f"{sum(sent.values())} messages on {len(sent)} keys | any | {what} ({took:.1f} s in process); "
+            f"{sum(stale.values())} deliveries dropped as another run's and counted | "
+            f"{'nothing' if what == 'same as uninterrupted' else 'the mission'} |")
 
 
 def _refusals(scenario, ref: dict) -> list[str]:
     """MissionSpecs the services must refuse, then a valid one; a NodeState with a 50 MB string. In process."""
     from protocol.bus import InProcessBus
     from protocol.codec import encode
-    from services.bridge.node import BridgeNode
-    from services.mapper.node import MapperNode
     from services.mission import MissionCollector
-    from services.planner.node import PlannerNode
-    from services.validator.node import ValidatorNode
 
     rows = []
     cases = (("a MissionSpec with a goal outside the map", lambda d: d.update(goals=[[1000.0, 5.0]])),
@@ -327,7 +393,7 @@ def _refusals(scenario, ref: dict) -> list[str]:
     for label, edit in cases:
         keys = MissionKeys("default")
         bus = InProcessBus()
-        for node in (BridgeNode, MapperNode, PlannerNode, ValidatorNode):
+        for node in _mission_nodes().values():
             node(bus, keys)
         doc = scenario.to_dict()
         edit(doc)
@@ -342,7 +408,7 @@ def _refusals(scenario, ref: dict) -> list[str]:
                     f"\"{refused.failed[:90]}...\"; the next mission: {nxt} | nothing |")
     keys = MissionKeys("default")
     bus = InProcessBus()
-    nodes = [cls(bus, keys) for cls in (BridgeNode, MapperNode, PlannerNode, ValidatorNode)]
+    nodes = [cls(bus, keys) for cls in _mission_nodes().values()]
     fields = msgpack.unpackb(encode(NodeState(mission="default", stamp_ns=1, service="mapper", state="active")))
     payload = msgpack.packb({**fields, "service": "x" * 50_000_000})     # a well-formed NodeState, but for that
     bus.publish_raw(keys.node_state, payload)
@@ -437,7 +503,7 @@ def journals(workdir: Path, scenarios=("indoor", "urban_large")) -> list[str]:
         for service, cls in nodes.items():
             jbus = JournalBus(bus, Journal(journal_path(workdir, keys, service)))
             catch_up(jbus, keys, cls(jbus, keys), timeout_s=0.1)
-        collector = MissionCollector(bus, keys)
+        collector = MissionCollector(bus, keys, run=spec.run)
         bus.publish(keys.mission, spec)
         bus.spin(2_000_000)
         assert collector.done, name

@@ -10,8 +10,8 @@ import numpy as np
 
 from protocol.bus import Bus, InProcessBus
 from protocol.keys import MissionKeys
-from protocol.messages import MissionSpec, MissionStatus, RouteStatus, ScoutGraph, WorkerComponents
-from services.common import now_ns
+from protocol.messages import MissionSpec, MissionStatus, RouteStatus, ScoutGraph, WorkerComponents, new_run_id
+from services.common import RunGate, now_ns
 from sim.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -19,7 +19,9 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class MissionCollector:
-    """Listens to status, graph, components and route; knows when the mission is over and what it gave."""
+    """Listens to status, graph, components and route; knows when the mission is over and what it gave. With
+    ``run`` (the run of the MissionSpec this operator published) it hears that run only: a status of an earlier
+    run under the same mission name is dropped and counted (:class:`services.common.RunGate`)."""
 
     bus: Bus
     keys: MissionKeys
@@ -30,12 +32,16 @@ class MissionCollector:
     components: WorkerComponents | None = None
     decision_ms: list[float] = field(default_factory=list)
     failed: str = ""
+    run: str | None = None
 
     def __post_init__(self):
-        self._subs = [self.bus.subscribe(self.keys.status, self._on_status),
-                      self.bus.subscribe(self.keys.worker_route, self._on_route),
-                      self.bus.subscribe(self.keys.scout_graph, self._on_graph),
-                      self.bus.subscribe(self.keys.worker_components, self._on_components)]
+        self.gate = RunGate(self.bus, "operator")
+        self.gate.run = self.run
+        gated = self.gate.wrap
+        self._subs = [self.bus.subscribe(self.keys.status, gated(self._on_status)),
+                      self.bus.subscribe(self.keys.worker_route, gated(self._on_route)),
+                      self.bus.subscribe(self.keys.scout_graph, gated(self._on_graph)),
+                      self.bus.subscribe(self.keys.worker_components, gated(self._on_components))]
 
     def _on_status(self, key, msg: MissionStatus) -> None:
         self.status = msg
@@ -92,8 +98,9 @@ class MissionFailed(RuntimeError):
 
 
 def mission_spec(scenario: Scenario, keys: MissionKeys, *, method: str, seed: int, start_index: int) -> MissionSpec:
+    """A MissionSpec of a new run (:func:`protocol.messages.new_run_id`)."""
     scenario.scout_start(start_index)                            # ScenarioError when out of range
-    return MissionSpec(mission=keys.name, stamp_ns=now_ns(), seed=seed, method=method,
+    return MissionSpec(mission=keys.name, stamp_ns=now_ns(), run=new_run_id(), seed=seed, method=method,
                        scout_start_index=start_index, scenario=scenario.to_dict())
 
 
@@ -117,9 +124,10 @@ def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, star
     bus = InProcessBus()
     nodes = {"bridge": BridgeNode(bus, keys), "mapper": MapperNode(bus, keys),
              "planner": PlannerNode(bus, keys), "validator": ValidatorNode(bus, keys)}
-    collector = MissionCollector(bus, keys, on_status=on_status)
+    spec = mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index)
+    collector = MissionCollector(bus, keys, on_status=on_status, run=spec.run)
     t0 = time.perf_counter()
-    bus.publish(keys.mission, mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index))
+    bus.publish(keys.mission, spec)
     bus.spin(max_messages)
     wall = time.perf_counter() - t0
     if collector.failed:

@@ -126,7 +126,8 @@ def resume(bus: JournalBus, node: object, service: str, keys: MissionKeys | None
     if keys is not None:
         journaled = next((m for _, _, _, m in journal.entries if isinstance(m, MissionSpec)), None)
         live = bus.inner.get(keys.mission, timeout_s=CATCH_UP_TIMEOUT_S)
-        if isinstance(live, MissionSpec) and journaled is not None and live.stamp_ns != journaled.stamp_ns:
+        if isinstance(live, MissionSpec) and journaled is not None and (live.run, live.stamp_ns) != (journaled.run,
+                                                                                                  journaled.stamp_ns):
             aside = journal.path.with_name(f"{journal.path.name}.{journaled.stamp_ns}")
             journal.close()
             os.replace(journal.path, aside)
@@ -199,8 +200,9 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
                 return 1
             finally:
                 bus.close()
-                logging.getLogger(f"services.{service}").info("%s stopped: %d messages published, %d dropped", service,
-                         bus.stats.total("published"), bus.stats.total("dropped"))
+                logging.getLogger(f"services.{service}").info(
+                    "%s stopped: %d messages published, %d dropped, %d of another run", service,
+                    bus.stats.total("published"), bus.stats.total("dropped"), bus.stats.total("stale"))
     except zenoh.ZError as exc:
         log.error("zenoh session failed: %s", zenoh_error_line(exc))
         return EXIT_INTERNAL

@@ -11,7 +11,7 @@ import numpy as np
 from protocol.bus import Bus
 from protocol.keys import MissionKeys
 from protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
-from services.common import now_ns, scenario_of
+from services.common import RunGate, now_ns, scenario_of
 from sim.errors import MotionError, SimError
 from sim.world import SimpleSim
 
@@ -53,8 +53,11 @@ class BridgeNode:
         self._last_scan: ScoutScan | None = None
         self._sent_at = 0.0                                # when the last scan was last sent
         self._sent = 0                                     # how many times
-        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scout_goal, self._on_goal),
-                      bus.subscribe(keys.status, self._on_status), bus.subscribe(keys.node_state, self._on_state)]
+        self.gate = RunGate(bus, "bridge")
+        gated = self.gate.wrap
+        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scout_goal, gated(self._on_goal)),
+                      bus.subscribe(keys.status, gated(self._on_status)),
+                      bus.subscribe(keys.node_state, gated(self._on_state))]
 
     @property
     def has_mission(self) -> bool:
@@ -74,11 +77,12 @@ class BridgeNode:
             log.error("cannot start the simulator: %s", exc)
             return
         self.mission = spec.mission
+        self.gate.take(spec)
         self._waiting_since = time.monotonic()
         if not self._start_if_ready():
             log.info("holding the first scan until %s are active", ", ".join(sorted(self.wait_for - self.active)))
             self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
-                                                             service="bridge", state="waiting"))
+                                                             run=self.gate.stamp, service="bridge", state="waiting"))
 
     def _on_state(self, key: str, state: NodeState) -> None:
         if state.state == "active":
@@ -140,6 +144,7 @@ class BridgeNode:
         if status.state == "failed" and not self.started:
             log.error("the mission was refused before it started: %s", status.error_msg)
             self.sim = None                                  # ready for the next MissionSpec
+            self.gate.release()
             return
         self.finished = True
 
@@ -151,7 +156,7 @@ class BridgeNode:
 
     def _scan(self, angles, ranges, ok: bool, err: str) -> ScoutScan:
         return ScoutScan(
-            mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, pose=self.sim.pose,
+            mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq, pose=self.sim.pose,
             angles_rad=np.asarray(angles, dtype=np.float32), ranges_m=np.asarray(ranges, dtype=np.float32),
             range_max_m=float(self.sim.sensor.range_m), scout_distance_m=self.sim.distance_m, motion_ok=ok,
             error=err)

@@ -13,7 +13,7 @@ from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
 from recon.grid import UNKNOWN
 from recon.mapping import integrate_scan
-from services.common import Lifecycle, map_grid, now_ns, scenario_of, sensor_model
+from services.common import Lifecycle, RunGate, map_grid, now_ns, scenario_of, sensor_model
 from sim.errors import SimError
 
 log = logging.getLogger(__name__)
@@ -56,8 +56,9 @@ class MapperNode:
         self.version = 0
         self._last_seq = -1
         self._last_patch: MapPatch | None = None
-        self.lifecycle = Lifecycle(bus, keys, "mapper")
-        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
+        self.gate = RunGate(bus, "mapper")
+        self.lifecycle = Lifecycle(bus, keys, "mapper", gate=self.gate)
+        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self.gate.wrap(self._on_scan)),
                       bus.declare_queryable(keys.map_snapshot, self.snapshot)]
 
     @property
@@ -74,6 +75,7 @@ class MapperNode:
         except (SimError, ArithmeticError) as exc:
             log.error("cannot read the mission: %s", exc)
             return
+        self.gate.take(spec)
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
         self.whole_cells = whole_cells_mask(scenario.world.resolution_m, self.spec)
         self.free_range_m = free_range_m(scenario.world.resolution_m, scenario.sensor)
@@ -108,12 +110,12 @@ class MapperNode:
         self.bus.publish(self.keys.map_patch, self._last_patch)
 
     def _patch(self, grid: np.ndarray, win, seq: int) -> MapPatch:
-        return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), seq=seq, version=self.version, row0=win.row0,
+        return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=seq, version=self.version, row0=win.row0,
                         col0=win.col0, cells=grid[win.slices].copy(), rows=self.spec.rows, cols=self.spec.cols,
                         resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)
 
     def snapshot(self) -> MapSnapshot | None:
         if self.grid is None:
             return None
-        return MapSnapshot(mission=self.keys.name, stamp_ns=now_ns(), version=self.version, cells=self.grid.copy(),
+        return MapSnapshot(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, version=self.version, cells=self.grid.copy(),
                            resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)

@@ -14,8 +14,8 @@ from protocol.messages import (MapPatch, MissionSpec, MissionStatus, NodeState, 
                                WorkerComponents)
 from recon.errors import ReconError
 from recon.planner import REASONS, Components, ScoutPlanner
-from services.common import (Lifecycle, MapMirror, map_grid, now_ns, planner_config, robot_models, scenario_of,
-                             sensor_model)
+from services.common import (Lifecycle, MapMirror, RunGate, map_grid, now_ns, planner_config, robot_models,
+                             scenario_of, sensor_model)
 from services.policy import make_policy
 from sim.errors import SimError
 
@@ -48,10 +48,12 @@ class PlannerNode:
         self.path_xy: list[tuple[float, float]] = []
         self._decision_ms = 0.0
         self._last_goal: ScoutGoal | None = None
-        self.lifecycle = Lifecycle(bus, keys, "planner", on_state=self._on_node_state)
-        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self._on_scan),
-                      bus.subscribe(keys.map_patch, self._on_patch),
-                      bus.subscribe(keys.worker_components, self._on_components)]
+        self.gate = RunGate(bus, "planner")
+        self.lifecycle = Lifecycle(bus, keys, "planner", on_state=self._on_node_state, gate=self.gate)
+        gated = self.gate.wrap
+        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, gated(self._on_scan)),
+                      bus.subscribe(keys.map_patch, gated(self._on_patch)),
+                      bus.subscribe(keys.worker_components, gated(self._on_components))]
 
     # -- inputs ------------------------------------------------------------------------------------------------
     @property
@@ -62,6 +64,7 @@ class PlannerNode:
     def _on_mission(self, key: str, spec: MissionSpec) -> None:
         if self.planner is not None:
             return
+        self.gate.take(spec)
         try:
             sc = scenario_of(spec)
             models = robot_models(sc, spec.method)
@@ -74,8 +77,9 @@ class PlannerNode:
             # the mission is refused, not the planner: it reports why and stays ready for the next MissionSpec
             log.error("refusing the mission: %s", exc)
             self._publish_status("failed", "planner_failed", PLANNER_FAILED, f"cannot start the planner: {exc}")
+            self.gate.release()
             return
-        self.mirror = MapMirror(self.bus, self.keys, self.planner.apply_patch)
+        self.mirror = MapMirror(self.bus, self.keys, self.planner.apply_patch, self.gate)
         # the state before the first scan (G_S = the start node): viewers show it at once, and the first
         # iteration no longer pays for the first transfer on these keys
         self._publish_graph("")
@@ -171,8 +175,8 @@ class PlannerNode:
             self._publish_status("finished", decision.reason, REASONS[decision.reason], "")
             return
         self.goal_node = decision.node_id
-        self._last_goal = ScoutGoal(mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, node_id=decision.node_id,
-                                    path=decision.path)
+        self._last_goal = ScoutGoal(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq,
+                                    node_id=decision.node_id, path=decision.path)
         self.bus.publish(self.keys.scout_goal, self._last_goal)
         self._publish_graph("")
         self._publish_status("running", "", 0, "")
@@ -185,7 +189,8 @@ class PlannerNode:
         gains = np.zeros(n)
         gains[: len(self.planner.last_gains)] = self.planner.last_gains[:n]
         self.bus.publish(self.keys.scout_graph, ScoutGraph(
-            mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, map_version=self.mirror.version,
+            mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq,
+            map_version=self.mirror.version,
             phase=self.planner.phase, node_ids=np.arange(n, dtype=np.int64), poses=g.poses.copy(),
             visited=g.visited.copy(), gains=gains, edges=g.edges_array(), request=request,
             scout_pose=tuple(float(v) for v in g.poses[self.planner.current])))
@@ -193,7 +198,8 @@ class PlannerNode:
     def _publish_status(self, state: str, reason: str, code: int, msg: str) -> None:
         p = self.planner
         self.bus.publish(self.keys.status, MissionStatus(
-            mission=self.keys.name, stamp_ns=now_ns(), seq=self.seq, phase=p.phase if p else 0, state=state,
+            mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq, phase=p.phase if p else 0,
+            state=state,
             reason=reason, error_code=code, error_msg=msg[:MAX_STRING_CHARS], coverage=float(p.coverage) if p else 0.0,
             scout_distance_m=self.distance_m,
             phase1_distance_m=self.phase1_distance_m if self.phase1_distance_m is not None else self.distance_m,

@@ -4,7 +4,7 @@ Layout of a recording (rosbag2-like, readable by any MCAP tool):
 
 - one Channel per (key, type tag), topic = the Zenoh key, ``message_encoding`` ``msgpack``,
   metadata ``{"type": <tag>}``; normally a key carries one type, so one channel per key;
-- one Schema per type tag, named by the tag (``sw.ScoutScan/1``) with schema encoding ``""``
+- one Schema per type tag, named by the tag (``sw.ScoutScan/2``) with schema encoding ``""``
   and empty data: the MCAP spec allows an empty schema encoding for self-describing message
   encodings, and our msgpack maps name their own fields. Payloads that do not decode are still
   recorded, on a channel of type ``"unknown"`` without schema (schema id 0);

@@ -11,7 +11,7 @@ from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MissionSpec, RouteStatus, ScoutGraph, WorkerComponents
 from recon.errors import ReconError
 from recon.validator import WorkerValidator
-from services.common import Lifecycle, MapMirror, bridge_radius_m, map_grid, now_ns, robot_models, scenario_of
+from services.common import Lifecycle, MapMirror, RunGate, bridge_radius_m, map_grid, now_ns, robot_models, scenario_of
 from sim.errors import SimError
 
 log = logging.getLogger(__name__)
@@ -24,9 +24,11 @@ class ValidatorNode:
         self.mirror: MapMirror | None = None
         self._pending: ScoutGraph | None = None
         self._answered: tuple[tuple, list] | None = None   # last request (seq, map version, kind), (key, answer)s
-        self.lifecycle = Lifecycle(bus, keys, "validator")
-        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.map_patch, self._on_patch),
-                      bus.subscribe(keys.scout_graph, self._on_graph)]
+        self.gate = RunGate(bus, "validator")
+        self.lifecycle = Lifecycle(bus, keys, "validator", gate=self.gate)
+        self._subs = [bus.subscribe(keys.mission, self._on_mission),
+                      bus.subscribe(keys.map_patch, self.gate.wrap(self._on_patch)),
+                      bus.subscribe(keys.scout_graph, self.gate.wrap(self._on_graph))]
 
     @property
     def has_mission(self) -> bool:
@@ -46,7 +48,8 @@ class ValidatorNode:
         except (SimError, ReconError, ValueError, ArithmeticError) as exc:
             log.error("cannot start the validator: %s", exc)
             return
-        self.mirror = MapMirror(self.bus, self.keys, self.validator.apply_patch)
+        self.gate.take(spec)
+        self.mirror = MapMirror(self.bus, self.keys, self.validator.apply_patch, self.gate)
         self.lifecycle.activate()
 
     def _on_patch(self, key: str, patch: MapPatch) -> None:
@@ -91,7 +94,8 @@ class ValidatorNode:
         edges.sort(axis=1)                                  # (u < v), rows in (u, v) order
         edges = edges[np.lexsort((edges[:, 1], edges[:, 0]))]
         components = WorkerComponents(
-            mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, map_version=graph.map_version, node_ids=ids,
+            mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=graph.seq,
+            map_version=graph.map_version, node_ids=ids,
             labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,
             bridges=wg.bridges, all_connected=wg.all_goals_connected())
         self.bus.publish(self.keys.worker_components, components)
@@ -101,7 +105,8 @@ class ValidatorNode:
             r = v.route(wg)
             route = r.route if r.route is not None else np.empty((0, 2))
             status = RouteStatus(
-                mission=self.keys.name, stamp_ns=now_ns(), seq=graph.seq, status=r.status, route=route,
+                mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=graph.seq, status=r.status,
+                route=route,
                 route_length_m=r.route_length_m, goal_indices_on_route=np.array(r.goal_indices_on_route, np.int64),
                 unresolved=np.array(r.unresolved, dtype=np.int64).reshape(-1, 2), final=final)
             self.bus.publish(self.keys.worker_route, status)

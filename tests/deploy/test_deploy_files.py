@@ -23,10 +23,10 @@ def test_robot_and_base_edges_close_only_together():
     assert [m.name for m in load_peers(robot)] == ["base"]
     with pytest.raises(ManifestError) as err:
         check_edges(robot)
-    assert str(err.value) == "bridge subscribes to mission (sw.MissionSpec/1) but no process publishes it"
+    assert str(err.value) == "bridge subscribes to mission (sw.MissionSpec/2) but no process publishes it"
     with pytest.raises(ManifestError) as err:
         check_edges(base)
-    assert str(err.value) == "validator subscribes to map/patch (sw.MapPatch/1) but no process publishes it"
+    assert str(err.value) == "validator subscribes to map/patch (sw.MapPatch/2) but no process publishes it"
 
 
 def test_peers_must_be_a_list_of_paths():

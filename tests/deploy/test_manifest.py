@@ -14,10 +14,10 @@ processes:
   bridge:
     host: robot
     parameters: {log_level: DEBUG, connect: [tcp/a:1, tcp/b:2], verbose: true, quiet: false}
-    publishes: {scout/scan: sw.ScoutScan/1}
+    publishes: {scout/scan: sw.ScoutScan/2}
   mapper:
     host: robot
-    subscribes: {scout/scan: sw.ScoutScan/1, mission: sw.MissionSpec/1}
+    subscribes: {scout/scan: sw.ScoutScan/2, mission: sw.MissionSpec/2}
 """
 
 
@@ -40,33 +40,33 @@ def test_parameters_become_flags():
 def test_subscription_without_publisher_fails():
     with pytest.raises(ManifestError) as err:
         check_edges(parse_manifest(MINIMAL))
-    assert str(err.value) == "mapper subscribes to mission (sw.MissionSpec/1) but no process publishes it"
+    assert str(err.value) == "mapper subscribes to mission (sw.MissionSpec/2) but no process publishes it"
 
 
 def test_operator_block_publishes_the_mission():
-    text = MINIMAL + "operator:\n  publishes: {mission: sw.MissionSpec/1}\n"
+    text = MINIMAL + "operator:\n  publishes: {mission: sw.MissionSpec/2}\n"
     check_edges(parse_manifest(text))
 
 
 def test_subscriber_and_publisher_of_different_types_fail():
-    text = MINIMAL.replace("subscribes: {scout/scan: sw.ScoutScan/1, mission: sw.MissionSpec/1}",
-                           "subscribes: {scout/scan: sw.MapPatch/1}")
+    text = MINIMAL.replace("subscribes: {scout/scan: sw.ScoutScan/2, mission: sw.MissionSpec/2}",
+                           "subscribes: {scout/scan: sw.MapPatch/2}")
     with pytest.raises(ManifestError) as err:
         check_edges(parse_manifest(text))
-    assert str(err.value) == "mapper subscribes to scout/scan as sw.MapPatch/1 but bridge publishes sw.ScoutScan/1"
+    assert str(err.value) == "mapper subscribes to scout/scan as sw.MapPatch/2 but bridge publishes sw.ScoutScan/2"
 
 
 def test_publisher_of_the_wrong_type_fails():
-    text = MINIMAL.replace("publishes: {scout/scan: sw.ScoutScan/1}", "publishes: {scout/scan: sw.MapPatch/1}")
+    text = MINIMAL.replace("publishes: {scout/scan: sw.ScoutScan/2}", "publishes: {scout/scan: sw.MapPatch/2}")
     with pytest.raises(ManifestError) as err:
         check_edges(parse_manifest(text))
-    assert str(err.value) == "bridge publishes scout/scan as sw.MapPatch/1 but that key carries sw.ScoutScan/1"
+    assert str(err.value) == "bridge publishes scout/scan as sw.MapPatch/2 but that key carries sw.ScoutScan/2"
 
 
 def test_edges_checked_across_manifests():
     robot = parse_manifest(MINIMAL)
     base = parse_manifest("processes:\n  router: {host: base}\n"
-                          "operator: {publishes: {mission: sw.MissionSpec/1}}\n")
+                          "operator: {publishes: {mission: sw.MissionSpec/2}}\n")
     check_edges([robot, base])
 
 
@@ -75,7 +75,7 @@ def test_edges_checked_across_manifests():
      "<manifest>: unknown service 'navigator' (one of router, bridge, mapper, planner, validator, recorder)"),
     ("processes: {bridge: {host: moon}}",
      "<manifest>: processes.bridge.host: must be one of robot, base, got 'moon'"),
-    ("processes: {bridge: {host: robot, publishes: {scout/teleport: sw.ScoutScan/1}}}",
+    ("processes: {bridge: {host: robot, publishes: {scout/teleport: sw.ScoutScan/2}}}",
      "<manifest>: processes.bridge.publishes: unknown key suffix 'scout/teleport'"),
     ("processes: {bridge: {host: robot, publishes: {scout/scan: sw.Scan/9}}}",
      "<manifest>: processes.bridge.publishes.scout/scan: unknown message type 'sw.Scan/9'"),

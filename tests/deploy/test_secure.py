@@ -75,20 +75,22 @@ def test_a_mission_on_the_secure_profile_ends_as_in_process(certs, reference, tm
 def _attacker(endpoint: str, certs: Path | None, identity: str | None, mission: str, seen: list, sent: list,
               stop) -> None:
     """As measured at 1715895: goals of the iteration under way (a path of the attacker's choosing) and "the
-    mission finished", every 50 ms, whatever it can read (scans or scout graphs tell it the iteration)."""
+    mission finished", every 50 ms, whatever it can read (scans or scout graphs tell it the iteration and the
+    run, which it copies: the run id tells runs apart, it is no credential)."""
     keys = MissionKeys(mission)
     with _session(endpoint, certs, identity) as session:
         bus = ZenohBus(session)
-        bus.subscribe(keys.scan, lambda key, scan: seen.append((scan.seq, scan.pose[:2])))
-        bus.subscribe(keys.scout_graph, lambda key, graph: seen.append((graph.seq, graph.scout_pose[:2])))
+        bus.subscribe(keys.scan, lambda key, scan: seen.append((scan.seq, scan.pose[:2], scan.run)))
+        bus.subscribe(keys.scout_graph, lambda key, graph: seen.append((graph.seq, graph.scout_pose[:2], graph.run)))
         while not stop.is_set():
             bus.spin_once(0.05)
-            seq, (x, y) = seen[-1] if seen else (0, (4.0, 14.0))
+            seq, (x, y), run = seen[-1] if seen else (0, (4.0, 14.0), "")
             for k in (seq, seq + 1):
                 path = np.array([[x, y, 0.0], [x + 1.0, y, 0.0]])
-                bus.publish(keys.scout_goal, ScoutGoal(mission=mission, stamp_ns=1, seq=k, node_id=0, path=path))
+                bus.publish(keys.scout_goal, ScoutGoal(mission=mission, stamp_ns=1, run=run, seq=k, node_id=0,
+                                                       path=path))
             bus.publish(keys.status, MissionStatus(
-                mission=mission, stamp_ns=1, seq=seq, phase=1, state="finished", reason="validated",
+                mission=mission, stamp_ns=1, run=run, seq=seq, phase=1, state="finished", reason="validated",
                 error_code=0, error_msg="", coverage=1.0, scout_distance_m=0.0, phase1_distance_m=0.0,
                 iterations=0, decision_ms=0.0, scout_path=np.zeros((0, 2))))
             sent.append(seq)

@@ -13,7 +13,7 @@ STAMP_NS = 1_700_000_000_123_456_789
 
 def sample_messages() -> dict[type[Message], Message]:
     """One small, valid message per type (fresh objects on every call)."""
-    common = {"mission": "m1", "stamp_ns": STAMP_NS}
+    common = {"mission": "m1", "stamp_ns": STAMP_NS, "run": "0123456789abcdef"}
     samples = [
         MissionSpec(**common, seed=7, method="nbv", scout_start_index=1,
                     scenario={"name": "corridor", "goals": [[1.0, 2.0], [3, 4]],

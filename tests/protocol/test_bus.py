@@ -145,8 +145,8 @@ def test_garbage_is_dropped_logged_and_counted(bus, samples, caplog):
     assert bus.stats.dropped == {K.scan: 1, K.scout_goal: 1}
     messages = [r.getMessage() for r in caplog.records]
     assert messages[0] == f"dropping message on {K.scan}: payload: expected a msgpack map, got list"
-    assert messages[1].startswith(f"dropping message on {K.scout_goal}: sw.ScoutScan/1")
-    assert "sw.ScoutGoal/1" in messages[1] and len(messages) == 2
+    assert messages[1].startswith(f"dropping message on {K.scout_goal}: sw.ScoutScan/2")
+    assert "sw.ScoutGoal/2" in messages[1] and len(messages) == 2
 
 
 def test_a_message_of_another_mission_on_this_missions_key_is_dropped_and_counted(bus, samples, caplog):
@@ -163,7 +163,7 @@ def test_a_message_of_another_mission_on_this_missions_key_is_dropped_and_counte
         assert bus.spin() == 1
     assert len(log) == 1 and log[0][2].mission == K.name
     assert bus.stats.dropped == {K.scan: 1}
-    assert caplog.records[0].getMessage() == (f"dropping message on {K.scan}: sw.ScoutScan/1: field 'mission': "
+    assert caplog.records[0].getMessage() == (f"dropping message on {K.scan}: sw.ScoutScan/2: field 'mission': "
                                               "is 'other', but the key belongs to mission 'm1'")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import msgpack
@@ -170,8 +171,8 @@ def wire(msg) -> dict:
 
 def test_constants_and_type_tag(samples):
     assert ENCODING == "application/msgpack" and MCAP_ENCODING == "msgpack"
-    assert type_tag(samples[ScoutScan]) == "sw.ScoutScan/1"
-    assert type_tag(MapPatch) == "sw.MapPatch/1"
+    assert type_tag(samples[ScoutScan]) == "sw.ScoutScan/2"
+    assert type_tag(MapPatch) == "sw.MapPatch/2"
     with pytest.raises(TypeError, match="^dict is not a protocol message type$"):
         type_tag({})
     with pytest.raises(TypeError, match="^int is not a protocol message type$"):
@@ -180,9 +181,9 @@ def test_constants_and_type_tag(samples):
 
 def test_wire_layout_of_a_scan(samples):
     obj = wire(samples[ScoutScan])
-    assert list(obj) == ["_type", "mission", "stamp_ns", "seq", "pose", "angles_rad", "ranges_m",
+    assert list(obj) == ["_type", "mission", "stamp_ns", "run", "seq", "pose", "angles_rad", "ranges_m",
                          "range_max_m", "scout_distance_m", "motion_ok", "error"]
-    assert obj["_type"] == "sw.ScoutScan/1"
+    assert obj["_type"] == "sw.ScoutScan/2"
     assert obj["pose"] == [1.5, -2.0, 0.25]
     assert obj["ranges_m"] == {"dtype": "float32", "shape": [3],
                                "data": np.array([1.25, np.inf, 4.5], "<f4").tobytes()}
@@ -228,10 +229,10 @@ def expect(message: str):
     (msgpack.packb([1, 2]), None, "payload: expected a msgpack map, got list"),
     (msgpack.packb({"seq": 1}), None, "payload: field '_type': missing"),
     (msgpack.packb({"_type": 1}), None, "payload: field '_type': expected str, got int"),
-    (msgpack.packb({"_type": "sw.Nope/1"}), "sw.Nope/1", "sw.Nope/1: unknown message type"),
+    (msgpack.packb({"_type": "sw.Nope/2"}), "sw.Nope/2", "sw.Nope/2: unknown message type"),
     (msgpack.packb({"_type": "ScoutScan"}), "ScoutScan", "ScoutScan: unknown message type"),
-    (msgpack.packb({"_type": "sw.ScoutScan/2"}), "sw.ScoutScan/2",
-     "sw.ScoutScan/2: unsupported version (this build reads sw.ScoutScan/1)"),
+    (msgpack.packb({"_type": "sw.ScoutScan/3"}), "sw.ScoutScan/3",
+     "sw.ScoutScan/3: unsupported version (this build reads sw.ScoutScan/2 and version 1)"),
 ])
 def test_undecodable_envelopes(data, tag, message):
     with expect(message) as info:
@@ -240,50 +241,50 @@ def test_undecodable_envelopes(data, tag, message):
 
 
 def test_decode_error_fields(samples):
-    with expect("sw.MapPatch/1: field 'seq': missing") as info:
+    with expect("sw.MapPatch/2: field 'seq': missing") as info:
         decode(tampered(samples[MapPatch], seq=KeyError))
     assert (info.value.type_tag, info.value.field, info.value.reason) == (
-        "sw.MapPatch/1", "seq", "missing")
+        "sw.MapPatch/2", "seq", "missing")
 
 
 @pytest.mark.parametrize("cls, changes, message", [
-    (MapPatch, {"extra": 1}, "sw.MapPatch/1: field 'extra': unexpected field"),
-    (MapPatch, {"rows": "5"}, "sw.MapPatch/1: field 'rows': expected int, got str"),
-    (MapPatch, {"rows": 5.0}, "sw.MapPatch/1: field 'rows': expected int, got float"),
+    (MapPatch, {"extra": 1}, "sw.MapPatch/2: field 'extra': unexpected field"),
+    (MapPatch, {"rows": "5"}, "sw.MapPatch/2: field 'rows': expected int, got str"),
+    (MapPatch, {"rows": 5.0}, "sw.MapPatch/2: field 'rows': expected int, got float"),
     (MapPatch, {"resolution_m": None},
-     "sw.MapPatch/1: field 'resolution_m': expected float, got None"),
+     "sw.MapPatch/2: field 'resolution_m': expected float, got None"),
     (MapPatch, {"origin_xy_m": [1.0]},
-     "sw.MapPatch/1: field 'origin_xy_m': expected 2 floats, got length 1"),
+     "sw.MapPatch/2: field 'origin_xy_m': expected 2 floats, got length 1"),
     (MapPatch, {"cells": array_wire("float32", [4], bytes(16))},
-     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got float32 1-D"),
+     "sw.MapPatch/2: field 'cells': expected ndarray int8 2-D, got float32 1-D"),
     (MapPatch, {"cells": array_wire("int8", [6], bytes(6))},
-     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got int8 1-D"),
+     "sw.MapPatch/2: field 'cells': expected ndarray int8 2-D, got int8 1-D"),
     (MapPatch, {"cells": [[0, 0]]},
-     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got list"),
+     "sw.MapPatch/2: field 'cells': expected ndarray int8 2-D, got list"),
     (MapPatch, {"cells": {"dtype": "int8", "shape": [1, 1]}},
-     "sw.MapPatch/1: field 'cells': expected ndarray int8 2-D, got a map with keys "
+     "sw.MapPatch/2: field 'cells': expected ndarray int8 2-D, got a map with keys "
      "['dtype', 'shape']"),
     (MapPatch, {"cells": array_wire("int8", [1, -1], b"")},
-     "sw.MapPatch/1: field 'cells': malformed array: dtype must be str, shape a list of "
+     "sw.MapPatch/2: field 'cells': malformed array: dtype must be str, shape a list of "
      "ints >= 0, data bytes"),
     (MapPatch, {"cells": array_wire("int8", [2, 3], bytes(5))},
-     "sw.MapPatch/1: field 'cells': data is 5 bytes, but shape [2, 3] of int8 needs 6"),
+     "sw.MapPatch/2: field 'cells': data is 5 bytes, but shape [2, 3] of int8 needs 6"),
     (MapPatch, {"cells": array_wire("int8", [2, 3], bytes([0, 1, 0, 0, 0, 0]))},
-     "sw.MapPatch/1: field 'cells': values must be in (-1, 0, 100) (unknown/free/occupied)"),
-    (MapPatch, {"row0": 4}, "sw.MapPatch/1: field 'cells': window at (4, 2) of shape (2, 3) "
+     "sw.MapPatch/2: field 'cells': values must be in (-1, 0, 100) (unknown/free/occupied)"),
+    (MapPatch, {"row0": 4}, "sw.MapPatch/2: field 'cells': window at (4, 2) of shape (2, 3) "
                             "exceeds grid shape (5, 6)"),
     (ScoutScan, {"ranges_m": array_wire("float32", [2], bytes(8))},
-     "sw.ScoutScan/1: field 'ranges_m': length 2 does not match angles_rad length 3"),
+     "sw.ScoutScan/2: field 'ranges_m': length 2 does not match angles_rad length 3"),
     (ScoutScan, {"ranges_m": array_wire("float64", [3], bytes(24))},
-     "sw.ScoutScan/1: field 'ranges_m': expected ndarray float32 1-D, got float64 1-D"),
-    (ScoutScan, {"motion_ok": 1}, "sw.ScoutScan/1: field 'motion_ok': expected bool, got int"),
-    (ScoutScan, {"pose": {"x": 1}}, "sw.ScoutScan/1: field 'pose': expected 3 floats, got dict"),
+     "sw.ScoutScan/2: field 'ranges_m': expected ndarray float32 1-D, got float64 1-D"),
+    (ScoutScan, {"motion_ok": 1}, "sw.ScoutScan/2: field 'motion_ok': expected bool, got int"),
+    (ScoutScan, {"pose": {"x": 1}}, "sw.ScoutScan/2: field 'pose': expected 3 floats, got dict"),
     (ScoutGraph, {"visited": array_wire("bool", [3], bytes([1, 0, 2]))},
-     "sw.ScoutGraph/1: field 'visited': bool data bytes must be 0 or 1"),
+     "sw.ScoutGraph/2: field 'visited': bool data bytes must be 0 or 1"),
     (MissionSpec, {"scenario": "corridor.yaml"},
-     "sw.MissionSpec/1: field 'scenario': expected dict, got str"),
+     "sw.MissionSpec/2: field 'scenario': expected dict, got str"),
     (MissionSpec, {"scenario": {"name": b"raw"}},
-     "sw.MissionSpec/1: field 'scenario': value at name has unsupported type bytes (plain "
+     "sw.MissionSpec/2: field 'scenario': value at name has unsupported type bytes (plain "
      "str/int/float/bool/None/list/dict only)"),
 ])
 def test_strict_field_decoding(samples, cls, changes, message):
@@ -300,7 +301,7 @@ def test_float_fields_accept_wire_ints(samples):
 def test_expected_type_is_enforced(samples):
     data = encode(samples[ScoutGoal])
     assert decode(data, expected=ScoutGoal) == samples[ScoutGoal]
-    with expect("sw.ScoutGoal/1: expected sw.ScoutScan/1"):
+    with expect("sw.ScoutGoal/2: expected sw.ScoutScan/2"):
         decode(data, expected=ScoutScan)
 
 
@@ -313,10 +314,10 @@ def test_decode_rejects_non_bytes():
 
 def _mission_spec_with(scenario_bytes: bytes) -> bytes:
     """A MissionSpec payload whose ``scenario`` field is the raw msgpack ``scenario_bytes``."""
-    head = msgpack.packb({"_type": "sw.MissionSpec/1", "mission": "m", "stamp_ns": 1, "seed": 0, "method": "ours",
-                          "scout_start_index": 0})
-    assert head[0] == 0x86                                    # a fixmap of 6 entries: make it 7
-    return bytes([0x87]) + head[1:] + msgpack.packb("scenario") + scenario_bytes
+    head = msgpack.packb({"_type": "sw.MissionSpec/2", "mission": "m", "stamp_ns": 1, "run": "", "seed": 0,
+                          "method": "ours", "scout_start_index": 0})
+    assert head[0] == 0x87                                    # a fixmap of 7 entries: make it 8
+    return bytes([0x88]) + head[1:] + msgpack.packb("scenario") + scenario_bytes
 
 
 @pytest.mark.parametrize("depth", [33, 900, 1020, 5000])
@@ -333,11 +334,11 @@ def test_a_dict_field_nested_within_the_limit_decodes():
 
 
 def test_long_strings_are_refused_before_and_after_msgpack():
-    huge = msgpack.packb({"_type": "sw.NodeState/1", "mission": "m", "stamp_ns": 1, "service": "x" * 50_000_000,
+    huge = msgpack.packb({"_type": "sw.NodeState/2", "mission": "m", "stamp_ns": 1, "run": "", "service": "x" * 50_000_000,
                           "state": "active"})
     with pytest.raises(DecodeError, match="exceeds max_str_len"):
         decode(huge)
-    long = msgpack.packb({"_type": "sw.NodeState/1", "mission": "m", "stamp_ns": 1, "service": "x" * 5000,
+    long = msgpack.packb({"_type": "sw.NodeState/2", "mission": "m", "stamp_ns": 1, "run": "", "service": "x" * 5000,
                           "state": "active"})
     with pytest.raises(DecodeError, match="'service': 5,000 characters, more than 4096"):
         decode(long)
@@ -404,3 +405,17 @@ def test_fuzz_bytes_flipped_or_cut(cls, data):
         payload[data.draw(st.integers(0, len(payload) - 1))] = data.draw(st.integers(0, 255))
     cut = data.draw(st.integers(1, len(payload)))
     _decodes_or_refuses(bytes(payload[:cut]))
+
+
+def test_version_1_payloads_decode_without_a_run(samples):
+    """Recordings and journals written before the run id (version 1) still read: the same fields but ``run``,
+    which decodes as ``""``; a version 1 payload that has one is malformed, and encoding writes version 2."""
+    for cls, msg in samples.items():
+        obj = wire(msg)
+        assert obj["_type"] == cls.TYPE and cls.TYPE.endswith("/2")
+        legacy = {k: v for k, v in obj.items() if k != "run"}
+        legacy["_type"] = cls.TYPE[:-2] + "/1"
+        old = decode(msgpack.packb(legacy, use_bin_type=True), expected=cls)
+        assert old.run == "" and old == dataclasses.replace(msg, run="")
+        with expect(f"{legacy['_type']}: field 'run': unexpected field"):
+            decode(msgpack.packb(dict(legacy, run="r1"), use_bin_type=True))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from protocol.errors import FieldError, ProtocolError
-from protocol.messages import (MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
+from protocol.messages import (LEGACY_TYPES, MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
                                RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents,
                                message_fields, messages_equal)
 
@@ -17,24 +17,25 @@ replace = dataclasses.replace
 
 
 def test_message_types_maps_every_tag_to_its_class():
-    assert sorted(MESSAGE_TYPES) == sorted(f"sw.{name}/1" for name in (
+    assert sorted(MESSAGE_TYPES) == sorted(f"sw.{name}/2" for name in (
         "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
         "WorkerComponents", "RouteStatus", "MissionStatus", "NodeState"))
     for tag, cls in MESSAGE_TYPES.items():
         assert cls.TYPE == tag
-        assert tag == f"sw.{cls.__name__}/1"
+        assert tag == f"sw.{cls.__name__}/2"
+    assert sorted(LEGACY_TYPES) == sorted(tag[:-2] + "/1" for tag in MESSAGE_TYPES)
 
 
-def test_every_message_starts_with_mission_and_stamp():
+def test_every_message_starts_with_mission_stamp_and_run():
     for cls in MESSAGE_TYPES.values():
         names = [spec.name for spec in message_fields(cls)]
-        assert names[:2] == ["mission", "stamp_ns"], cls
+        assert names[:3] == ["mission", "stamp_ns", "run"], cls
 
 
 def test_schema_of_scout_scan():
     specs = {spec.name: spec for spec in message_fields(ScoutScan)}
     assert [s.name for s in message_fields(ScoutScan)] == [
-        "mission", "stamp_ns", "seq", "pose", "angles_rad", "ranges_m", "range_max_m",
+        "mission", "stamp_ns", "run", "seq", "pose", "angles_rad", "ranges_m", "range_max_m",
         "scout_distance_m", "motion_ok", "error"]
     assert specs["pose"].kind == "tuple" and specs["pose"].length == 3
     assert (specs["ranges_m"].kind, specs["ranges_m"].dtype, specs["ranges_m"].ndim) == (

@@ -36,12 +36,12 @@ GARBAGE = {
     # 0xc1 is the one byte msgpack never uses: the rest is random, the payload is never valid msgpack.
     "random bytes": (b"\xc1" + np.random.default_rng(7).bytes(63),
                      "payload: not valid msgpack (FormatError)"),
-    "unknown type tag": (msgpack.packb({"_type": "sw.Teleport/1", "mission": MISSION, "stamp_ns": 1}),
-                         "sw.Teleport/1: unknown message type"),
-    "wrong schema version": (msgpack.packb({"_type": "sw.ScoutScan/2", "mission": MISSION, "stamp_ns": 1}),
-                             "sw.ScoutScan/2: unsupported version (this build reads sw.ScoutScan/1)"),
+    "unknown type tag": (msgpack.packb({"_type": "sw.Teleport/2", "mission": MISSION, "stamp_ns": 1}),
+                         "sw.Teleport/2: unknown message type"),
+    "wrong schema version": (msgpack.packb({"_type": "sw.ScoutScan/3", "mission": MISSION, "stamp_ns": 1}),
+                             "sw.ScoutScan/3: unsupported version (this build reads sw.ScoutScan/2 and version 1)"),
     "window exceeds the grid": (msgpack.packb(dict(_PATCH, row0=148)),
-                                "sw.MapPatch/1: field 'cells': window at (148, 0) of shape (4, 4) exceeds grid "
+                                "sw.MapPatch/2: field 'cells': window at (148, 0) of shape (4, 4) exceeds grid "
                                 "shape (150, 250)"),
 }
 KINDS = list(GARBAGE)
@@ -51,7 +51,7 @@ FIRST_KIND = {key: KINDS[i % len(KINDS)] for i, key in enumerate(KEYS.typed())}
 #: What each mission service subscribes to: its manifest block, less map/snapshot (only ever queried).
 SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes if suffix != "map/snapshot"]
               for service, spec in load_manifest(DEPLOY_LOCAL).processes.items() if spec.subscribes}
-_STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped$", re.M)
+_STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped, (\d+) of another run$", re.M)
 
 
 free_endpoint = free_tcp_endpoint

@@ -196,12 +196,12 @@ def test_info_prints_channels_types_and_counts(tmp_path, capsys):
     topics = [line[19:] for line in lines[7:]]
     assert topics == [
         f"Topic: {k} | Type: {t} | Count: {n} | Frequency: {n / 2.75:.2f} Hz | Serialization Format: msgpack"
-        for k, t, n in [("sw/cli/map/patch", "sw.MapPatch/1", 2), ("sw/cli/mission", "sw.MissionSpec/1", 1),
-                        ("sw/cli/mission/status", "sw.MissionStatus/1", 2), ("sw/cli/scout/goal", "sw.ScoutGoal/1", 1),
-                        ("sw/cli/scout/graph", "sw.ScoutGraph/1", 1),
-                        ("sw/cli/worker/components", "sw.WorkerComponents/1", 1),
-                        ("sw/cli/worker/route", "sw.RouteStatus/1", 2), ("sw/other/map/patch", "sw.MapPatch/1", 1),
-                        ("sw/other/mission", "sw.MissionSpec/1", 1)]]
+        for k, t, n in [("sw/cli/map/patch", "sw.MapPatch/2", 2), ("sw/cli/mission", "sw.MissionSpec/2", 1),
+                        ("sw/cli/mission/status", "sw.MissionStatus/2", 2), ("sw/cli/scout/goal", "sw.ScoutGoal/2", 1),
+                        ("sw/cli/scout/graph", "sw.ScoutGraph/2", 1),
+                        ("sw/cli/worker/components", "sw.WorkerComponents/2", 1),
+                        ("sw/cli/worker/route", "sw.RouteStatus/2", 2), ("sw/other/map/patch", "sw.MapPatch/2", 1),
+                        ("sw/other/mission", "sw.MissionSpec/2", 1)]]
     assert main(["info", str(path), "--json"]) == 0
     (report,) = json.loads(capsys.readouterr().out)
     assert (report["message_count"], report["complete"], len(report["channels"])) == (12, True, 9)

@@ -94,11 +94,11 @@ def test_record_over_zenoh(pair, tmp_path):
     channels = {c.topic: c for c in mcap_summary.channels.values()}
     assert sorted(channels) == sorted([K.scout_goal, K.status, K.scan])
     assert {t: (c.message_encoding, c.metadata) for t, c in channels.items()} == {
-        K.scout_goal: ("msgpack", {"type": "sw.ScoutGoal/1"}),
-        K.status: ("msgpack", {"type": "sw.MissionStatus/1"}),
+        K.scout_goal: ("msgpack", {"type": "sw.ScoutGoal/2"}),
+        K.status: ("msgpack", {"type": "sw.MissionStatus/2"}),
         K.scan: ("msgpack", {"type": "unknown"})}
     schemas = {s.name: (s.encoding, s.data) for s in mcap_summary.schemas.values()}
-    assert schemas == {"sw.ScoutGoal/1": ("", b""), "sw.MissionStatus/1": ("", b"")}
+    assert schemas == {"sw.ScoutGoal/2": ("", b""), "sw.MissionStatus/2": ("", b"")}
     assert channels[K.scan].schema_id == 0
     assert [(c.topic, m.data) for _, c, m in records] == sent
     assert [(c.topic, m.sequence) for _, c, m in records] == [
@@ -128,7 +128,7 @@ def test_inprocess_bus_records_reencoded_messages(tmp_path):
 def test_split_by_size(tmp_path):
     out = tmp_path / "big.mcap"
     payloads = [encode(goal(i, points=40)) for i in range(7)]
-    assert {len(p) for p in payloads} == {1062}  # 2 per 2800-byte file, with ~500 B margin
+    assert {len(p) for p in payloads} == {1067}  # 2 per 2800-byte file, with ~500 B margin
     recorder = Recorder(InProcessBus(), out, keys=(K.all,), max_size_mb=0.0028,
                         flush_period_s=1e9)
     for i, data in enumerate(payloads):
@@ -225,9 +225,9 @@ def test_info_fields_exact(tmp_path):
         "library": "scoutworker-recorder", "start_ns": 1_000_000_000,
         "end_ns": 3_000_000_000, "duration_s": 2.0, "message_count": 5,
         "channels": [
-            {"id": 2, "key": K.status, "type": "sw.MissionStatus/1", "encoding": "msgpack",
+            {"id": 2, "key": K.status, "type": "sw.MissionStatus/2", "encoding": "msgpack",
              "count": 2, "frequency_hz": 1.0},
-            {"id": 1, "key": K.scout_goal, "type": "sw.ScoutGoal/1", "encoding": "msgpack",
+            {"id": 1, "key": K.scout_goal, "type": "sw.ScoutGoal/2", "encoding": "msgpack",
              "count": 3, "frequency_hz": 1.5},
         ]}
     text = format_info(report).splitlines()
@@ -237,7 +237,7 @@ def test_info_fields_exact(tmp_path):
         "Start:             Jan 01 1970 00:00:01.000000000 UTC (1.000000000)",
         "End:               Jan 01 1970 00:00:03.000000000 UTC (3.000000000)",
         "Messages:          5"]
-    assert text[7] == (f"Topic information: Topic: {K.status} | Type: sw.MissionStatus/1 | "
+    assert text[7] == (f"Topic information: Topic: {K.status} | Type: sw.MissionStatus/2 | "
                        "Count: 2 | Frequency: 1.00 Hz | Serialization Format: msgpack")
 
 

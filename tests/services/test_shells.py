@@ -80,7 +80,7 @@ def test_service_declares_liveliness_catches_up_and_exits_cleanly_on_sigterm():
         assert mapper.returncode == 0
         assert "caught up with mission 'shell' (method greedy, seed 7)" in out
         assert "received SIGTERM, shutting down" in out
-        assert "mapper stopped: 0 messages published, 0 dropped" in out
+        assert "mapper stopped: 0 messages published, 0 dropped, 0 of another run" in out
     finally:
         for proc in (mapper, router):
             if proc is not None and proc.poll() is None:
