@@ -28,6 +28,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from protocol.fields import NORMALISERS, FieldSpec, fail, message_fields, messages_equal
+from recon.grid import FREE, OCCUPIED, UNKNOWN
 
 __all__ = [
     "Message", "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
@@ -35,8 +36,8 @@ __all__ = [
     "message_fields", "messages_equal", "OCCUPANCY_VALUES", "LEGACY_TYPES", "new_run_id",
 ]
 
-#: Ternary occupancy values of map cells: unknown, free, occupied (as in nav_msgs/OccupancyGrid).
-OCCUPANCY_VALUES = (-1, 0, 100)
+#: Ternary occupancy values of map cells: unknown, free, occupied (as in nav_msgs/OccupancyGrid; the core's).
+OCCUPANCY_VALUES = (int(UNKNOWN), int(FREE), int(OCCUPIED))
 
 _message = dataclass(frozen=True, eq=False, kw_only=True)
 

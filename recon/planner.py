@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 from scipy import ndimage
@@ -21,14 +22,26 @@ from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
 from .traversability import ClearanceField, clearance_cap_m
 
-#: Why a mission ended; stable codes in the manner of Nav2's error codes.
-REASONS = {
-    "validated": 0,
-    "no_positive_gain_viewpoint": 1,
-    "reconnection_attempts_exhausted": 2,
-    "iteration_cap": 3,
-    "infeasible_proven": 4,
-}
+class Termination(StrEnum):
+    """Why a mission ended (equal to its string: the result's ``termination``)."""
+
+    VALIDATED = "validated"
+    NO_POSITIVE_GAIN_VIEWPOINT = "no_positive_gain_viewpoint"
+    RECONNECTION_ATTEMPTS_EXHAUSTED = "reconnection_attempts_exhausted"
+    ITERATION_CAP = "iteration_cap"
+    INFEASIBLE_PROVEN = "infeasible_proven"
+
+
+#: Why a mission ended -> its stable code, in the manner of Nav2's error codes.
+REASONS = {reason.value: code for code, reason in enumerate(Termination)}
+
+
+class DecisionKind(StrEnum):
+    """What :meth:`ScoutPlanner.decide` asks of its caller (equal to its string)."""
+
+    GOAL = "goal"                    # drive the path to the node
+    COMPONENTS = "components"        # hand over the validator's components of the current map, then ask again
+    FINISH = "finish"                # the mission is over, for the reason given
 
 
 @dataclass(frozen=True)
@@ -64,6 +77,12 @@ PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attemp
                  "refute_segments": False, "prove_infeasibility": False, "detour_bands": False}
 
 
+def bridging_reach_m(bridge_radius_m: float, sensor_range_m: float) -> float:
+    """How far apart two worker components may be for the validator to try a bridge [m]: ``bridge_radius_m``, or
+    2 x the sensor range when it is 0 (the planner block's default)."""
+    return bridge_radius_m or 2.0 * sensor_range_m
+
+
 def decision_budget(spec: GridSpec, range_m: float, spacing_m: float) -> int:
     """The default decision budget: enough to sweep the whole map once with the sensor, a strip of the sensor
     range wide advanced one candidate spacing per decision (area / (range x spacing)), and never below 300."""
@@ -83,13 +102,22 @@ class Components:
 
 @dataclass(frozen=True)
 class Decision:
-    """``kind``: "goal" (drive ``path`` to ``node_id``), "components" (need the validator's components for the
-    current map before deciding) or "finish" (with ``reason``, a key of REASONS)."""
+    """``kind``: GOAL (drive ``path`` to ``node_id``), COMPONENTS (need the validator's components for the current
+    map before deciding) or FINISH (with ``reason``)."""
 
-    kind: str
+    kind: DecisionKind
     node_id: int = -1
     path: np.ndarray | None = None
-    reason: str = ""
+    reason: Termination | str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", DecisionKind(self.kind))
+        if self.kind is DecisionKind.FINISH:
+            object.__setattr__(self, "reason", Termination(self.reason))
+        elif self.reason:
+            raise ValueError(f"a {self.kind} decision has no reason, got {self.reason!r}")
+        if self.kind is DecisionKind.GOAL and (self.node_id < 0 or self.path is None):
+            raise ValueError("a goal decision needs a node and a path")
 
 
 @dataclass
@@ -205,14 +233,14 @@ class ScoutPlanner:
     def decide(self, components: Components | None = None) -> Decision:
         """The next decision of the online policy pi_k (see the class docstring)."""
         if self.iterations >= self.cap:
-            return Decision("finish", reason="iteration_cap")
+            return Decision(DecisionKind.FINISH, reason=Termination.ITERATION_CAP)
         if self.phase == 1 and self.explore_all:
             self.coverage = self.corridor.coverage(self.grid)
             choice = self._select_with_resampling(self._exploration_gains)
             if choice is not None:
                 return choice
             self.phase = 2
-            return Decision("components")
+            return Decision(DecisionKind.COMPONENTS)
         if self.phase == 1:
             targets = self.corridor.targets(self.grid)
             self.coverage = self.corridor.coverage(self.grid, targets)
@@ -221,18 +249,18 @@ class ScoutPlanner:
                 if choice is not None:
                     return choice
             self.phase = 2                                   # transition: project G_S onto G_W
-            return Decision("components")
+            return Decision(DecisionKind.COMPONENTS)
         if components is None:
-            return Decision("components")
+            return Decision(DecisionKind.COMPONENTS)
         if components.all_connected:
-            return Decision("finish", reason="validated")
+            return Decision(DecisionKind.FINISH, reason=Termination.VALIDATED)
         if self.config.prove_infeasibility and self._proven_infeasible():
-            return Decision("finish", reason="infeasible_proven")
+            return Decision(DecisionKind.FINISH, reason=Termination.INFEASIBLE_PROVEN)
         if not self.config.phase2 or self.explore_all:
-            return Decision("finish", reason="no_positive_gain_viewpoint")
+            return Decision(DecisionKind.FINISH, reason=Termination.NO_POSITIVE_GAIN_VIEWPOINT)
         target_sets, band = self._detour_targets(components) if self._detours is not None else ([], None)
         if self._count_attempt(components, band):
-            return Decision("finish", reason="reconnection_attempts_exhausted")
+            return Decision(DecisionKind.FINISH, reason=Termination.RECONNECTION_ATTEMPTS_EXHAUSTED)
         # the detour corridor's cells, its likeliest-closed ones first, while a viewpoint observes them directly;
         # else the paper's F(H); else a viewpoint that faces or nears the corridor
         fallback = None
@@ -243,7 +271,9 @@ class ScoutPlanner:
                 return choice
             fallback = choice or fallback
         choice = self._select_with_resampling(lambda: self._phase2_gains(components)) or fallback
-        return choice if choice is not None else Decision("finish", reason="no_positive_gain_viewpoint")
+        if choice is not None:
+            return choice
+        return Decision(DecisionKind.FINISH, reason=Termination.NO_POSITIVE_GAIN_VIEWPOINT)
 
     def _proven_infeasible(self) -> bool:
         """Whether observed obstacles already separate consecutive goals for the worker (recon.infeasibility);
@@ -312,14 +342,14 @@ class ScoutPlanner:
             cand = cand[tiers[cand] == tiers[cand].max()]
         if self.config.euclidean_way and (tiers[cand] == 1).all():
             nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
-            return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
+            return Decision(DecisionKind.GOAL, node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
                        pairwise_m=lambda: self._pairwise(cand))
         pick = self.policy.select(c)
         if pick is None:
             return None
         nid = int(cand[pick])
-        return Decision("goal", node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
+        return Decision(DecisionKind.GOAL, node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
 
     def _covering_gains(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Gains for targets that must be observed (U_1, or the cells around a goal): when no unvisited viewpoint
@@ -509,7 +539,7 @@ class ScoutPlanner:
             return False
         groups = self._goal_groups(components)
         a, b = (groups[int(components.goal_labels[i])][0] for i in pair)
-        reach = self.config.bridge_radius_m or 2.0 * self.sensor.range_m
+        reach = bridging_reach_m(self.config.bridge_radius_m, self.sensor.range_m)
         d, _ = cKDTree(a).query(b, distance_upper_bound=reach)
         return bool(np.isfinite(d).any())
 

@@ -15,6 +15,7 @@ from protocol.errors import DecodeError, KeyExprError
 from protocol.keys import DEFAULT_MISSION, MissionKeys, check_key
 from protocol.messages import MapPatch, MapSnapshot, Message, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from services.common import MISSION_SERVICES
 from services.exit_codes import EXIT_MISSION_FAILED, EXIT_OK, EXIT_SERVICES_MISSING, EXIT_STALLED
 
 __all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "register", "run_zenoh_mission", "summarize",
@@ -22,10 +23,9 @@ __all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "register", "run_ze
 
 log = logging.getLogger(__name__)
 
-#: Services ``scoutworker run`` can start (module ``services.<name>``).
-SERVICES = ("router", "bridge", "mapper", "planner", "validator", "recorder")
-#: Services a mission needs alive before it is published.
-MISSION_SERVICES = ("bridge", "mapper", "planner", "validator")
+#: Services ``scoutworker run`` can start (module ``services.<name>``); a mission needs MISSION_SERVICES of them
+#: alive before it is published.
+SERVICES = ("router", *MISSION_SERVICES, "recorder")
 
 
 class MissionTimeout(RuntimeError):

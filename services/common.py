@@ -12,12 +12,16 @@ from pathlib import Path
 from protocol.messages import MissionSpec, NodeState
 from recon.baselines import METHODS  # noqa: F401 (re-exported: the one list of methods)
 from recon.grid import GridSpec
-from recon.planner import PAPER_VARIANT, PlannerConfig
+from recon.planner import PAPER_VARIANT, PlannerConfig, bridging_reach_m
 from recon.scout_graph import SensorModel
 from sim.errors import ScenarioError
 from sim.scenario import Scenario, scenario_from_dict
 from sim.world import footprint_of
 
+
+
+#: The processes of a mission (besides the router and the recorder).
+MISSION_SERVICES = ("bridge", "mapper", "planner", "validator")
 
 
 def now_ns() -> int:
@@ -64,7 +68,7 @@ def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
 
 def bridge_radius_m(scenario: Scenario) -> float:
     """How far apart two worker components may be for the validator to try a bridge [m] (0 = 2 x sensor range)."""
-    return scenario.planner.bridge_radius_m or 2.0 * scenario.sensor.range_m
+    return bridging_reach_m(scenario.planner.bridge_radius_m, scenario.sensor.range_m)
 
 
 @dataclass(frozen=True)

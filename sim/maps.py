@@ -13,13 +13,15 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
+from recon.grid import FREE as _FREE, OCCUPIED as _OCCUPIED, UNKNOWN as _UNKNOWN
+
 from . import limits
 from .errors import MapLoadError
 
 log = logging.getLogger(__name__)
 
-UNKNOWN, FREE, OCCUPIED = -1, 0, 100
-"""Ternary cell values, as in ``nav_msgs/OccupancyGrid`` (scale mode adds 1..99)."""
+# Ternary cell values, as in ``nav_msgs/OccupancyGrid`` (scale mode adds 1..99): the core's, as plain ints
+UNKNOWN, FREE, OCCUPIED = int(_UNKNOWN), int(_FREE), int(_OCCUPIED)
 
 MAP_MODES = ("trinary", "scale", "raw")
 MOVINGAI_FREE = b".G"

@@ -12,6 +12,8 @@ from typing import Any
 
 import yaml
 
+from recon.planner import PlannerConfig
+
 from . import limits
 from .errors import MapLoadError, ScenarioError
 from .maps import MOVINGAI_SUFFIXES, BoundedLoader, WorldMap, load_world
@@ -51,30 +53,35 @@ class SensorSpec:
     beams: int
 
 
+_CORE = PlannerConfig()                   # the core's defaults
+
+
 @dataclass(frozen=True)
 class PlannerParams:
-    """Planner tuning (paper, section Method). ``bridge_radius_m`` 0.0 means 2 x the sensor range
-    (resolved by the planner); ``candidate_spacing_m`` [m] is the viewpoint sampling spacing."""
+    """Planner tuning (paper, section Method): the scenario's ``planner:`` block, whose defaults are the core's
+    (:class:`recon.planner.PlannerConfig`). ``bridge_radius_m`` 0.0 means 2 x the sensor range (resolved by the
+    planner); ``candidate_spacing_m`` [m] is the viewpoint sampling spacing; ``variant: paper`` the paper as
+    written."""
 
-    eta: float = 5.0
-    beta: float = 1.0
-    gamma: float = 0.7
-    coverage_threshold: float = 0.98
-    max_reconnect_attempts: int = 8
-    max_iterations: int = 0
-    heading_bins: int = 72
-    candidate_spacing_m: float = 1.0
-    candidates_per_update: int = 24
-    bridge_radius_m: float = 0.0
-    planning_beams: int = 120
-    prove_infeasibility: bool = True
-    strict_tiers: bool = True
-    geodesic_homes: bool = True
-    euclidean_way: bool = True
-    progress_attempts: bool = True
-    refute_segments: bool = True
-    detour_bands: bool = True
-    detour_walls_first: bool = True
+    eta: float = _CORE.eta
+    beta: float = _CORE.beta
+    gamma: float = _CORE.gamma
+    coverage_threshold: float = _CORE.coverage_threshold
+    max_reconnect_attempts: int = _CORE.max_reconnect_attempts
+    max_iterations: int = _CORE.max_iterations
+    heading_bins: int = _CORE.heading_bins
+    candidate_spacing_m: float = _CORE.candidate_spacing_m
+    candidates_per_update: int = _CORE.candidates_per_update
+    bridge_radius_m: float = _CORE.bridge_radius_m
+    planning_beams: int = _CORE.planning_beams
+    prove_infeasibility: bool = _CORE.prove_infeasibility
+    strict_tiers: bool = _CORE.strict_tiers
+    geodesic_homes: bool = _CORE.geodesic_homes
+    euclidean_way: bool = _CORE.euclidean_way
+    progress_attempts: bool = _CORE.progress_attempts
+    refute_segments: bool = _CORE.refute_segments
+    detour_bands: bool = _CORE.detour_bands
+    detour_walls_first: bool = _CORE.detour_walls_first
     variant: str = "default"
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from protocol.bus import Bus
 from protocol.keys import MissionKeys
 from protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
-from services.common import RunGate, now_ns, scenario_of
+from services.common import MISSION_SERVICES, RunGate, now_ns, scenario_of
 from sim.errors import MotionError, SimError
 from sim.world import SimpleSim
 
@@ -19,7 +19,7 @@ log = logging.getLogger(__name__)
 
 
 #: The services whose work the first scan starts; the bridge holds it until they are active.
-MISSION_SERVICES = ("mapper", "planner", "validator")
+WAITS_FOR = tuple(s for s in MISSION_SERVICES if s != "bridge")
 #: After this long [s] without them the bridge starts anyway (and says which are missing).
 READY_TIMEOUT_S = 10.0
 #: How long the bridge waits for the goal of its last scan before it sends the scan again [s]. The scan, the map
@@ -38,7 +38,7 @@ class BridgeNode:
     themselves again; :meth:`tick` (called by the service shell) starts anyway after ``ready_timeout_s``.
     """
 
-    def __init__(self, bus: Bus, keys: MissionKeys, wait_for: Iterable[str] = MISSION_SERVICES,
+    def __init__(self, bus: Bus, keys: MissionKeys, wait_for: Iterable[str] = WAITS_FOR,
                  ready_timeout_s: float = READY_TIMEOUT_S):
         self.bus, self.keys = bus, keys
         self.sim: SimpleSim | None = None

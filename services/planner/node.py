@@ -13,7 +13,7 @@ from protocol.limits import MAX_STRING_CHARS
 from protocol.messages import (MapPatch, MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutGraph, ScoutScan,
                                WorkerComponents)
 from recon.errors import ReconError
-from recon.planner import REASONS, Components, ScoutPlanner
+from recon.planner import REASONS, Components, DecisionKind, ScoutPlanner
 from services.common import (Lifecycle, MapMirror, RunGate, map_grid, now_ns, planner_config, robot_models,
                              scenario_of, sensor_model)
 from services.policy import make_policy
@@ -164,12 +164,12 @@ class PlannerNode:
         p = self.planner
         if p.phase == 2 and self.phase1_distance_m is None:
             self.phase1_distance_m = self.distance_m
-        if decision.kind == "components":
+        if decision.kind is DecisionKind.COMPONENTS:
             self.waiting_components = True
             self._asked_at, self._asked = time.monotonic(), 1
             self._publish_graph("components")
             return
-        if decision.kind == "finish":
+        if decision.kind is DecisionKind.FINISH:
             self.done, self._reason = True, decision.reason
             self._publish_graph("final")
             self._publish_status("finished", decision.reason, REASONS[decision.reason], "")
