@@ -451,8 +451,8 @@ def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endp
         watchdog.start()
         try:
             if "recorder" in launcher.names:
-                from services.cli_services import wait_for_services
                 from protocol.keys import MissionKeys
+                from services.cli_services import wait_for_services
                 wait_for_services(bus, MissionKeys(args.mission), (*MISSION_SERVICES, "recorder"), args.wait, stop)
             return mission_over_zenoh(args, scenario, bus, stop)
         finally:

@@ -167,10 +167,10 @@ def _extended(doc: dict, path: Path | None, where: str, depth: int = 0) -> dict:
     base = _extended(_document(base_text, str(base_path)), base_path, str(base_path), depth + 1)
     here = path.parent.resolve() if path is not None else Path.cwd()
     if base_path.parent != here:                   # the base's relative files, seen from here
-        for field in ("config", "certs"):
-            value = (base.get("zenoh") or {}).get(field)
+        for name in ("config", "certs"):
+            value = (base.get("zenoh") or {}).get(name)
             if isinstance(value, str) and not Path(value).expanduser().is_absolute():
-                base["zenoh"][field] = str(base_path.parent / value)
+                base["zenoh"][name] = str(base_path.parent / value)
         base["peers"] = [str(base_path.parent / p) for p in base.get("peers") or [] if isinstance(p, str)]
     merged = {**base, **{k: v for k, v in doc.items() if k != "extends"}}
     return merged
@@ -198,10 +198,10 @@ def parse_manifest(text: str, path: Path | None = None) -> Manifest:
         value = zenoh_block.get(kind)
         if value is not None:
             zenoh_conf[kind] = [value] if isinstance(value, str) else [str(v) for v in value]
-    for field in ("config", "certs"):
-        if zenoh_block.get(field):
+    for name in ("config", "certs"):
+        if zenoh_block.get(name):
             base = path.parent if path is not None else Path.cwd()
-            zenoh_conf[field] = str((base / Path(str(zenoh_block[field])).expanduser()).resolve())
+            zenoh_conf[name] = str((base / Path(str(zenoh_block[name])).expanduser()).resolve())
     peers = doc.get("peers") or []
     if not isinstance(peers, list) or not all(isinstance(p, str) and p for p in peers):
         raise ManifestError(f"{where}: peers: must be a list of manifest paths")

@@ -21,7 +21,7 @@ from protocol import limits
 from protocol.errors import DecodeError, FieldError
 from protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, FieldSpec, Message, message_fields
 
-__all__ = ["ENCODING", "MCAP_ENCODING", "encode", "decode", "type_tag"]
+__all__ = ["ENCODING", "MCAP_ENCODING", "encode", "decode", "decode_tagged", "type_tag"]
 
 #: Zenoh encoding string of every payload.
 ENCODING = "application/msgpack"
@@ -122,7 +122,7 @@ class _TooManyItems(Exception):
 
 
 def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
-    """Deserialise msgpack bytes into a message, strictly.
+    """Deserialise msgpack bytes into a message, strictly (:func:`decode_tagged` without the tag).
 
     Parameters
     ----------
@@ -139,6 +139,12 @@ def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
         wrong type, an array of the wrong dtype/ndim or whose data length disagrees with its
         shape, or fails the message's own validation; or if it exceeds a bound of :mod:`protocol.limits`.
     """
+    return decode_tagged(data, expected)[0]
+
+
+def decode_tagged(data: bytes, expected: type[M] | None = None) -> tuple[M | Message, str]:
+    """:func:`decode`, and the payload's own type tag (``"sw.ScoutScan/1"`` for a version 1 payload, whose message
+    is of today's class)."""
     if not isinstance(data, (bytes, bytearray, memoryview)):
         raise TypeError(f"decode expects bytes, got {type(data).__name__}")
     if len(data) > limits.MAX_PAYLOAD_BYTES:
@@ -178,7 +184,7 @@ def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
     kwargs = {spec.name: _decode_array(tag, spec, obj[spec.name]) if spec.kind == "array"
               else obj[spec.name] for spec in specs}
     try:
-        return cls(**kwargs)
+        return cls(**kwargs), tag
     except FieldError as exc:  # the field normalisers also check scalar types
         raise DecodeError(tag, exc.field, exc.reason) from exc
     except (TypeError, ValueError) as exc:

@@ -191,7 +191,7 @@ class JournalBus(Bus):
                     raise JournalError(f"journal {self.journal.path}: record {kind} {index} on {key} does not "
                                        "match the node's subscriptions")
                 handed += 1
-                target = getattr(node, "_on_mission") if kind == _CALL else self._callbacks[index]
+                target = node._on_mission if kind == _CALL else self._callbacks[index]
                 try:
                     target(key, msg)
                 except JournalError:

@@ -15,8 +15,19 @@ from typing import Mapping
 import zenoh
 
 from protocol.errors import KeyExprError, UnknownKeyError
-from protocol.messages import (MapPatch, MapSnapshot, Message, MissionSpec, MissionStatus, NodeState,
-                               RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
+from protocol.messages import (
+    MapPatch,
+    MapSnapshot,
+    Message,
+    MissionSpec,
+    MissionStatus,
+    NodeState,
+    RouteStatus,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+)
 
 __all__ = ["DEFAULT_MISSION", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "key_matches", "unique_mission",
            "message_type_for", "expect_message_type", "split_key", "check_key"]

@@ -15,7 +15,8 @@ doorway narrower than the worker, seen whole, stops drawing the scout, and the n
 takes over. Such a cell can hold no pose of a certified route, so the test only steers; the proof keeps the
 disk.
 
-Distances run on a coarse copy of the possible cells, 8-connected, so a decision pays for a small graph. A coarse cell is passable when any of its fine cells is possible
+Distances run on a coarse copy of the possible cells, 8-connected, so a decision pays for a small graph. A coarse
+cell is passable when any of its fine cells is possible
 (optimistic), and coarse cells are no wider than keeps possible cells on the two sides of a one-cell wall in
 blocks that are not neighbours, unless the map is so large that the coarse graph would exceed its node cap.
 """
@@ -46,6 +47,12 @@ def block_cells(spec: GridSpec, radius_m: float, max_nodes: int) -> int:
     sound = int(math.floor(2 * (radius_m - math.sqrt(2) * res) / (math.sqrt(8) * res) - 1e-9))
     cap = int(math.ceil(math.sqrt(spec.rows * spec.cols / max(1, max_nodes))))
     return max(1, sound, cap)
+
+
+def _on_shortest(da: np.ndarray, db: np.ndarray, best: float) -> np.ndarray:
+    """The cells on a path no longer than the shortest, ``best``, to a quarter block (equal lengths up to
+    rounding), from the distances to both ends."""
+    return da + db <= best + 0.25
 
 
 class DetourBands:
@@ -91,13 +98,15 @@ class DetourBands:
     # -- the coarse graph --------------------------------------------------------------------------------------
     def _coarse(self, possible: np.ndarray,
                 box: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, tuple[int, int]]:
-        """Coarse cells holding a possible cell (flat), or only those of the blocks over the fine ``box``, as a
-        (rows, cols) array with its first block (R0, C0)."""
-        b, (cr, cc) = self.b, self.shape
+        """Coarse cells holding a possible cell the worker is not known to misfit (flat), or only those of the
+        blocks over the fine ``box``, as a (rows, cols) array with its first block (R0, C0)."""
+        b = self.b
         r0, r1, c0, c1 = box if box is not None else (0, possible.shape[0], 0, possible.shape[1])
         R0, R1, C0, C1 = r0 // b, -(-r1 // b), c0 // b, -(-c1 // b)
         padded = np.zeros(((R1 - R0) * b, (C1 - C0) * b), dtype=bool)
         part = possible[R0 * b:R1 * b, C0 * b:C1 * b]
+        if self._fit is not None:
+            part = part & ~self._fit.misfit[R0 * b:R1 * b, C0 * b:C1 * b]
         padded[:part.shape[0], :part.shape[1]] = part
         return padded.reshape(R1 - R0, b, C1 - C0, b).any(axis=(1, 3)), (R0, C0)
 
@@ -146,11 +155,11 @@ class DetourBands:
         The last band is reused where that is exact (:meth:`_reuse`). Otherwise the search from ``sa`` runs out to
         a limit (from the straight-line distance, or the last length), doubled until it reaches ``sb``, and the
         one from ``sb`` out to the length found: exact, and only the disk the paths can use is searched."""
-        if self._last is not None:
-            kept = self._reuse(self._last, sa, sb)
-            self._closed_since = self._closed_since[:0]
-            if kept is not None:
-                return kept
+        last = self._last
+        kept = self._reuse(last, sa, sb) if last is not None else None
+        self._closed_since = self._closed_since[:0]
+        if kept is not None:
+            return kept
         best = np.inf
         if sa.size and sb.size:
             gap, _ = cKDTree(self._centres[sb]).query(self._centres[sa])
@@ -169,7 +178,7 @@ class DetourBands:
         if limit < best + 0.5:
             da = self._distance_from(sa, best + 0.5)
         db = self._distance_from(sb, limit=best + 0.5)     # only cells on a path no longer than the shortest
-        coarse = da + db <= best + 0.25                     # a quarter block: equal lengths up to rounding
+        coarse = _on_shortest(da, db, best)
         self._hint = best
         self._last = {"sa": sa, "sb": sb, "coarse": coarse, "best": best, "da": da, "db": db}
         return coarse.reshape(self.shape), best
@@ -204,7 +213,7 @@ class DetourBands:
                 return None                                  # every shortest path closed: search the graph
             db = dijkstra(sub, directed=True, indices=ib, min_only=True, limit=best + 0.5)
             coarse = np.zeros(coarse.size, dtype=bool)
-            coarse[cells[da + db <= best + 0.25]] = True
+            coarse[cells[_on_shortest(da, db, best)]] = True
         # distances from an end that grew no longer bound those from its sources
         self._last = dict(last, sa=sa, sb=sb, coarse=coarse,
                           da=last["da"] if np.array_equal(sa, last["sa"]) else None,
@@ -222,9 +231,8 @@ class DetourBands:
         inside = (fine_r < self.spec.rows) & (fine_c < self.spec.cols)
         fine_r, fine_c = fine_r[inside], fine_c[inside]
         keep = possible[fine_r, fine_c]
-        if not self._fit.test(grid, fine_r[keep] * self.spec.cols + fine_c[keep]):
-            return False
-        ok = (possible[fine_r, fine_c] & ~self._fit.misfit[fine_r, fine_c]).reshape(-1)
+        self._fit.test(grid, fine_r[keep] * self.spec.cols + fine_c[keep])
+        ok = (keep & ~self._fit.misfit[fine_r, fine_c]).reshape(-1)
         block = np.repeat(rs * self.shape[1] + cs, b * b)[inside]
         alive = np.zeros(self._passable.size, dtype=bool)
         alive[block[ok]] = True
@@ -244,6 +252,12 @@ class DetourBands:
         self._passable[closed] = False
         self._closed_since = np.concatenate([self._closed_since, closed])
         self._distances = {}
+
+    def occupied_from_free(self, cells: np.ndarray) -> None:
+        """Observed free cells (flat) turned occupied: the worker's fit is tested again around them (a cell the
+        worker fitted in may no longer fit; a misfit stays one)."""
+        if self._fit is not None and cells.size:
+            self._fit.forget(cells)
 
     # -- bands -------------------------------------------------------------------------------------------------
     def band(self, regions: PossibleRegions, a_xy: np.ndarray, b_xy: np.ndarray, width_m: float,
@@ -285,11 +299,12 @@ class DetourBands:
 
 class _FitTest:
     """Where no pose of the worker fits at any heading (see the module text), for cells whose surroundings are
-    observed: such a verdict is final, since occupied cells stay occupied and observed cells stay observed, so
-    each cell is tested once.
+    observed. A misfit is final, since occupied cells stay occupied; a fit holds until a free cell around it turns
+    occupied (:meth:`forget`), and is not tested again before.
 
     A cell misfits when, at every heading bin, the cells that every mask of the bin covers (whatever the pose's
-    place in the cell) hold an occupied cell: then every pose of the cell's bins meets one."""
+    place in the cell) hold an occupied cell: then every pose of the cell's bins meets one, and no pose the
+    validator samples lies in the cell."""
 
     def __init__(self, spec: GridSpec, masks: FootprintMasks):
         self.spec = spec
@@ -319,10 +334,7 @@ class _FitTest:
             return False
         known = np.ones(r.size, dtype=bool)
         for part in np.array_split(np.arange(r.size), max(1, r.size // 256)):
-            rr = r[part, None] + self._around[None, :, 0]
-            cc = c[part, None] + self._around[None, :, 1]
-            inside = (rr >= 0) & (rr < spec.rows) & (cc >= 0) & (cc < spec.cols)
-            values = grid[np.clip(rr, 0, spec.rows - 1), np.clip(cc, 0, spec.cols - 1)]
+            values, inside = self._gather(grid, r[part], c[part], self._around)
             known[part] = ~((values == UNKNOWN) & inside).any(axis=1)
         r, c = r[known], c[known]
         if r.size == 0:
@@ -333,10 +345,24 @@ class _FitTest:
             still = np.flatnonzero(misfit)
             if still.size == 0:
                 break
-            rr = r[still, None] + self._cores[None, k, :, 0]
-            cc = c[still, None] + self._cores[None, k, :, 1]
-            outside = (rr < 0) | (rr >= spec.rows) | (cc < 0) | (cc >= spec.cols)
-            hit = (grid[np.clip(rr, 0, spec.rows - 1), np.clip(cc, 0, spec.cols - 1)] == OCCUPIED) | outside
+            values, inside = self._gather(grid, r[still], c[still], self._cores[k])
+            hit = (values == OCCUPIED) | ~inside                     # the map edge is closed
             misfit[still[~hit.any(axis=1)]] = False
         self.misfit[r[misfit], c[misfit]] = True
         return bool(misfit.any())
+
+    def _gather(self, grid: np.ndarray, r: np.ndarray, c: np.ndarray,
+                offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The grid's values at cells (r, c) + offsets (k, 2), (n, k), and which of them lie on the map."""
+        spec = self.spec
+        rr, cc = r[:, None] + offsets[None, :, 0], c[:, None] + offsets[None, :, 1]
+        inside = (rr >= 0) & (rr < spec.rows) & (cc >= 0) & (cc < spec.cols)
+        return grid[np.clip(rr, 0, spec.rows - 1), np.clip(cc, 0, spec.cols - 1)], inside
+
+    def forget(self, cells: np.ndarray) -> None:
+        """Cells (flat) turned occupied: test again the cells whose masks may cover them, but the misfits."""
+        r, c = np.divmod(np.asarray(cells, dtype=np.int64), self.spec.cols)
+        reach = int(np.abs(self._around).max())
+        r0, r1 = max(0, int(r.min()) - reach), min(self.spec.rows, int(r.max()) + reach + 1)
+        c0, c1 = max(0, int(c.min()) - reach), min(self.spec.cols, int(c.max()) + reach + 1)
+        self._done[r0:r1, c0:c1] &= self.misfit[r0:r1, c0:c1]      # their box: a few more tests, never fewer

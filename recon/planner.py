@@ -11,16 +11,26 @@ from scipy import ndimage
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from .detour import DetourBands
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
+from .detour import DetourBands
 from .footprint import Footprint, FootprintMasks
 from .gains import informative_nodes, viewpoint_gains
-from .grid import (FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask, informative_cells,
-                   observable_unknown, unique_int)
+from .grid import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    GridSpec,
+    Window,
+    frontier_mask,
+    informative_cells,
+    observable_unknown,
+    unique_int,
+)
 from .infeasibility import PossibleRegions, separated_goals
 from .policies import Candidates, ViewpointPolicy
 from .scout_graph import ScoutGraph, SensorModel
 from .traversability import ClearanceField, clearance_cap_m
+
 
 class Termination(StrEnum):
     """Why a mission ended (equal to its string: the result's ``termination``)."""
@@ -211,6 +221,8 @@ class ScoutPlanner:
         self._new_occupied, self._occupied_from_free = [], []
         if self._regions is not None:
             self._regions.close(new_occupied)
+        if self._detours is not None:
+            self._detours.occupied_from_free(from_free)
         self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free,
                           informative=self.informative)
 
@@ -551,8 +563,8 @@ class ScoutPlanner:
         join them and could not, and the observation made no progress: it neither reduced the number of goal
         components, nor grew the active ones, nor observed any of the unknown cells around a goal of the active
         pair that is not yet a worker vertex, nor changed or observed the detour corridor (``band``: its length
-        and open unknown cells, from :meth:`_detour_targets`). Progress resets the count. While the components are farther apart
-        the scout is still searching for a detour, which is not an attempt; that search ends when no
+        and open unknown cells, from :meth:`_detour_targets`). Progress resets the count. While the components are
+        farther apart the scout is still searching for a detour, which is not an attempt; that search ends when no
         positive-gain viewpoint remains.
         """
         lab = components.goal_labels

@@ -14,9 +14,15 @@ from scipy.spatial import cKDTree
 
 from .footprint import FootprintMasks
 from .grid import FREE, GridSpec, Window
-from .traversability import (T_FREE, T_UNKNOWN, ClearanceField, classify_poses, classify_rotations,
-                             classify_segments, path_sweep_state)
-
+from .traversability import (
+    T_FREE,
+    T_UNKNOWN,
+    ClearanceField,
+    classify_poses,
+    classify_rotations,
+    classify_segments,
+    path_sweep_state,
+)
 
 #: Edge keys u * _KEY + v; vertex ids lie in (-_KEY/2, _KEY/2).
 _KEY = np.int64(1 << 31)

@@ -108,7 +108,8 @@ def _scenario_path(name: str) -> Path:
     return path
 
 
-def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None, figure_dir: Path | None = None) -> list[BenchTask]:
+def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
+               figure_dir: Path | None = None) -> list[BenchTask]:
     """Every mission of the selected experiments: scenarios × methods × (starts) × seeds 0..runs-1.
 
     ``scenarios`` / ``methods`` replace each experiment's defaults when given. One mission picture

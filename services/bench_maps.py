@@ -161,7 +161,8 @@ def summarize_maps(records: list[dict], methods) -> dict:
             if meth != "ours":
                 continue
             other = by_key.get((sc, seed, m))
-            if other and r["status"] == "validated" and other["status"] == "validated" and other["scout_distance_m"] > 0:
+            both = other and r["status"] == "validated" and other["status"] == "validated"
+            if both and other["scout_distance_m"] > 0:
                 ratios.append(r["scout_distance_m"] / other["scout_distance_m"])
         out[m]["ours_over_this_gmean"] = _gmean(ratios)
         out[m]["ratio_cases"] = len(ratios)
@@ -194,7 +195,8 @@ def write_maps_markdown(records: list[dict], pooled: dict, methods, path: Path, 
                     mark = "✓ UNCERTIFIED"
                 cells.append(f"{mark} {r['scout_distance_m']:.0f} m / {r['iterations']} / {r['termination']}")
         lines.append(f"| {case} | {first['map']} | {first['setting']} | {first['truth']} | " + " | ".join(cells) + " |")
-    lines += ["", "Pooled:", "", "| method | validated / feasible | route on infeasible | uncertified | refused motions "
+    lines += ["", "Pooled:", "",
+              "| method | validated / feasible | route on infeasible | uncertified | refused motions "
               "| D_term ours / method (gmean, both validated) |", "|---|---|---|---|---|---|"]
     for m in methods:
         p = pooled[m]

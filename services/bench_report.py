@@ -1,4 +1,5 @@
-"""The benchmark's report: per-group statistics of D_term [m], the paper's figures beside them, CSV, Markdown and charts."""
+"""The benchmark's report: per-group statistics of D_term [m], the paper's figures beside them, CSV, Markdown and
+charts."""
 
 from __future__ import annotations
 

@@ -11,7 +11,6 @@ from pathlib import Path
 import zenoh
 
 from services.common import METHODS
-
 from services.exit_codes import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_UNREACHABLE, EXIT_USAGE, UNREACHABLE_HINT
 
 __all__ = ["EXIT_INTERNAL", "EXIT_OK", "EXIT_USAGE", "UserError", "build_parser", "main", "version"]

@@ -116,8 +116,12 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 def register(sub, commands: dict) -> None:
     """Add ``record``, ``replay``, ``info``, ``plot`` and ``recover`` to the ``scoutworker`` sub-parsers."""
-    from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
-                                       add_replay_arguments)
+    from services.recorder.args import (
+        add_info_arguments,
+        add_record_arguments,
+        add_recover_arguments,
+        add_replay_arguments,
+    )
 
     add_record_arguments(sub.add_parser("record",
                                         help="record key expressions over Zenoh to MCAP, like ros2 bag record"))

@@ -1,4 +1,5 @@
-"""Zenoh sub-commands of ``scoutworker``: ``run`` a service, ``start`` a mission on running services, ``echo``, ``launch``."""
+"""Zenoh sub-commands of ``scoutworker``: ``run`` a service, ``start`` a mission on running services, ``echo``,
+``launch``."""
 
 from __future__ import annotations
 
@@ -171,6 +172,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from services.recorder.__main__ import main
         return main(argv, prog="scoutworker run recorder")
     import importlib
+
     from services.shell import run_node
     node_module = importlib.import_module(f"services.{args.service}.node")
     node_cls = getattr(node_module, f"{args.service.capitalize()}Node")

@@ -18,8 +18,6 @@ from sim.errors import ScenarioError
 from sim.scenario import Scenario, scenario_from_dict
 from sim.world import footprint_of
 
-
-
 #: The processes of a mission (besides the router and the recorder).
 MISSION_SERVICES = ("bridge", "mapper", "planner", "validator")
 
@@ -59,7 +57,8 @@ def sensor_model(scenario: Scenario) -> SensorModel:
 def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
     """PlannerConfig from the scenario's planner block; ``full`` exploration skips the route phases' Phase 2."""
     # the scenario's planner block (sim) and the core's config share their field names; the core cannot import sim
-    shared = {f.name for f in dataclasses.fields(PlannerConfig)} & {f.name for f in dataclasses.fields(scenario.planner)}
+    shared = ({f.name for f in dataclasses.fields(PlannerConfig)}
+              & {f.name for f in dataclasses.fields(scenario.planner)})
     config = PlannerConfig(**{name: getattr(scenario.planner, name) for name in sorted(shared)})
     if scenario.planner.variant == "paper" or method == "worker-as-scout-paper":
         config = dataclasses.replace(config, **PAPER_VARIANT)

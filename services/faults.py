@@ -43,7 +43,7 @@ from protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, 
 from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
 from services.cli_services import MISSION_SERVICES, MissionStalled, MissionTimeout, run_zenoh_mission
-from services.mission import MissionFailed, mission_spec, run_mission
+from services.mission import MissionFailed, mission_nodes, mission_spec, run_mission
 from sim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -125,7 +125,8 @@ def kills(scenario_name: str, workdir: Path) -> list[str]:
             f"{base_wall:.1f} s, longest pause between two statuses {pauses['gap']:.1f} s, "
             f"{_recorded_statuses(base_rec)} statuses recorded. Killed when the operator hears the planner's status of "
             "that iteration; the launcher respawns within 0.2 s.", "",
-            "| process killed (SIGKILL) | at iteration (phase) | result | longest pause after the kill | mission wall | "
+            "| process killed (SIGKILL) | at iteration (phase) | result | longest pause after the kill "
+            "| mission wall | "
             "statuses recorded | lost |", "|---|---|---|---|---|---|---|"]
     for name in PROCESSES:
         for at in points:
@@ -315,56 +316,38 @@ def _next_mission(bus, keys: MissionKeys, scenario, ref: dict) -> str:
 
 def recorded_run(scenario, keys: MissionKeys) -> list:
     """Every (key, message) of one whole in-process run of ``scenario`` under ``keys``, in the order published."""
-    from protocol.bus import InProcessBus
-    from services.mission import MissionCollector
-    bus = InProcessBus()
-    for cls in _mission_nodes().values():
-        cls(bus, keys)
-    heard = []
-    bus.subscribe(keys.all, lambda key, msg: heard.append((key, msg)))
-    spec = mission_spec(scenario, keys, method="ours", seed=0, start_index=0)
-    collector = MissionCollector(bus, keys, run=spec.run)
-    bus.publish(keys.mission, spec)
-    bus.spin(2_000_000)
-    if not collector.done:
-        raise RuntimeError(f"the recorded run of {scenario.name} did not end")
+    heard: list = []
+    run_mission(scenario, mission=keys.name, tap=lambda bus, spec: lambda key, msg: heard.append((key, msg)))
     return heard
 
 
-def earlier_run_played_back(scenario, earlier, keys: MissionKeys):
+def earlier_run_played_back(scenario, earlier, keys: MissionKeys, *, before: bool = False):
     """A mission of ``scenario`` while every message of an earlier run under the same mission name (of the
     scenario ``earlier``, whose messages would steer it) is published again each time the live run publishes on
-    that key, in process. Returns the result, the messages played back and those dropped as stale, per key, and
-    the nodes."""
-    from protocol.bus import InProcessBus
-    from services.mission import MissionCollector
+    that key, in process; with ``before``, the earlier run's lifecycle states are published first, before the
+    services hear of the live run. Returns the result (None when the mission did not end), the messages played
+    back and those dropped as stale, per key, and the nodes."""
     by_key: dict[str, list] = {}
     for key, msg in recorded_run(earlier, keys):
         if not isinstance(msg, MissionSpec):
             by_key.setdefault(key, []).append(msg)
-    bus = InProcessBus()
-    nodes = {name: cls(bus, keys) for name, cls in _mission_nodes().items()}
-    spec = mission_spec(scenario, keys, method="ours", seed=0, start_index=0)
-    collector = MissionCollector(bus, keys, run=spec.run)
     sent = dict.fromkeys(by_key, 0)
 
-    def play_back(key, msg):
-        if msg.run == spec.run and by_key.get(key):
-            bus.publish(key, by_key[key][sent[key] % len(by_key[key])])
-            sent[key] += 1
-    bus.subscribe(keys.all, play_back)
-    bus.publish(keys.mission, spec)
-    bus.spin(2_000_000)
-    result = collector.result(scenario, "ours", 0, 0.0) if collector.done else None
-    return result, sent, dict(bus.stats.stale), nodes
+    def tap(bus, spec):
+        if before:
+            for msg in by_key.get(keys.node_state, []):
+                bus.publish(keys.node_state, msg)
 
-
-def _mission_nodes() -> dict:
-    from services.bridge.node import BridgeNode
-    from services.mapper.node import MapperNode
-    from services.planner.node import PlannerNode
-    from services.validator.node import ValidatorNode
-    return {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
+        def play_back(key, msg):
+            if msg.run == spec.run and by_key.get(key):
+                bus.publish(key, by_key[key][sent[key] % len(by_key[key])])
+                sent[key] += 1
+        return play_back
+    try:
+        run = run_mission(scenario, mission=keys.name, tap=tap)
+    except MissionFailed:
+        return None, sent, {}, {}
+    return run.result, sent, dict(run.bus.stats.stale), run.nodes
 
 
 def _earlier_run_row(scenario, ref: dict) -> str:
@@ -393,7 +376,7 @@ def _refusals(scenario, ref: dict) -> list[str]:
     for label, edit in cases:
         keys = MissionKeys("default")
         bus = InProcessBus()
-        for node in _mission_nodes().values():
+        for node in mission_nodes().values():
             node(bus, keys)
         doc = scenario.to_dict()
         edit(doc)
@@ -408,7 +391,7 @@ def _refusals(scenario, ref: dict) -> list[str]:
                     f"\"{refused.failed[:90]}...\"; the next mission: {nxt} | nothing |")
     keys = MissionKeys("default")
     bus = InProcessBus()
-    nodes = [cls(bus, keys) for cls in _mission_nodes().values()]
+    nodes = [cls(bus, keys) for cls in mission_nodes().values()]
     fields = msgpack.unpackb(encode(NodeState(mission="default", stamp_ns=1, service="mapper", state="active")))
     payload = msgpack.packb({**fields, "service": "x" * 50_000_000})     # a well-formed NodeState, but for that
     bus.publish_raw(keys.node_state, payload)
@@ -493,7 +476,8 @@ def journals(workdir: Path, scenarios=("indoor", "urban_large")) -> list[str]:
 
     nodes = {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
     rows = ["Each service journaled a whole mission in process (seed 0); then a new node is handed the journal, as "
-            "a respawned process is.", "", "| scenario | service | journal | records | replay |", "|---|---|---|---|---|"]
+            "a respawned process is.", "", "| scenario | service | journal | records | replay |",
+            "|---|---|---|---|---|"]
     for name in scenarios:
         scenario = load_scenario(SCENARIOS / f"{name}.yaml")
         keys = MissionKeys(f"journal-{name}")

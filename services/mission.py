@@ -112,20 +112,27 @@ class MissionRun:
     bus: Bus
 
 
-def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
-                on_status=None, mission: str = "default", max_messages: int = 2_000_000) -> MissionRun:
-    """Run bridge, mapper, planner and validator nodes on the in-process bus until the mission ends."""
+def mission_nodes() -> dict:
+    """The node classes of a mission's services, by service name."""
     from services.bridge.node import BridgeNode
     from services.mapper.node import MapperNode
     from services.planner.node import PlannerNode
     from services.validator.node import ValidatorNode
+    return {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
 
+
+def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
+                on_status=None, mission: str = "default", max_messages: int = 2_000_000, tap=None) -> MissionRun:
+    """Run bridge, mapper, planner and validator nodes on the in-process bus until the mission ends. ``tap(bus,
+    spec)``, if given, returns a callback subscribed to every key of the mission before it starts (a recorder, a
+    fault injector)."""
     keys = MissionKeys(mission)
     bus = InProcessBus()
-    nodes = {"bridge": BridgeNode(bus, keys), "mapper": MapperNode(bus, keys),
-             "planner": PlannerNode(bus, keys), "validator": ValidatorNode(bus, keys)}
+    nodes = {name: cls(bus, keys) for name, cls in mission_nodes().items()}
     spec = mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index)
     collector = MissionCollector(bus, keys, on_status=on_status, run=spec.run)
+    if tap is not None:
+        bus.subscribe(keys.all, tap(bus, spec))
     t0 = time.perf_counter()
     bus.publish(keys.mission, spec)
     bus.spin(max_messages)

@@ -30,7 +30,15 @@ import numpy as np
 
 from protocol.codec import decode, type_tag
 from protocol.errors import DecodeError
-from protocol.messages import MapPatch, MissionSpec, MissionStatus, RouteStatus, ScoutGraph, WorkerComponents
+from protocol.messages import (
+    LEGACY_TYPES,
+    MapPatch,
+    MissionSpec,
+    MissionStatus,
+    RouteStatus,
+    ScoutGraph,
+    WorkerComponents,
+)
 from recon.grid import UNKNOWN
 from services.recorder import RecorderError, iter_recorded
 
@@ -38,9 +46,11 @@ __all__ = ["RecordingContentError", "figure_record_from_mcap", "plot_recording"]
 
 logger = logging.getLogger(__name__)
 
-#: The message types a picture is built from; other channels (scans, goals) are not decoded.
-_DRAWN_TYPES = frozenset(type_tag(cls) for cls in (MissionSpec, MapPatch, ScoutGraph, WorkerComponents,
-                                                   RouteStatus, MissionStatus))
+#: The message types a picture is built from, at either protocol version; other channels (scans, goals) are not
+#: decoded.
+_DRAWN = (MissionSpec, MapPatch, ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)
+_DRAWN_TYPES = frozenset([type_tag(cls) for cls in _DRAWN]
+                         + [tag for tag, cls in LEGACY_TYPES.items() if cls in _DRAWN])
 
 
 class RecordingContentError(RecorderError):

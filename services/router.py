@@ -1,4 +1,5 @@
-"""``python -m services.router``: a Zenoh router of our own (session in router mode), so no external zenohd is needed."""
+"""``python -m services.router``: a Zenoh router of our own (session in router mode), so no external zenohd is
+needed."""
 
 from __future__ import annotations
 

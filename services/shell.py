@@ -19,8 +19,8 @@ from protocol.journal import Journal, JournalBus, JournalError
 from protocol.keys import DEFAULT_MISSION, MissionKeys
 from protocol.messages import MissionSpec
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, connection_of, zenoh_error_line
-from services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, UNREACHABLE_HINT
 from protocol.zenoh_bus import ZenohBus
+from services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, UNREACHABLE_HINT
 
 __all__ = ["SPIN_PERIOD_S", "CATCH_UP_TIMEOUT_S", "LOG_FORMAT", "build_parser", "catch_up", "install_stop_handlers",
            "journal_path", "resume", "run_node", "serve"]
@@ -117,17 +117,18 @@ def journal_path(state_dir: str | Path, keys: MissionKeys, service: str) -> Path
 def resume(bus: JournalBus, node: object, service: str, keys: MissionKeys | None = None) -> bool:
     """Bring a new node to where the journal ends (a restarted process); False when there is nothing to resume.
 
-    With ``keys``, the MissionSpec served now is asked first: a journal of another run of the mission (another
-    MissionSpec under the same name, a ``--state-dir`` used again) is set aside, not replayed."""
+    With ``keys``, the MissionSpec served now is asked first: a journal of another run of the mission (one that
+    holds no MissionSpec of the run served now: a ``--state-dir`` used again) is set aside, not replayed."""
     journal = bus.journal
     if not journal.entries:
         return False
     logger = logging.getLogger(f"services.{service}")
     if keys is not None:
-        journaled = next((m for _, _, _, m in journal.entries if isinstance(m, MissionSpec)), None)
+        # the node may have refused a MissionSpec before it took the one served now: any of them may be it
+        journaled = {(m.run, m.stamp_ns): m for _, _, _, m in journal.entries if isinstance(m, MissionSpec)}
         live = bus.inner.get(keys.mission, timeout_s=CATCH_UP_TIMEOUT_S)
-        if isinstance(live, MissionSpec) and journaled is not None and (live.run, live.stamp_ns) != (journaled.run,
-                                                                                                  journaled.stamp_ns):
+        if isinstance(live, MissionSpec) and journaled and (live.run, live.stamp_ns) not in journaled:
+            journaled = next(iter(journaled.values()))
             aside = journal.path.with_name(f"{journal.path.name}.{journaled.stamp_ns}")
             journal.close()
             os.replace(journal.path, aside)

@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+
 from protocol.session import free_tcp_endpoint
 
 __all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WARM_ITERATIONS", "WALL_BUDGET_RATIO", "Sample",

@@ -13,7 +13,9 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
-from recon.grid import FREE as _FREE, OCCUPIED as _OCCUPIED, UNKNOWN as _UNKNOWN
+from recon.grid import FREE as _FREE
+from recon.grid import OCCUPIED as _OCCUPIED
+from recon.grid import UNKNOWN as _UNKNOWN
 
 from . import limits
 from .errors import MapLoadError

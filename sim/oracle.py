@@ -26,8 +26,15 @@ from scipy import ndimage, signal
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .collision import (CellGrid, footprint_polygon, path_collision, placed, segment_piece, squares_overlapped,
-                        turn_pieces)
+from .collision import (
+    CellGrid,
+    footprint_polygon,
+    path_collision,
+    placed,
+    segment_piece,
+    squares_overlapped,
+    turn_pieces,
+)
 from .scenario import FootprintSpec
 
 #: The 16 lattice headings, as (dx, dy) lattice vectors in counter-clockwise order.

@@ -23,8 +23,15 @@ import yaml
 
 from .collision import CellGrid
 from .maps import load_world
-from .oracle import (certify_route, circumscribed_radius_m, clearance_m, disk_regions, drive_lattice,
-                     inscribed_radius_m, route_verdict)
+from .oracle import (
+    certify_route,
+    circumscribed_radius_m,
+    clearance_m,
+    disk_regions,
+    drive_lattice,
+    inscribed_radius_m,
+    route_verdict,
+)
 from .scenario import FootprintSpec
 
 ROOT = Path(__file__).resolve().parent

@@ -47,7 +47,7 @@ class BridgeNode:
         self.finished = False
         self.started = False
         self.wait_for = frozenset(wait_for)
-        self.active: set[str] = set()
+        self._active_in: dict[str, str] = {}               # service -> the run it last said it is active in
         self.ready_timeout_s = float(ready_timeout_s)
         self._waiting_since = 0.0
         self._last_scan: ScoutScan | None = None
@@ -55,7 +55,8 @@ class BridgeNode:
         self._sent = 0                                     # how many times
         self.gate = RunGate(bus, "bridge")
         gated = self.gate.wrap
-        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scout_goal, gated(self._on_goal)),
+        self._subs = [bus.subscribe(keys.mission, self._on_mission),
+                      bus.subscribe(keys.scout_goal, gated(self._on_goal)),
                       bus.subscribe(keys.status, gated(self._on_status)),
                       bus.subscribe(keys.node_state, gated(self._on_state))]
 
@@ -84,9 +85,14 @@ class BridgeNode:
             self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
                                                              run=self.gate.stamp, service="bridge", state="waiting"))
 
+    @property
+    def active(self) -> set[str]:
+        """The services active in the run this bridge serves (none before it takes a mission)."""
+        return {s for s, run in self._active_in.items() if run == self.gate.run}
+
     def _on_state(self, key: str, state: NodeState) -> None:
         if state.state == "active":
-            self.active.add(state.service)
+            self._active_in[state.service] = state.run      # heard before a mission too: checked against its run
             self._start_if_ready()
 
     def tick(self) -> None:

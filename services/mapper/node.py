@@ -58,7 +58,8 @@ class MapperNode:
         self._last_patch: MapPatch | None = None
         self.gate = RunGate(bus, "mapper")
         self.lifecycle = Lifecycle(bus, keys, "mapper", gate=self.gate)
-        self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, self.gate.wrap(self._on_scan)),
+        self._subs = [bus.subscribe(keys.mission, self._on_mission),
+                      bus.subscribe(keys.scan, self.gate.wrap(self._on_scan)),
                       bus.declare_queryable(keys.map_snapshot, self.snapshot)]
 
     @property
@@ -110,12 +111,13 @@ class MapperNode:
         self.bus.publish(self.keys.map_patch, self._last_patch)
 
     def _patch(self, grid: np.ndarray, win, seq: int) -> MapPatch:
-        return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=seq, version=self.version, row0=win.row0,
-                        col0=win.col0, cells=grid[win.slices].copy(), rows=self.spec.rows, cols=self.spec.cols,
-                        resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)
+        return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=seq, version=self.version,
+                        row0=win.row0, col0=win.col0, cells=grid[win.slices].copy(), rows=self.spec.rows,
+                        cols=self.spec.cols, resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)
 
     def snapshot(self) -> MapSnapshot | None:
         if self.grid is None:
             return None
-        return MapSnapshot(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, version=self.version, cells=self.grid.copy(),
+        return MapSnapshot(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, version=self.version,
+                           cells=self.grid.copy(),
                            resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)

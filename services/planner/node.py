@@ -10,12 +10,29 @@ import numpy as np
 from protocol.bus import Bus
 from protocol.keys import MissionKeys
 from protocol.limits import MAX_STRING_CHARS
-from protocol.messages import (MapPatch, MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutGraph, ScoutScan,
-                               WorkerComponents)
+from protocol.messages import (
+    MapPatch,
+    MissionSpec,
+    MissionStatus,
+    NodeState,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+)
 from recon.errors import ReconError
 from recon.planner import REASONS, Components, DecisionKind, ScoutPlanner
-from services.common import (Lifecycle, MapMirror, RunGate, map_grid, now_ns, planner_config, robot_models,
-                             scenario_of, sensor_model)
+from services.common import (
+    Lifecycle,
+    MapMirror,
+    RunGate,
+    map_grid,
+    now_ns,
+    planner_config,
+    robot_models,
+    scenario_of,
+    sensor_model,
+)
 from services.policy import make_policy
 from sim.errors import SimError
 

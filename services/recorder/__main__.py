@@ -28,13 +28,12 @@ from protocol.errors import KeyExprError
 from protocol.keys import MissionKeys
 from protocol.session import ConfigError, config_from_args, connection_of, unreachable, zenoh_error_line
 from protocol.zenoh_bus import ZenohBus
-from services.recorder.args import (add_info_arguments, add_record_arguments, add_recover_arguments,
-                                   add_replay_arguments)
+from services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
+from services.recorder.args import add_info_arguments, add_record_arguments, add_recover_arguments, add_replay_arguments
 from services.recorder.info import format_info, info
 from services.recorder.record import Recorder, RecorderError, recording_files
 from services.recorder.recover import recover
 from services.recorder.replay import replay
-from services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
 
 logger = logging.getLogger("services.recorder")
 

@@ -12,8 +12,13 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Schema
 from mcap.records import Message as McapMessage
 
-from services.recorder.record import (READ_ERRORS, RecordStream, UNKNOWN_TYPE, CorruptRecordingError,
-                                      RecordingNotFoundError)
+from services.recorder.record import (
+    READ_ERRORS,
+    UNKNOWN_TYPE,
+    CorruptRecordingError,
+    RecordingNotFoundError,
+    RecordStream,
+)
 
 __all__ = ["format_info", "info"]
 

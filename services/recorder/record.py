@@ -31,15 +31,15 @@ from typing import IO, Any, Sequence
 
 import zenoh
 import zstandard
+from mcap.exceptions import McapError
 from mcap.records import Channel
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
-from mcap.exceptions import McapError
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from protocol.bus import Bus, Subscription
-from protocol.codec import MCAP_ENCODING, decode, encode, type_tag
+from protocol.codec import MCAP_ENCODING, decode_tagged, encode
 from protocol.errors import DecodeError
 from protocol.keys import check_key
 from protocol.messages import Message
@@ -334,7 +334,8 @@ class Recorder:
             last = split_path(self.path, index)
         aside = last.with_name(last.name + ".interrupted")
         if last.exists() and not aside.exists():
-            os.replace(last, aside)                 # (already aside: a resume was itself cut short; ``last`` is partial)
+            # (already aside: a resume was itself cut short; ``last`` is partial)
+            os.replace(last, aside)
         for earlier in self.summary.files:              # sequences go on from the split files kept
             with open(earlier, "rb") as stream:
                 channels: dict[int, tuple[str, str]] = {}
@@ -377,8 +378,8 @@ class Recorder:
         if self._closed or self._file is None:
             return
         try:
-            msg = decode(data)
-            tag, publish_time_ns = type_tag(msg), msg.stamp_ns
+            msg, tag = decode_tagged(data)             # a version 1 payload keeps its tag (a recording played back)
+            publish_time_ns = msg.stamp_ns
         except DecodeError:
             tag, publish_time_ns = UNKNOWN_TYPE, log_time_ns
             self.summary.undecodable += 1

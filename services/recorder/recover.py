@@ -9,8 +9,13 @@ from pathlib import Path
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from services.recorder.record import (LIBRARY, RecordStream, CorruptRecordingError,
-                                      RecordingExistsError, RecordingNotFoundError)
+from services.recorder.record import (
+    LIBRARY,
+    CorruptRecordingError,
+    RecordingExistsError,
+    RecordingNotFoundError,
+    RecordStream,
+)
 
 __all__ = ["RecoverCounts", "recover"]
 

@@ -2,8 +2,8 @@
 
 import sys
 
-from services.validator.node import ValidatorNode
 from services.shell import run_node
+from services.validator.node import ValidatorNode
 
 if __name__ == "__main__":
     sys.exit(run_node(ValidatorNode, "validator"))

@@ -1,8 +1,7 @@
 """The shipped robot / base station manifests and Zenoh configs: edges, endpoints, and what the launcher runs."""
 
-from pathlib import Path
-
 import json
+from pathlib import Path
 
 import pytest
 import zenoh

@@ -3,9 +3,13 @@
 import io
 import time
 
+import pytest
+
 from deploy.launcher import Launcher, wait_for_port
 from deploy.manifest import parse_manifest
 from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # launched processes
 
 
 free_endpoint = free_tcp_endpoint

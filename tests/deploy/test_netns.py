@@ -28,7 +28,8 @@ ROUTER_PORT = 7447                      # base.yaml's default listen port; free 
 STOP_TIMEOUT_S = 10.0                   # the launcher's grace: 5 s for the services, 5 s for the router
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
-pytestmark = pytest.mark.skipif(skip_reason() is not None, reason=skip_reason() or "")
+pytestmark = [pytest.mark.skipif(skip_reason() is not None, reason=skip_reason() or ""),
+              pytest.mark.slow]                  # network namespaces, Zenoh routers and whole missions
 
 
 @pytest.fixture

@@ -20,12 +20,14 @@ from deploy.launcher import Launcher
 from deploy.manifest import load_manifest, load_peers
 from deploy.security import access_control, make_certificates
 from protocol.keys import MissionKeys
-from protocol.messages import MissionStatus, ScoutGoal, ScoutScan
+from protocol.messages import MissionStatus, ScoutGoal
 from protocol.session import ConfigError, free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
 from services.cli_services import run_zenoh_mission
 from services.mission import run_mission
 from sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow                  # TLS Zenoh routers and whole missions
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 SCENARIO = Path(__file__).resolve().parents[2] / "sim" / "scenarios" / "single_passage.yaml"

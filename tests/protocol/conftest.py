@@ -5,8 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from protocol.messages import (MapPatch, MapSnapshot, Message, MissionSpec, MissionStatus,
-                               RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
+from protocol.messages import (
+    MapPatch,
+    MapSnapshot,
+    Message,
+    MissionSpec,
+    MissionStatus,
+    RouteStatus,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+)
 
 STAMP_NS = 1_700_000_000_123_456_789
 

@@ -14,8 +14,19 @@ from hypothesis.extra import numpy as hnp
 
 from protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
 from protocol.errors import DecodeError
-from protocol.messages import (MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
-                               NodeState, RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
+from protocol.messages import (
+    MESSAGE_TYPES,
+    MapPatch,
+    MapSnapshot,
+    MissionSpec,
+    MissionStatus,
+    NodeState,
+    RouteStatus,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+)
 
 # ---------------------------------------------------------------- hypothesis strategies
 
@@ -334,7 +345,8 @@ def test_a_dict_field_nested_within_the_limit_decodes():
 
 
 def test_long_strings_are_refused_before_and_after_msgpack():
-    huge = msgpack.packb({"_type": "sw.NodeState/2", "mission": "m", "stamp_ns": 1, "run": "", "service": "x" * 50_000_000,
+    huge = msgpack.packb({"_type": "sw.NodeState/2", "mission": "m", "stamp_ns": 1, "run": "",
+                          "service": "x" * 50_000_000,
                           "state": "active"})
     with pytest.raises(DecodeError, match="exceeds max_str_len"):
         decode(huge)

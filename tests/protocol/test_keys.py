@@ -7,10 +7,28 @@ import re
 import pytest
 
 from protocol.errors import KeyExprError, UnknownKeyError
-from protocol.keys import (DEFAULT_MISSION, KEY_TYPES, MissionKeys, check_key,
-                           expect_message_type, key_matches, message_type_for, split_key)
-from protocol.messages import (MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
-                               RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents)
+from protocol.keys import (
+    DEFAULT_MISSION,
+    KEY_TYPES,
+    MissionKeys,
+    check_key,
+    expect_message_type,
+    key_matches,
+    message_type_for,
+    split_key,
+)
+from protocol.messages import (
+    MESSAGE_TYPES,
+    MapPatch,
+    MapSnapshot,
+    MissionSpec,
+    MissionStatus,
+    RouteStatus,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+)
 
 
 def test_mission_key_layout():

@@ -9,9 +9,21 @@ import numpy as np
 import pytest
 
 from protocol.errors import FieldError, ProtocolError
-from protocol.messages import (LEGACY_TYPES, MESSAGE_TYPES, MapPatch, MapSnapshot, MissionSpec, MissionStatus,
-                               RouteStatus, ScoutGoal, ScoutGraph, ScoutScan, WorkerComponents,
-                               message_fields, messages_equal)
+from protocol.messages import (
+    LEGACY_TYPES,
+    MESSAGE_TYPES,
+    MapPatch,
+    MapSnapshot,
+    MissionSpec,
+    MissionStatus,
+    RouteStatus,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+    message_fields,
+    messages_equal,
+)
 
 replace = dataclasses.replace
 

@@ -15,9 +15,10 @@ from protocol.codec import ENCODING, encode
 from protocol.errors import BusClosedError, KeyExprError
 from protocol.keys import MissionKeys
 from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutGoal
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, make_config
+from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # Zenoh sessions
 
 K = MissionKeys("zt")
 STAMP_NS = 1_700_000_000_000_000_000

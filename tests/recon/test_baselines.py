@@ -8,8 +8,16 @@ import random
 import numpy as np
 import pytest
 
-from recon.baselines import (METHODS, FullExplorationPolicy, InvalidPairwiseDistances, NSGA2Policy, UnknownMethod,
-                             exploration_gains, make_policy, tour_objectives)
+from recon.baselines import (
+    METHODS,
+    FullExplorationPolicy,
+    InvalidPairwiseDistances,
+    NSGA2Policy,
+    UnknownMethod,
+    exploration_gains,
+    make_policy,
+    tour_objectives,
+)
 from recon.grid import FREE, OCCUPIED, UNKNOWN
 from recon.policies import Candidates, CostWeightedPolicy, GreedyPolicy
 
@@ -187,4 +195,5 @@ def test_make_policy_unknown_method_lists_valid_names():
     with pytest.raises(ValueError) as err:
         make_policy("apn", eta=5.0, seed=0)
     assert isinstance(err.value, UnknownMethod)
-    assert str(err.value) == "unknown method 'apn'; valid methods: ours, greedy, nsga2, worker-as-scout, worker-as-scout-paper, full"
+    assert str(err.value) == ("unknown method 'apn'; valid methods: ours, greedy, nsga2, worker-as-scout, "
+                              "worker-as-scout-paper, full")

@@ -111,6 +111,39 @@ def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
 
 
 @pytest.mark.parametrize("radius", [0.6, 1.5])       # coarse blocks of 1 and 4 cells
+def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(radius):
+    """The same with the worker's fit test, on a known map where free cells turn occupied (walls appearing where
+    the worker fitted): the kept instance has tested and closed cells off earlier bands, the fresh one only along
+    its own, and both give the same corridor and length."""
+    from recon.footprint import FootprintMasks, Rectangle
+    masks = FootprintMasks(Rectangle(2 * radius + 1.0, 2 * radius), SPEC.resolution_m, heading_bins=36)
+    rng = np.random.default_rng(11)
+    misfits = 0
+    for trial in range(4):
+        grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+        regions = PossibleRegions(SPEC, radius)
+        kept = DetourBands(SPEC, radius, masks=masks)
+        a, b = rng.uniform(1, 19, size=(2, 2)), rng.uniform(1, 19, size=(2, 2))
+        for step in range(10):
+            r0, c0 = rng.integers(0, 100, size=2)
+            horizontal = rng.random() < 0.5
+            length = int(rng.integers(20, 90))
+            rr = np.full(length, r0) if horizontal else np.clip(r0 + np.arange(length), 0, 99)
+            cc = np.clip(c0 + np.arange(length), 0, 99) if horizontal else np.full(length, c0)
+            cells = np.unique(SPEC.flat(rr, cc))
+            was_free = cells[grid.reshape(-1)[cells] == FREE]
+            grid.reshape(-1)[cells] = OCCUPIED
+            regions.close(cells)
+            kept.occupied_from_free(was_free)
+            got = kept.band(regions, a, b, radius, grid)
+            fresh = DetourBands(SPEC, radius, masks=masks).band(regions, a, b, radius, grid)
+            assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
+            assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
+        misfits += int(kept._fit.misfit.sum())
+    assert misfits > 0                                                 # the fit test closed cells
+
+
+@pytest.mark.parametrize("radius", [0.6, 1.5])       # coarse blocks of 1 and 4 cells
 def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
     """Cells closing one batch at a time (the incremental weights over the changed window, the kept band, the
     search limits and their doubling, the band reused as components grow or found again within itself) give the
@@ -125,7 +158,7 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
         regions = PossibleRegions(SPEC, radius)
         kept = DetourBands(SPEC, radius)
         real_reuse = kept._reuse
-        kept._reuse = lambda *args: reused.append(real_reuse(*args)) or reused[-1]
+        kept._reuse = lambda *args, real=real_reuse: reused.append(real(*args)) or reused[-1]
         a, b = rng.uniform(1, 19, size=(3, 2)), rng.uniform(1, 19, size=(2, 2))
         for step in range(8):
             if grow.random() < 0.3:                                    # a component grows (one end at a time)

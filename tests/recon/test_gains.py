@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.sparse import csr_matrix
 import pytest
+from scipy.sparse import csr_matrix
 
 from recon.gains import frontier_facing_weights, tiered_gain, viewpoint_gains
 from recon.grid import FREE, UNKNOWN, GridSpec, frontier_mask

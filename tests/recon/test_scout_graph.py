@@ -12,9 +12,16 @@ from scipy.spatial import cKDTree
 from recon.footprint import Disk, FootprintMasks
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
 from recon.scout_graph import ScoutGraph, SensorModel
+from recon.traversability import (
+    T_FREE,
+    T_OBSTRUCTED,
+    T_UNKNOWN,
+    ClearanceField,
+    classify_rotations,
+    classify_segments,
+    clearance_cap_m,
+)
 from recon.visibility import visible_cells
-from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_rotations,
-                                  classify_segments, clearance_cap_m)
 
 SPEC = GridSpec(30, 30, 0.2)                              # 6 x 6 m
 MASKS = FootprintMasks(Disk(0.3), 0.2)
@@ -34,9 +41,9 @@ def _half_open() -> np.ndarray:
     return grid
 
 
-def _update(sg: ScoutGraph, grid: np.ndarray, window=Window(0, 0, 30, 30)) -> list[int]:
+def _update(sg: ScoutGraph, grid: np.ndarray, window: Window | None = None) -> list[int]:
     field = ClearanceField(grid, SPEC, clearance_cap_m(MASKS))
-    return sg.update(grid, field, window, frontier_mask(grid))
+    return sg.update(grid, field, Window(0, 0, 30, 30) if window is None else window, frontier_mask(grid))
 
 
 def _edge_set(sg: ScoutGraph) -> set[tuple[int, int]]:

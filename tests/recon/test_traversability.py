@@ -11,9 +11,18 @@ from hypothesis import strategies as st
 
 from recon.footprint import Disk, FootprintMasks, Rectangle
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
-from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_poses,
-                                  classify_rotations, classify_segments, clearance_cap_m, path_sweep_state,
-                                  segment_samples)
+from recon.traversability import (
+    T_FREE,
+    T_OBSTRUCTED,
+    T_UNKNOWN,
+    ClearanceField,
+    classify_poses,
+    classify_rotations,
+    classify_segments,
+    clearance_cap_m,
+    path_sweep_state,
+    segment_samples,
+)
 
 RES = 0.2
 _MASKS: dict = {}

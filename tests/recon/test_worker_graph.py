@@ -7,8 +7,17 @@ import pytest
 
 from recon.footprint import Disk, FootprintMasks, Rectangle
 from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.traversability import (T_FREE, T_OBSTRUCTED, T_UNKNOWN, ClearanceField, classify_poses,
-                                  classify_rotations, classify_segments, clearance_cap_m, path_sweep_state)
+from recon.traversability import (
+    T_FREE,
+    T_OBSTRUCTED,
+    T_UNKNOWN,
+    ClearanceField,
+    classify_poses,
+    classify_rotations,
+    classify_segments,
+    clearance_cap_m,
+    path_sweep_state,
+)
 from recon.worker_graph import _KEY, WorkerGraphBuilder, goal_vertex
 
 RES = 0.2

@@ -21,7 +21,8 @@ def worker_points_along(route: np.ndarray, length_m: float, width_m: float, step
     turning in place at every interior vertex. Written independently of recon's footprint masks."""
     u = np.arange(-length_m / 2, length_m / 2 + 1e-9, step_m)
     v = np.arange(-width_m / 2, width_m / 2 + 1e-9, step_m)
-    u = np.union1d(u, [length_m / 2]); v = np.union1d(v, [width_m / 2])
+    u = np.union1d(u, [length_m / 2])
+    v = np.union1d(v, [width_m / 2])
     uu, vv = np.meshgrid(u, v)
     body = np.column_stack([uu.ravel(), vv.ravel()])
     out = []

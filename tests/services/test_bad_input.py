@@ -16,13 +16,14 @@ from deploy.manifest import load_manifest
 from protocol.codec import encode
 from protocol.keys import MissionKeys
 from protocol.messages import MapPatch
-from protocol.session import make_config
+from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
 from services.cli import main
 from services.cli_services import run_zenoh_mission
 from services.mission import run_mission
 from sim.scenario import load_scenario
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # Zenoh missions flooded with bad payloads
 
 MISSION = "badinput"
 KEYS = MissionKeys(MISSION)
@@ -51,7 +52,8 @@ FIRST_KIND = {key: KINDS[i % len(KINDS)] for i, key in enumerate(KEYS.typed())}
 #: What each mission service subscribes to: its manifest block, less map/snapshot (only ever queried).
 SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes if suffix != "map/snapshot"]
               for service, spec in load_manifest(DEPLOY_LOCAL).processes.items() if spec.subscribes}
-_STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped, (\d+) of another run$", re.M)
+_STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped, "
+                      r"(\d+) of another run$", re.M)
 
 
 free_endpoint = free_tcp_endpoint

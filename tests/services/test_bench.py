@@ -11,6 +11,8 @@ from services import bench
 from services.bench_report import PAPER, markdown_table, summarize
 from services.cli import main
 
+pytestmark = pytest.mark.slow                  # benchmark missions
+
 CONTRACT_FIELDS = {"scenario", "method", "seed", "status", "scout_distance_m", "phase1_distance_m", "iterations",
                    "coverage", "route", "route_length_m", "goal_indices_on_route", "unresolved", "scout_path",
                    "timing_ms"}
@@ -141,7 +143,8 @@ def test_summary_pools_phase1_over_starts_and_reports_reductions():
 def test_the_table_shows_the_papers_numbers_on_pooled_rows_only():
     table = markdown_table(summarize([_rec("greedy", 3, 100.0)]))
     pooled, per_start = table.splitlines()[2:]
-    assert pooled.startswith("| phase1 | multi_start | all | greedy | 1 | 0 | 100.0 ± 0.0 | 999.0 ± 0.0 | – | 1 / 0 | 10.0 |")
+    assert pooled.startswith("| phase1 | multi_start | all | greedy | 1 | 0 | 100.0 ± 0.0 | 999.0 ± 0.0 | – | 1 / 0 "
+                             "| 10.0 |")
     assert "| 1157.8 ± 457.9 | -58% |" in pooled
     assert per_start.startswith("| phase1 | multi_start | 3 | greedy |") and per_start.endswith("| – | – |  |")
     assert PAPER["end_to_end", "infeasible", "ours"].note.startswith("unresolved")

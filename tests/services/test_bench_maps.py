@@ -9,6 +9,8 @@ import pytest
 from services.bench_maps import SUITE_DIR, MapTask, run_map_task, summarize_maps
 from services.cli import main
 
+pytestmark = pytest.mark.slow                  # benchmark missions
+
 
 def _record(scenario, method, truth, status, distance, *, certified=True, refused=0):
     return {"scenario": scenario, "method": method, "seed": 0, "truth": truth, "status": status,

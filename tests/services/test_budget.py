@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import pytest
+
 from services.budget import PARTS, main
+
+pytestmark = pytest.mark.slow                  # budget scripts in subprocesses
 
 
 def test_budget_prints_the_scenario_row_and_the_decision_parts(capsys):

@@ -10,10 +10,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from protocol.session import ROUTER_ENV, free_tcp_endpoint
 from services.exit_codes import EXIT_SERVICES_MISSING, EXIT_UNREACHABLE
 from services.mission import run_mission
 from sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow                  # routers and services in subprocesses
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "sim" / "scenarios" / "single_passage.yaml"

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import msgpack
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -18,9 +19,8 @@ from PIL import Image
 from protocol.bus import InProcessBus
 from protocol.codec import encode
 from protocol.keys import MissionKeys
-from protocol.messages import (MapPatch, MissionSpec, MissionStatus, RouteStatus, ScoutGoal, ScoutGraph,
-                               WorkerComponents)
-from protocol.session import make_config
+from protocol.messages import MapPatch, MissionSpec, MissionStatus, RouteStatus, ScoutGoal, ScoutGraph, WorkerComponents
+from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
 from services.bridge.node import BridgeNode
 from services.cli import main
@@ -31,7 +31,8 @@ from services.recorder import Recorder
 from services.recording_plot import RecordingContentError, figure_record_from_mcap
 from services.validator.node import ValidatorNode
 from sim.scenario import load_scenario
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # whole missions recorded, CLI subprocesses
 
 REPO = Path(__file__).resolve().parents[2]
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
@@ -157,6 +158,35 @@ def test_plot_from_the_recording_alone_matches_the_mission(mission_recording, tm
     assert np.array_equal(record["scout_graph"]["poses"], collector.graph.poses)
     assert np.array_equal(record["worker_components"]["labels"], collector.components.labels)
     assert record["unresolved"].shape == (0, 2)
+
+
+def _as_version_1(data: bytes) -> bytes:
+    """A payload as the first protocol version wrote it: the same fields but ``run``, tags ``/1``."""
+    obj = msgpack.unpackb(data, raw=False)
+    obj.pop("run")
+    obj["_type"] = obj["_type"][:-2] + "/1"
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def test_a_recording_of_protocol_version_1_still_plots_and_reads(mission_recording, tmp_path, capsys):
+    """Recordings made before the run id (tags /1, no ``run``) keep their tags when copied (the recorder writes
+    each payload under its own tag) and are still drawn and summarised."""
+    path, _, collector, _ = mission_recording
+    old = tmp_path / "v1.mcap"
+    recorder = Recorder(InProcessBus(), old, keys=(K.all,))
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            recorder.write(channel.topic, _as_version_1(message.data), message.log_time)
+    recorder.close()
+    with open(old, "rb") as f:
+        tags = {channel.metadata["type"] for _, channel, _ in make_reader(f).iter_messages()}
+    assert tags and all(tag.endswith("/1") for tag in tags)
+    png = tmp_path / "v1.png"
+    assert main(["plot", str(old), "-o", str(png)]) == 0
+    record = figure_record_from_mcap(old)
+    assert np.array_equal(record["route"], collector.route.route) and record["status"] == "validated"
+    assert main(["info", str(old)]) == 0
+    assert "sw.MapPatch/1" in capsys.readouterr().out
 
 
 def test_figure_record_applies_patches_in_version_order_and_leaves_out_a_missing_truth(tmp_path):

@@ -18,6 +18,8 @@ from protocol.zenoh_bus import ZenohBus
 from services.cli_services import MissionStalled, run_zenoh_mission
 from sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow                  # Zenoh missions with processes killed
+
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
 
 

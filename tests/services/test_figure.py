@@ -6,8 +6,18 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from services.figure import (DPI, ROUTE_COLOUR, UNRESOLVED_COLOUR, FigureRecordError, _dart, _title_text,
-                             draw_mission, figure_size_in)
+from services.figure import (
+    DPI,
+    ROUTE_COLOUR,
+    UNRESOLVED_COLOUR,
+    FigureRecordError,
+    _dart,
+    _title_text,
+    draw_mission,
+    figure_size_in,
+)
+
+pytestmark = pytest.mark.slow                  # whole missions drawn
 
 RES_M = 0.5
 

@@ -6,6 +6,7 @@ import io
 import threading
 from pathlib import Path
 
+import pytest
 import yaml
 import zenoh
 
@@ -16,6 +17,8 @@ from protocol.zenoh_bus import ZenohBus
 from services.cli_services import run_zenoh_mission
 from services.mission import run_mission
 from sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow                  # eight Zenoh missions at once
 
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
 #: (scenario, seed) of each concurrent mission: four scenarios, two seeds of each

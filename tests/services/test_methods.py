@@ -11,6 +11,8 @@ from services.mission import run_mission
 from sim.generate import build
 from sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow                  # whole missions of every method
+
 
 @pytest.fixture(scope="module")
 def single_passage(scenario_path):

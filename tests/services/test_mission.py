@@ -12,6 +12,8 @@ from services.mission import run_mission
 from sim.generate import build
 from sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow                  # whole missions and CLI runs
+
 
 
 def _crosses(route: np.ndarray, rect, margin_m: float = 0.0) -> bool:

@@ -19,13 +19,13 @@ from protocol.bus import InProcessBus
 from protocol.codec import encode
 from protocol.keys import MissionKeys
 from protocol.messages import MissionStatus, ScoutGoal
-from protocol.session import make_config
+from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
-from services.recorder import (RecordingExistsError, RecordingNotFoundError, format_info, info,
-                               recover, replay)
+from services.recorder import RecordingExistsError, RecordingNotFoundError, format_info, info, recover, replay
 from services.recorder.__main__ import main
 from services.recorder.record import READ_ERRORS, Recorder, recording_files, split_path
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # recorders over Zenoh and in subprocesses
 
 K = MissionKeys("rt")
 STAMP_NS = 1_700_000_000_000_000_000

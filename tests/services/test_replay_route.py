@@ -19,19 +19,21 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from deploy.launcher import wait_for_port
 from protocol.codec import decode
 from protocol.keys import MissionKeys
 from protocol.messages import MissionSpec, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
-from protocol.session import make_config
+from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
 from services.cli_services import MISSION_SERVICES, run_zenoh_mission, wait_for_services
 from services.mission import MissionCollector
 from services.recorder import Recorder, iter_recorded, replay
 from services.recording_plot import figure_record_from_mcap
 from sim.scenario import load_scenario
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # recordings replayed over Zenoh
 
 K = MissionKeys("replay")
 REPO = Path(__file__).resolve().parents[2]

@@ -10,6 +10,7 @@ import signal
 import threading
 from pathlib import Path
 
+import pytest
 import zenoh
 from mcap.reader import make_reader
 
@@ -20,6 +21,8 @@ from protocol.zenoh_bus import ZenohBus
 from services.cli_services import MISSION_SERVICES, run_zenoh_mission
 from services.mission import run_mission
 from sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow                  # processes killed and respawned during Zenoh missions
 
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
 #: iteration -> process killed when the planner reports it: each process once, in Phase 1 and in Phase 2

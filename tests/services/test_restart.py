@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from protocol.bus import InProcessBus
 from protocol.keys import MissionKeys
 from services.bridge.node import BridgeNode
@@ -11,6 +13,8 @@ from services.planner.node import PlannerNode
 from services.shell import catch_up
 from services.validator.node import ValidatorNode
 from sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow                  # services restarted over Zenoh
 
 KEYS = MissionKeys("restart")
 

@@ -17,6 +17,8 @@ from services.validator.node import ValidatorNode
 from sim.scenario import load_scenario
 from tests.services.conftest import SCENARIOS
 
+pytestmark = pytest.mark.slow                  # whole missions resumed from journals
+
 KEYS = MissionKeys("resume")
 NODES = {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
 FIELDS = ("status", "termination", "scout_distance_m", "iterations", "route_length_m", "route", "unresolved",

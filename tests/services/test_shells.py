@@ -7,16 +7,18 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import zenoh
 
 from protocol.bus import InProcessBus
 from protocol.keys import MissionKeys
 from protocol.messages import MissionSpec, ScoutGoal
-from protocol.session import make_config
+from protocol.session import free_tcp_endpoint, make_config
 from protocol.zenoh_bus import ZenohBus
 from services.cli_services import summarize
 from services.shell import catch_up
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # service processes over Zenoh
 
 ENV = dict(os.environ, PYTHONUNBUFFERED="1")
 
@@ -55,14 +57,26 @@ def spawn(*argv: str) -> subprocess.Popen:
                             text=True, env=ENV)
 
 
+def _open_when_listening(endpoint: str, timeout_s: float = 20.0):
+    """A client session of the router just spawned at ``endpoint``, once it listens (it may take a while under
+    load)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return zenoh.open(make_config(mode="client", connect=[endpoint]))
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
 def test_service_declares_liveliness_catches_up_and_exits_cleanly_on_sigterm():
     endpoint = free_endpoint()
     router = spawn("services.router", "--listen", endpoint)
     mapper = None
     try:
-        time.sleep(0.5)
         keys = MissionKeys("shell")
-        with zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
+        with _open_when_listening(endpoint) as session:
             bus = ZenohBus(session)
             bus.declare_queryable(keys.mission, lambda: spec(keys))   # answered while we spin below
             mapper = spawn("services.mapper", "--mission", "shell", "--mode", "client", "--connect", endpoint)

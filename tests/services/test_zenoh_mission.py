@@ -1,17 +1,19 @@
 """A mission over Zenoh processes (scoutworker launch) gives the same result JSON as the in-process bus."""
 
 import json
-import re
 import os
+import re
 import subprocess
 import sys
 import time
 
 import pytest
 
+from protocol.session import free_tcp_endpoint
 from services.mission import run_mission
 from sim.scenario import load_scenario
-from protocol.session import free_tcp_endpoint
+
+pytestmark = pytest.mark.slow                  # whole missions over Zenoh
 
 DEPLOY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "deploy")
 

@@ -111,6 +111,7 @@ def _free_segments_that_collide(seed, ratio, fp, whole_cells) -> tuple[int, int]
     return len(judged_free), bad
 
 
+@pytest.mark.slow                                  # a property over random maps at six resolution pairings
 @pytest.mark.parametrize("ratio", [0.5, 1.0, 2.0, 3.0, 1.5, 0.75])
 @pytest.mark.parametrize("fp", [DISK, RECT], ids=["disk", "rectangle"])
 def test_planner_free_segments_are_free_in_the_world(ratio, fp):

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.collision import CellGrid
-from sim.oracle import (DIRECTIONS, certify_route, disk_regions, drive_lattice, pooled_obstacles,
-                        route_verdict)
+from sim.oracle import DIRECTIONS, certify_route, disk_regions, drive_lattice, pooled_obstacles, route_verdict
 from sim.scenario import FootprintSpec
 
 WORKER = FootprintSpec("rectangle", length_m=3.0, width_m=2.0)

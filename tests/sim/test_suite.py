@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from sim.collision import CellGrid
 from sim.oracle import certify_route
 from sim.scenario import load_scenario
 from sim.suite import OUT_DIR, build
 
 
+@pytest.mark.slow                                  # samples every map of the suite again
 def test_committed_suite_equals_a_fresh_sampling():
     cases, _ = build()
     committed = json.loads((OUT_DIR / "suite.json").read_text())["cases"]
