@@ -121,9 +121,25 @@ class Manifest:
         return {p.host for p in self.processes.values()}
 
 
+#: The manifests that ship with the package (``scoutworker launch local`` from any folder).
+SHIPPED_MANIFESTS = Path(__file__).resolve().parent
+
+
+def shipped_manifests() -> dict[str, Path]:
+    """Name -> file of every shipped launch manifest."""
+    return {p.stem: p for p in sorted(SHIPPED_MANIFESTS.glob("*.yaml"))}
+
+
 def load_manifest(path: str | Path) -> Manifest:
-    """Read and validate a manifest file; every problem is one :class:`ManifestError` line."""
+    """Read and validate a manifest file, or a shipped manifest by name (``local``, ``robot``, ``base``,
+    ``secure-local``, ...); every problem is one :class:`ManifestError` line."""
     path = Path(path)
+    if not path.exists() and path.suffix not in (".yaml", ".yml") and len(path.parts) == 1:
+        shipped = shipped_manifests()
+        if path.name not in shipped:
+            raise ManifestError(f"cannot read manifest {path}: no such file, and no shipped manifest of that name "
+                                f"(shipped: {', '.join(shipped)})")
+        path = shipped[path.name]
     try:
         text = path.read_text()
     except OSError as exc:

@@ -429,13 +429,38 @@ def scenario_from_dict(d: dict, base_dir: Path, path_label: str) -> Scenario:
     return _build(d, base_dir, str(path_label), base_dir / path_label)
 
 
+#: The scenarios that ship with the package (``scoutworker mission indoor`` from any folder).
+SHIPPED_SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Name -> file of every shipped scenario: the paper's and the real-map suite's (``maps/``)."""
+    found = {p.stem: p for p in sorted((SHIPPED_SCENARIOS / "maps").glob("*.yaml"))}
+    found.update({p.stem: p for p in sorted(SHIPPED_SCENARIOS.glob("*.yaml")) if not p.stem.endswith("_map")})
+    return found
+
+
+def scenario_path(name_or_path) -> Path:
+    """A scenario file: the path given when it exists or names a file, else the shipped scenario of that name.
+    Raises ``ScenarioError`` for a bare name that is neither."""
+    path = Path(name_or_path)
+    if path.exists() or path.suffix in (".yaml", ".yml") or len(path.parts) > 1:
+        return path
+    shipped = shipped_scenarios()
+    if str(name_or_path) in shipped:
+        return shipped[str(name_or_path)]
+    raise ScenarioError(str(name_or_path), "<file>", "no such file, and no shipped scenario of that name (shipped: "
+                                                     f"{', '.join(shipped)})")
+
+
 def load_scenario(path) -> Scenario:
-    """Load and validate a scenario YAML file; paths inside it are relative to the file.
+    """Load and validate a scenario YAML file, or a shipped scenario by name (:func:`scenario_path`); paths inside
+    it are relative to the file.
 
     Errors name the file as given, e.g. ``single_passage.yaml: scout.footprint.radius: must be
     positive, got -0.3``. Raises ``ScenarioError``.
     """
-    path = Path(path)
+    path = scenario_path(path)
     label = str(path)
     try:
         size = path.stat().st_size

@@ -108,3 +108,14 @@ def test_missing_manifest_file(tmp_path):
     with pytest.raises(ManifestError) as err:
         load_manifest(tmp_path / "nope.yaml")
     assert str(err.value) == f"cannot read manifest {tmp_path / 'nope.yaml'}: No such file or directory"
+
+
+def test_shipped_manifests_load_by_name_from_any_folder(tmp_path, monkeypatch):
+    from deploy.manifest import shipped_manifests
+    monkeypatch.chdir(tmp_path)
+    assert {"local", "robot", "base", "secure-local"} <= set(shipped_manifests())
+    local = load_manifest("local")
+    assert set(local.processes) >= {"router", "bridge", "mapper", "planner", "validator"}
+    with pytest.raises(ManifestError, match=r"cannot read manifest nosuch: no such file, and no shipped manifest "
+                                            r"of that name \(shipped: .*local"):
+        load_manifest("nosuch")

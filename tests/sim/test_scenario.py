@@ -7,6 +7,7 @@ import dataclasses
 import json
 import math
 import pickle
+from pathlib import Path
 
 import msgpack
 import numpy as np
@@ -339,3 +340,20 @@ def test_planner_variant_is_default_or_paper(tmp_path):
     base["planner"]["variant"] = "literal"
     with pytest.raises(ScenarioError, match="planner.variant: must be one of default, paper, got 'literal'"):
         scenario_from_dict(base, tmp_path, "s")
+
+
+def test_shipped_scenarios_load_by_name_from_any_folder(tmp_path, monkeypatch):
+    from sim.scenario import scenario_path, shipped_scenarios
+    monkeypatch.chdir(tmp_path)
+    names = shipped_scenarios()
+    assert {"single_passage", "indoor", "urban_large", "maze_1", "aces_0"} <= set(names)
+    assert not any(name.endswith("_map") for name in names)              # map files are not scenarios
+    assert load_scenario("indoor").name == "indoor" and load_scenario("maze_1").name == "maze_1"
+    assert scenario_path("indoor") == names["indoor"]
+    (tmp_path / "indoor").write_text("name: mine\n")                     # a file of that name wins
+    assert scenario_path("indoor") == Path("indoor")
+    with pytest.raises(ScenarioError, match=r"nosuch: <file>: no such file, and no shipped scenario of that name "
+                                            r"\(shipped: .*single_passage"):
+        load_scenario("nosuch")
+    with pytest.raises(ScenarioError, match="no such file$"):
+        load_scenario("nosuch.yaml")                                      # a file name is a file name
