@@ -38,10 +38,10 @@ _INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
 _SCALAR_KINDS = {int: "int", float: "float", str: "str", bool: "bool"}
 
 
-@functools.cache
-def message_fields(cls: type) -> tuple[FieldSpec, ...]:
+def _message_fields(cls: type) -> tuple[FieldSpec, ...]:
     """Return the wire schema of message class ``cls``, in declaration order."""
     hints = typing.get_type_hints(cls)
+    schema: Any = cls                                   # a Message subclass: its ARRAYS and ARRAY_COLUMNS
     specs = []
     for f in dataclasses.fields(cls):
         hint = hints[f.name]
@@ -53,12 +53,16 @@ def message_fields(cls: type) -> tuple[FieldSpec, ...]:
         elif origin is tuple:
             specs.append(FieldSpec(f.name, "tuple", length=len(typing.get_args(hint))))
         elif hint is np.ndarray:
-            dtype, ndim = cls.ARRAYS[f.name]
+            dtype, ndim = schema.ARRAYS[f.name]
             specs.append(FieldSpec(f.name, "array", dtype=dtype, ndim=ndim,
-                                   columns=cls.ARRAY_COLUMNS.get(f.name)))
+                                   columns=schema.ARRAY_COLUMNS.get(f.name)))
         else:  # a programming error in this module, caught by the tests
             raise TypeError(f"{cls.__name__}.{f.name}: unsupported field type {hint!r}")
     return tuple(specs)
+
+
+#: The wire schema of a message class, computed once per class (:func:`_message_fields`).
+message_fields: typing.Callable[[type], tuple[FieldSpec, ...]] = functools.cache(_message_fields)
 
 
 def fail(msg: Message, field: str, reason: str) -> typing.NoReturn:
@@ -144,7 +148,7 @@ def _as_array(msg: Message, spec: FieldSpec, value: Any) -> np.ndarray:
     except (TypeError, ValueError) as exc:
         fail(msg, spec.name, f"not array-like: {exc}")
     if arr.size == 0 and arr.ndim != spec.ndim:
-        arr = arr.reshape((0,) * spec.ndim if spec.columns is None else (0, spec.columns))
+        arr = arr.reshape((0,) * int(spec.ndim or 0) if spec.columns is None else (0, spec.columns))
     if arr.dtype != target:
         src = arr.dtype
         if arr.size == 0:

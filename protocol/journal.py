@@ -20,7 +20,7 @@ import collections
 import logging
 import os
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, cast
 
 import msgpack
 
@@ -191,7 +191,7 @@ class JournalBus(Bus):
                     raise JournalError(f"journal {self.journal.path}: record {kind} {index} on {key} does not "
                                        "match the node's subscriptions")
                 handed += 1
-                target = node._on_mission if kind == _CALL else self._callbacks[index]
+                target = cast(Any, node)._on_mission if kind == _CALL else self._callbacks[index]
                 try:
                     target(key, msg)
                 except JournalError:

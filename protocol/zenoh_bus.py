@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 import queue
 import time
 from dataclasses import dataclass
@@ -44,15 +45,19 @@ RawCallback = Callable[[str, bytes, int], None]
 DECODE_WARNING_PERIOD_S = 5.0
 
 
+def _no_target(*args: object) -> None:
+    """The target of a liveliness token: nothing is ever delivered to one."""
+
+
 class _Handle:
     """Subscriber, raw subscriber, queryable or liveliness token of a :class:`ZenohBus`."""
 
     __slots__ = ("key_expr", "target", "raw", "active", "entity", "_bus")
 
-    def __init__(self, bus: ZenohBus, key_expr: str, target: Callable | None, *,
+    def __init__(self, bus: ZenohBus, key_expr: str, target: Callable[..., Any] | None, *,
                  raw: bool = False) -> None:
         self.key_expr = key_expr
-        self.target = target
+        self.target: Callable[..., Any] = target if target is not None else _no_target   # tokens have none
         self.raw = raw
         self.active = True
         self.entity: Any = None  # the zenoh Subscriber / Queryable / token, set once declared
@@ -107,12 +112,12 @@ class _WarningLimiter:
 
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
-        self._last: dict[str, tuple[float, int]] = {}
+        self._last: dict[object, tuple[float, int]] = {}
 
     def warn(self, key: object, fmt: str, *args: object) -> None:
         now = time.monotonic()
-        last, suppressed = self._last.get(key, (None, 0))
-        if last is not None and now - last < self.period_s:
+        last, suppressed = self._last.get(key, (-math.inf, 0))
+        if now - last < self.period_s:
             self._last[key] = (last, suppressed + 1)
             return
         self._last[key] = (now, 0)
@@ -280,7 +285,7 @@ class ZenohBus(Bus):
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
         get_id = next(self._get_ids)
         inbox = self._inbox
-        handler = zenoh.handlers.Callback(
+        handler: Any = zenoh.handlers.Callback(
             lambda reply: inbox.put(_ReplyEvent(get_id, reply)),
             lambda: inbox.put(_ReplyEvent(get_id, None)),
         )

@@ -70,15 +70,15 @@ class DetourBands:
         self.shape = (-(-spec.rows // self.b), -(-spec.cols // self.b))
         cr, cc = self.shape
         idx = np.arange(cr * cc).reshape(cr, cc)
-        src, dst, w = [], [], []
+        srcs, dsts, ws = [], [], []
         for dr, dc in _STEPS:
             a = (slice(0, cr - dr), slice(max(0, -dc), cc - max(0, dc)))
             b = (slice(dr, cr), slice(max(0, dc), cc - max(0, -dc)))
-            src.append(idx[a].reshape(-1))
-            dst.append(idx[b].reshape(-1))
-            w.append(np.full(src[-1].size, math.hypot(dr, dc)))
+            srcs.append(idx[a].reshape(-1))
+            dsts.append(idx[b].reshape(-1))
+            ws.append(np.full(srcs[-1].size, math.hypot(dr, dc)))
         # both directions stored, so the searches run directed (an undirected one transposes the graph each call)
-        src, dst, w = np.concatenate(src + dst), np.concatenate(dst + src), np.concatenate(w + w)
+        src, dst, w = np.concatenate(srcs + dsts), np.concatenate(dsts + srcs), np.concatenate(ws + ws)
         order = np.lexsort((dst, src))                             # CSR order, so weights can be set in place
         self._src, self._dst, self._w = src, dst, w
         self._src, self._dst, self._w = self._src[order], self._dst[order], self._w[order]
@@ -88,8 +88,8 @@ class DetourBands:
         key = self._src * n + self._dst                            # sorted: CSR order
         self._reverse = np.searchsorted(key, self._dst * n + self._src)   # the edge back, for closing a node
         self._centres = np.stack(np.divmod(np.arange(n), cc), axis=1).astype(float)
-        self._version: object = None
-        self._passable: np.ndarray | None = None
+        self._version: int | None = None                          # the possible cells' version weighted
+        self._passable = np.zeros(0, dtype=bool)                   # coarse cells open, once weighted
         self._distances: dict[bytes, np.ndarray] = {}
         self._last: dict | None = None                             # the last band's coarse cells, for reuse
         self._closed_since = np.zeros(0, dtype=np.int64)           # coarse cells closed since the last band
@@ -108,15 +108,15 @@ class DetourBands:
         if self._fit is not None:
             part = part & ~self._fit.misfit[R0 * b:R1 * b, C0 * b:C1 * b]
         padded[:part.shape[0], :part.shape[1]] = part
-        return padded.reshape(R1 - R0, b, C1 - C0, b).any(axis=(1, 3)), (R0, C0)
+        return np.asarray(padded.reshape(R1 - R0, b, C1 - C0, b).any(axis=(1, 3))), (R0, C0)
 
     def _refresh(self, regions: PossibleRegions) -> None:
         """Bring the weights up to the possible cells. They only ever close, so only the blocks over the window
         that changed are looked at, a coarse cell that closed has its edges set to inf both ways, and nothing
         else changes."""
-        if regions.version == self._version and self._passable is not None:
+        if regions.version == self._version:
             return
-        if self._passable is None:
+        if self._version is None:
             ok = self._coarse(regions.possible)[0].reshape(-1)
             self._graph.data[:] = np.where(ok[self._src] & ok[self._dst], self._w, np.inf)
             self._last = None
@@ -223,7 +223,8 @@ class DetourBands:
     def _close_misfits(self, coarse: np.ndarray, possible: np.ndarray, grid: np.ndarray) -> bool:
         """Test the possible cells of the band's blocks for the worker's fit (see the module text) and close the
         blocks left without a cell it fits in; True when one closed (the band must be searched again)."""
-        b = self.b
+        b, fit = self.b, self._fit
+        assert fit is not None                              # called with the fit test only
         rs, cs = np.nonzero(coarse)
         di, dj = np.divmod(np.arange(b * b), b)
         fine_r = (rs[:, None] * b + di[None, :]).reshape(-1)
@@ -231,8 +232,8 @@ class DetourBands:
         inside = (fine_r < self.spec.rows) & (fine_c < self.spec.cols)
         fine_r, fine_c = fine_r[inside], fine_c[inside]
         keep = possible[fine_r, fine_c]
-        self._fit.test(grid, fine_r[keep] * self.spec.cols + fine_c[keep])
-        ok = (keep & ~self._fit.misfit[fine_r, fine_c]).reshape(-1)
+        fit.test(grid, fine_r[keep] * self.spec.cols + fine_c[keep])
+        ok = (keep & ~fit.misfit[fine_r, fine_c]).reshape(-1)
         block = np.repeat(rs * self.shape[1] + cs, b * b)[inside]
         alive = np.zeros(self._passable.size, dtype=bool)
         alive[block[ok]] = True
@@ -311,13 +312,9 @@ class _FitTest:
         h, n = masks.heading_bins, masks.subcells
         cores = []
         for k in range(h):
-            common = None
-            for sy in range(n):
-                for sx in range(n):
-                    m = masks.offsets[k, sy, sx, :masks.lengths[k, sy, sx]]
-                    cells = set(map(tuple, m.tolist()))
-                    common = cells if common is None else common & cells
-            cores.append(sorted(common))
+            bins = [set(map(tuple, masks.offsets[k, sy, sx, :masks.lengths[k, sy, sx]].tolist()))
+                    for sy in range(n) for sx in range(n)]
+            cores.append(sorted(set.intersection(*bins)))
         width = max(len(c) for c in cores)
         self._cores = np.array([c + [c[0]] * (width - len(c)) for c in cores], dtype=np.int64)   # (H, M, 2)
         self._around = np.array(sorted(set().union(*map(set, cores))), dtype=np.int64)   # every cell tested

@@ -115,11 +115,12 @@ class FootprintMasks:
     @cached_property
     def rotation(self) -> "FootprintMasks":
         """Masks of turning in place: the union of the footprint over every heading is its circumscribed disk."""
-        if not self.footprint.heading_dependent:
+        fp = self.footprint
+        if not isinstance(fp, Rectangle):                # a disk covers the same cells at every heading
             return self
         # the disk must hold the heading masks, which are grown by the heading sweep: use the grown rectangle
         grow = self.heading_inflation_m
-        radius = math.hypot(0.5 * self.footprint.length_m + grow, 0.5 * self.footprint.width_m + grow)
+        radius = math.hypot(0.5 * fp.length_m + grow, 0.5 * fp.width_m + grow)
         return FootprintMasks(Disk(radius), self.resolution_m, subcells=self.subcells, margin_m=self.margin_m)
 
     @cached_property
@@ -150,8 +151,7 @@ class FootprintMasks:
         grow = self.margin_m + self.heading_inflation_m
         reach = int(math.ceil((self.footprint.circumscribed_radius_m + grow) / res)) + 1
         d = np.arange(-reach, reach + 1)
-        dr, dc = np.meshgrid(d, d, indexing="ij")
-        dr, dc = dr.ravel(), dc.ravel()
+        dr, dc = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
         masks = []
         for h in range(self.heading_bins):
             yaw = 2 * math.pi * h / self.heading_bins

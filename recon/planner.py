@@ -133,7 +133,7 @@ class Decision:
 @dataclass
 class _Phase2State:
     failed_attempts: int = 0
-    last_progress: tuple[int, int] | None = None     # the paper's attempt rule: the fewest goal groups so far
+    last_progress: tuple[int] | None = None          # the paper's attempt rule: the fewest goal groups so far
     best: dict | None = None                          # ours: the best of each progress measure, per pair
 
 
@@ -290,9 +290,11 @@ class ScoutPlanner:
     def _proven_infeasible(self) -> bool:
         """Whether observed obstacles already separate consecutive goals for the worker (recon.infeasibility);
         checked again only when new occupied cells changed the regions (the only change that can close one)."""
-        if self._regions.version != self._proof_checked:
-            self._proof_checked = self._regions.version
-            labels = self._regions.labels()
+        regions = self._regions
+        assert regions is not None                         # kept whenever the proof is on
+        if regions.version != self._proof_checked:
+            self._proof_checked = regions.version
+            labels = regions.labels()
             pairs = separated_goals(labels, self.spec, np.asarray(self.goals_xy, dtype=float))
             if pairs:
                 self.proof_labels, self.proven_pairs = labels, pairs
@@ -458,8 +460,9 @@ class ScoutPlanner:
         lab = components.goal_labels
         groups = self._goal_groups(components)
         a, b = (groups[int(lab[i])][0] if lab[i] >= 0 else self.goals_xy[i:i + 1] for i in pair)
-        regions = self._regions
-        band, length = self._detours.band(regions, a, b, self._detour_width_m, self.grid)
+        regions, detours = self._regions, self._detours
+        assert regions is not None and detours is not None   # both kept with detour_bands
+        band, length = detours.band(regions, a, b, self._detour_width_m, self.grid)
         corridor = observable_unknown(self.grid, band[self.grid.reshape(-1)[band] == UNKNOWN])
         progress = (round(length, 6), int(corridor.size)) if np.isfinite(length) else None
         missing = [gi for gi in pair if lab[gi] < 0]

@@ -3,6 +3,8 @@ sparse matrix, kept up to date as the map changes."""
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.spatial import cKDTree
@@ -144,7 +146,7 @@ class VisSets:
         """Shrink the fans of nodes ``ids`` for the newly occupied cells each sees (pairs of node id and cell)."""
         rank = np.full(len(self.cells), -1, dtype=np.int64)
         rank[ids] = np.arange(ids.size)
-        seen = np.stack([self._seen[int(i)] for i in ids])
+        seen = np.stack(cast(list[np.ndarray], [self._seen[int(i)] for i in ids]))   # ids have been cast
         new_seen, lost_node, lost_cell = occlude(self.spec, poses[ids], seen, rank[pair_node], pair_cell,
                                                  range_m=self.sensor.range_m, fov_rad=self.sensor.fov_rad,
                                                  beams=self.sensor.beams)

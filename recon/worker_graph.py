@@ -310,7 +310,7 @@ class WorkerGraphBuilder:
         sets = list(wg.components.to_sets())
         if len(sets) < 2:
             return None
-        goal_roots = {wg.components[goal_vertex(i)] for i in np.flatnonzero(wg.goal_ok)}
+        goal_roots = {wg.components[goal_vertex(int(i))] for i in np.flatnonzero(wg.goal_ok)}
         best = None
         trees = [(s, np.array(sorted(s)), cKDTree(np.array([wg.positions[v] for v in sorted(s)]))) for s in sets]
         for i, (si, vi, ti) in enumerate(trees):
@@ -390,8 +390,8 @@ class WorkerGraphBuilder:
                 src.append(k * n + cells[ok])
                 dst.append(k2 * n + cells[ok])
                 wts.append(np.full(int(ok.sum()), 1e-6))
-        src, dst, wt = np.concatenate(src), np.concatenate(dst), np.concatenate(wts)
-        graph = coo_matrix((wt, (src, dst)), shape=(8 * n, 8 * n)).tocsr()
+        graph = coo_matrix((np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))),
+                           shape=(8 * n, 8 * n)).tocsr()
         s = (r0 - win.row0) * w + (c0 - win.col0)
         t = (r1 - win.row0) * w + (c1 - win.col0)
         if not (turn_ok[s] and turn_ok[t]):

@@ -1,5 +1,6 @@
-"""The house rules that tools check: the linter's (ruff, configured in pyproject.toml) and every doctest of the
-packages, run with the tests so that the README's test command checks them too."""
+"""The house rules that tools check: the linter's (ruff), the type checker's on the core and the protocol (mypy;
+both configured in pyproject.toml) and every doctest of the packages, run with the tests so that the README's test
+command checks them too."""
 
 from __future__ import annotations
 
@@ -19,6 +20,12 @@ PACKAGES = ("recon", "protocol", "sim", "services", "deploy")
 def test_ruff_finds_nothing():
     done = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", str(REPO)], capture_output=True,
                           text=True, cwd=REPO)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_mypy_finds_nothing_in_the_core_and_the_protocol():
+    done = subprocess.run([sys.executable, "-m", "mypy", "--no-incremental"], capture_output=True, text=True,
+                          cwd=REPO)
     assert done.returncode == 0, done.stdout + done.stderr
 
 
