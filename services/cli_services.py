@@ -287,8 +287,8 @@ def cmd_echo(args: argparse.Namespace) -> int:
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
-    """``scoutworker launch MANIFEST``: see :mod:`deploy.launcher`."""
-    from deploy.launcher import cmd_launch as launch
+    """``scoutworker launch MANIFEST``: see :mod:`services.cli_launch`."""
+    from services.cli_launch import cmd_launch as launch
     return launch(args)
 
 
@@ -331,12 +331,7 @@ def register(sub, commands: dict) -> None:
     add_zenoh_arguments(p, identity="recorder")                    # reads everything, writes nothing
     commands["echo"] = cmd_echo
 
-    try:
-        from deploy.launcher import add_launch_arguments
-    except ModuleNotFoundError as exc:
-        if exc.name != "deploy.launcher":
-            raise
-        return
+    from services.cli_launch import add_launch_arguments
     p = sub.add_parser("launch", help="start the processes of a launch manifest")
     add_launch_arguments(p)
     commands["launch"] = cmd_launch
