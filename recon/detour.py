@@ -154,7 +154,9 @@ class DetourBands:
 
         The last band is reused where that is exact (:meth:`_reuse`). Otherwise the search from ``sa`` runs out to
         a limit (from the straight-line distance, or the last length), doubled until it reaches ``sb``, and the
-        one from ``sb`` out to the length found: exact, and only the disk the paths can use is searched."""
+        one from ``sb`` out to the length found: exact, and only the disk the paths can use is searched. Each
+        search starts only from the sources within its limit of the other end in a straight line (a path is no
+        shorter): a large component far from the other end adds nothing to search from."""
         last = self._last
         kept = self._reuse(last, sa, sb) if last is not None else None
         self._closed_since = self._closed_since[:0]
@@ -162,12 +164,13 @@ class DetourBands:
             return kept
         best = np.inf
         if sa.size and sb.size:
-            gap, _ = cKDTree(self._centres[sb]).query(self._centres[sa])
+            gap_a, _ = cKDTree(self._centres[sb]).query(self._centres[sa])   # straight line to the other end
+            gap_b, _ = cKDTree(self._centres[sa]).query(self._centres[sb])
             longest = math.sqrt(2) * float(self._passable.sum())          # no simple path is longer
-            limit = max(1.5 * float(gap.min()), self._hint) + 2.0
+            limit = max(1.5 * float(gap_a.min()), self._hint) + 2.0
             while True:
                 limit = limit if limit < longest else np.inf
-                da = self._distance_from(sa, limit)
+                da = self._distance_from(sa[gap_a <= limit], limit)
                 best = float(da[sb].min())
                 if np.isfinite(best) or not np.isfinite(limit):
                     break
@@ -176,11 +179,14 @@ class DetourBands:
             self._last = None
             return np.zeros(self.shape, dtype=bool), best
         if limit < best + 0.5:
-            da = self._distance_from(sa, best + 0.5)
-        db = self._distance_from(sb, limit=best + 0.5)     # only cells on a path no longer than the shortest
+            limit = best + 0.5
+            da = self._distance_from(sa[gap_a <= limit], limit)
+        db = self._distance_from(sb[gap_b <= best + 0.5], limit=best + 0.5)   # cells on paths as short
         coarse = _on_shortest(da, db, best)
         self._hint = best
-        self._last = {"sa": sa, "sb": sb, "coarse": coarse, "best": best, "da": da, "db": db}
+        # the sources left out of each search, for the bound its distances give (:meth:`_reuse`)
+        self._last = {"sa": sa, "sb": sb, "coarse": coarse, "best": best, "da": da, "db": db,
+                      "unsearched_a": sa[gap_a > limit], "unsearched_b": sb[gap_b > best + 0.5]}
         return coarse.reshape(self.shape), best
 
     def _reuse(self, last: dict, sa: np.ndarray, sb: np.ndarray) -> tuple[np.ndarray, float] | None:
@@ -190,14 +196,19 @@ class DetourBands:
         the band's slack from the other end, no new path is as short; and when cells of the band closed, the
         paths left of the same length, if any, are found within the band alone, a graph of a few blocks."""
         best = last["best"]
-        for now, then, other_now, other_then, reach in ((sa, last["sa"], sb, last["sb"], last["db"]),
-                                                        (sb, last["sb"], sa, last["sa"], last["da"])):
+        for now, then, other_now, other_then, reach, unsearched in (
+                (sa, last["sa"], sb, last["sb"], last["db"], last["unsearched_b"]),
+                (sb, last["sb"], sa, last["sa"], last["da"], last["unsearched_a"])):
             if np.array_equal(now, then):
                 continue
             if reach is None or not np.array_equal(other_now, other_then) or not np.isin(then, now).all():
                 return None                                  # a source gone, both ends grew, or no bound kept
-            if (reach[np.setdiff1d(now, then)] <= best + 0.25).any():
+            new = np.setdiff1d(now, then)
+            if (reach[new] <= best + 0.25).any():
                 return None                                  # a new source may start a path as short
+            if unsearched.size and (cKDTree(self._centres[unsearched]).query(self._centres[new])[0]
+                                    <= best + 0.25).any():
+                return None                                  # ... to a source the search left out
         coarse = last["coarse"]
         if coarse[self._closed_since].any():
             cells = np.flatnonzero(coarse & self._passable)
