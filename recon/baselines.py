@@ -6,7 +6,6 @@ import logging
 import random
 
 import numpy as np
-from deap import base, creator, tools
 
 from .errors import ReconError
 from .grid import UNKNOWN
@@ -20,11 +19,20 @@ METHODS = ("ours", "greedy", "nsga2", "worker-as-scout", "worker-as-scout-paper"
 #: Probability that a pair of offspring undergoes ordered crossover (Deb et al. 2002 use 0.9).
 CROSSOVER_PROB = 0.9
 
-# DEAP registers fitness and individual classes globally in ``creator``; re-creating them warns, so guard.
-if not hasattr(creator, "ScoutTourFitness"):
-    creator.create("ScoutTourFitness", base.Fitness, weights=(1.0, -1.0))     # maximise gain, minimise metres
-if not hasattr(creator, "ScoutTour"):
-    creator.create("ScoutTour", list, fitness=creator.ScoutTourFitness)
+def _deap():
+    """DEAP's ``creator`` and ``tools`` for the NSGA-II baseline, imported when it is first used (the ``bench``
+    extra; a robot that runs the other methods does without it). DEAP registers fitness and individual classes
+    globally in ``creator``; re-creating them warns, so guard."""
+    try:
+        from deap import base, creator, tools
+    except ModuleNotFoundError as exc:
+        raise ModuleNotFoundError("the nsga2 method needs DEAP: pip install 'scoutworker[bench]'",
+                                  name="deap") from exc
+    if not hasattr(creator, "ScoutTourFitness"):
+        creator.create("ScoutTourFitness", base.Fitness, weights=(1.0, -1.0))     # maximise gain, minimise metres
+    if not hasattr(creator, "ScoutTour"):
+        creator.create("ScoutTour", list, fitness=creator.ScoutTourFitness)
+    return creator, tools
 
 
 class InvalidPairwiseDistances(ReconError):
@@ -136,6 +144,7 @@ class NSGA2Policy:
         matrix = self._pairwise(candidates)[np.ix_(np.r_[0, subset + 1], np.r_[0, subset + 1])]
         budget_m = self.budget_factor * float(matrix[0, 1:].max())
         final = self._evolve(matrix, gains, budget_m)
+        _, tools = _deap()
         first = tools.sortNondominated(final, len(final), first_front_only=True)[0]
         _, _, length = tour_objectives(matrix, gains, np.array(first), budget_m)
         unique: dict[tuple[int, ...], tuple[float, float]] = {}
@@ -158,6 +167,7 @@ class NSGA2Policy:
 
     def _evolve(self, matrix: np.ndarray, gains: np.ndarray, budget_m: float) -> list:
         """Run NSGA-II with the global ``random`` seeded for the run; returns the final population."""
+        creator, tools = _deap()
         k = gains.shape[0]
         saved = random.getstate()
         random.seed(self.seed)
@@ -212,6 +222,13 @@ class FullExplorationPolicy(CostWeightedPolicy):
     name = "full"
 
 
+def check_method(method: str) -> None:
+    """Raise ModuleNotFoundError (``name`` the module) when the method needs a package this installation left
+    out: the nsga2 baseline needs DEAP (the ``bench`` extra)."""
+    if method == "nsga2":
+        _deap()
+
+
 def make_policy(method: str, *, eta: float, seed: int) -> ViewpointPolicy:
     """The viewpoint policy of a method of :data:`METHODS`.
 
@@ -223,6 +240,7 @@ def make_policy(method: str, *, eta: float, seed: int) -> ViewpointPolicy:
     if method == "greedy":
         return GreedyPolicy()
     if method == "nsga2":
+        check_method(method)                          # here, not mid-mission
         return NSGA2Policy(seed=seed)
     if method == "full":
         return FullExplorationPolicy(eta=eta)

@@ -70,6 +70,8 @@ def scenario_from_args(args):
 
     if args.method not in METHODS:
         raise UserError(f"--method: unknown method {args.method!r} (one of {', '.join(METHODS)})")
+    from recon.baselines import check_method
+    check_method(args.method)                          # an extra left out: one line, before anything starts
     try:
         scenario = load_scenario(args.scenario)
         scenario.scout_start(args.start_index)
@@ -131,6 +133,10 @@ def _extensions():
         yield module.register
 
 
+#: Modules of the optional extras (pyproject.toml) -> the extra that installs them: a robot runs without them.
+OPTIONAL = {"matplotlib": "plot", "deap": "bench"}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -148,6 +154,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
+    except ModuleNotFoundError as exc:                  # an optional part this installation left out
+        if exc.name not in OPTIONAL:
+            raise
+        print(f"scoutworker: {args.command} needs {exc.name}: pip install 'scoutworker[{OPTIONAL[exc.name]}]'",
+              file=sys.stderr)
+        return EXIT_USAGE
     except zenoh.ZError as exc:
         from protocol.session import connection_of, unreachable, zenoh_error_line
         if not unreachable(exc):

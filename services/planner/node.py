@@ -90,8 +90,9 @@ class PlannerNode:
             self.planner = ScoutPlanner(map_grid(sc), models.scout, sensor_model(sc), models.worker,
                                         sc.worker_start[:2], sc.goals, sc.scout_start(spec.scout_start_index),
                                         config, policy, seed=spec.seed, explore_all=spec.method == "full")
-        except (SimError, ReconError, ValueError, ArithmeticError) as exc:
+        except (SimError, ReconError, ValueError, ArithmeticError, ModuleNotFoundError) as exc:
             # the mission is refused, not the planner: it reports why and stays ready for the next MissionSpec
+            # (a method whose extra this installation left out, too)
             log.error("refusing the mission: %s", exc)
             self._publish_status("failed", "planner_failed", PLANNER_FAILED, f"cannot start the planner: {exc}")
             self.gate.release()

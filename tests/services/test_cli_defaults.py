@@ -89,3 +89,22 @@ def test_version_and_method_choices(capsys):
             assert exc.code in (0, 2)
     out = capsys.readouterr()
     assert out.out.startswith("scoutworker ") and "invalid choice: 'nope'" in out.err and "worker-as-scout" in out.err
+
+
+@pytest.mark.parametrize("blocked, argv, needs", [
+    ("matplotlib", ["mission", "--quiet", "--figure", "{tmp}/out.png"],
+     "needs matplotlib: pip install 'scoutworker[plot]'"),
+    ("deap", ["mission", "--quiet", "--method", "nsga2"], "needs deap: pip install 'scoutworker[bench]'"),
+])
+def test_a_command_that_needs_an_extra_left_out_says_which_in_one_line(blocked, argv, needs, tmp_path, monkeypatch,
+                                                                       capsys):
+    """A robot installs the services without the plot and bench extras; what needs them says so and exits 2."""
+    import sys
+
+    from services.cli import main
+    for name in [m for m in sys.modules if m == blocked or m.startswith(blocked + ".") or m == "services.figure"]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, blocked, None)                   # import blocked: as if not installed
+    assert main([a.format(tmp=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == f"scoutworker: mission {needs}"
