@@ -95,7 +95,7 @@ def draw_picture(record: dict, run, scenario, path: str | None) -> None:
 
 def _scenario_path(name: str) -> Path:
     """A shipped scenario by name (``single_passage``) or a scenario YAML path of the user's own."""
-    from services.cli import UserError
+    from services.cli_base import UserError
     path = Path(name)
     if path.suffix.lower() in (".yaml", ".yml"):
         if not path.is_file():
@@ -115,7 +115,7 @@ def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
     ``scenarios`` / ``methods`` replace each experiment's defaults when given. One mission picture
     per (scenario, method) is asked of its first run (seed 0, start 0).
     """
-    from services.cli import UserError
+    from services.cli_base import UserError
     from sim.errors import ScenarioError
 
     tasks: list[BenchTask] = []
@@ -198,12 +198,12 @@ def _command_line(args) -> str:
 def cmd_bench(args) -> int:
     """``scoutworker bench paper``: run, write runs.jsonl / summary.csv / summary.md / figures, print the table."""
     from services.bench_report import draw_distance_chart, summarize, write_csv, write_markdown
-    from services.cli import EXIT_INTERNAL, EXIT_OK, UserError
+    from services.cli_base import UserError
     from services.common import METHODS
+    from services.exit_codes import EXIT_INTERNAL, EXIT_OK
 
-    if args.bench_command == "maps":
-        from services.bench_maps import cmd_bench_maps
-        return cmd_bench_maps(args)
+    if args.bench_command != "paper":
+        return args.bench_run(args)                     # another bench's own command (bench maps)
     if args.runs < 1:
         raise UserError(f"--runs must be at least 1, got {args.runs}")
     if args.jobs < 1:
@@ -239,8 +239,9 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
-def register(subparsers, commands: dict) -> None:
-    """Add ``bench`` (with its one sub-command ``paper``) to the scoutworker CLI."""
+def register(subparsers, commands: dict):
+    """Add ``bench`` (with its sub-command ``paper``) to the scoutworker CLI; returns its sub-parsers, where the
+    other benches add theirs (each sets ``bench_run``)."""
     bench = subparsers.add_parser("bench", help="benchmarks")
     sub = bench.add_subparsers(dest="bench_command", required=True)
     p = sub.add_parser("paper", help="the paper's experiments (phase1, end_to_end) against the baselines")
@@ -251,6 +252,5 @@ def register(subparsers, commands: dict) -> None:
     p.add_argument("--methods", nargs="+", help="methods (replaces each experiment's list)")
     p.add_argument("--experiments", nargs="+", choices=tuple(EXPERIMENTS), default=list(EXPERIMENTS))
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    from services.bench_maps import add_parser
-    add_parser(sub)
     commands["bench"] = cmd_bench
+    return sub

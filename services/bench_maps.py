@@ -105,7 +105,7 @@ def _reference_record(task: MapTask) -> dict:
 
 
 def load_suite(suite_dir: Path) -> list[dict]:
-    from services.cli import UserError
+    from services.cli_base import UserError
     index = Path(suite_dir) / "suite.json"
     try:
         cases = json.loads(index.read_text())["cases"]
@@ -221,10 +221,12 @@ def add_parser(sub) -> None:
     p.add_argument("--methods", nargs="+", default=list(METHODS), help=f"methods (default {' '.join(METHODS)})")
     p.add_argument("--no-figures", action="store_true", help="skip the mission pictures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(bench_run=cmd_bench_maps)
 
 
 def cmd_bench_maps(args) -> int:
-    from services.cli import EXIT_INTERNAL, EXIT_OK, UserError
+    from services.cli_base import UserError
+    from services.exit_codes import EXIT_INTERNAL, EXIT_OK
 
     if args.runs < 1 or args.jobs < 1:
         raise UserError("--runs and --jobs must be at least 1")

@@ -10,27 +10,12 @@ from pathlib import Path
 
 import zenoh
 
+from services import bench, bench_maps, cli_launch, cli_recording, cli_services
+from services.cli_base import DEFAULT_SCENARIO, UserError, progress, scenario_from_args, summary_line, version
 from services.common import METHODS
 from services.exit_codes import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_OK, EXIT_UNREACHABLE, EXIT_USAGE, UNREACHABLE_HINT
 
 __all__ = ["EXIT_INTERNAL", "EXIT_OK", "EXIT_USAGE", "UserError", "build_parser", "main", "version"]
-
-DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "sim" / "scenarios" / "single_passage.yaml"
-
-
-class UserError(Exception):
-    """Bad input from the user: printed as one line, exit status 2."""
-
-
-def version() -> str:
-    """The installed distribution's version (``unknown`` from a checkout that was never installed)."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
-    try:
-        return dist_version("scoutworker")
-    except PackageNotFoundError:
-        return "unknown"
-
 
 def _mission_parser(sub) -> None:
     p = sub.add_parser("mission", help="run a whole mission in one process (in-process bus)")
@@ -43,48 +28,11 @@ def _mission_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress display")
 
 
-def _progress(quiet: bool):
-    """A one-line live progress display on stderr (rich), or nothing."""
-    if quiet or not sys.stderr.isatty():
-        def show(status):
-            if not quiet and status.state != "running":
-                print(f"mission {status.state}: {status.reason}", file=sys.stderr)
-        return show, (lambda: None)
-    from rich.console import Console
-    from rich.live import Live
-    from rich.text import Text
-    live = Live(Text("starting"), console=Console(stderr=True), refresh_per_second=8, transient=False)
-    live.start()
-
-    def show(status):
-        live.update(Text(f"phase {status.phase}  coverage {status.coverage:6.1%}  scout distance "
-                         f"{status.scout_distance_m:7.1f} m  iteration {status.iterations:4d}  {status.state} "
-                         f"{status.reason}"))
-    return show, live.stop
-
-
-def scenario_from_args(args):
-    """The scenario of ``args.scenario`` checked against ``args.method`` and ``args.start_index``; UserError."""
-    from sim.errors import ScenarioError
-    from sim.scenario import load_scenario
-
-    if args.method not in METHODS:
-        raise UserError(f"--method: unknown method {args.method!r} (one of {', '.join(METHODS)})")
-    from recon.baselines import check_method
-    check_method(args.method)                          # an extra left out: one line, before anything starts
-    try:
-        scenario = load_scenario(args.scenario)
-        scenario.scout_start(args.start_index)
-    except ScenarioError as exc:
-        raise UserError(str(exc)) from None
-    return scenario
-
-
 def cmd_mission(args) -> int:
     from services.mission import MissionFailed, figure_record, run_mission
 
     scenario = scenario_from_args(args)
-    show, stop = _progress(args.quiet)
+    show, stop = progress(args.quiet)
     try:
         run = run_mission(scenario, method=args.method, seed=args.seed, start_index=args.start_index,
                           on_status=show)
@@ -99,10 +47,7 @@ def cmd_mission(args) -> int:
     if args.figure:
         from services.figure import draw_mission
         draw_mission(figure_record(run, scenario), args.figure)
-    route = f"route {r['route_length_m']:.1f} m" if r["route"] else f"unresolved pairs {r['unresolved']}"
-    print(f"{r['scenario']} [{r['method']}, seed {r['seed']}]: {r['status']} ({r['termination']}), scout distance "
-          f"{r['scout_distance_m']:.1f} m (phase 1 {r['phase1_distance_m']:.1f} m), {r['iterations']} iterations, "
-          f"{route}, wall {r['timing_ms']['total_wall'] / 1e3:.1f} s")
+    print(summary_line(r))
     return EXIT_OK
 
 
@@ -112,25 +57,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
     sub = parser.add_subparsers(dest="command", required=True)
     _mission_parser(sub)
-    for register in _extensions():
-        register(sub, COMMANDS)
+    # the sub-command groups of their own modules, each ``register(subparsers, commands)``
+    cli_services.register(sub, COMMANDS)
+    cli_launch.register(sub, COMMANDS)
+    bench_maps.add_parser(bench.register(sub, COMMANDS))
+    cli_recording.register(sub, COMMANDS)
     return parser
 
 
 COMMANDS = {"mission": cmd_mission}
-
-
-def _extensions():
-    """Sub-command groups that live in their own modules: each has ``register(subparsers, commands)``."""
-    import importlib
-    for name in ("services.cli_services", "services.bench", "services.cli_recording"):
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-            continue
-        yield module.register
 
 
 #: Modules of the optional extras (pyproject.toml) -> the extra that installs them: a robot runs without them.

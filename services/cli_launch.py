@@ -43,7 +43,7 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     """Run a manifest; with ``--scenario`` until the mission ends, else until SIGINT/SIGTERM."""
-    from services.cli import UserError
+    from services.cli_base import UserError
 
     try:
         manifest = load_manifest(args.manifest)
@@ -148,3 +148,10 @@ def _watch(launcher: Launcher, stop: threading.Event) -> None:
     """Respawn dead processes while a mission runs on the main thread."""
     while not stop.wait(0.2) and not launcher._stopping:
         launcher.poll()
+
+
+def register(sub, commands: dict) -> None:
+    """Add ``launch`` to the ``scoutworker`` sub-parsers."""
+    p = sub.add_parser("launch", help="start the processes of a launch manifest")
+    add_launch_arguments(p)
+    commands["launch"] = cmd_launch

@@ -28,7 +28,7 @@ def _user_error(message: str) -> int:
     Printed here rather than raised as ``services.cli.UserError``: under ``python -m services.cli``
     that module runs as ``__main__``, whose ``UserError`` is another class than the imported one.
     """
-    from services.cli import EXIT_USAGE
+    from services.exit_codes import EXIT_USAGE
     print(f"scoutworker: {message}", file=sys.stderr)
     return EXIT_USAGE
 

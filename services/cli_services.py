@@ -4,18 +4,17 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import sys
 import threading
 import time
-from pathlib import Path
 
 from protocol.codec import decode
 from protocol.errors import DecodeError, KeyExprError
 from protocol.keys import DEFAULT_MISSION, MissionKeys, check_key
 from protocol.messages import MapPatch, MapSnapshot, Message, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from services.cli_base import report_result
 from services.common import MISSION_SERVICES
 from services.exit_codes import EXIT_MISSION_FAILED, EXIT_OK, EXIT_SERVICES_MISSING, EXIT_STALLED
 
@@ -180,34 +179,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _load(args: argparse.Namespace):
-    from services.cli import scenario_from_args
+    from services.cli_base import scenario_from_args
     return scenario_from_args(args)
 
 
 def _zenoh_config(args: argparse.Namespace):
-    from services.cli import UserError
+    from services.cli_base import UserError
     try:
         return config_from_args(args)
     except ConfigError as exc:
         raise UserError(str(exc)) from None
 
 
-def report_result(result: dict, path: str | None) -> None:
-    """Write the result JSON (if asked) and print the one-line summary, as ``scoutworker mission`` does."""
-    if path:
-        Path(path).write_text(json.dumps(result, indent=1) + "\n")
-    r = result
-    route = f"route {r['route_length_m']:.1f} m" if r["route"] else f"unresolved pairs {r['unresolved']}"
-    print(f"{r['scenario']} [{r['method']}, seed {r['seed']}]: {r['status']} ({r['termination']}), scout distance "
-          f"{r['scout_distance_m']:.1f} m (phase 1 {r['phase1_distance_m']:.1f} m), {r['iterations']} iterations, "
-          f"{route}, wall {r['timing_ms']['total_wall'] / 1e3:.1f} s")
-    if r["route"]:
-        print("route: " + " ".join(f"({x:.2f}, {y:.2f})" for x, y in r["route"]))
-
-
 def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> int:
     """Run the mission of ``args`` on ``bus`` with the progress display; the exit status."""
-    from services.cli import _progress
+    from services.cli_base import progress as _progress
     from services.mission import MissionFailed
 
     show, end = _progress(getattr(args, "quiet", False))
@@ -254,7 +240,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
     import zenoh
 
     from protocol.zenoh_bus import ZenohBus
-    from services.cli import UserError
+    from services.cli_base import UserError
     try:
         check_key(args.key_expr)
     except KeyExprError as exc:
@@ -286,12 +272,6 @@ def cmd_echo(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_launch(args: argparse.Namespace) -> int:
-    """``scoutworker launch MANIFEST``: see :mod:`services.cli_launch`."""
-    from services.cli_launch import cmd_launch as launch
-    return launch(args)
-
-
 # -- argument parsers ---------------------------------------------------------------------------------------------
 
 def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool = True) -> None:
@@ -313,7 +293,7 @@ def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool
 
 
 def register(sub, commands: dict) -> None:
-    """Add ``run``, ``start``, ``echo`` and ``launch`` to the ``scoutworker`` sub-parsers."""
+    """Add ``run``, ``start``, ``echo`` and ``certs`` to the ``scoutworker`` sub-parsers."""
     p = sub.add_parser("run", help="run one service over Zenoh (like python -m services.<name>)")
     p.add_argument("service", choices=SERVICES)
     p.add_argument("service_args", nargs=argparse.REMAINDER, help="the service's own flags (--connect ...)")
@@ -331,11 +311,6 @@ def register(sub, commands: dict) -> None:
     add_zenoh_arguments(p, identity="recorder")                    # reads everything, writes nothing
     commands["echo"] = cmd_echo
 
-    from services.cli_launch import add_launch_arguments
-    p = sub.add_parser("launch", help="start the processes of a launch manifest")
-    add_launch_arguments(p)
-    commands["launch"] = cmd_launch
-
     p = sub.add_parser("certs", help="make a development CA and a certificate per role (the secure profile)")
     p.add_argument("directory", help="where to write them (deploy/secure-*.yaml look in deploy/certs)")
     p.add_argument("--host", action="append", default=[], metavar="NAME_OR_IP",
@@ -351,7 +326,7 @@ def register(sub, commands: dict) -> None:
 def cmd_certs(args) -> int:
     """``scoutworker certs DIR``: write the CA (unless there) and a certificate and key per role."""
     from deploy.security import ROLES, SecurityError, make_certificates
-    from services.cli import UserError
+    from services.cli_base import UserError
 
     if args.days < 1:
         raise UserError(f"--days: must be at least 1, got {args.days}")
