@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
+from protocol.keys import MissionKeys
+
 ROOT = Path(__file__).resolve().parent.parent
 _ENV = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONUNBUFFERED="1")
 
@@ -88,7 +90,7 @@ def alive_in(pair: NetnsPair, ns: str, endpoint: str, mission: str = "default") 
 def wait_alive(pair: NetnsPair, ns: str, endpoint: str, services: Iterable[str], timeout_s: float,
                mission: str = "default") -> bool:
     """Whether every one of ``services`` had its liveliness token seen from ``ns`` within ``timeout_s``."""
-    want = {f"sw/{mission}/alive/{s}" for s in services}
+    want = {MissionKeys(mission).alive(s) for s in services}
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if want <= set(alive_in(pair, ns, endpoint, mission)):

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 from deploy.manifest import Manifest
+from protocol.keys import EVERY_KEY, any_mission
 from protocol.session import CA_CERTIFICATE
 
 __all__ = ["QUERYABLE", "ROLES", "SecurityError", "access_control", "identity", "make_certificates",
@@ -119,8 +120,7 @@ def make_certificates(directory: str | Path, roles: Iterable[str] = ROLES, hosts
 def _role_rules(role: str, publishes: Iterable[str], subscribes: Iterable[str], *, reads_all: bool = False,
                 watches_alive: bool = False, tokens: Iterable[str] = ()) -> list[dict]:
     """Zenoh ACL rules (ingress: what the role sends the router; egress: what the router sends it) of one role."""
-    def key(suffix: str) -> str:
-        return f"sw/*/{suffix}"
+    key = any_mission
 
     pubs, subs = sorted(set(publishes)), sorted(set(subscribes))
     rules: list[tuple[str, list[str], list[str]]] = []        # (flow, messages, key_exprs)
@@ -139,8 +139,8 @@ def _role_rules(role: str, publishes: Iterable[str], subscribes: Iterable[str], 
         rules.append(("ingress", ["query"], [key(s) for s in asked]))
         rules.append(("egress", ["reply", "declare_queryable"], [key(s) for s in asked]))
     if reads_all:
-        rules.append(("ingress", ["declare_subscriber"], ["sw/**"]))
-        rules.append(("egress", ["put"], ["sw/**"]))
+        rules.append(("ingress", ["declare_subscriber"], [EVERY_KEY]))
+        rules.append(("egress", ["put"], [EVERY_KEY]))
     if tokens:
         rules.append(("ingress", ["liveliness_token"], [key(f"alive/{t}") for t in sorted(tokens)]))
     if watches_alive:

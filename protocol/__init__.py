@@ -7,28 +7,28 @@ from protocol.bus import Bus, BusStats, InProcessBus, Subscription
 from protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
 from protocol.errors import BusClosedError, DecodeError, FieldError, KeyExprError, ProtocolError, UnknownKeyError
 from protocol.keys import (
-                             DEFAULT_MISSION,
-                             KEY_TYPES,
-                             MissionKeys,
-                             check_key,
-                             expect_message_type,
-                             key_matches,
-                             message_type_for,
-                             split_key,
+    DEFAULT_MISSION,
+    KEY_TYPES,
+    MissionKeys,
+    check_key,
+    expect_message_type,
+    key_matches,
+    message_type_for,
+    split_key,
 )
 from protocol.messages import (
-                             MESSAGE_TYPES,
-                             MapPatch,
-                             MapSnapshot,
-                             Message,
-                             MissionSpec,
-                             MissionStatus,
-                             RouteStatus,
-                             ScoutGoal,
-                             ScoutGraph,
-                             ScoutScan,
-                             WorkerComponents,
-                             messages_equal,
+    MESSAGE_TYPES,
+    MapPatch,
+    MapSnapshot,
+    Message,
+    MissionSpec,
+    MissionStatus,
+    RouteStatus,
+    ScoutGoal,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+    messages_equal,
 )
 
 __all__ = [

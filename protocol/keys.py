@@ -29,13 +29,22 @@ from protocol.messages import (
     WorkerComponents,
 )
 
-__all__ = ["DEFAULT_MISSION", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "key_matches", "unique_mission",
-           "message_type_for", "expect_message_type", "split_key", "check_key"]
+__all__ = ["DEFAULT_MISSION", "EVERY_KEY", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "any_mission", "key_matches",
+           "unique_mission", "message_type_for", "expect_message_type", "split_key", "check_key"]
 
 #: Mission name used when none is given on the command line.
 DEFAULT_MISSION = "default"
 #: First chunk of every scoutworker key.
 KEY_ROOT = "sw"
+#: Every key of every mission.
+EVERY_KEY = f"{KEY_ROOT}/**"
+
+
+def any_mission(suffix: str) -> str:
+    """The key expression of ``suffix`` (``scout/goal``, ``alive/planner``) in any mission."""
+    return f"{KEY_ROOT}/*/{suffix}"
+
+
 _ALIVE = "alive"
 _FORBIDDEN_CHARS = frozenset("/*$#?")
 

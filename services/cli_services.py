@@ -11,7 +11,7 @@ import time
 
 from protocol.codec import decode
 from protocol.errors import DecodeError, KeyExprError
-from protocol.keys import DEFAULT_MISSION, MissionKeys, check_key
+from protocol.keys import DEFAULT_MISSION, EVERY_KEY, MissionKeys, check_key
 from protocol.messages import MapPatch, MapSnapshot, Message, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
 from services.cli_base import report_result
@@ -306,7 +306,7 @@ def register(sub, commands: dict) -> None:
     commands["start"] = cmd_start
 
     p = sub.add_parser("echo", help="decode and print live messages, like ros2 topic echo")
-    p.add_argument("key_expr", nargs="?", default="sw/**", help="key expression (default: sw/**)")
+    p.add_argument("key_expr", nargs="?", default=EVERY_KEY, help=f"key expression (default: {EVERY_KEY})")
     p.add_argument("--count", type=int, default=None, help="exit after this many messages")
     add_zenoh_arguments(p, identity="recorder")                    # reads everything, writes nothing
     commands["echo"] = cmd_echo

@@ -53,6 +53,7 @@ from typing import Sequence
 
 import numpy as np
 
+from protocol.keys import MissionKeys
 from protocol.session import free_tcp_endpoint
 
 __all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WARM_ITERATIONS", "WALL_BUDGET_RATIO", "Sample",
@@ -239,7 +240,7 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
     return WireReport(scenario=scenario.name, iterations=int(result["iterations"]), same_result=same,
                       in_process_wall_s=expected["timing_ms"]["total_wall"] / 1e3,
                       zenoh_wall_s=result["timing_ms"]["total_wall"] / 1e3,
-                      traffic=traffic(samples, f"sw/{MISSION}", int(result["iterations"])),
+                      traffic=traffic(samples, MissionKeys(MISSION).prefix, int(result["iterations"])),
                       latency_ms=latencies(samples), cpus=os.cpu_count() or 0, load_1min=os.getloadavg()[0])
 
 

@@ -6,16 +6,16 @@
 
 from services.recorder.info import format_info, info
 from services.recorder.record import (
-                                      READ_ERRORS,
-                                      UNKNOWN_TYPE,
-                                      CorruptRecordingError,
-                                      Recorder,
-                                      RecorderError,
-                                      RecordingExistsError,
-                                      RecordingNotFoundError,
-                                      RecordingSummary,
-                                      recording_files,
-                                      split_path,
+    READ_ERRORS,
+    UNKNOWN_TYPE,
+    CorruptRecordingError,
+    Recorder,
+    RecorderError,
+    RecordingExistsError,
+    RecordingNotFoundError,
+    RecordingSummary,
+    recording_files,
+    split_path,
 )
 from services.recorder.recover import RecoverCounts, recover
 from services.recorder.replay import iter_recorded, replay

@@ -41,7 +41,7 @@ from mcap.writer import CompressionType, Writer
 from protocol.bus import Bus, Subscription
 from protocol.codec import MCAP_ENCODING, decode_tagged, encode
 from protocol.errors import DecodeError
-from protocol.keys import check_key
+from protocol.keys import EVERY_KEY, check_key
 from protocol.messages import Message
 from protocol.zenoh_bus import ZenohBus
 
@@ -256,7 +256,7 @@ class Recorder:
         source: Bus | zenoh.Session,
         path: str | Path,
         *,
-        keys: Sequence[str] = ("sw/**",),
+        keys: Sequence[str] = (EVERY_KEY,),
         max_size_mb: float | None = None,
         max_duration_s: float | None = None,
         flush_period_s: float = 1.0,
