@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -133,8 +134,8 @@ def shipped_manifests() -> dict[str, Path]:
 def load_manifest(path: str | Path) -> Manifest:
     """Read and validate a manifest file, or a shipped manifest by name (``local``, ``robot``, ``base``,
     ``secure-local``, ...); every problem is one :class:`ManifestError` line."""
-    path = Path(path)
-    if not path.exists() and path.suffix not in (".yaml", ".yml") and len(path.parts) == 1:
+    text, path = str(path), Path(path)
+    if not path.is_file() and path.suffix not in (".yaml", ".yml") and "/" not in text and os.sep not in text:
         shipped = shipped_manifests()
         if path.name not in shipped:
             raise ManifestError(f"cannot read manifest {path}: no such file, and no shipped manifest of that name "

@@ -105,13 +105,10 @@ class JournalBus(Bus):
 
     def __init__(self, inner: Bus, journal: Journal):
         self.inner, self.journal = inner, journal
+        self.stats = inner.stats                       # the one counter set of the bus underneath
         self._callbacks: list[Callback] = []
         self._replaying: collections.deque | None = None
         self._held: dict[str, Message] = {}
-
-    @property
-    def stats(self):
-        return self.inner.stats
 
     def __getattr__(self, name: str) -> Any:       # declare_publishers, declare_token, alive, pending ...
         return getattr(self.inner, name)

@@ -7,10 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-#: Ternary cell values, as nav_msgs/OccupancyGrid: -1 unknown, 0 free, 100 occupied.
-UNKNOWN = np.int8(-1)
-FREE = np.int8(0)
-OCCUPIED = np.int8(100)
+from .cells import FREE, OCCUPIED, UNKNOWN  # noqa: F401  (the grid's cell values; recon.cells has them alone)
 
 
 @dataclass(frozen=True)

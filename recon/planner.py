@@ -11,6 +11,7 @@ from scipy import ndimage
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from .config import PlannerConfig
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .detour import DetourBands
 from .footprint import Footprint, FootprintMasks
@@ -52,39 +53,6 @@ class DecisionKind(StrEnum):
     GOAL = "goal"                    # drive the path to the node
     COMPONENTS = "components"        # hand over the validator's components of the current map, then ask again
     FINISH = "finish"                # the mission is over, for the reason given
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Tuning of the planner (the scenario's ``planner:`` block); distances in metres."""
-
-    eta: float = 5.0
-    beta: float = 1.0
-    gamma: float = 0.7
-    coverage_threshold: float = 0.98
-    max_reconnect_attempts: int = 8
-    max_iterations: int = 0               # the decision budget; 0 = scale with the map (see ScoutPlanner.cap)
-    heading_bins: int = 72
-    candidate_spacing_m: float = 1.0
-    candidates_per_update: int = 24
-    planning_beams: int = 120
-    bridge_radius_m: float = 0.0          # the validator's bridging reach; 0 = 2 x sensor range
-    strict_tiers: bool = True             # select within the highest gain tier present; False: J over all (paper)
-    euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
-    progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
-    refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
-    geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
-    prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
-    detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal
-                                          # components (recon.detour) before F(H); False: F(H) only (paper)
-    detour_walls_first: bool = True       # the corridor's unknown cells next to observed walls first
-    phase2: bool = True
-
-
-#: The paper as written (the scenario's ``variant: paper``): the settings where our choices differ from its text.
-#: Homes stay geodesic: the paper says "nearest ... in the observed map".
-PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
-                 "refute_segments": False, "prove_infeasibility": False, "detour_bands": False}
 
 
 def bridging_reach_m(bridge_radius_m: float, sensor_range_m: float) -> float:

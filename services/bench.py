@@ -96,16 +96,15 @@ def draw_picture(record: dict, run, scenario, path: str | None) -> None:
 def _scenario_path(name: str) -> Path:
     """A shipped scenario by name (``single_passage``) or a scenario YAML path of the user's own."""
     from services.cli_base import UserError
-    path = Path(name)
-    if path.suffix.lower() in (".yaml", ".yml"):
-        if not path.is_file():
-            raise UserError(f"--scenarios: no such scenario file {name!r}")
-        return path.resolve()
-    path = SCENARIO_DIR / f"{name}.yaml"
+    from sim.errors import ScenarioError
+    from sim.scenario import scenario_path
+    try:
+        path = scenario_path(name)
+    except ScenarioError as exc:
+        raise UserError(f"--scenarios: {exc}") from None
     if not path.is_file():
-        shipped = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml") if not p.stem.endswith("_map"))
-        raise UserError(f"--scenarios: unknown scenario {name!r} (shipped: {', '.join(shipped)}; or give a YAML path)")
-    return path
+        raise UserError(f"--scenarios: no such scenario file {name!r}")
+    return path.resolve()
 
 
 def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
@@ -211,6 +210,10 @@ def cmd_bench(args) -> int:
     for method in args.methods or ():
         if method not in METHODS:
             raise UserError(f"--methods: unknown method {method!r} (one of {', '.join(METHODS)})")
+    from recon.baselines import check_method
+    planned = set(args.methods) if args.methods else {m for e in args.experiments for m in EXPERIMENTS[e].methods}
+    for method in sorted(planned):
+        check_method(method)                             # an extra left out: one line, before any mission
     out = Path(args.out)
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)

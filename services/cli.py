@@ -19,7 +19,8 @@ __all__ = ["EXIT_INTERNAL", "EXIT_OK", "EXIT_USAGE", "UserError", "build_parser"
 
 def _mission_parser(sub) -> None:
     p = sub.add_parser("mission", help="run a whole mission in one process (in-process bus)")
-    p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO), help="scenario YAML (default: single_passage)")
+    p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
+                   help="scenario YAML, or a shipped scenario by name (default: single_passage)")
     p.add_argument("--method", default="ours", choices=METHODS, help="the planner (default: ours)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")
@@ -32,6 +33,8 @@ def cmd_mission(args) -> int:
     from services.mission import MissionFailed, figure_record, run_mission
 
     scenario = scenario_from_args(args)
+    if args.figure:
+        import matplotlib  # noqa: F401  (the plot extra: said before the mission runs, not after)
     show, stop = progress(args.quiet)
     try:
         run = run_mission(scenario, method=args.method, seed=args.seed, start_index=args.start_index,
@@ -91,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except ModuleNotFoundError as exc:                  # an optional part this installation left out
         if exc.name not in OPTIONAL:
-            raise
+            logging.getLogger("scoutworker").exception("internal failure")
+            return EXIT_INTERNAL
         print(f"scoutworker: {args.command} needs {exc.name}: pip install 'scoutworker[{OPTIONAL[exc.name]}]'",
               file=sys.stderr)
         return EXIT_USAGE

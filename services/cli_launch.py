@@ -22,7 +22,7 @@ log = logging.getLogger("deploy.launcher")
 def add_launch_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``scoutworker launch``."""
     from services.cli_services import add_mission_arguments
-    p.add_argument("manifest", help="launch manifest YAML (e.g. deploy/local.yaml)")
+    p.add_argument("manifest", help="launch manifest YAML, or a shipped one by name (local, robot, base, ...)")
     p.add_argument("--scenario", help="publish this scenario's mission, wait for it to end, then stop")
     p.add_argument("--record", metavar="FILE.mcap", help="start the recorder, writing this file")
     p.add_argument("--hosts", nargs="+", choices=("robot", "base"), help="only start these host groups")

@@ -41,14 +41,19 @@ def _run(function, args: argparse.Namespace, *, progress: bool = False) -> int:
     """
     import zenoh
 
-    from services.figure import FigureRecordError
     from services.recorder import RecorderError
 
     if progress and not args.verbose:
         logging.getLogger(_RECORDER_LOGGER).setLevel(logging.INFO)
     try:
         return function(args)
-    except (RecorderError, ConfigError, KeyExprError, FigureRecordError) as exc:
+    except (RecorderError, ConfigError, KeyExprError) as exc:
+        return _user_error(str(exc))
+    except ValueError as exc:
+        # a mission record that cannot be drawn; only plot imports the figure module (and matplotlib)
+        figure = sys.modules.get("services.figure")
+        if figure is None or not isinstance(exc, figure.FigureRecordError):
+            raise
         return _user_error(str(exc))
     except (IsADirectoryError, NotADirectoryError, PermissionError, FileNotFoundError) as exc:
         return _user_error(f"{exc.filename or args.command}: {exc.strerror}")

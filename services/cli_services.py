@@ -1,5 +1,5 @@
 """Zenoh sub-commands of ``scoutworker``: ``run`` a service, ``start`` a mission on running services, ``echo``,
-``launch``."""
+``certs`` (``launch`` is :mod:`services.cli_launch`)."""
 
 from __future__ import annotations
 

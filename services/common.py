@@ -11,8 +11,9 @@ from pathlib import Path
 
 from protocol.messages import MissionSpec, NodeState
 from recon.baselines import METHODS  # noqa: F401 (re-exported: the one list of methods)
+from recon.config import PAPER_VARIANT, PlannerConfig
 from recon.grid import GridSpec
-from recon.planner import PAPER_VARIANT, PlannerConfig, bridging_reach_m
+from recon.planner import bridging_reach_m
 from recon.scout_graph import SensorModel
 from sim.errors import ScenarioError
 from sim.scenario import Scenario, scenario_from_dict

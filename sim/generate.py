@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from recon.planner import PlannerConfig
+from recon.config import PlannerConfig
 from sim.errors import SimError
 from sim.maps import FREE, OCCUPIED
 

@@ -13,9 +13,9 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
-from recon.grid import FREE as _FREE
-from recon.grid import OCCUPIED as _OCCUPIED
-from recon.grid import UNKNOWN as _UNKNOWN
+from recon.cells import FREE as _FREE
+from recon.cells import OCCUPIED as _OCCUPIED
+from recon.cells import UNKNOWN as _UNKNOWN
 
 from . import limits
 from .errors import MapLoadError

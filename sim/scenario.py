@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import os
 import reprlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from recon.planner import PlannerConfig
+from recon.config import PlannerConfig
 
 from . import limits
 from .errors import MapLoadError, ScenarioError
@@ -59,7 +60,7 @@ _CORE = PlannerConfig()                   # the core's defaults
 @dataclass(frozen=True)
 class PlannerParams:
     """Planner tuning (paper, section Method): the scenario's ``planner:`` block, whose defaults are the core's
-    (:class:`recon.planner.PlannerConfig`). ``bridge_radius_m`` 0.0 means 2 x the sensor range (resolved by the
+    (:class:`recon.config.PlannerConfig`). ``bridge_radius_m`` 0.0 means 2 x the sensor range (resolved by the
     planner); ``candidate_spacing_m`` [m] is the viewpoint sampling spacing; ``variant: paper`` the paper as
     written."""
 
@@ -102,7 +103,7 @@ _PLANNER_INT_LIMITS = {
     "max_iterations": limits.MAX_ITERATIONS,
     "max_reconnect_attempts": limits.MAX_ITERATIONS,
 }
-#: ``planner.variant``: ``paper`` follows the paper as written (recon.planner.PAPER_VARIANT).
+#: ``planner.variant``: ``paper`` follows the paper as written (recon.config.PAPER_VARIANT).
 PLANNER_VARIANTS = ("default", "paper")
 _PLANNER_FIELDS = {f.name: type(f.default) for f in dataclasses.fields(PlannerParams)}
 
@@ -443,8 +444,8 @@ def shipped_scenarios() -> dict[str, Path]:
 def scenario_path(name_or_path) -> Path:
     """A scenario file: the path given when it exists or names a file, else the shipped scenario of that name.
     Raises ``ScenarioError`` for a bare name that is neither."""
-    path = Path(name_or_path)
-    if path.exists() or path.suffix in (".yaml", ".yml") or len(path.parts) > 1:
+    path, text = Path(name_or_path), str(name_or_path)
+    if path.is_file() or path.suffix in (".yaml", ".yml") or "/" in text or os.sep in text:
         return path
     shipped = shipped_scenarios()
     if str(name_or_path) in shipped:

@@ -431,3 +431,12 @@ def test_version_1_payloads_decode_without_a_run(samples):
         assert old.run == "" and old == dataclasses.replace(msg, run="")
         with expect(f"{legacy['_type']}: field 'run': unexpected field"):
             decode(msgpack.packb(dict(legacy, run="r1"), use_bin_type=True))
+
+
+def test_decode_tagged_gives_the_payloads_own_tag(samples):
+    from protocol.codec import decode_tagged
+    msg = samples[ScoutScan]
+    assert decode_tagged(encode(msg)) == (msg, "sw.ScoutScan/2")
+    legacy = {k: v for k, v in wire(msg).items() if k != "run"} | {"_type": "sw.ScoutScan/1"}
+    old, tag = decode_tagged(msgpack.packb(legacy, use_bin_type=True))
+    assert tag == "sw.ScoutScan/1" and type(old) is ScoutScan and old.run == ""

@@ -240,3 +240,32 @@ def divmod_rows(cells: np.ndarray, col: int) -> np.ndarray:
     """The rows of the flat cells that lie in column ``col``."""
     r, c = np.divmod(cells, SPEC.cols)
     return r[c == col]
+
+
+def test_the_band_equals_every_shortest_path_searched_from_every_source():
+    """Against plain searches of the whole coarse graph from all sources (no limits, no source left out): many
+    sources of one end lie far from the other, where the searches leave them out."""
+    from scipy.sparse.csgraph import dijkstra
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+        for _ in range(6):
+            r0, c0 = rng.integers(0, 100, size=2)
+            grid[r0, max(0, c0 - 30):c0 + 30] = OCCUPIED
+        regions = _regions(grid, 0.6)
+        a = np.vstack([rng.uniform(1, 6, size=(12, 2)), rng.uniform(1, 19, size=(3, 2))])   # a spread end
+        b = rng.uniform(14, 19, size=(2, 2))
+        bands = DetourBands(SPEC, 0.6)
+        cells, length = bands.band(regions, a, b, 0.0, grid)
+        sa, sb = bands._sources(a), bands._sources(b)
+        da = dijkstra(bands._graph, directed=True, indices=sa, min_only=True)
+        db = dijkstra(bands._graph, directed=True, indices=sb, min_only=True)
+        best = da[sb].min()
+        if not np.isfinite(best):
+            assert length == math.inf
+            continue
+        assert length == pytest.approx(best * bands.b * SPEC.resolution_m)
+        coarse = np.flatnonzero(da + db <= best + 0.25)
+        r, c = np.divmod(cells, SPEC.cols)
+        got = np.unique(r // bands.b * bands.shape[1] + c // bands.b)
+        assert np.array_equal(got, coarse), trial

@@ -83,7 +83,7 @@ def test_a_failing_run_is_recorded_with_its_error_and_the_others_complete(tmp_pa
 
 @pytest.mark.parametrize("argv, message", [
     (["--methods", "dijkstra"], "unknown method 'dijkstra'"),
-    (["--scenarios", "atlantis"], "unknown scenario 'atlantis'"),
+    (["--scenarios", "atlantis"], "atlantis: <file>: no such file, and no shipped scenario of that name"),
     (["--scenarios", "missing.yaml"], "no such scenario file"),
     (["--runs", "0"], "--runs must be at least 1"),
     (["--jobs", "0"], "--jobs must be at least 1"),

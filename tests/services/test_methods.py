@@ -75,7 +75,7 @@ def test_full_exploration_ends_with_no_reachable_frontier(single_passage):
 def test_the_paper_variant_and_its_worker_as_scout_baseline_set_the_papers_choices(scenario_path):
     import dataclasses
 
-    from recon.planner import PAPER_VARIANT
+    from recon.config import PAPER_VARIANT
     from services.common import planner_config, robot_models
     from sim.scenario import load_scenario
     sc = load_scenario(scenario_path("single_passage"))

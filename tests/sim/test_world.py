@@ -37,12 +37,15 @@ def test_the_lidar_measures_the_walls_and_reports_inf_beyond_its_range(room):
     angles, ranges = sim.scan()
     assert angles.shape == ranges.shape == (181,)
     assert angles.min() == pytest.approx(-math.pi / 2) and angles.max() == pytest.approx(math.pi / 2)
-    ahead = np.argmin(np.abs(angles))                          # +x: the wall at x = 6 m is 4 m away, at range
+    ahead = np.argmin(np.abs(angles))                          # +x: the wall at x = 6 m, at the range from here
     left = np.argmin(np.abs(angles - math.pi / 2))             # +y: the top wall's cell starts at y = 5.9 m
     right = np.argmin(np.abs(angles + math.pi / 2))            # -y: the bottom wall's cell ends at y = 0.1 m
     assert ranges[left] == pytest.approx(2.9, abs=0.06)
     assert ranges[right] == pytest.approx(2.9, abs=0.06)
-    assert ranges[ahead] == pytest.approx(4.0, abs=0.06) or np.isinf(ranges[ahead])
+    open_beam = np.argmin(np.abs(angles - math.radians(30)))  # over the wall: x = 6 m only at 4.6 m, the top at 5.8 m
+    assert np.isinf(ranges[open_beam])
+    closer = SimpleSim(room(start=(3.0, 3.0, 0.0))).scan()[1]
+    assert closer[ahead] == pytest.approx(3.0, abs=0.06)              # the wall's cell starts at x = 6 m
     diagonal = np.argmin(np.abs(angles - math.radians(60)))    # far over the wall's top end: nothing within 4 m?
     assert np.isfinite(ranges[diagonal])                       # the top wall at 2.9 / sin 60 = 3.35 m
 
