@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Union
 
-from protocol.codec import decode, encode
+from protocol.codec import decode_tagged, encode
 from protocol.errors import BusClosedError, DecodeError, ProtocolError
 from protocol.keys import check_key, key_matches, message_type_for, split_key
 from protocol.messages import Message
@@ -29,13 +29,24 @@ Callback = Callable[[str, Message], None]
 QueryHandler = Callable[[], Union[Message, None]]
 
 
+#: Keys an older protocol version was heard on (one warning each per process).
+_OLDER_VERSION_SEEN: set[str] = set()
+
+
 def decode_on(key: str, payload: bytes) -> Message:
     """Decode a payload that arrived on ``key``: of the type that key carries, and of the key's mission.
 
     A message whose ``mission`` field names another mission than its key (a client of another mission, or one
     forging a key) is refused like any malformed payload: :class:`DecodeError`, dropped and counted by the bus.
+    A payload of an older protocol version decodes, and the first one on each key is logged once: robot and base
+    run different versions (a newer one is refused as unsupported, and named so).
     """
-    msg = decode(payload, message_type_for(key))
+    msg, tag = decode_tagged(payload, message_type_for(key))
+    if tag != msg.TYPE and key not in _OLDER_VERSION_SEEN:
+        _OLDER_VERSION_SEEN.add(key)
+        logger.warning("%s on %s is of an older protocol version than this build's %s: a process of an older "
+                       "scoutworker is publishing (or an older recording is played back); upgrade it", tag, key,
+                       msg.TYPE)
     try:
         mission = split_key(key)[0]
     except ProtocolError:

@@ -284,3 +284,28 @@ def test_close(samples):
                  lambda: bus.subscribe(K.scan, print), lambda: bus.get(K.mission)):
         with pytest.raises(BusClosedError, match="^the in-process bus is closed$"):
             call()
+
+
+def test_a_payload_of_an_older_protocol_version_is_delivered_and_named_once_per_key(samples, caplog):
+    """A robot and a base station on different versions: version 1 payloads (no run id) still decode, and the
+    first on each key says so in one line."""
+    import msgpack
+
+    import protocol.bus
+    protocol.bus._OLDER_VERSION_SEEN.clear()
+    keys = MissionKeys(samples[ScoutScan].mission)
+    bus = InProcessBus()
+    log: list = []
+    bus.subscribe(keys.all, Recorder(log, "all"))
+    old = {k: v for k, v in msgpack.unpackb(encode(samples[ScoutScan])).items() if k != "run"}
+    old["_type"] = "sw.ScoutScan/1"
+    with caplog.at_level(logging.WARNING, logger="protocol.bus"):
+        for _ in range(3):
+            bus.publish_raw(keys.scan, msgpack.packb(old, use_bin_type=True))
+        bus.publish(keys.scan, samples[ScoutScan])
+        assert bus.spin() == 4
+    assert len(log) == 4 and log[0][2].run == "" and log[3][2].run == samples[ScoutScan].run
+    lines = [r.getMessage() for r in caplog.records]
+    assert lines == [f"sw.ScoutScan/1 on {keys.scan} is of an older protocol version than this build's "
+                     "sw.ScoutScan/2: a process of an older scoutworker is publishing (or an older recording is "
+                     "played back); upgrade it"]
