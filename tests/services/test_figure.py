@@ -17,7 +17,7 @@ from services.figure import (
     figure_size_in,
 )
 
-pytestmark = pytest.mark.slow                  # whole missions drawn
+pytestmark = pytest.mark.slow                  # matplotlib pictures drawn and checked
 
 RES_M = 0.5
 

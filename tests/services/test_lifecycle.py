@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import logging
 
-import pytest
-
 from protocol.bus import InProcessBus
 from protocol.keys import MissionKeys
 from protocol.messages import NodeState
@@ -15,8 +13,6 @@ from services.mission import mission_spec
 from services.planner.node import PlannerNode
 from services.validator.node import ValidatorNode
 from sim.scenario import load_scenario
-
-pytestmark = pytest.mark.slow                  # service lifecycles over Zenoh
 
 KEYS = MissionKeys("lifecycle")
 

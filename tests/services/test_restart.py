@@ -14,7 +14,7 @@ from services.shell import catch_up
 from services.validator.node import ValidatorNode
 from sim.scenario import load_scenario
 
-pytestmark = pytest.mark.slow                  # services restarted over Zenoh
+pytestmark = pytest.mark.slow                  # whole missions with services restarted
 
 KEYS = MissionKeys("restart")
 

@@ -9,8 +9,6 @@ from protocol.codec import encode
 from protocol.messages import MapPatch, MissionStatus, ScoutGoal, ScoutGraph, ScoutScan
 from services.wire_budget import BUDGET_LATENCY, WARM_ITERATIONS, Sample, WireReport, format_report, latencies, traffic
 
-pytestmark = pytest.mark.slow                  # Zenoh budget measurements
-
 MS = 1_000_000                                          # ns per ms
 
 
