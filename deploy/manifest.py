@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -11,6 +10,7 @@ from typing import Any, Iterable, Mapping
 import yaml
 
 from protocol.keys import KEY_TYPES
+from sim.scenario import names_a_file
 
 __all__ = ["HOST_GROUPS", "KNOWN_SERVICES", "Manifest", "ManifestError", "ProcessSpec", "check_edges",
            "load_manifest", "load_peers", "parse_manifest"]
@@ -134,13 +134,14 @@ def shipped_manifests() -> dict[str, Path]:
 def load_manifest(path: str | Path) -> Manifest:
     """Read and validate a manifest file, or a shipped manifest by name (``local``, ``robot``, ``base``,
     ``secure-local``, ...); every problem is one :class:`ManifestError` line."""
-    text, path = str(path), Path(path)
-    if not path.is_file() and path.suffix not in (".yaml", ".yml") and "/" not in text and os.sep not in text:
+    if not names_a_file(path):
+        path = Path(path)
         shipped = shipped_manifests()
         if path.name not in shipped:
             raise ManifestError(f"cannot read manifest {path}: no such file, and no shipped manifest of that name "
                                 f"(shipped: {', '.join(shipped)})")
         path = shipped[path.name]
+    path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:

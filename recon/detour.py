@@ -332,21 +332,21 @@ class _FitTest:
         self.misfit = np.zeros(spec.shape, dtype=bool)
         self._done = np.zeros(spec.shape, dtype=bool)
 
-    def test(self, grid: np.ndarray, cells: np.ndarray) -> bool:
-        """Test the cells (flat) not tested yet whose surroundings hold no unknown cell; True when one misfits."""
+    def test(self, grid: np.ndarray, cells: np.ndarray) -> None:
+        """Test the cells (flat) not tested yet whose surroundings hold no unknown cell (into :attr:`misfit`)."""
         spec = self.spec
         r, c = np.divmod(cells, spec.cols)
         todo = ~self._done[r, c] & (grid[r, c] == FREE)        # an unknown cell's surroundings are not observed
         r, c = r[todo], c[todo]
         if r.size == 0:
-            return False
+            return
         known = np.ones(r.size, dtype=bool)
         for part in np.array_split(np.arange(r.size), max(1, r.size // 256)):
             values, inside = self._gather(grid, r[part], c[part], self._around)
             known[part] = ~((values == UNKNOWN) & inside).any(axis=1)
         r, c = r[known], c[known]
         if r.size == 0:
-            return False
+            return
         self._done[r, c] = True
         misfit = np.ones(r.size, dtype=bool)
         for k in range(self._cores.shape[0]):
@@ -357,7 +357,6 @@ class _FitTest:
             hit = (values == OCCUPIED) | ~inside                     # the map edge is closed
             misfit[still[~hit.any(axis=1)]] = False
         self.misfit[r[misfit], c[misfit]] = True
-        return bool(misfit.any())
 
     def _gather(self, grid: np.ndarray, r: np.ndarray, c: np.ndarray,
                 offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -69,8 +69,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     scenario = None
     if args.scenario:
-        from services.cli_services import _load
-        scenario = _load(args)
+        from services.cli_base import scenario_from_args
+        scenario = scenario_from_args(args)
     named = False
     if args.mission is None:
         # a launch that runs its own mission gets a name of its own, so two on one router never mix; services

@@ -14,7 +14,7 @@ from protocol.errors import DecodeError, KeyExprError
 from protocol.keys import DEFAULT_MISSION, EVERY_KEY, MissionKeys, check_key
 from protocol.messages import MapPatch, MapSnapshot, Message, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
 from protocol.session import ConfigError, add_zenoh_arguments, config_from_args
-from services.cli_base import report_result
+from services.cli_base import report_result, scenario_from_args
 from services.common import MISSION_SERVICES
 from services.exit_codes import EXIT_MISSION_FAILED, EXIT_OK, EXIT_SERVICES_MISSING, EXIT_STALLED
 
@@ -178,11 +178,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     return run_node(node_cls, args.service, argv, prog=f"scoutworker run {args.service}")
 
 
-def _load(args: argparse.Namespace):
-    from services.cli_base import scenario_from_args
-    return scenario_from_args(args)
-
-
 def _zenoh_config(args: argparse.Namespace):
     from services.cli_base import UserError
     try:
@@ -224,7 +219,7 @@ def cmd_start(args: argparse.Namespace) -> int:
     import zenoh
 
     from protocol.zenoh_bus import ZenohBus
-    scenario = _load(args)
+    scenario = scenario_from_args(args)
     args.mission = args.mission or DEFAULT_MISSION            # the name services started without --mission use
     conf = _zenoh_config(args)
     with zenoh.open(conf) as session:

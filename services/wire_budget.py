@@ -196,7 +196,6 @@ def _zenoh_mission(scenario, *, method: str, seed: int, endpoint: str,
 
     from deploy.launcher import Launcher
     from deploy.manifest import load_manifest
-    from protocol.keys import MissionKeys
     from protocol.session import make_config
     from protocol.zenoh_bus import ZenohBus
     from services.cli_services import run_zenoh_mission

@@ -441,11 +441,18 @@ def shipped_scenarios() -> dict[str, Path]:
     return found
 
 
+def names_a_file(name_or_path) -> bool:
+    """Whether a command-line argument is a file rather than the name of a shipped one: an existing file, a YAML
+    name, or anything with a folder in it (also for launch manifests)."""
+    text = str(name_or_path)
+    return Path(text).is_file() or Path(text).suffix in (".yaml", ".yml") or "/" in text or os.sep in text
+
+
 def scenario_path(name_or_path) -> Path:
     """A scenario file: the path given when it exists or names a file, else the shipped scenario of that name.
     Raises ``ScenarioError`` for a bare name that is neither."""
-    path, text = Path(name_or_path), str(name_or_path)
-    if path.is_file() or path.suffix in (".yaml", ".yml") or "/" in text or os.sep in text:
+    path = Path(name_or_path)
+    if names_a_file(name_or_path):
         return path
     shipped = shipped_scenarios()
     if str(name_or_path) in shipped:
