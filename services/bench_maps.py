@@ -247,6 +247,8 @@ def cmd_bench_maps(args) -> int:
     pooled = summarize_maps(records, args.methods)
     (out / "pooled.json").write_text(json.dumps(pooled, indent=1) + "\n")
     words = ["scoutworker", "bench", "maps", "--runs", str(args.runs), "--jobs", str(args.jobs), "--out", args.out]
+    if suite.resolve() != SUITE_DIR.resolve():
+        words += ["--suite", str(suite)]
     if args.cases:
         words += ["--cases", *args.cases]
     if list(args.methods) != list(METHODS):

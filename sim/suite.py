@@ -7,6 +7,9 @@ space where the worker can turn in place, reachable by the scout from the start,
 straight route crosses an opening only the scout fits through (the worker's straight sweep collides, the
 scout's does not), then other blocked straight routes, then clear ones, and infeasible cases where the map
 has them. The scenario files go to ``sim/scenarios/maps/`` with ``suite.json``, the cases and their truth.
+
+``--seed N --out DIR`` draws another suite from the same maps and settings (a held-out draw: cases nobody tuned
+the planner on), for ``scoutworker bench maps --suite DIR``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -141,9 +145,10 @@ def sample_map(entry: dict, base: Path, seed: int) -> list[Case]:
     return picked
 
 
-def scenario_doc(case: Case, entry: dict, worlds_rel: str) -> dict:
+def scenario_doc(case: Case, entry: dict, map_ref: str) -> dict:
+    """The scenario file's document of a case; ``map_ref`` is the map's path as the file names it."""
     setting = SETTINGS[case.setting]
-    world = {"map": f"{worlds_rel}/{Path(entry['map']).name}"}
+    world = {"map": map_ref}
     if "resolution" in entry:
         world["resolution"] = entry["resolution"]
     x, y, yaw = case.start
@@ -156,27 +161,32 @@ def scenario_doc(case: Case, entry: dict, worlds_rel: str) -> dict:
     }
 
 
-def build(suite_file: Path = SUITE_FILE) -> tuple[list[Case], dict]:
+def build(suite_file: Path = SUITE_FILE, seed: int | None = None) -> tuple[list[Case], dict]:
+    """The cases of the suite file, drawn with its ``seed`` (or ``seed``, when given), and its map entries."""
     doc = yaml.safe_load(Path(suite_file).read_text())
     base = Path(suite_file).parent
+    seed = int(doc.get("seed", 0)) if seed is None else int(seed)
     cases, entries = [], {}
     for i, entry in enumerate(doc["maps"]):
         entries[entry["name"]] = entry
-        cases += sample_map(entry, base, int(doc.get("seed", 0)) * 1000 + i)
+        cases += sample_map(entry, base, seed * 1000 + i)
     return cases, entries
 
 
-def write(out_dir: Path = OUT_DIR, suite_file: Path = SUITE_FILE) -> list[Path]:
-    cases, entries = build(suite_file)
+def write(out_dir: Path = OUT_DIR, suite_file: Path = SUITE_FILE, seed: int | None = None) -> list[Path]:
+    cases, entries = build(suite_file, seed)
     out_dir.mkdir(parents=True, exist_ok=True)
     for old in out_dir.glob("*.yaml"):
         old.unlink()
-    worlds_rel = Path("../../worlds").as_posix()
+    # the map as a path relative to the scenario file, wherever --out puts it (../../worlds/... by default)
+    base = Path(suite_file).resolve().parent
+    refs = {name: Path(os.path.relpath(base / entry["map"], out_dir.resolve())).as_posix()
+            for name, entry in entries.items()}
     written, index = [], []
     for case in cases:
         path = out_dir / f"{case.name}.yaml"
         text = HEADER + f"# {case.map_name}, {case.setting} setting: {case.kind.replace('_', ' ')} ({case.truth})\n"
-        text += yaml.safe_dump(scenario_doc(case, entries[case.map_name], worlds_rel), sort_keys=False,
+        text += yaml.safe_dump(scenario_doc(case, entries[case.map_name], refs[case.map_name]), sort_keys=False,
                                default_flow_style=None)
         path.write_text(text)
         written.append(path)
@@ -190,8 +200,12 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sim.suite", description=__doc__.splitlines()[0])
     parser.add_argument("--suite", type=Path, default=SUITE_FILE)
     parser.add_argument("--out", type=Path, default=OUT_DIR)
+    parser.add_argument("--seed", type=int, default=None,
+                        help="draw with this seed instead of the suite file's (a held-out draw; use another --out)")
     args = parser.parse_args(argv)
-    for path in write(args.out, args.suite):
+    if args.seed is not None and args.out.resolve() == OUT_DIR.resolve():
+        parser.error("--seed draws another suite: give it its own --out, the shipped suite stays as it is")
+    for path in write(args.out, args.suite, args.seed):
         print(path)
     return 0
 

@@ -64,3 +64,28 @@ def test_cli_runs_a_case_and_writes_the_tables(tmp_path, capsys):
 def test_cli_rejects_an_unknown_case(tmp_path, capsys):
     assert main(["bench", "maps", "--cases", "nowhere", "--out", str(tmp_path), "--quiet"]) == 2
     assert "no case of the suite matches" in capsys.readouterr().err
+
+
+def test_a_run_that_fails_is_reported_and_the_others_kept(tmp_path, capsys, caplog):
+    """A case whose map is missing: its run is an error record, named in the log, and the bench still writes its
+    tables for the rest (exit 1, an internal failure); the summary's command names the suite it ran."""
+    cases = json.loads((SUITE_DIR / "suite.json").read_text())["cases"]
+    good = next(c for c in cases if c["map"] == "room8")
+    broken = {**good, "scenario": "broken_0", "file": "broken_0.yaml"}
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    worlds = str(SUITE_DIR.parent.parent / "worlds") + "/"
+    text = (SUITE_DIR / good["file"]).read_text().replace("../../worlds/", worlds)
+    (suite / good["file"]).write_text(text)
+    (suite / "broken_0.yaml").write_text(text.replace("movingai_room-64-64-8.map", "missing.map")
+                                         .replace(f"name: {good['scenario']}", "name: broken_0"))
+    (suite / "suite.json").write_text(json.dumps({"cases": [good, broken]}))
+    out = tmp_path / "bm"
+    with caplog.at_level("ERROR"):
+        assert main(["bench", "maps", "--suite", str(suite), "--methods", "ours", "--out", str(out), "--quiet",
+                     "--no-figures", "--jobs", "1"]) == 1
+    assert any("broken_0" in r.getMessage() and "failed" in r.getMessage() for r in caplog.records)
+    records = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert {r["scenario"]: "error" in r for r in records} == {good["scenario"]: False, "broken_0": True}
+    assert f"--suite {suite}" in (out / "summary.md").read_text()
+    assert "1 run(s) failed" in capsys.readouterr().err

@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 
 import pytest
+import yaml
 
 from sim.collision import CellGrid
 from sim.oracle import certify_route
 from sim.scenario import load_scenario
-from sim.suite import OUT_DIR, build
+from sim.suite import OUT_DIR, SUITE_FILE, build, main, write
 
 
 @pytest.mark.slow                                  # samples every map of the suite again
@@ -36,3 +37,23 @@ def test_suite_has_feasible_and_infeasible_cases_whose_straight_routes_need_the_
         straight = [scenario.worker_start[:2], *scenario.goals]
         blocked = certify_route(grid, scenario.worker_footprint, straight) is not None
         assert blocked == (c["kind"] in ("scout_only_opening", "blocked_straight")) or c["truth"] == "infeasible"
+
+
+def test_a_held_out_draw_writes_loadable_cases_anywhere(tmp_path):
+    """``python -m sim.suite --seed N --out DIR``: the scenario files name their map relative to where they are
+    written, so a draw outside sim/scenarios/maps/ loads; another seed draws other cases."""
+    doc = yaml.safe_load(SUITE_FILE.read_text())
+    entry = next(e for e in doc["maps"] if e["name"] == "room8")
+    entry = {**entry, "map": str((SUITE_FILE.parent / entry["map"]).resolve()), "cases": 2, "infeasible": 1}
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(yaml.safe_dump({"seed": 0, "maps": [entry]}))
+    drawn = {}
+    for seed in (0, 7):
+        out = tmp_path / "deep" / f"draw{seed}"
+        written = write(out, suite, seed)
+        assert written and json.loads((out / "suite.json").read_text())["cases"]
+        drawn[seed] = [tuple(map(tuple, load_scenario(p).goals)) for p in written]
+        assert all(load_scenario(p).world.obstacles.any() for p in written)
+    assert drawn[0] != drawn[7]
+    with pytest.raises(SystemExit):                 # the shipped suite is never overwritten by another draw
+        main(["--seed", "3"])
