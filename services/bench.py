@@ -176,7 +176,7 @@ def _collect(pool, tasks, records: dict, out, bar, run) -> None:
         except Exception as exc:                                # the worker process itself died
             record = {**task.identity(), "error": f"{type(exc).__name__}: {exc}"}
         if "error" in record:
-            log.error("run %s failed: %s", " ".join(str(v) for v in task.identity().values()), record["error"])
+            log.error("run %s failed: %s", " ".join(f"{k}={v}" for k, v in task.identity().items()), record["error"])
         records[task.index] = record
         out.write(json.dumps(record) + "\n")
         out.flush()

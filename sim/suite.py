@@ -176,8 +176,10 @@ def build(suite_file: Path = SUITE_FILE, seed: int | None = None) -> tuple[list[
 def write(out_dir: Path = OUT_DIR, suite_file: Path = SUITE_FILE, seed: int | None = None) -> list[Path]:
     cases, entries = build(suite_file, seed)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for old in out_dir.glob("*.yaml"):
-        old.unlink()
+    for old in out_dir.glob("*.yaml"):                # only what an earlier draw wrote: never a suite file
+        with open(old, encoding="utf-8", errors="replace") as f:
+            if f.readline() == HEADER.splitlines(keepends=True)[0]:
+                old.unlink()
     # the map as a path relative to the scenario file, wherever --out puts it (../../worlds/... by default)
     base = Path(suite_file).resolve().parent
     refs = {name: Path(os.path.relpath(base / entry["map"], out_dir.resolve())).as_posix()
@@ -203,8 +205,13 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=None,
                         help="draw with this seed instead of the suite file's (a held-out draw; use another --out)")
     args = parser.parse_args(argv)
-    if args.seed is not None and args.out.resolve() == OUT_DIR.resolve():
-        parser.error("--seed draws another suite: give it its own --out, the shipped suite stays as it is")
+    if args.seed is not None and args.seed < 0:
+        parser.error("--seed must be 0 or more")
+    other = args.seed is not None or args.suite.resolve() != SUITE_FILE.resolve()
+    if other and args.out.resolve() == OUT_DIR.resolve():
+        parser.error("another draw (--seed or --suite) needs its own --out: the shipped suite stays as it is")
+    if args.out.resolve() == args.suite.resolve().parent:
+        parser.error("--out is the suite file's folder: give the draw a folder of its own")
     for path in write(args.out, args.suite, args.seed):
         print(path)
     return 0
