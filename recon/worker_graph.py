@@ -27,9 +27,20 @@ from .traversability import (
 #: Edge keys u * _KEY + v; vertex ids lie in (-_KEY/2, _KEY/2).
 _KEY = np.int64(1 << 31)
 
-#: The planner lattice's per-cell classes: headings k * 45 deg for k < 8, turning in place at _TURN, and turning
-#: in place from heading k to k + 1 (45 deg, the footprint swept over that arc) at _SECTOR + k.
-_TURN, _SECTOR, _LATTICE_CLASSES = 8, 9, 17
+#: The planner lattice's 16 headings: the directions of the lattice vectors (dx, dy) (1, 0), (2, 1), (1, 1), ...,
+#: counter-clockwise, so that a straight move at a heading ends on a cell centre. They hold the 8 neighbour
+#: directions, and between two of them the heading of a knight's move (26.6 or 63.4 deg off the axes).
+_MOVES = ((1, 0), (2, 1), (1, 1), (1, 2), (0, 1), (-1, 2), (-1, 1), (-2, 1),
+          (-1, 0), (-2, -1), (-1, -1), (-1, -2), (0, -1), (1, -2), (1, -1), (2, -1))
+_HEADINGS = len(_MOVES)
+_YAW = tuple(math.atan2(dy, dx) for dx, dy in _MOVES)
+
+#: The planner lattice's per-cell classes: heading k for k < 16, turning in place at _TURN, turning in place from
+#: heading k to k + 1 (the footprint swept over that arc) at _SECTOR + k, and from heading 2j to 2j + 2 (45 deg,
+#: the lattice of the 8 neighbour directions) at _SECTOR45 + j.
+_TURN, _SECTOR = _HEADINGS, _HEADINGS + 1
+_SECTOR45 = _SECTOR + _HEADINGS
+_LATTICE_CLASSES = _SECTOR45 + _HEADINGS // 2
 _UNSET = np.uint8(255)
 
 
@@ -92,6 +103,66 @@ class WorkerGraph:
         return out
 
 
+class _PlanLattice:
+    """The graph of the worker planner's lattice over a window of ``h`` x ``w`` cells (see
+    :meth:`WorkerGraphBuilder.plan`): ``free[k]`` the cells where the footprint at heading k is free, ``fits(k,
+    cells)`` the test of a lattice class at window cells, distances in metres (``resolution_m`` per cell)."""
+
+    def __init__(self, h: int, w: int, resolution_m: float, turn_ok: np.ndarray, free: np.ndarray, fits):
+        self.h, self.w, self.res, self.turn_ok, self.free, self.fits = h, w, resolution_m, turn_ok, free, fits
+
+    def path(self, headings: list[int], sector: int, s: int, t: int, *, all_turns: bool) -> np.ndarray | None:
+        """Window cells (flat) of the shortest lattice path from ``s`` to ``t`` over ``headings`` (consecutive in
+        the list are neighbours, their arcs the classes ``sector + j``), None when there is none. ``all_turns``
+        joins every pair of headings at a turning spot (else each to the next: the same distances)."""
+        h, w, free = self.h, self.w, self.free
+        n, m = h * w, len(headings)
+        idx = np.arange(n).reshape(h, w)
+        src, dst, wts = [], [], []
+        for j, k in enumerate(headings):
+            dc, dr = _MOVES[k]
+            r_lo, r_hi = max(0, -dr), h - max(0, dr)
+            c_lo, c_hi = max(0, -dc), w - max(0, dc)
+            a = idx[r_lo:r_hi, c_lo:c_hi].ravel()
+            both = free[k, a] & free[k, idx[r_lo + dr:r_hi + dr, c_lo + dc:c_hi + dc].ravel()]
+            if abs(dr) + abs(dc) == 3:                    # a knight's move: the two cells its centre line crosses
+                for mr, mc in ((dr // 2, dc // 2), (-(-dr // 2), -(-dc // 2))):
+                    both &= free[k, idx[r_lo + mr:r_hi + mr, c_lo + mc:c_hi + mc].ravel()]
+            b = a + dr * w + dc
+            src.append(j * n + a[both])
+            dst.append(j * n + b[both])
+            wts.append(np.full(int(both.sum()), math.hypot(dr, dc) * self.res))
+        spots = np.flatnonzero(self.turn_ok)              # turning in place: between headings, for free
+        pairs = [(i, j) for i in range(m) for j in range(i + 1, m)] if all_turns else \
+            [(j, (j + 1) % m) for j in range(m)]
+        for i, j in pairs:
+            src.append(i * n + spots)
+            dst.append(j * n + spots)
+            wts.append(np.full(spots.size, 1e-6))
+        # where the worker cannot turn the full circle, it may still turn between two neighbouring headings it fits
+        # at, where the footprint swept over that arc is free (a corner of a corridor just wide enough)
+        for j, k in enumerate(headings):
+            k2 = headings[(j + 1) % m]
+            cells = np.flatnonzero(~self.turn_ok & free[k] & free[k2])
+            if cells.size:
+                ok = self.fits(sector + j, cells)
+                src.append(j * n + cells[ok])
+                dst.append((j + 1) % m * n + cells[ok])
+                wts.append(np.full(int(ok.sum()), 1e-6))
+        graph = coo_matrix((np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))),
+                           shape=(m * n, m * n)).tocsr()
+        dist, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
+        if not np.isfinite(dist[t]):
+            return None
+        chain = [t]
+        while chain[-1] != s:
+            chain.append(int(pred[chain[-1]]))
+        cells = np.array(chain[::-1]) % n
+        keep = np.ones(cells.size, dtype=bool)
+        keep[1:] = cells[1:] != cells[:-1]                # turns in place repeat the cell
+        return cells[keep]
+
+
 @dataclass
 class WorkerGraphBuilder:
     """Builds G_W on the worker's observed map: vertices worker-free (turning in place included), edges whose
@@ -107,6 +178,7 @@ class WorkerGraphBuilder:
     attach_radius_m: float
     bridge_radius_m: float
     max_bridges_per_build: int = 12
+    fine_headings: bool = True              # the planner's 16-heading lattice where the 8-direction one fails
     _edge_cache: dict = field(default_factory=dict)     # ("bridge", u, v) -> "failed"
     _bridges: dict = field(default_factory=dict)        # (u, v), u < v -> the waypoints (k, 2) of a bridge found
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
@@ -183,12 +255,15 @@ class WorkerGraphBuilder:
                 got = classify_rotations(grid, self.spec, self.masks, x[todo], y[todo], clearance)
             elif k >= _SECTOR:
                 # every heading bin of the arc (the bin masks are grown by half a bin's sweep): the worst decides
-                steps = int(math.ceil(self.masks.heading_bins / 8)) + 1
-                yaw = (k - _SECTOR) * math.pi / 4 + np.linspace(0.0, math.pi / 4, steps)
+                i, span = (k - _SECTOR, 1) if k < _SECTOR45 else (2 * (k - _SECTOR45), 2)
+                a = _YAW[i]
+                arc = (_YAW[(i + span) % _HEADINGS] - a) % (2 * math.pi)
+                steps = int(math.ceil(self.masks.heading_bins * arc / (2 * math.pi))) + 1
+                yaw = a + np.linspace(0.0, arc, steps)
                 got = classify_poses(grid, self.spec, self.masks, np.repeat(x[todo], steps), np.repeat(y[todo], steps),
                                      np.tile(yaw, todo.size), clearance).reshape(todo.size, steps).max(axis=1)
             else:
-                got = classify_poses(grid, self.spec, self.masks, x[todo], y[todo], np.full(todo.size, k * math.pi / 4),
+                got = classify_poses(grid, self.spec, self.masks, x[todo], y[todo], np.full(todo.size, _YAW[k]),
                                      clearance)
             out[todo] = got
             held[flat[todo]] = got
@@ -334,90 +409,66 @@ class WorkerGraphBuilder:
         """Worker local planner: the straight segment when its swept footprint is free, else a heading lattice
         in a window around the two ends.
 
-        States are (cell, heading) for 8 headings (the grid's 8 neighbour directions). The worker drives straight
-        to the neighbour cell its heading points at where its footprint at that heading is free in both cells,
-        and turns in place only at cells where turning is free (its circumscribed disk). So it can pass a door
-        narrower than its turning disk, straight. The shortest path (Dijkstra of scipy: A* with a zero heuristic)
-        is simplified by line-of-sight shortcuts and certified by the exact swept check. Both ends must be cells
-        where the worker can turn (they are G_W vertices). Returns waypoints (k, 2) [m] or None.
+        States are (cell, heading). The worker drives straight to the cell its heading's lattice vector points at
+        where its footprint at that heading is free in both cells (and, for a knight's move, in the two cells its
+        centre line crosses between them), and turns in place at cells where turning is free (its circumscribed
+        disk), or between two neighbouring headings where the footprint swept over that arc is free. So it can
+        pass a door narrower than its turning disk, straight. The shortest path (Dijkstra of scipy: A* with a
+        zero heuristic) is simplified by line-of-sight shortcuts and certified by the exact swept check. The
+        lattice of the 8 neighbour directions is searched first; when it has no certified path, the 16 headings
+        of ``_MOVES`` (as the oracle's drive lattice), which also turn a corridor corner just wide enough for the
+        worker at 26.6 deg steps. Both ends must be cells where the worker can turn (they are G_W vertices).
+        Returns waypoints (k, 2) [m] or None.
         """
         spec = self.spec
         ends = np.array([start_xy, goal_xy], dtype=float)
         if classify_segments(grid, spec, self.masks, ends[:1], ends[1:], clearance)[0] == T_FREE:
             return ends                                   # the straight sweep is free: no lattice needed
-        (r0, r1), (c0, c1) = spec.cell_of(np.array([start_xy[0], goal_xy[0]]), np.array([start_xy[1], goal_xy[1]]))
-        # room for a detour: half the gap, at least two footprint reaches, at most half the bridging radius
-        gap = float(np.hypot(*(np.asarray(goal_xy) - np.asarray(start_xy))))
-        pad_m = min(0.5 * self.bridge_radius_m, max(2.0 * self.masks.reach_m, 0.5 * gap))
-        pad = int(math.ceil(pad_m / spec.resolution_m))
-        win = Window(min(r0, r1), min(c0, c1), max(r0, r1) + 1, max(c0, c1) + 1).padded(pad, spec)
+        win = self._plan_window(start_xy, goal_xy)
+        (r0, r1), (c0, c1) = spec.cell_of(ends[:, 0], ends[:, 1])
         rows, cols = np.mgrid[win.row0:win.row1, win.col0:win.col1]
         h, w = rows.shape
         x, y = spec.center_of(rows.ravel(), cols.ravel())
         flat = rows.ravel() * spec.cols + cols.ravel()
         turn_ok = self._lattice_classes(_TURN, grid, clearance, flat, x, y) == T_FREE
-        moves = [(0, 1), (1, 1), (1, 0), (1, -1), (0, -1), (-1, -1), (-1, 0), (-1, 1)]   # heading k * 45 deg
-        n = h * w
-        free = np.repeat(turn_ok[None, :], 8, axis=0)
-        # only cells that are free themselves and where the worker cannot turn need the heading masks
-        todo = np.flatnonzero(~turn_ok & (grid[rows.ravel(), cols.ravel()] == FREE))
-        for k in range(8):                                # the classes are kept between plans (forget_free)
-            free[k, todo] = self._lattice_classes(k, grid, clearance, flat[todo], x[todo], y[todo]) == T_FREE
-        idx = np.arange(n).reshape(h, w)
-        src, dst, wts = [], [], []
-        for k, (dr, dc) in enumerate(moves):
-            r_lo, r_hi = max(0, -dr), h - max(0, dr)
-            c_lo, c_hi = max(0, -dc), w - max(0, dc)
-            a = idx[r_lo:r_hi, c_lo:c_hi].ravel()
-            b = idx[r_lo + dr:r_hi + dr, c_lo + dc:c_hi + dc].ravel()
-            both = free[k, a] & free[k, b]
-            src.append(k * n + a[both])
-            dst.append(k * n + b[both])
-            wts.append(np.full(int(both.sum()), math.hypot(dr, dc) * spec.resolution_m))
-        spots = np.flatnonzero(turn_ok)                   # turning in place: between all headings, for free
-        for k in range(8):
-            for k2 in range(k + 1, 8):
-                src.append(k * n + spots)
-                dst.append(k2 * n + spots)
-                wts.append(np.full(spots.size, 1e-6))
-        # where the worker cannot turn the full circle, it may still turn 45 deg between two headings it fits at,
-        # where the footprint swept over that arc is free (a corner of a corridor just wide enough)
-        for k in range(8):
-            k2 = (k + 1) % 8
-            cells = np.flatnonzero(~turn_ok & free[k] & free[k2])
-            if cells.size:
-                ok = self._lattice_classes(_SECTOR + k, grid, clearance, flat[cells], x[cells], y[cells]) == T_FREE
-                src.append(k * n + cells[ok])
-                dst.append(k2 * n + cells[ok])
-                wts.append(np.full(int(ok.sum()), 1e-6))
-        graph = coo_matrix((np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))),
-                           shape=(8 * n, 8 * n)).tocsr()
         s = (r0 - win.row0) * w + (c0 - win.col0)
         t = (r1 - win.row0) * w + (c1 - win.col0)
         if not (turn_ok[s] and turn_ok[t]):
             return None
-        dist, pred = dijkstra(graph, directed=False, indices=s, return_predecessors=True)
-        if not np.isfinite(dist[t]):
-            return None
-        chain = [t]
-        while chain[-1] != s:
-            chain.append(int(pred[chain[-1]]))
-        cells = np.array(chain[::-1]) % n
-        keep = np.ones(cells.size, dtype=bool)
-        keep[1:] = cells[1:] != cells[:-1]                # turns in place repeat the cell
-        cells = cells[keep]
-        cx, cy = spec.center_of(cells // w + win.row0, cells % w + win.col0)
-        pts = np.column_stack([cx, cy])
-        pts[0], pts[-1] = start_xy, goal_xy
-        # keep the ends of straight runs only, then shortcut across them
-        step = np.diff(pts, axis=0)
-        bend = np.ones(pts.shape[0], dtype=bool)
-        bend[1:-1] = np.any(np.abs(step[1:] - step[:-1]) > 1e-9, axis=1)
-        path = self._shortcut(grid, clearance, pts[bend])
-        segs, turns = path_sweep_state(grid, spec, self.masks, path, clearance)
-        if (segs != T_FREE).any() or (turns != T_FREE).any():
-            return None
-        return path
+        # only cells that are free themselves and where the worker cannot turn need the heading masks
+        todo = np.flatnonzero(~turn_ok & (grid[rows.ravel(), cols.ravel()] == FREE))
+        free = np.repeat(turn_ok[None, :], _HEADINGS, axis=0)
+        lattice = _PlanLattice(h, w, spec.resolution_m, turn_ok, free, lambda k, cells: self._lattice_classes(
+            k, grid, clearance, flat[cells], x[cells], y[cells]) == T_FREE)
+        lattices = ((range(0, _HEADINGS, 2), _SECTOR45), (range(_HEADINGS), _SECTOR))
+        for headings, sector in lattices[:2 if self.fine_headings else 1]:
+            for k in headings:                            # the classes are kept between plans (forget_free)
+                free[k, todo] = lattice.fits(k, todo)
+            cells = lattice.path(list(headings), sector, s, t, all_turns=sector == _SECTOR45)
+            if cells is None:
+                continue                                  # the finer lattice can only find more
+            cx, cy = spec.center_of(cells // w + win.row0, cells % w + win.col0)
+            pts = np.column_stack([cx, cy])
+            pts[0], pts[-1] = start_xy, goal_xy
+            # keep the ends of straight runs only, then shortcut across them
+            step = np.diff(pts, axis=0)
+            bend = np.ones(pts.shape[0], dtype=bool)
+            bend[1:-1] = np.any(np.abs(step[1:] - step[:-1]) > 1e-9, axis=1)
+            path = self._shortcut(grid, clearance, pts[bend])
+            segs, turns = path_sweep_state(grid, spec, self.masks, path, clearance)
+            if (segs == T_FREE).all() and (turns == T_FREE).all():
+                return path
+        return None
+
+    def _plan_window(self, start_xy, goal_xy) -> Window:
+        """The cells the planner's lattice covers between two ends: their box with room for a detour (half the
+        gap, at least two footprint reaches, at most half the bridging radius)."""
+        spec = self.spec
+        (r0, r1), (c0, c1) = spec.cell_of(np.array([start_xy[0], goal_xy[0]]), np.array([start_xy[1], goal_xy[1]]))
+        gap = float(np.hypot(*(np.asarray(goal_xy) - np.asarray(start_xy))))
+        pad_m = min(0.5 * self.bridge_radius_m, max(2.0 * self.masks.reach_m, 0.5 * gap))
+        pad = int(math.ceil(pad_m / spec.resolution_m))
+        return Window(min(r0, r1), min(c0, c1), max(r0, r1) + 1, max(c0, c1) + 1).padded(pad, spec)
 
     def _shortcut(self, grid, clearance, pts: np.ndarray) -> np.ndarray:
         """Greedy line-of-sight simplification: from each kept point jump to the farthest point with a free sweep."""

@@ -18,7 +18,7 @@ from recon.traversability import (
     clearance_cap_m,
     path_sweep_state,
 )
-from recon.worker_graph import _KEY, WorkerGraphBuilder, goal_vertex
+from recon.worker_graph import _KEY, _LATTICE_CLASSES, WorkerGraphBuilder, goal_vertex
 
 RES = 0.2
 SPEC = GridSpec(45, 60, RES)                       # 12 x 9 m
@@ -198,16 +198,22 @@ def test_worker_planner_directly():
 
 def _held_classes_match_the_map(builder, grid, field) -> int:
     """Every definite lattice class the builder keeps equals a fresh check on ``grid``; returns how many."""
+    from recon.worker_graph import _MOVES, _SECTOR, _SECTOR45, _TURN
+
     held = builder._lattice
     k, rr, cc = np.nonzero((held != 255) & (held != T_UNKNOWN))
     x, y = SPEC.center_of(rr, cc)
-    turn, heading, sector = k == 8, k < 8, k > 8
+    yaw = np.array([np.arctan2(dy, dx) for dx, dy in _MOVES])
+    turn, heading, sector = k == _TURN, k < _TURN, k > _TURN
     want = np.empty(k.size, dtype=np.uint8)
     want[turn] = classify_rotations(grid, SPEC, WORKER, x[turn], y[turn], field)
-    want[heading] = classify_poses(grid, SPEC, WORKER, x[heading], y[heading], k[heading] * np.pi / 4, field)
-    for i in np.flatnonzero(sector):                      # the arc from heading k - 9 to k - 8, bin by bin
-        yaw = (k[i] - 9) * np.pi / 4 + np.linspace(0, np.pi / 4, 10)
-        want[i] = classify_poses(grid, SPEC, WORKER, np.full(10, x[i]), np.full(10, y[i]), yaw, field).max()
+    want[heading] = classify_poses(grid, SPEC, WORKER, x[heading], y[heading], yaw[k[heading]], field)
+    for i in np.flatnonzero(sector):                      # the arc between two headings, bin by bin (5 deg bins)
+        first, span = (k[i] - _SECTOR, 1) if k[i] < _SECTOR45 else (2 * (k[i] - _SECTOR45), 2)
+        arc = (yaw[(first + span) % len(_MOVES)] - yaw[first]) % (2 * np.pi)
+        steps = int(np.ceil(72 * arc / (2 * np.pi))) + 1
+        arcs = yaw[first] + np.linspace(0, arc, steps)
+        want[i] = classify_poses(grid, SPEC, WORKER, np.full(steps, x[i]), np.full(steps, y[i]), arcs, field).max()
     np.testing.assert_array_equal(held[k, rr, cc], want)
     return k.size
 
@@ -237,7 +243,7 @@ def test_the_validator_tells_the_builder_of_free_cells_turned_occupied():
     v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), (2.0, 5.9), [(10.0, 1.5)], attach_radius_m=3.0,
                         bridge_radius_m=6.0)
     v.apply_patch(0, 0, two_rooms())
-    v.builder._lattice = np.zeros((9, *SPEC.shape), dtype=np.uint8)     # as if every class were known free
+    v.builder._lattice = np.zeros((_LATTICE_CLASSES, *SPEC.shape), dtype=np.uint8)   # every class known free
     cells = v.grid[20:23, 10:13].copy()
     cells[1, 1] = OCCUPIED                                # cell (21, 11) was free
     v.apply_patch(20, 10, cells)
@@ -364,3 +370,34 @@ def test_a_bridge_found_is_kept_until_a_cell_near_it_turns_occupied():
     builder.forget_free(rows.ravel(), cols.ravel())
     field = ClearanceField(closed, SPEC, clearance_cap_m(WORKER))
     assert not builder.build(closed, field, ids, BRIDGE_POSES, edges).all_goals_connected()
+
+
+def _corner(width_cells: int) -> np.ndarray:
+    """Two rooms joined by an L-shaped corridor ``width_cells`` wide: east from the lower-left room, then north
+    into the upper-right one."""
+    grid = np.full(SPEC.shape, OCCUPIED, dtype=np.int8)
+    grid[2:15, 2:15] = FREE
+    grid[5:5 + width_cells, 14:45] = FREE
+    grid[5:40, 45 - width_cells:45] = FREE
+    grid[28:41, 36:50] = FREE
+    return grid
+
+
+@pytest.mark.parametrize("width_cells, eight, sixteen", [(9, False, False), (10, False, True), (11, True, True)])
+def test_the_planner_turns_a_corridor_corner_at_the_oracles_headings(width_cells, eight, sixteen):
+    """A 1.6 x 1.0 m worker cannot turn in place in a 2.0 m corridor, and its 45 deg turns do not fit the corner;
+    the 16 headings of the oracle's lattice (26.6 deg steps) take it round. The path is certified either way."""
+    grid = _corner(width_cells)
+    field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+    a, b = np.array([1.7, 1.7]), np.array([8.6, 6.9])
+    found = {}
+    for fine in (False, True):
+        builder = WorkerGraphBuilder(SPEC, WORKER, np.array([a, b]), 3.0, 20.0, fine_headings=fine)
+        path = builder.plan(grid, field, a, b)
+        found[fine] = path is not None
+        if path is not None:
+            segs, turns = path_sweep_state(grid, SPEC, WORKER, path, field)
+            assert (segs == T_FREE).all() and (turns == T_FREE).all()
+            np.testing.assert_array_equal(path[0], a)
+            np.testing.assert_array_equal(path[-1], b)
+    assert (found[False], found[True]) == (eight, sixteen)
