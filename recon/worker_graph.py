@@ -33,7 +33,9 @@ _KEY = np.int64(1 << 31)
 _MOVES = ((1, 0), (2, 1), (1, 1), (1, 2), (0, 1), (-1, 2), (-1, 1), (-2, 1),
           (-1, 0), (-2, -1), (-1, -1), (-1, -2), (0, -1), (1, -2), (1, -1), (2, -1))
 _HEADINGS = len(_MOVES)
-_YAW = tuple(math.atan2(dy, dx) for dx, dy in _MOVES)
+#: Their yaw [rad] in [0, 2 pi); the 8 neighbour directions exactly j * pi / 4.
+_YAW = tuple(k // 2 * math.pi / 4 if k % 2 == 0 else math.atan2(dy, dx) % (2 * math.pi)
+             for k, (dx, dy) in enumerate(_MOVES))
 
 #: The planner lattice's per-cell classes: heading k for k < 16, turning in place at _TURN, turning in place from
 #: heading k to k + 1 (the footprint swept over that arc) at _SECTOR + k, and from heading 2j to 2j + 2 (45 deg,
