@@ -110,6 +110,7 @@ class MissionRun:
     collector: MissionCollector
     nodes: dict
     bus: Bus
+    start_index: int = 0                    # the scout start the mission ran from (multi-start scenarios)
 
 
 def mission_nodes() -> dict:
@@ -141,7 +142,7 @@ def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, star
         raise MissionFailed(collector.failed)
     if not collector.done:
         raise MissionFailed("the mission stopped without a final route status (a service dropped out)")
-    return MissionRun(collector.result(scenario, method, seed, wall), collector, nodes, bus)
+    return MissionRun(collector.result(scenario, method, seed, wall), collector, nodes, bus, start_index)
 
 
 def figure_record(run: MissionRun, scenario: Scenario) -> dict:
@@ -157,7 +158,7 @@ def figure_record(run: MissionRun, scenario: Scenario) -> dict:
         "map": {"cells": planner.grid, "resolution_m": planner.spec.resolution_m,
                 "origin_xy_m": planner.spec.origin_xy_m},
         # the path the scout drove (through the G_S waypoints), not the straight joins of its viewpoints
-        "scout_path": np.array(run.nodes["bridge"].sim.path_xy), "scout_start": scenario.scout_start(0),
+        "scout_path": np.array(run.nodes["bridge"].sim.path_xy), "scout_start": scenario.scout_start(run.start_index),
         "worker_start": scenario.worker_start, "goals": np.array(scenario.goals),
         "scout_graph": {"poses": g.poses, "edges": g.edges, "visited": g.visited} if g is not None else None,
         "worker_components": {"node_ids": c.node_ids, "labels": c.labels, "edges": c.edges} if c is not None else None,

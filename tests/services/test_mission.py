@@ -238,3 +238,14 @@ def test_cli_scenario_with_a_yaml_alias_bomb_exits_2_at_once(tmp_path, scenario_
     assert time.monotonic() - t0 < 10.0
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "goals[0]: must be 2 numbers [x, y]" in err[0] and len(err[0]) < 400, err
+
+
+def test_the_mission_picture_starts_the_scout_where_the_mission_did():
+    from services.mission import figure_record
+    from sim.scenario import scenario_path
+
+    scenario = load_scenario(scenario_path("multi_start"))
+    run = run_mission(scenario, seed=0, start_index=3)
+    record = figure_record(run, scenario)
+    assert tuple(record["scout_start"]) == tuple(scenario.scout_start(3)) != tuple(scenario.scout_start(0))
+    np.testing.assert_allclose(record["scout_path"][0], scenario.scout_start(3)[:2])
