@@ -35,6 +35,9 @@ from .footprint import FootprintMasks
 from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec
 from .infeasibility import PossibleRegions
 
+#: Off the map, in the fit test's copy of the grid (no cell value: closed like an occupied cell, not unknown).
+_OFF_MAP = np.int8(-2)
+
 #: Steps of the coarse graph (one of each opposite pair): 4- and 8-neighbours.
 _STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
@@ -340,31 +343,34 @@ class _FitTest:
         r, c = r[todo], c[todo]
         if r.size == 0:
             return
+        # the cells' box grown by the masks' reach, copied once with the map edge as a value of its own, so each
+        # gather is one flat take
+        reach = int(np.abs(self._around).max())
+        r0, c0 = int(r.min()) - reach, int(c.min()) - reach
+        h, w = int(r.max()) + reach + 1 - r0, int(c.max()) + reach + 1 - c0
+        box = np.full((h, w), _OFF_MAP, dtype=grid.dtype)
+        g0, g1 = max(0, r0), min(spec.rows, r0 + h)
+        k0, k1 = max(0, c0), min(spec.cols, c0 + w)
+        box[g0 - r0:g1 - r0, k0 - c0:k1 - c0] = grid[g0:g1, k0:k1]
+        flat, at = box.reshape(-1), (r - r0) * w + (c - c0)
+        around = self._around[:, 0] * w + self._around[:, 1]
         known = np.ones(r.size, dtype=bool)
         for part in np.array_split(np.arange(r.size), max(1, r.size // 256)):
-            values, inside = self._gather(grid, r[part], c[part], self._around)
-            known[part] = ~((values == UNKNOWN) & inside).any(axis=1)
-        r, c = r[known], c[known]
+            known[part] = ~(flat[at[part, None] + around[None, :]] == UNKNOWN).any(axis=1)
+        r, c, at = r[known], c[known], at[known]
         if r.size == 0:
             return
         self._done[r, c] = True
         misfit = np.ones(r.size, dtype=bool)
-        for k in range(self._cores.shape[0]):
+        cores = self._cores[:, :, 0] * w + self._cores[:, :, 1]
+        for k in range(cores.shape[0]):
             still = np.flatnonzero(misfit)
             if still.size == 0:
                 break
-            values, inside = self._gather(grid, r[still], c[still], self._cores[k])
-            hit = (values == OCCUPIED) | ~inside                     # the map edge is closed
+            values = flat[at[still, None] + cores[k][None, :]]
+            hit = (values == OCCUPIED) | (values == _OFF_MAP)          # the map edge is closed
             misfit[still[~hit.any(axis=1)]] = False
         self.misfit[r[misfit], c[misfit]] = True
-
-    def _gather(self, grid: np.ndarray, r: np.ndarray, c: np.ndarray,
-                offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The grid's values at cells (r, c) + offsets (k, 2), (n, k), and which of them lie on the map."""
-        spec = self.spec
-        rr, cc = r[:, None] + offsets[None, :, 0], c[:, None] + offsets[None, :, 1]
-        inside = (rr >= 0) & (rr < spec.rows) & (cc >= 0) & (cc < spec.cols)
-        return grid[np.clip(rr, 0, spec.rows - 1), np.clip(cc, 0, spec.cols - 1)], inside
 
     def forget(self, cells: np.ndarray) -> None:
         """Cells (flat) turned occupied: test again the cells whose masks may cover them, but the misfits."""

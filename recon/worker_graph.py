@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import networkx as nx
 import numpy as np
 from networkx.utils import UnionFind
+from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
@@ -446,6 +447,12 @@ class WorkerGraphBuilder:
         for headings, sector in lattices[:2 if self.fine_headings else 1]:
             for k in headings:                            # the classes are kept between plans (forget_free)
                 free[k, todo] = lattice.fits(k, todo)
+            # every move keeps to cells 8-connected where the worker fits at some heading: ends apart in them
+            # have no path, and the lattice is not built (most failed bridges face each other through a wall)
+            fits_somewhere = free[list(headings)].any(axis=0).reshape(h, w)
+            regions, _ = ndimage.label(fits_somewhere, structure=np.ones((3, 3), dtype=bool))
+            if regions.reshape(-1)[s] != regions.reshape(-1)[t]:
+                continue                                  # (the finer lattice has more cells to try)
             cells = lattice.path(list(headings), sector, s, t, all_turns=sector == _SECTOR45)
             if cells is None:
                 continue                                  # the finer lattice can only find more
