@@ -261,7 +261,9 @@ class WorkerGraphBuilder:
                 i, span = (k - _SECTOR, 1) if k < _SECTOR45 else (2 * (k - _SECTOR45), 2)
                 a = _YAW[i]
                 arc = (_YAW[(i + span) % _HEADINGS] - a) % (2 * math.pi)
-                steps = int(math.ceil(self.masks.heading_bins * arc / (2 * math.pi))) + 1
+                bins = self.masks.heading_bins
+                # a 45 deg arc: the bins it spans counted in integers (a float product may round a whole count up)
+                steps = (-(-bins // 8) if span == 2 else int(math.ceil(bins * arc / (2 * math.pi) - 1e-9))) + 1
                 yaw = a + np.linspace(0.0, arc, steps)
                 got = classify_poses(grid, self.spec, self.masks, np.repeat(x[todo], steps), np.repeat(y[todo], steps),
                                      np.tile(yaw, todo.size), clearance).reshape(todo.size, steps).max(axis=1)

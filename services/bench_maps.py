@@ -171,8 +171,10 @@ def summarize_maps(records: list[dict], methods) -> dict:
 
 def write_maps_markdown(records: list[dict], pooled: dict, methods, path: Path, *, command: str, wall_s: float,
                         figures: list[Path]) -> str:
+    refs = sum(r.get("method") == REFERENCE for r in records)
+    runs = f"{len(records) - refs} missions" + (f" and {refs} references" if refs else "")
     lines = [f"# Real-map suite: `{command}`", "",
-             f"{len(records)} missions in {wall_s:.0f} s. D_term [m] / decisions / termination per case and method; "
+             f"{runs} in {wall_s:.0f} s. D_term [m] / decisions / termination per case and method; "
              "✓ validated (certified on the ground truth), ✗ unresolved.", ""]
     head = "| case | map | setting | truth | " + " | ".join(methods) + " |"
     lines += [head, "|" + "---|" * (4 + len(methods))]
