@@ -27,6 +27,9 @@ class PlannerConfig:
     euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
     progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
     refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
+    phase1_ends_at_refutation: bool = True   # Phase 1 ends once any segment is refuted (the straight route
+                                          # fails; Phase 2's corridors search every connection); False: it
+                                          # covers the other segments' corridors first
     geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal
@@ -38,4 +41,5 @@ class PlannerConfig:
 #: The paper as written (the scenario's ``variant: paper``): the settings where our choices differ from its text.
 #: Homes stay geodesic: the paper says "nearest ... in the observed map".
 PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
-                 "refute_segments": False, "prove_infeasibility": False, "detour_bands": False}
+                 "refute_segments": False, "phase1_ends_at_refutation": False, "prove_infeasibility": False,
+                 "detour_bands": False}

@@ -224,7 +224,9 @@ class ScoutPlanner:
         if self.phase == 1:
             targets = self.corridor.targets(self.grid)
             self.coverage = self.corridor.coverage(self.grid, targets)
-            if self.coverage < self.config.coverage_threshold:
+            # a refuted segment: the straight route fails, and Phase 2 searches every connection still open
+            failed = self.config.phase1_ends_at_refutation and bool(self.corridor.refuted(self.grid).any())
+            if self.coverage < self.config.coverage_threshold and not failed:
                 choice = self._select_with_resampling(lambda: self._covering_gains(targets))
                 if choice is not None:
                     return choice

@@ -173,3 +173,20 @@ def test_the_default_budget_scales_with_the_map():
     assert decision_budget(SPEC, 3.0, 1.0) == 300                             # a small map: the floor
     big = GridSpec(2000, 2000, 0.5)                                           # 1 km x 1 km
     assert decision_budget(big, 5.0, 1.0) == math.ceil(1000 * 1000 / 5.0)
+
+
+@pytest.mark.parametrize("ends", [True, False])
+def test_a_refuted_segment_ends_phase_1_unless_told_to_cover_the_others(ends):
+    """Two segments: the first crosses an observed wall (refuted), the second's corridor is unseen. With
+    ``phase1_ends_at_refutation`` Phase 2 takes over at once; without it Phase 1 goes to look at the second."""
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    grid[5:45, 2:40] = FREE                                   # the start's side, 0.4-8 m
+    grid[20:30, 30] = OCCUPIED                                # a wall across the first segment, at x = 6 m
+    p = _planner(dataclasses.replace(CONFIG, phase1_ends_at_refutation=ends), goals=(GOAL, (14.0, 5.0)))
+    _known(p, grid)
+    assert p.corridor.refuted(p.grid).tolist() == [True, False]
+    d = p.decide()
+    if ends:
+        assert d.kind is DecisionKind.COMPONENTS and p.phase == 2
+    else:
+        assert d.kind is DecisionKind.GOAL and p.phase == 1 and p.coverage < CONFIG.coverage_threshold
