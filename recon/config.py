@@ -27,9 +27,10 @@ class PlannerConfig:
     euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
     progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
     refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
-    phase1_ends_at_refutation: bool = True   # Phase 1 ends once any segment is refuted (the straight route
-                                          # fails; Phase 2's corridors search every connection); False: it
-                                          # covers the other segments' corridors first
+    phase1_ends_at_refutation: bool = False  # Phase 1 ends once any segment is refuted (Phase 2's corridors
+                                          # take over); off: it makes some runs travel more (docs/maps.md)
+    fine_bridge_headings: bool = False    # the validator's bridges also at 16 headings where 8 find no path;
+                                          # off: it makes some runs travel more (docs/maps.md)
     geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal

@@ -15,13 +15,15 @@ class WorkerValidator:
     """Holds the worker's copy of the observed map and answers "which goals are connected, and by what route"."""
 
     def __init__(self, spec: GridSpec, worker_footprint: Footprint, worker_start_xy, goals_xy, *,
-                 heading_bins: int = 72, attach_radius_m: float, bridge_radius_m: float):
+                 heading_bins: int = 72, attach_radius_m: float, bridge_radius_m: float,
+                 fine_headings: bool = False):
         self.spec = spec
         self.masks = FootprintMasks(worker_footprint, spec.resolution_m, heading_bins=heading_bins)
         self.grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
         self.clearance = ClearanceField(self.grid, spec, clearance_cap_m(self.masks))
         goals = np.vstack([np.asarray(worker_start_xy, dtype=float)[:2], np.asarray(goals_xy, dtype=float)])
-        self.builder = WorkerGraphBuilder(spec, self.masks, goals, attach_radius_m, bridge_radius_m)
+        self.builder = WorkerGraphBuilder(spec, self.masks, goals, attach_radius_m, bridge_radius_m,
+                                          fine_headings=fine_headings)
         self.last: WorkerGraph | None = None
 
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:

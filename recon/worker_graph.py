@@ -181,7 +181,7 @@ class WorkerGraphBuilder:
     attach_radius_m: float
     bridge_radius_m: float
     max_bridges_per_build: int = 12
-    fine_headings: bool = True              # the planner's 16-heading lattice where the 8-direction one fails
+    fine_headings: bool = False             # the planner's 16-heading lattice where the 8-direction one fails
     _edge_cache: dict = field(default_factory=dict)     # ("bridge", u, v) -> "failed"
     _bridges: dict = field(default_factory=dict)        # (u, v), u < v -> the waypoints (k, 2) of a bridge found
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))

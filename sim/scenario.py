@@ -82,6 +82,7 @@ class PlannerParams:
     progress_attempts: bool = _CORE.progress_attempts
     refute_segments: bool = _CORE.refute_segments
     phase1_ends_at_refutation: bool = _CORE.phase1_ends_at_refutation
+    fine_bridge_headings: bool = _CORE.fine_bridge_headings
     detour_bands: bool = _CORE.detour_bands
     detour_walls_first: bool = _CORE.detour_walls_first
     variant: str = "default"

@@ -43,6 +43,7 @@ class ValidatorNode:
             models = robot_models(sc, spec.method)
             self.validator = WorkerValidator(map_grid(sc), models.worker, sc.worker_start[:2], sc.goals,
                                              heading_bins=sc.planner.heading_bins,
+                                             fine_headings=sc.planner.fine_bridge_headings,
                                              attach_radius_m=3.0 * sc.planner.candidate_spacing_m,
                                              bridge_radius_m=bridge_radius_m(sc))
         except (SimError, ReconError, ValueError, ArithmeticError) as exc:

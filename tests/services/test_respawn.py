@@ -33,7 +33,7 @@ KILLS = {10: "bridge", 25: "mapper", 40: "planner", 55: "recorder", 70: "validat
 def test_every_process_killed_once_mid_mission_and_the_result_is_the_in_process_one(scenario_path, tmp_path):
     scenario = load_scenario(scenario_path("indoor"))
     # Phase 1 held open over the later segments (130 decisions, the first 80 in Phase 1), so the kills fall in both
-    # phases; with the default the first scan ends Phase 1
+    # phases; with phase1_ends_at_refutation the first scan ends Phase 1
     scenario = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner,
                                                                           phase1_ends_at_refutation=False))
     ref = run_mission(scenario, seed=0).result
