@@ -42,5 +42,4 @@ class PlannerConfig:
 #: The paper as written (the scenario's ``variant: paper``): the settings where our choices differ from its text.
 #: Homes stay geodesic: the paper says "nearest ... in the observed map".
 PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
-                 "refute_segments": False, "phase1_ends_at_refutation": False, "prove_infeasibility": False,
-                 "detour_bands": False}
+                 "refute_segments": False, "prove_infeasibility": False, "detour_bands": False}

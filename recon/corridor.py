@@ -68,10 +68,11 @@ class CorridorTargets:
         flat = grid.reshape(-1)
         return np.array([bool((flat[s] == OCCUPIED).any()) for s in self.segments], dtype=bool)
 
-    def targets(self, grid: np.ndarray) -> np.ndarray:
-        """U_1 as sorted flat indices."""
+    def targets(self, grid: np.ndarray, refuted: np.ndarray | None = None) -> np.ndarray:
+        """U_1 as sorted flat indices (``refuted``: :meth:`refuted` of ``grid``, when the caller has it)."""
         flat = grid.reshape(-1)
-        open_segments = [s for s, r in zip(self.segments, self.refuted(grid)) if not r]
+        refuted = self.refuted(grid) if refuted is None else refuted
+        open_segments = [s for s, r in zip(self.segments, refuted) if not r]
         if not open_segments:
             return np.empty(0, dtype=np.int64)
         cells = unique_int(np.concatenate(open_segments))

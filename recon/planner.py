@@ -222,10 +222,11 @@ class ScoutPlanner:
             self.phase = 2
             return Decision(DecisionKind.COMPONENTS)
         if self.phase == 1:
-            targets = self.corridor.targets(self.grid)
+            refuted = self.corridor.refuted(self.grid)
+            targets = self.corridor.targets(self.grid, refuted)
             self.coverage = self.corridor.coverage(self.grid, targets)
-            # a refuted segment: the straight route fails, and Phase 2 searches every connection still open
-            failed = self.config.phase1_ends_at_refutation and bool(self.corridor.refuted(self.grid).any())
+            # a refuted segment: the straight route fails, and Phase 2 searches the connections still open
+            failed = self.config.phase1_ends_at_refutation and bool(refuted.any())
             if self.coverage < self.config.coverage_threshold and not failed:
                 choice = self._select_with_resampling(lambda: self._covering_gains(targets))
                 if choice is not None:

@@ -187,8 +187,15 @@ class WorkerGraphBuilder:
     _free_vertices: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edges: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
     _free_edge_xy: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))   # ends of _free_edges [m]
-    _lattice: np.ndarray | None = None      # (17, rows, cols) class of each lattice pose, _UNSET until needed
+    _lattice: np.ndarray | None = None      # (classes, rows, cols) class of each lattice pose, _UNSET until needed
     _dirty: list = field(default_factory=list)   # (x0, y0, x1, y1) [m] where free cells turned occupied
+
+    def lattice_classes(self) -> list[int]:
+        """The lattice classes this builder keeps, in the order of the rows of its class array: the 8 neighbour
+        headings, turning in place and their 45 deg arcs, and with ``fine_headings`` every class."""
+        if self.fine_headings:
+            return list(range(_LATTICE_CLASSES))
+        return [*range(0, _HEADINGS, 2), _TURN, *range(_SECTOR45, _LATTICE_CLASSES)]
 
     def forget_free(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """Cells that were free turned occupied: what was found free where the footprint may cover them (lattice
@@ -240,9 +247,9 @@ class WorkerGraphBuilder:
     def _lattice_classes(self, k: int, grid, clearance, flat: np.ndarray, x: np.ndarray, y: np.ndarray):
         """T of lattice class ``k`` (a heading, or turning in place) at the cells ``flat`` (centres x, y); a pose
         that is surely not free may be reported unknown instead of obstructed."""
-        if self._lattice is None:
-            self._lattice = np.full((_LATTICE_CLASSES, *self.spec.shape), _UNSET, dtype=np.uint8)
-        held = self._lattice[k].reshape(-1)
+        if self._lattice is None:                       # only the classes its lattices use: 17, or all 41
+            self._lattice = np.full((len(self.lattice_classes()), *self.spec.shape), _UNSET, dtype=np.uint8)
+        held = self._lattice[self.lattice_classes().index(k)].reshape(-1)
         out = held[flat]
         todo = np.flatnonzero((out == _UNSET) | (out == T_UNKNOWN))
         if todo.size and clearance is not None:

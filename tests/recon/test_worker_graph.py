@@ -18,7 +18,7 @@ from recon.traversability import (
     clearance_cap_m,
     path_sweep_state,
 )
-from recon.worker_graph import _KEY, _LATTICE_CLASSES, WorkerGraphBuilder, goal_vertex
+from recon.worker_graph import _KEY, WorkerGraphBuilder, goal_vertex
 
 RES = 0.2
 SPEC = GridSpec(45, 60, RES)                       # 12 x 9 m
@@ -201,7 +201,8 @@ def _held_classes_match_the_map(builder, grid, field) -> int:
     from recon.worker_graph import _MOVES, _SECTOR, _SECTOR45, _TURN
 
     held = builder._lattice
-    k, rr, cc = np.nonzero((held != 255) & (held != T_UNKNOWN))
+    row, rr, cc = np.nonzero((held != 255) & (held != T_UNKNOWN))
+    k = np.array(builder.lattice_classes())[row]
     x, y = SPEC.center_of(rr, cc)
     yaw = np.array([np.arctan2(dy, dx) for dx, dy in _MOVES])
     turn, heading, sector = k == _TURN, k < _TURN, k > _TURN
@@ -214,7 +215,7 @@ def _held_classes_match_the_map(builder, grid, field) -> int:
         steps = int(np.ceil(72 * arc / (2 * np.pi))) + 1
         arcs = yaw[first] + np.linspace(0, arc, steps)
         want[i] = classify_poses(grid, SPEC, WORKER, np.full(steps, x[i]), np.full(steps, y[i]), arcs, field).max()
-    np.testing.assert_array_equal(held[k, rr, cc], want)
+    np.testing.assert_array_equal(held[row, rr, cc], want)
     return k.size
 
 
@@ -243,7 +244,7 @@ def test_the_validator_tells_the_builder_of_free_cells_turned_occupied():
     v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), (2.0, 5.9), [(10.0, 1.5)], attach_radius_m=3.0,
                         bridge_radius_m=6.0)
     v.apply_patch(0, 0, two_rooms())
-    v.builder._lattice = np.zeros((_LATTICE_CLASSES, *SPEC.shape), dtype=np.uint8)   # every class known free
+    v.builder._lattice = np.zeros((len(v.builder.lattice_classes()), *SPEC.shape), dtype=np.uint8)   # all free
     cells = v.grid[20:23, 10:13].copy()
     cells[1, 1] = OCCUPIED                                # cell (21, 11) was free
     v.apply_patch(20, 10, cells)
