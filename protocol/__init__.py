@@ -1,12 +1,19 @@
 """What crosses the wire: key expressions, message types, the msgpack codec and the Bus.
 
-``protocol.zenoh_bus`` (the Zenoh transport) is not imported here; import it explicitly.
+``scoutworker.protocol.zenoh_bus`` (the Zenoh transport) is not imported here; import it explicitly.
 """
 
-from protocol.bus import Bus, BusStats, InProcessBus, Subscription
-from protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
-from protocol.errors import BusClosedError, DecodeError, FieldError, KeyExprError, ProtocolError, UnknownKeyError
-from protocol.keys import (
+from scoutworker.protocol.bus import Bus, BusStats, InProcessBus, Subscription
+from scoutworker.protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
+from scoutworker.protocol.errors import (
+    BusClosedError,
+    DecodeError,
+    FieldError,
+    KeyExprError,
+    ProtocolError,
+    UnknownKeyError,
+)
+from scoutworker.protocol.keys import (
     DEFAULT_MISSION,
     KEY_TYPES,
     MissionKeys,
@@ -16,7 +23,7 @@ from protocol.keys import (
     message_type_for,
     split_key,
 )
-from protocol.messages import (
+from scoutworker.protocol.messages import (
     MESSAGE_TYPES,
     MapPatch,
     MapSnapshot,

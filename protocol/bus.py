@@ -3,7 +3,7 @@
 A node only sees :class:`Bus`: publish a message on a key, subscribe to a key expression,
 declare a queryable, query one, and spin to get callbacks delivered on the caller's thread. The
 same node runs on :class:`InProcessBus` (one process, FIFO, reproducible) and on the Zenoh bus
-(``protocol.zenoh_bus``, one process per service).
+(``scoutworker.protocol.zenoh_bus``, one process per service).
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Union
 
-from protocol.codec import decode_tagged, encode
-from protocol.errors import BusClosedError, DecodeError, ProtocolError
-from protocol.keys import check_key, key_matches, message_type_for, split_key
-from protocol.messages import Message
+from scoutworker.protocol.codec import decode_tagged, encode
+from scoutworker.protocol.errors import BusClosedError, DecodeError, ProtocolError
+from scoutworker.protocol.keys import check_key, key_matches, message_type_for, split_key
+from scoutworker.protocol.messages import Message
 
 __all__ = ["Subscription", "Bus", "BusStats", "InProcessBus", "Callback", "QueryHandler"]
 
@@ -117,7 +117,7 @@ class Bus(ABC):
     Callbacks and query handlers run on the thread that calls :meth:`spin_once` (or
     :meth:`get`), never concurrently. A callback that raises is logged and does not stop the
     others; a payload that fails to decode is logged, counted in ``stats.dropped`` and dropped.
-    After :meth:`close`, every other method raises :class:`~protocol.errors.BusClosedError`.
+    After :meth:`close`, every other method raises :class:`~scoutworker.protocol.errors.BusClosedError`.
     """
 
     stats: BusStats
@@ -152,7 +152,7 @@ class Bus(ABC):
 
     def run_event(self, name: str, handler: Callable[[], None]) -> None:
         """Run a node's timer decision ``handler`` (its method ``name``); a journaling bus records it
-        (protocol.journal), so that a node rebuilt from its inputs takes it at the same point."""
+        (scoutworker.protocol.journal), so that a node rebuilt from its inputs takes it at the same point."""
         handler()
 
     def __enter__(self) -> Bus:
@@ -190,7 +190,7 @@ class InProcessBus(Bus):
     ``publish`` appends to the queue; :meth:`spin` / :meth:`spin_once` pop in order and call
     every matching subscriber in subscription order. Messages published from a callback go to
     the back of the queue. With ``roundtrip=True`` (default) every message and query reply goes
-    through :func:`~protocol.codec.encode` / :func:`~protocol.codec.decode`, so an in-process
+    through :func:`~scoutworker.protocol.codec.encode` / :func:`~scoutworker.protocol.codec.decode`, so an in-process
     run exercises the codec exactly as Zenoh does; ``roundtrip=False`` passes the (immutable)
     message objects through and does not count bytes.
 

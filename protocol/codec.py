@@ -4,7 +4,7 @@ Wire format of one message: a msgpack map with ``"_type"`` (the versioned tag, e
 ``"sw.ScoutScan/2"``) and one entry per dataclass field. Tuples travel as lists; arrays as maps
 ``{"dtype": "float32", "shape": [360], "data": <bytes>}`` holding the little-endian, C-order
 buffer. Decoding accepts exactly that and nothing else: any deviation raises
-:class:`~protocol.errors.DecodeError` naming the tag, the field and the reason. Payloads of version 1
+:class:`~scoutworker.protocol.errors.DecodeError` naming the tag, the field and the reason. Payloads of version 1
 (``"sw.ScoutScan/1"``: the same fields but ``run``) still decode, with ``run=""``, so older recordings and
 journals can be read; encoding always writes the current version.
 """
@@ -17,9 +17,9 @@ from typing import Any, TypeVar
 import msgpack
 import numpy as np
 
-from protocol import limits
-from protocol.errors import DecodeError, FieldError
-from protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, FieldSpec, Message, message_fields
+from scoutworker.protocol import limits
+from scoutworker.protocol.errors import DecodeError, FieldError
+from scoutworker.protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, FieldSpec, Message, message_fields
 
 __all__ = ["ENCODING", "MCAP_ENCODING", "encode", "decode", "decode_tagged", "type_tag"]
 
@@ -137,7 +137,7 @@ def decode(data: bytes, expected: type[M] | None = None) -> M | Message:
         If ``data`` is not msgpack, not a map, has a missing, unknown or unsupported ``_type``,
         is not of type ``expected``, misses a field or has an extra one, holds a value of the
         wrong type, an array of the wrong dtype/ndim or whose data length disagrees with its
-        shape, or fails the message's own validation; or if it exceeds a bound of :mod:`protocol.limits`.
+        shape, or fails the message's own validation; or if it exceeds a bound of :mod:`scoutworker.protocol.limits`.
     """
     return decode_tagged(data, expected)[0]
 
@@ -149,7 +149,7 @@ def decode_tagged(data: bytes, expected: type[M] | None = None) -> tuple[M | Mes
         raise TypeError(f"decode expects bytes, got {type(data).__name__}")
     if len(data) > limits.MAX_PAYLOAD_BYTES:
         raise DecodeError(None, None, f"payload of {len(data):,} bytes is larger than {limits.MAX_PAYLOAD_BYTES:,} "
-                                      "(protocol.limits)")
+                                      "(scoutworker.protocol.limits)")
     budget = [limits.MAX_CONTAINER_ITEMS]
 
     def count(container):                                # called on every list and map msgpack builds
@@ -163,7 +163,7 @@ def decode_tagged(data: bytes, expected: type[M] | None = None) -> tuple[M | Mes
                               list_hook=count, object_hook=count)
     except _TooManyItems:
         raise DecodeError(None, None, f"more than {limits.MAX_CONTAINER_ITEMS:,} list and map entries "
-                                      "(protocol.limits)") from None
+                                      "(scoutworker.protocol.limits)") from None
     except Exception as exc:  # msgpack raises ValueError subclasses, UnicodeDecodeError, ...
         detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         raise DecodeError(None, None, f"not valid msgpack ({detail})") from exc

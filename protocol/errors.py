@@ -85,7 +85,7 @@ class KeyExprError(ProtocolError, ValueError):
 
 
 class UnknownKeyError(ProtocolError, KeyError):
-    """A key is not one of the keys defined in :mod:`protocol.keys`.
+    """A key is not one of the keys defined in :mod:`scoutworker.protocol.keys`.
 
     A ``KeyError`` so mapping-style lookups can be caught as usual, but with a readable message
     (``KeyError`` alone would print the repr of its argument).
@@ -104,4 +104,4 @@ class UnknownKeyError(ProtocolError, KeyError):
 
 
 class BusClosedError(ProtocolError):
-    """An operation was attempted on a bus after :meth:`protocol.bus.Bus.close`."""
+    """An operation was attempted on a bus after :meth:`scoutworker.protocol.bus.Bus.close`."""

@@ -1,4 +1,4 @@
-"""Field schemas of wire messages and the checks that normalise field values (:mod:`protocol.messages`)."""
+"""Field schemas of wire messages and the checks that normalise field values (:mod:`scoutworker.protocol.messages`)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from protocol import limits
-from protocol.errors import FieldError
+from scoutworker.protocol import limits
+from scoutworker.protocol.errors import FieldError
 
 if TYPE_CHECKING:
-    from protocol.messages import Message
+    from scoutworker.protocol.messages import Message
 
 __all__ = ["FieldSpec", "NORMALISERS", "fail", "message_fields", "messages_equal"]
 
@@ -88,7 +88,8 @@ def _as_scalar(msg: Message, spec: FieldSpec, value: Any) -> Any:
     if spec.kind == "int" and not _INT64_MIN <= value <= _INT64_MAX:
         fail(msg, spec.name, f"{value} does not fit in int64")
     if spec.kind == "str" and len(value) > limits.MAX_STRING_CHARS:
-        fail(msg, spec.name, f"{len(value):,} characters, more than {limits.MAX_STRING_CHARS} (protocol.limits)")
+        fail(msg, spec.name, f"{len(value):,} characters, more than {limits.MAX_STRING_CHARS} "
+                             "(scoutworker.protocol.limits)")
     return value
 
 
@@ -106,17 +107,18 @@ def _as_tuple(msg: Message, spec: FieldSpec, value: Any) -> tuple[float, ...]:
 
 
 def _plain(msg: Message, field: str, value: Any, path: str, depth: int = 0) -> Any:
-    """Deep-copy ``value`` as plain msgpack-able data (tuples become lists), within protocol.limits."""
+    """Deep-copy ``value`` as plain msgpack-able data (tuples become lists), within scoutworker.protocol.limits."""
     if isinstance(value, int) and not isinstance(value, bool) and not (
             _INT64_MIN <= value <= _INT64_MAX):
         fail(msg, field, f"int at {path or 'top level'} does not fit in int64")
     if isinstance(value, str) and len(value) > limits.MAX_STRING_CHARS:
         fail(msg, field, f"str at {path or 'top level'} has {len(value):,} characters, more than "
-                         f"{limits.MAX_STRING_CHARS} (protocol.limits)")
+                         f"{limits.MAX_STRING_CHARS} (scoutworker.protocol.limits)")
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
     if depth >= limits.MAX_DICT_NESTING:
-        fail(msg, field, f"nested deeper than {limits.MAX_DICT_NESTING} at {path[:60]}... (protocol.limits)")
+        fail(msg, field, f"nested deeper than {limits.MAX_DICT_NESTING} at {path[:60]}... "
+                         "(scoutworker.protocol.limits)")
     if isinstance(value, (list, tuple)):
         return [_plain(msg, field, v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value)]
     if isinstance(value, dict):

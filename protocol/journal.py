@@ -9,8 +9,8 @@ node arrives in the state of the one that died (event sourcing, as a database re
 The last message it held back on each key is then published, in case the one that died never got it out.
 
 The file is a stream of msgpack records ``[kind, index, key, payload]``; ``payload`` is the message encoded by
-:mod:`protocol.codec` (empty for a query that got no answer). A record torn by a kill is cut off on open. The
-journal survives the death of the process (each record reaches the OS before the node acts on it), not a power
+:mod:`scoutworker.protocol.codec` (empty for a query that got no answer). A record torn by a kill is cut off on open.
+The journal survives the death of the process (each record reaches the OS before the node acts on it), not a power
 loss (no fsync).
 """
 

@@ -14,8 +14,8 @@ from typing import Mapping
 
 import zenoh
 
-from protocol.errors import KeyExprError, UnknownKeyError
-from protocol.messages import (
+from scoutworker.protocol.errors import KeyExprError, UnknownKeyError
+from scoutworker.protocol.messages import (
     MapPatch,
     MapSnapshot,
     Message,

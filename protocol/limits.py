@@ -5,13 +5,13 @@ refuses a string of more than 4 x :data:`MAX_STRING_CHARS` bytes (UTF-8) before 
 stops once the payload has built more than :data:`MAX_CONTAINER_ITEMS` list and map entries (a payload of
 empty lists would otherwise cost some 70 bytes of memory per byte). The message fields then check
 :data:`MAX_STRING_CHARS` itself, also when a message is built in process. What a scenario may ask the
-services to allocate is bounded by :mod:`sim.limits`, which the services apply to ``MissionSpec.scenario``
+services to allocate is bounded by :mod:`scoutworker.sim.limits`, which the services apply to ``MissionSpec.scenario``
 exactly as to a scenario file.
 """
 
 from __future__ import annotations
 
-#: One payload [bytes]: a map snapshot of sim.limits.MAX_GRID_CELLS one-byte cells is 25 MB.
+#: One payload [bytes]: a map snapshot of scoutworker.sim.limits.MAX_GRID_CELLS one-byte cells is 25 MB.
 MAX_PAYLOAD_BYTES = 64 * 2**20
 #: One string field or string inside a dict field [characters]: names, reasons, map paths.
 MAX_STRING_CHARS = 4096

@@ -27,8 +27,8 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from protocol.fields import NORMALISERS, FieldSpec, fail, message_fields, messages_equal
-from recon.cells import FREE, OCCUPIED, UNKNOWN
+from scoutworker.protocol.fields import NORMALISERS, FieldSpec, fail, message_fields, messages_equal
+from scoutworker.recon.cells import FREE, OCCUPIED, UNKNOWN
 
 __all__ = [
     "Message", "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",

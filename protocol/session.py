@@ -18,8 +18,8 @@ from typing import Sequence
 
 import zenoh
 
-from protocol.errors import ProtocolError
-from protocol.limits import MAX_PAYLOAD_BYTES
+from scoutworker.protocol.errors import ProtocolError
+from scoutworker.protocol.limits import MAX_PAYLOAD_BYTES
 
 __all__ = [
     "CA_CERTIFICATE",
@@ -199,13 +199,13 @@ def make_config(
     ``connect`` / ``listen`` of ``None`` keep the file's (or Zenoh's default) endpoints; an
     explicit list replaces them. Zenoh's shared-memory transport (on by default in zenoh 1.x for
     payloads over 3072 bytes) is off unless ``shared_memory``: its first uses in a session cost
-    5-11 ms per message (``python -m services.zenoh_ping`` vs ``--no-shm``), which lands on the
+    5-11 ms per message (``python -m scoutworker.budgets.zenoh_ping`` vs ``--no-shm``), which lands on the
     first scans and patches of a mission, and between robot and base station it is never used.
-    A message larger than ``protocol.limits.MAX_PAYLOAD_BYTES`` is dropped by Zenoh on reception.
+    A message larger than ``scoutworker.protocol.limits.MAX_PAYLOAD_BYTES`` is dropped by Zenoh on reception.
 
     ``certs`` (a directory) turns on TLS with mutual authentication: the process checks its peers against the
     CA there and presents ``identity``'s certificate, on the links it opens and, a router, on those it
-    accepts. ``acl`` is a JSON file holding a Zenoh ``access_control`` block (deploy/security.py).
+    accepts. ``acl`` is a JSON file holding a Zenoh ``access_control`` block (scoutworker/launch/security.py).
     """
     conf = _load_file(config_file) if config_file is not None else zenoh.Config()
     if mode is not None:
@@ -219,7 +219,7 @@ def make_config(
     _insert(conf, "scouting/multicast/enabled", bool(multicast_scouting))
     _insert(conf, "transport/shared_memory/enabled", bool(shared_memory))
     # Zenoh drops a fragmented message larger than this while reassembling it (its default: 1 GiB), so a
-    # payload the codec would refuse (protocol.limits) is never held whole in memory; the margin is headers
+    # payload the codec would refuse (scoutworker.protocol.limits) is never held whole in memory; the margin is headers
     _insert(conf, "transport/link/rx/max_message_size", MAX_PAYLOAD_BYTES + 2**20)
     if certs is not None:
         if not identity:

@@ -11,7 +11,7 @@ Queryables: a query is parked in the inbox and answered by the next ``spin_once`
 ``get`` waiting on the same thread, so a process can query its own queryable without
 deadlock); the querier waits for the reply up to its own timeout. Handlers should be cheap.
 
-Payloads are :func:`protocol.codec.encode` bytes with Zenoh encoding ``application/msgpack``.
+Payloads are :func:`scoutworker.protocol.codec.encode` bytes with Zenoh encoding ``application/msgpack``.
 Every publisher is declared once per key with reliable delivery, congestion control BLOCK and
 express off: map and graph messages are large and must never be dropped by a full queue.
 """
@@ -28,11 +28,11 @@ from typing import Any, Callable, Union
 
 import zenoh
 
-from protocol.bus import Bus, BusStats, Callback, QueryHandler, Subscription, decode_on
-from protocol.codec import ENCODING, encode
-from protocol.errors import BusClosedError, DecodeError
-from protocol.keys import check_key
-from protocol.messages import Message
+from scoutworker.protocol.bus import Bus, BusStats, Callback, QueryHandler, Subscription, decode_on
+from scoutworker.protocol.codec import ENCODING, encode
+from scoutworker.protocol.errors import BusClosedError, DecodeError
+from scoutworker.protocol.keys import check_key
+from scoutworker.protocol.messages import Message
 
 __all__ = ["RawCallback", "ZenohBus"]
 

@@ -34,7 +34,7 @@ class PlannerConfig:
     geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal
-                                          # components (recon.detour) before F(H); False: F(H) only (paper)
+                                          # components (scoutworker.recon.detour) before F(H); False: F(H) only (paper)
     detour_walls_first: bool = True       # the corridor's unknown cells next to observed walls first
     phase2: bool = True
 

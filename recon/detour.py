@@ -2,7 +2,7 @@
 
 Phase 2 must observe the places that decide whether the worker can get from one goal component to the next.
 Planning under the free-space assumption (as D* Lite navigates unknown terrain) names them: the worker's
-inscribed disk may stand wherever no observed obstacle is within its radius (recon.infeasibility's possible
+inscribed disk may stand wherever no observed obstacle is within its radius (scoutworker.recon.infeasibility's possible
 cells, unknown cells included), and the shortest disk paths between the components through those cells are
 the cheapest connections the map still allows. Their unknown cells are what the scout must look at: each
 observation either confirms a stretch of the connection or closes it, and the next shortest one takes over.

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from .cells import FREE, OCCUPIED, UNKNOWN  # noqa: F401  (the grid's cell values; recon.cells has them alone)
+from .cells import FREE, OCCUPIED, UNKNOWN  # noqa: F401  (the grid's cell values; scoutworker.recon.cells has them alone)
 
 
 @dataclass(frozen=True)

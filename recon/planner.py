@@ -259,7 +259,8 @@ class ScoutPlanner:
         return Decision(DecisionKind.FINISH, reason=Termination.NO_POSITIVE_GAIN_VIEWPOINT)
 
     def _proven_infeasible(self) -> bool:
-        """Whether observed obstacles already separate consecutive goals for the worker (recon.infeasibility);
+        """Whether observed obstacles already separate consecutive goals for the worker
+        (scoutworker.recon.infeasibility);
         checked again only when new occupied cells changed the regions (the only change that can close one)."""
         regions = self._regions
         assert regions is not None                         # kept whenever the proof is on
@@ -416,15 +417,15 @@ class ScoutPlanner:
 
     def _detour_targets(self, components: Components) -> tuple[list[np.ndarray], tuple[float, int] | None]:
         """U_2 with ``detour_bands``: the unknown cells the worker would sweep (within its circumscribed radius) on
-        the shortest open disk path (recon.detour) between the components of the active pair, and those around a
-        goal of the pair that is not yet a worker vertex.
+        the shortest open disk path (scoutworker.recon.detour) between the components of the active pair, and those
+        around a goal of the pair that is not yet a worker vertex.
 
         Returns the target sets in priority order and the corridor's (length, open unknown cells), or None when
         there is no corridor. A goal that is not yet a worker vertex comes first: no corridor joins it before the
         worker can stand there. Then, with ``detour_walls_first``, the corridor's unknown cells within a worker
         radius of an observed obstacle: walls continue, so that is where the connection is most likely to be
         closed, and an observation that closes it makes the rest of the corridor moot. Then all of them. Only
-        unknown cells a scan can still reach count (:func:`recon.grid.observable_unknown`)."""
+        unknown cells a scan can still reach count (:func:`scoutworker.recon.grid.observable_unknown`)."""
         pair = self.active_pair(components)
         if pair is None:
             return [], None

@@ -34,7 +34,7 @@ class ScoutGraph:
     that window, edges are tried from new nodes and retried where a pending (unknown) edge crosses the window, and
     Vis(v) is recomputed for nodes whose line of sight a newly occupied cell may block.
 
-    ``vis[v]`` keeps the informative part of Vis(v) (:class:`recon.vis_sets.VisSets`).
+    ``vis[v]`` keeps the informative part of Vis(v) (:class:`scoutworker.recon.vis_sets.VisSets`).
     """
 
     def __init__(self, spec: GridSpec, masks: FootprintMasks, sensor: SensorModel, *, spacing_m: float,
@@ -102,7 +102,7 @@ class ScoutGraph:
 
     @property
     def vis(self) -> list[np.ndarray]:
-        """Vis(v) of each node, its informative part (:class:`recon.vis_sets.VisSets`)."""
+        """Vis(v) of each node, its informative part (:class:`scoutworker.recon.vis_sets.VisSets`)."""
         return self._vis.cells
 
     def vis_index(self) -> tuple[np.ndarray, np.ndarray]:

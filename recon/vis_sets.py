@@ -80,8 +80,8 @@ class VisSets:
 
         New nodes, and nodes within range of a known-free cell that turned occupied, are cast in full. A node that
         sees a newly occupied cell it held as unknown only loses what that cell now hides: its fan is shrunk
-        (:func:`recon.visibility.occlude`) from the beam prefixes kept beside Vis(v), which gives exactly what a
-        full cast would, with no ray cast again.
+        (:func:`scoutworker.recon.visibility.occlude`) from the beam prefixes kept beside Vis(v), which gives exactly
+        what a full cast would, with no ray cast again.
         """
         r = self.sensor.range_m
         p = poses

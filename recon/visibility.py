@@ -102,7 +102,7 @@ def visible_cells(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_
     This is a prediction for the gains, not a scan: rays start at the centre of the pose's cell (viewpoints are
     sampled at cell centres) and each beam direction is rounded to the nearest of the :func:`directions_for`
     table directions (at most 1/8 of the beam spacing off), which makes it a gather from :func:`ray_table`. The
-    simulated and real scans are traced exactly from the true pose (:mod:`recon.mapping`).
+    simulated and real scans are traced exactly from the true pose (:mod:`scoutworker.recon.mapping`).
     """
     return visible_fans(grid, spec, poses, range_m=range_m, fov_rad=fov_rad, beams=beams).cells
 

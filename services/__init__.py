@@ -1,1 +1,2 @@
-"""services package."""
+"""The processes, one package each: bridge, mapper, planner, validator, recorder, router. Each is a node (a pure
+message handler) and a thin shell (:mod:`.shell`); :mod:`.nodes` holds what the nodes share."""

@@ -13,14 +13,20 @@ from typing import Callable, Sequence
 
 import zenoh
 
-from protocol.bus import Bus
-from protocol.errors import KeyExprError
-from protocol.journal import Journal, JournalBus, JournalError
-from protocol.keys import DEFAULT_MISSION, MissionKeys
-from protocol.messages import MissionSpec
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, connection_of, zenoh_error_line
-from protocol.zenoh_bus import ZenohBus
-from services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, UNREACHABLE_HINT
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.errors import KeyExprError
+from scoutworker.protocol.journal import Journal, JournalBus, JournalError
+from scoutworker.protocol.keys import DEFAULT_MISSION, MissionKeys
+from scoutworker.protocol.messages import MissionSpec
+from scoutworker.protocol.session import (
+    ConfigError,
+    add_zenoh_arguments,
+    config_from_args,
+    connection_of,
+    zenoh_error_line,
+)
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, UNREACHABLE_HINT
 
 __all__ = ["SPIN_PERIOD_S", "CATCH_UP_TIMEOUT_S", "LOG_FORMAT", "build_parser", "catch_up", "install_stop_handlers",
            "journal_path", "resume", "run_node", "serve"]
@@ -43,9 +49,9 @@ NodeFactory = Callable[[Bus, MissionKeys], object]
 
 
 def build_parser(service: str, prog: str | None = None) -> argparse.ArgumentParser:
-    """``--mission`` and ``--log-level`` plus the Zenoh session flags of :mod:`protocol.session`; ``prog`` is the
-    command the user typed (default ``python -m services.<service>``)."""
-    parser = argparse.ArgumentParser(prog=prog or f"python -m services.{service}",
+    """``--mission`` and ``--log-level`` plus the Zenoh session flags of :mod:`scoutworker.protocol.session`; ``prog``
+    is the command the user typed (default ``python -m scoutworker.services.<service>``)."""
+    parser = argparse.ArgumentParser(prog=prog or f"python -m scoutworker.services.{service}",
                                      description=f"The scoutworker {service} service over Zenoh.")
     parser.add_argument("--mission", default=DEFAULT_MISSION, help="Mission name (key prefix sw/<mission>).")
     parser.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
@@ -122,7 +128,7 @@ def resume(bus: JournalBus, node: object, service: str, keys: MissionKeys | None
     journal = bus.journal
     if not journal.entries:
         return False
-    logger = logging.getLogger(f"services.{service}")
+    logger = logging.getLogger(f"scoutworker.services.{service}")
     if keys is not None:
         # the node may have refused a MissionSpec before it took the one served now: any of them may be it
         journaled = {(m.run, m.stamp_ns): m for _, _, _, m in journal.entries if isinstance(m, MissionSpec)}
@@ -154,7 +160,7 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     if not (isinstance(bus, JournalBus) and resume(bus, node, service, keys)):
         catch_up(bus, keys, node)
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
-    logging.getLogger(f"services.{service}").info("%s ready on mission %r", service, keys.name)
+    logging.getLogger(f"scoutworker.services.{service}").info("%s ready on mission %r", service, keys.name)
     tick = getattr(node, "tick", None)             # periodic work of a node (timeouts), if it has any
     asked = time.monotonic()
     try:
@@ -172,8 +178,8 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
 
 
 def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = None, prog: str | None = None) -> int:
-    """Run one service until SIGINT/SIGTERM; returns the exit status (services.exit_codes: 0 clean, 2 bad flags or
-    config, 4 the router cannot be reached)."""
+    """Run one service until SIGINT/SIGTERM; returns the exit status (scoutworker.services.exit_codes: 0 clean, 2 bad
+    flags or config, 4 the router cannot be reached)."""
     parser = build_parser(service, prog)
     args = parser.parse_args(None if argv is None else list(argv))
     logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
@@ -184,7 +190,7 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
     except (ConfigError, KeyExprError) as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     stop = install_stop_handlers()
-    logging.getLogger(f"services.{service}").info("%s connecting: %s", service, connection_of(args))
+    logging.getLogger(f"scoutworker.services.{service}").info("%s connecting: %s", service, connection_of(args))
     try:
         session = zenoh.open(conf)
     except zenoh.ZError as exc:
@@ -201,7 +207,7 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
                 return 1
             finally:
                 bus.close()
-                logging.getLogger(f"services.{service}").info(
+                logging.getLogger(f"scoutworker.services.{service}").info(
                     "%s stopped: %d messages published, %d dropped, %d of another run", service,
                     bus.stats.total("published"), bus.stats.total("dropped"), bus.stats.total("stale"))
     except zenoh.ZError as exc:

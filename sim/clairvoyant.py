@@ -1,8 +1,8 @@
 """The clairvoyant reference of the real-map suite: what a scout that knew the map would have to drive.
 
 On the ground truth (never the planner's code): the shortest worker route through the ordered goals on the
-drive lattice of :mod:`sim.oracle`, the cells its swept footprint covers (the corridor a validator needs seen
-free), a greedy cover of those cells by scout viewpoints (scout-reachable lattice cells, a sensor of the
+drive lattice of :mod:`scoutworker.sim.oracle`, the cells its swept footprint covers (the corridor a validator needs
+seen free), a greedy cover of those cells by scout viewpoints (scout-reachable lattice cells, a sensor of the
 scenario's range, line of sight through free cells, the full circle: a sectored sensor can turn in place), and
 a nearest-first tour of them from the scout's start along the scout's lattice. The tour's length is the
 reference D_term: no method that must see the route's corridor can need much less, so D_term / clairvoyant

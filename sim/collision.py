@@ -12,7 +12,7 @@ conservative. Here a motion collides only when the footprint really overlaps an 
 - a disk is its circumscribed regular ``DISK_SIDES``-gon (0.12 % larger in radius).
 
 A footprint that only touches an obstacle square along an edge does not collide; everything beyond the map
-edge is an obstacle, as in :class:`sim.world.SimpleSim`.
+edge is an obstacle, as in :class:`scoutworker.sim.world.SimpleSim`.
 """
 
 from __future__ import annotations

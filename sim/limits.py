@@ -3,7 +3,7 @@
 A scenario reaches the services over the wire (``MissionSpec.scenario``) as well as from a file, so these
 bounds are what stands between one message and a service that allocates terabytes. Each is generous for
 real use (the largest shipped case uses a small fraction of it) and small enough that the largest mission
-it admits fits the memory of a robot's computer. Exceeding one is a :class:`sim.errors.ScenarioError`
+it admits fits the memory of a robot's computer. Exceeding one is a :class:`scoutworker.sim.errors.ScenarioError`
 naming the field, like any other bad value.
 
 Memory per grid cell is what sets the grid bound: the mapper's grid is one byte per cell, but the planner
@@ -44,8 +44,8 @@ MAX_ITERATIONS = 1_000_000
 
 
 def footprint_mask_cells(circumscribed_radius_m: float, resolution_m: float, heading_bins: int) -> float:
-    """An upper bound on the entries of a footprint's binned masks (recon.footprint.FootprintMasks): the square
-    of the footprint's reach (its circumscribed radius plus the masks' margins) for every heading bin and
+    """An upper bound on the entries of a footprint's binned masks (scoutworker.recon.footprint.FootprintMasks): the
+    square of the footprint's reach (its circumscribed radius plus the masks' margins) for every heading bin and
     sub-cell bin. Computed in floats, so a huge radius gives a huge number instead of an allocation."""
     reach = circumscribed_radius_m / resolution_m + 3.0
     if not math.isfinite(reach) or reach > 1e100:

@@ -13,9 +13,9 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
-from recon.cells import FREE as _FREE
-from recon.cells import OCCUPIED as _OCCUPIED
-from recon.cells import UNKNOWN as _UNKNOWN
+from scoutworker.recon.cells import FREE as _FREE
+from scoutworker.recon.cells import OCCUPIED as _OCCUPIED
+from scoutworker.recon.cells import UNKNOWN as _UNKNOWN
 
 from . import limits
 from .errors import MapLoadError
@@ -183,7 +183,7 @@ class BoundedLoader(yaml.SafeLoader):
             if self._depth > limits.MAX_SCENARIO_NESTING:
                 mark = self.peek_event().start_mark
                 raise yaml.YAMLError(f"line {mark.line + 1}, column {mark.column + 1}: collections nested "
-                                     f"deeper than {limits.MAX_SCENARIO_NESTING} (sim.limits)")
+                                     f"deeper than {limits.MAX_SCENARIO_NESTING} (scoutworker.sim.limits)")
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
@@ -195,7 +195,7 @@ def _read_map_yaml(yaml_path: Path) -> dict[str, Any]:
         size = yaml_path.stat().st_size
         if size > limits.MAX_SCENARIO_BYTES:
             raise MapLoadError(f"{yaml_path}: map YAML is {size:,} bytes, more than {limits.MAX_SCENARIO_BYTES:,} "
-                               "(sim.limits)")
+                               "(scoutworker.sim.limits)")
         doc = yaml.load(yaml_path.read_text(encoding="utf-8"), Loader=BoundedLoader)
     except OSError as exc:
         raise MapLoadError(f"{yaml_path}: cannot read map YAML: {exc.strerror or exc}") from exc
@@ -306,7 +306,8 @@ def _check_file_size(path: Path, label: Path) -> None:
     """MapLoadError when the file is larger than ``limits.MAX_MAP_FILE_BYTES`` (FileNotFoundError if absent)."""
     size = Path(path).stat().st_size
     if size > limits.MAX_MAP_FILE_BYTES:
-        raise MapLoadError(f"{label}: {path} is {size:,} bytes, more than {limits.MAX_MAP_FILE_BYTES:,} (sim.limits)")
+        raise MapLoadError(f"{label}: {path} is {size:,} bytes, more than {limits.MAX_MAP_FILE_BYTES:,} "
+                           "(scoutworker.sim.limits)")
 
 
 def load_map_server(yaml_path) -> WorldMap:
@@ -325,7 +326,7 @@ def load_map_server(yaml_path) -> WorldMap:
             width, height = image.size                        # from the header: nothing decoded yet
             if width * height > limits.MAX_WORLD_CELLS:
                 raise MapLoadError(f"{yaml_path}: image {image_path} is {width} x {height} pixels, more than "
-                                   f"{limits.MAX_WORLD_CELLS:,} cells (sim.limits)")
+                                   f"{limits.MAX_WORLD_CELLS:,} cells (scoutworker.sim.limits)")
             image.load()
             data = occupancy_from_image(
                 image,
@@ -406,7 +407,7 @@ def load_movingai(map_path, resolution_m: float) -> WorldMap:
     height, width, first = _movingai_header(head, map_path)
     if height * width > limits.MAX_WORLD_CELLS:
         raise MapLoadError(f"{map_path}: header says {width} x {height} cells, more than {limits.MAX_WORLD_CELLS:,} "
-                           "(sim.limits)")
+                           "(scoutworker.sim.limits)")
     most = (width + 2) * (height + 1) + sum(len(line) + 2 for line in head) + 4096   # CRLF rows, blank lines
     if len(raw) > most:
         raise MapLoadError(f"{map_path}: {len(raw):,} bytes, more than a {width} x {height} map can hold")

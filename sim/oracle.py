@@ -5,8 +5,8 @@ Two verdicts, each a proof in one direction, so that a case is labelled only whe
 - **feasible** (:func:`drive_lattice`): the worker drives like the project's worker, turning in place and
   driving straight along its heading. States are lattice cells x 16 grid headings (the directions of the
   lattice vectors (1, 0), (2, 1), (1, 1), ...); a forward move goes to the cell one lattice vector ahead, a turn
-  to the next heading. A move is kept only when its exactly swept footprint (:mod:`sim.collision`) overlaps no
-  obstacle cell, so two states in one component are joined by a real collision-free motion.
+  to the next heading. A move is kept only when its exactly swept footprint (:mod:`scoutworker.sim.collision`) overlaps
+  no obstacle cell, so two states in one component are joined by a real collision-free motion.
 - **infeasible** (:func:`disk_regions`): the worker's inscribed disk lies inside its footprint at every heading,
   so wherever the worker can go, that disk can. Cells are kept where a disk of the inscribed radius less half a
   cell diagonal could stand, 8-connected: a superset of the disk's free space, so goals in different regions

@@ -13,7 +13,7 @@ from typing import Any
 
 import yaml
 
-from recon.config import PlannerConfig
+from scoutworker.recon.config import PlannerConfig
 
 from . import limits
 from .errors import MapLoadError, ScenarioError
@@ -60,8 +60,8 @@ _CORE = PlannerConfig()                   # the core's defaults
 @dataclass(frozen=True)
 class PlannerParams:
     """Planner tuning (paper, section Method): the scenario's ``planner:`` block, whose defaults are the core's
-    (:class:`recon.config.PlannerConfig`). ``bridge_radius_m`` 0.0 means 2 x the sensor range (resolved by the
-    planner); ``candidate_spacing_m`` [m] is the viewpoint sampling spacing; ``variant: paper`` the paper as
+    (:class:`scoutworker.recon.config.PlannerConfig`). ``bridge_radius_m`` 0.0 means 2 x the sensor range (resolved by
+    the planner); ``candidate_spacing_m`` [m] is the viewpoint sampling spacing; ``variant: paper`` the paper as
     written."""
 
     eta: float = _CORE.eta
@@ -97,7 +97,7 @@ _PLANNER_BOUNDS = {
     "candidate_spacing_m": (0.0, False, None),
     "bridge_radius_m": (0.0, True, None),
 }
-# name -> upper bound of the planner's integers (sim.limits)
+# name -> upper bound of the planner's integers (scoutworker.sim.limits)
 _PLANNER_INT_LIMITS = {
     "heading_bins": limits.MAX_HEADING_BINS,
     "candidates_per_update": limits.MAX_CANDIDATES_PER_UPDATE,
@@ -105,7 +105,7 @@ _PLANNER_INT_LIMITS = {
     "max_iterations": limits.MAX_ITERATIONS,
     "max_reconnect_attempts": limits.MAX_ITERATIONS,
 }
-#: ``planner.variant``: ``paper`` follows the paper as written (recon.config.PAPER_VARIANT).
+#: ``planner.variant``: ``paper`` follows the paper as written (scoutworker.recon.config.PAPER_VARIANT).
 PLANNER_VARIANTS = ("default", "paper")
 _PLANNER_FIELDS = {f.name: type(f.default) for f in dataclasses.fields(PlannerParams)}
 
@@ -241,7 +241,8 @@ class _Parser:
         if beams < 1:
             raise self.fail(f"{field}.beams", f"must be a positive integer, got {_short(beams)}")
         if beams > limits.MAX_BEAMS:
-            raise self.fail(f"{field}.beams", f"must be <= {limits.MAX_BEAMS} (sim.limits), got {_short(beams)}")
+            raise self.fail(f"{field}.beams",
+                            f"must be <= {limits.MAX_BEAMS} (scoutworker.sim.limits), got {_short(beams)}")
         if "fov_deg" in block and "fov_rad" in block:
             raise self.fail(field, "give either fov_deg or fov_rad, not both")
         if "fov_rad" in block:
@@ -275,7 +276,7 @@ class _Parser:
                     raise self.fail(name, f"must be >= {least}, got {_short(raw)}")
                 most = _PLANNER_INT_LIMITS.get(key)
                 if most is not None and number > most:
-                    raise self.fail(name, f"must be <= {most} (sim.limits), got {_short(raw)}")
+                    raise self.fail(name, f"must be <= {most} (scoutworker.sim.limits), got {_short(raw)}")
             else:
                 number = self.number(raw, name)
                 low, inclusive, high = _PLANNER_BOUNDS[key]
@@ -302,18 +303,19 @@ class _Parser:
 
     def within_limits(self, world: WorldMap, resolution_m: float, resolution_field: str,
                       scout: FootprintSpec, sensor: SensorSpec, worker: FootprintSpec, planner: PlannerParams) -> None:
-        """The bounds of :mod:`sim.limits` that depend on several fields: what the services would allocate."""
+        """The bounds of :mod:`scoutworker.sim.limits` that depend on several fields: what the services would
+        allocate."""
         width_m, height_m = world.size_m
         cells = limits.grid_cells(width_m, height_m, resolution_m)
         if cells > limits.MAX_GRID_CELLS:
             raise self.fail(resolution_field, f"{resolution_m:g} m cells over the {width_m:g} x {height_m:g} m world "
                                               f"make {cells:.3g} grid cells, more than {limits.MAX_GRID_CELLS:,} "
-                                              "(sim.limits); coarsen map_resolution")
+                                              "(scoutworker.sim.limits); coarsen map_resolution")
         along = limits.scan_cells(sensor.beams, sensor.range_m, resolution_m)
         if along > limits.MAX_SCAN_CELLS:
             raise self.fail("scout.sensor", f"{sensor.beams} beams of {sensor.range_m:g} m at {resolution_m:g} m "
                                             f"cells cross {along:.3g} cells per scan, more than "
-                                            f"{limits.MAX_SCAN_CELLS:,} (sim.limits)")
+                                            f"{limits.MAX_SCAN_CELLS:,} (scoutworker.sim.limits)")
         for field, fp in (("scout.footprint", scout), ("worker.footprint", worker)):
             bins = 1 if fp.kind == "disk" else planner.heading_bins
             masks = limits.footprint_mask_cells(_circumscribed_m(fp), resolution_m, bins)
@@ -322,7 +324,8 @@ class _Parser:
                 raise self.fail(field, f"a circumscribed radius of {_circumscribed_m(fp):g} m, {bins} heading "
                                        f"bin(s) and {resolution_m:g} m "
                                        f"cells makes {masks:.3g} mask cells, more than "
-                                       f"{limits.MAX_FOOTPRINT_MASK_CELLS:,} (sim.limits); coarsen map_resolution "
+                                       f"{limits.MAX_FOOTPRINT_MASK_CELLS:,} (scoutworker.sim.limits); "
+                                       "coarsen map_resolution "
                                        "or use fewer planner.heading_bins")
         if planner.candidate_spacing_m < resolution_m:
             raise self.fail("planner.candidate_spacing_m",
@@ -382,7 +385,8 @@ def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
         if not isinstance(starts, list) or not starts:
             raise p.fail("scout.starts", f"must be a non-empty list of [x, y, yaw], got {_short(starts)}")
         if len(starts) > limits.MAX_STARTS:
-            raise p.fail("scout.starts", f"at most {limits.MAX_STARTS} starts (sim.limits), got {len(starts)}")
+            raise p.fail("scout.starts",
+                         f"at most {limits.MAX_STARTS} starts (scoutworker.sim.limits), got {len(starts)}")
         start_fields = [f"scout.starts[{i}]" for i in range(len(starts))]
     else:
         starts = [p.required(scout, "start", "scout.start")]
@@ -402,7 +406,7 @@ def _build(doc: Any, base_dir: Path, label: str, path: Path) -> Scenario:
     if not isinstance(goals_raw, list) or not goals_raw:
         raise p.fail("goals", f"must be a non-empty list of [x, y], got {_short(goals_raw)}")
     if len(goals_raw) > limits.MAX_GOALS:
-        raise p.fail("goals", f"at most {limits.MAX_GOALS} goals (sim.limits), got {len(goals_raw)}")
+        raise p.fail("goals", f"at most {limits.MAX_GOALS} goals (scoutworker.sim.limits), got {len(goals_raw)}")
     goals = tuple(p.vector(g, f"goals[{i}]", "[x, y]") for i, g in enumerate(goals_raw))
     planner = p.planner(top.get("planner"), "planner")
     p.within_limits(world, map_resolution_m, "map_resolution" if top.get("map_resolution") is not None
@@ -476,7 +480,7 @@ def load_scenario(path) -> Scenario:
         size = path.stat().st_size
         if size > limits.MAX_SCENARIO_BYTES:
             raise ScenarioError(label, "<file>", f"is {size:,} bytes, more than {limits.MAX_SCENARIO_BYTES:,} "
-                                                 "(sim.limits)")
+                                                 "(scoutworker.sim.limits)")
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError as exc:
         raise ScenarioError(label, "<file>", "no such file") from exc

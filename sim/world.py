@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from recon.footprint import footprint_from_spec
-from recon.grid import GridSpec
-from recon.mapping import beam_angles, scan_ranges
+from scoutworker.recon.footprint import footprint_from_spec
+from scoutworker.recon.grid import GridSpec
+from scoutworker.recon.mapping import beam_angles, scan_ranges
 
 from .collision import CellGrid, path_collision
 from .errors import MotionError
@@ -27,8 +27,8 @@ class SimpleSim:
     everything beyond the map edge. The scout follows piecewise-straight paths with its heading along each
     segment and turns in place at waypoints (also from its yaw to the first heading, and to the last pose's yaw
     at the end); a path whose swept footprint overlaps an obstacle cell raises :class:`MotionError` and the
-    scout stays where it was. The check is exact geometry (:mod:`sim.collision`), independent of the planner's
-    conservative masks, at whatever resolution the world has. Travel distance accumulates in ``distance_m``.
+    scout stays where it was. The check is exact geometry (:mod:`scoutworker.sim.collision`), independent of the
+    planner's conservative masks, at whatever resolution the world has. Travel distance accumulates in ``distance_m``.
     """
 
     def __init__(self, scenario: Scenario, start_index: int = 0, footprint: FootprintSpec | None = None):

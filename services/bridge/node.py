@@ -8,12 +8,12 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from protocol.bus import Bus
-from protocol.keys import MissionKeys
-from protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
-from services.common import MISSION_SERVICES, RunGate, now_ns, scenario_of
-from sim.errors import MotionError, SimError
-from sim.world import SimpleSim
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
+from scoutworker.services.nodes import MISSION_SERVICES, RunGate, now_ns, scenario_of
+from scoutworker.sim.errors import MotionError, SimError
+from scoutworker.sim.world import SimpleSim
 
 log = logging.getLogger(__name__)
 

@@ -7,14 +7,14 @@ import math
 
 import numpy as np
 
-from protocol.bus import Bus
-from protocol.codec import encode
-from protocol.keys import MissionKeys
-from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
-from recon.grid import UNKNOWN
-from recon.mapping import integrate_scan
-from services.common import Lifecycle, RunGate, map_grid, now_ns, scenario_of, sensor_model
-from sim.errors import SimError
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.codec import encode
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
+from scoutworker.recon.grid import UNKNOWN
+from scoutworker.recon.mapping import integrate_scan
+from scoutworker.services.nodes import Lifecycle, RunGate, map_grid, now_ns, scenario_of, sensor_model
+from scoutworker.sim.errors import SimError
 
 log = logging.getLogger(__name__)
 

@@ -7,10 +7,10 @@ import time
 
 import numpy as np
 
-from protocol.bus import Bus
-from protocol.keys import MissionKeys
-from protocol.limits import MAX_STRING_CHARS
-from protocol.messages import (
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.limits import MAX_STRING_CHARS
+from scoutworker.protocol.messages import (
     MapPatch,
     MissionSpec,
     MissionStatus,
@@ -20,9 +20,10 @@ from protocol.messages import (
     ScoutScan,
     WorkerComponents,
 )
-from recon.errors import ReconError
-from recon.planner import REASONS, Components, DecisionKind, ScoutPlanner
-from services.common import (
+from scoutworker.recon.baselines import make_policy
+from scoutworker.recon.errors import ReconError
+from scoutworker.recon.planner import REASONS, Components, DecisionKind, ScoutPlanner
+from scoutworker.services.nodes import (
     Lifecycle,
     MapMirror,
     RunGate,
@@ -33,8 +34,7 @@ from services.common import (
     scenario_of,
     sensor_model,
 )
-from services.policy import make_policy
-from sim.errors import SimError
+from scoutworker.sim.errors import SimError
 
 log = logging.getLogger(__name__)
 

@@ -1,11 +1,11 @@
 """The recorder service and the record / replay / info / recover tools for MCAP sessions.
 
-``python -m services.recorder -o run.mcap`` records a mission over Zenoh (rosbag2's
+``python -m scoutworker.services.recorder -o run.mcap`` records a mission over Zenoh (rosbag2's
 ``ros2 bag record``); ``info``, ``replay`` and ``recover`` subcommands work on the files.
 """
 
-from services.recorder.info import format_info, info
-from services.recorder.record import (
+from scoutworker.services.recorder.info import format_info, info
+from scoutworker.services.recorder.record import (
     READ_ERRORS,
     UNKNOWN_TYPE,
     CorruptRecordingError,
@@ -17,8 +17,8 @@ from services.recorder.record import (
     recording_files,
     split_path,
 )
-from services.recorder.recover import RecoverCounts, recover
-from services.recorder.replay import iter_recorded, replay
+from scoutworker.services.recorder.recover import RecoverCounts, recover
+from scoutworker.services.recorder.replay import iter_recorded, replay
 
 __all__ = [
     "CorruptRecordingError", "READ_ERRORS", "Recorder", "RecorderError", "RecordingExistsError",

@@ -2,10 +2,10 @@
 
 Examples
 --------
-``python -m services.recorder -o run.mcap --mission demo --connect tcp/127.0.0.1:7447``
-``python -m services.recorder info run.mcap``
-``python -m services.recorder replay run.mcap --rate 2 --connect tcp/127.0.0.1:7447``
-``python -m services.recorder recover killed.mcap fixed.mcap``
+``python -m scoutworker.services.recorder -o run.mcap --mission demo --connect tcp/127.0.0.1:7447``
+``python -m scoutworker.services.recorder info run.mcap``
+``python -m scoutworker.services.recorder replay run.mcap --rate 2 --connect tcp/127.0.0.1:7447``
+``python -m scoutworker.services.recorder recover killed.mcap fixed.mcap``
 
 Exit status: 0 success, 1 runtime failure (I/O, unreadable recording), 2 bad usage or Zenoh
 configuration.
@@ -24,18 +24,23 @@ from typing import Sequence
 
 import zenoh
 
-from protocol.errors import KeyExprError
-from protocol.keys import MissionKeys
-from protocol.session import ConfigError, config_from_args, connection_of, unreachable, zenoh_error_line
-from protocol.zenoh_bus import ZenohBus
-from services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
-from services.recorder.args import add_info_arguments, add_record_arguments, add_recover_arguments, add_replay_arguments
-from services.recorder.info import format_info, info
-from services.recorder.record import Recorder, RecorderError, recording_files
-from services.recorder.recover import recover
-from services.recorder.replay import replay
+from scoutworker.protocol.errors import KeyExprError
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.session import ConfigError, config_from_args, connection_of, unreachable, zenoh_error_line
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.services.exit_codes import EXIT_UNREACHABLE, UNREACHABLE_HINT
+from scoutworker.services.recorder.args import (
+    add_info_arguments,
+    add_record_arguments,
+    add_recover_arguments,
+    add_replay_arguments,
+)
+from scoutworker.services.recorder.info import format_info, info
+from scoutworker.services.recorder.record import Recorder, RecorderError, recording_files
+from scoutworker.services.recorder.recover import recover
+from scoutworker.services.recorder.replay import replay
 
-logger = logging.getLogger("services.recorder")
+logger = logging.getLogger("scoutworker.services.recorder")
 
 SUBCOMMANDS = ("record", "info", "replay", "recover")
 #: Receive timeout of one spin of the record loop, seconds (bounds the reaction to signals).
@@ -47,7 +52,7 @@ QUIET_WARNING_S = 10.0
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     """The argument parser with its four subcommands (``prog``: the command the user typed)."""
     parser = argparse.ArgumentParser(
-        prog=prog or "python -m services.recorder",
+        prog=prog or "python -m scoutworker.services.recorder",
         description="Record scoutworker traffic to MCAP, and inspect, replay or repair files.")
     parser.add_argument("--log-level", default="INFO",
                         choices=("DEBUG", "INFO", "WARNING", "ERROR"), help="Logging level.")
@@ -60,8 +65,8 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 
 def _stop_on_signals() -> threading.Event:
-    """The services' stop handling (signals taken off the spinning thread; see services.shell)."""
-    from services.shell import install_stop_handlers
+    """The services' stop handling (signals taken off the spinning thread; see scoutworker.services.shell)."""
+    from scoutworker.services.shell import install_stop_handlers
     return install_stop_handlers()
 
 
@@ -138,7 +143,7 @@ _RUNNERS = {"record": run_record, "info": run_info, "replay": run_replay,
 
 
 def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
-    """Entry point; returns the exit status (services.exit_codes)."""
+    """Entry point; returns the exit status (scoutworker.services.exit_codes)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     # ``record`` is the default: ``-o FILE ...`` without a subcommand records.
     first = _first_non_global(argv)

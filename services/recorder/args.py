@@ -1,11 +1,12 @@
-"""The flags of the recorder commands, declared once for ``python -m services.recorder`` and ``scoutworker``."""
+"""The flags of the recorder commands, declared once for ``python -m scoutworker.services.recorder`` and
+``scoutworker``."""
 
 from __future__ import annotations
 
 import argparse
 
-from protocol.keys import DEFAULT_MISSION
-from protocol.session import add_zenoh_arguments
+from scoutworker.protocol.keys import DEFAULT_MISSION
+from scoutworker.protocol.session import add_zenoh_arguments
 
 __all__ = ["add_info_arguments", "add_record_arguments", "add_recover_arguments", "add_replay_arguments"]
 

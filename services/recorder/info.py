@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Schema
 from mcap.records import Message as McapMessage
 
-from services.recorder.record import (
+from scoutworker.services.recorder.record import (
     READ_ERRORS,
     UNKNOWN_TYPE,
     CorruptRecordingError,

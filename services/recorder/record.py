@@ -38,12 +38,12 @@ from mcap.stream_reader import StreamReader
 from mcap.well_known import SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
-from protocol.bus import Bus, Subscription
-from protocol.codec import MCAP_ENCODING, decode_tagged, encode
-from protocol.errors import DecodeError
-from protocol.keys import EVERY_KEY, check_key
-from protocol.messages import Message
-from protocol.zenoh_bus import ZenohBus
+from scoutworker.protocol.bus import Bus, Subscription
+from scoutworker.protocol.codec import MCAP_ENCODING, decode_tagged, encode
+from scoutworker.protocol.errors import DecodeError
+from scoutworker.protocol.keys import EVERY_KEY, check_key
+from scoutworker.protocol.messages import Message
+from scoutworker.protocol.zenoh_bus import ZenohBus
 
 __all__ = [
     "CorruptRecordingError",
@@ -225,9 +225,9 @@ class Recorder:
     Parameters
     ----------
     source
-        A :class:`~protocol.zenoh_bus.ZenohBus` (or any bus with ``subscribe_raw``), a
+        A :class:`~scoutworker.protocol.zenoh_bus.ZenohBus` (or any bus with ``subscribe_raw``), a
         ``zenoh.Session`` (wrapped in a ZenohBus the recorder owns), or any other
-        :class:`~protocol.bus.Bus`: then decoded messages are re-encoded (the codec is
+        :class:`~scoutworker.protocol.bus.Bus`: then decoded messages are re-encoded (the codec is
         deterministic, so the bytes are the same), receive time is dispatch time and
         undecodable payloads cannot be recorded.
     path

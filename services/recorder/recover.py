@@ -9,7 +9,7 @@ from pathlib import Path
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
-from services.recorder.record import (
+from scoutworker.services.recorder.record import (
     LIBRARY,
     CorruptRecordingError,
     RecordingExistsError,

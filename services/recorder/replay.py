@@ -12,9 +12,9 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message
 
-from protocol.bus import Bus
-from protocol.keys import check_key, key_matches
-from services.recorder.record import READ_ERRORS, CorruptRecordingError, RecordStream, recording_files
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.keys import check_key, key_matches
+from scoutworker.services.recorder.record import READ_ERRORS, CorruptRecordingError, RecordStream, recording_files
 
 __all__ = ["iter_recorded", "replay"]
 

@@ -1,9 +1,9 @@
-"""``python -m services.validator``: the validator service as a Zenoh process."""
+"""``python -m scoutworker.services.validator``: the validator service as a Zenoh process."""
 
 import sys
 
-from services.shell import run_node
-from services.validator.node import ValidatorNode
+from scoutworker.services.shell import run_node
+from scoutworker.services.validator.node import ValidatorNode
 
 if __name__ == "__main__":
     sys.exit(run_node(ValidatorNode, "validator"))

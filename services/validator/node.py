@@ -6,13 +6,22 @@ import logging
 
 import numpy as np
 
-from protocol.bus import Bus
-from protocol.keys import MissionKeys
-from protocol.messages import MapPatch, MissionSpec, RouteStatus, ScoutGraph, WorkerComponents
-from recon.errors import ReconError
-from recon.validator import WorkerValidator
-from services.common import Lifecycle, MapMirror, RunGate, bridge_radius_m, map_grid, now_ns, robot_models, scenario_of
-from sim.errors import SimError
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MapPatch, MissionSpec, RouteStatus, ScoutGraph, WorkerComponents
+from scoutworker.recon.errors import ReconError
+from scoutworker.recon.validator import WorkerValidator
+from scoutworker.services.nodes import (
+    Lifecycle,
+    MapMirror,
+    RunGate,
+    bridge_radius_m,
+    map_grid,
+    now_ns,
+    robot_models,
+    scenario_of,
+)
+from scoutworker.sim.errors import SimError
 
 log = logging.getLogger(__name__)
 

@@ -1,5 +1,5 @@
 # The real-map suite: public maps nobody on this project drew (sim/worlds/README.md gives their sources and
-# licences), each with the paper's robot setting it suits and how many cases to draw. `python -m sim.suite`
+# licences), each with the paper's robot setting it suits and how many cases to draw. `python -m scoutworker.sim.suite`
 # samples the cases (seeded) and labels them with the ground-truth oracle; `scoutworker bench maps` runs them.
 # resolution: metres per cell for MovingAI maps (map_server maps carry their own).
 # leg_m: [min, max] straight distance between consecutive goals [m]; infeasible: how many infeasible cases.

@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from deploy.launcher import Launcher, loopback_of, resolve_endpoints
-from deploy.manifest import ManifestError, check_edges, load_manifest, load_peers, parse_manifest
+from scoutworker.launch.launcher import Launcher, loopback_of, resolve_endpoints
+from scoutworker.launch.manifest import ManifestError, check_edges, load_manifest, load_peers, parse_manifest
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
@@ -35,7 +35,7 @@ def test_peers_must_be_a_list_of_paths():
 
 
 def test_launch_with_a_missing_peer_exits_2(tmp_path, capsys):
-    from services.cli import main
+    from scoutworker.cli import main
     path = tmp_path / "robot.yaml"
     path.write_text("peers: [base.yaml]\nprocesses:\n  router: {host: base}\n")
     assert main(["launch", str(path)]) == 2
@@ -95,16 +95,20 @@ def test_launcher_command_lines_of_robot_and_base():
     config = str(DEPLOY / "zenoh-base.json5")
     launcher = Launcher(base, endpoint="tcp/127.0.0.1:7447", listen="tcp/0.0.0.0:7447", record="s.mcap")
     argv = {c.spec.name: c.argv[1:] for c in launcher.children}
-    assert argv["router"] == ["-m", "services.router", "--log-level", "INFO", "--listen", "tcp/0.0.0.0:7447",
+    assert argv["router"] == ["-m", "scoutworker.services.router", "--log-level", "INFO",
+                              "--listen", "tcp/0.0.0.0:7447",
                               "--config", config]
-    assert argv["recorder"] == ["-m", "services.recorder", "--log-level", "INFO", "-o", "s.mcap", "--overwrite",
+    assert argv["recorder"] == ["-m", "scoutworker.services.recorder", "--log-level", "INFO", "-o", "s.mcap",
+                                "--overwrite",
                                 "--mission", "default", "--mode", "client", "--connect", "tcp/127.0.0.1:7447",
                                 "--config", config]
     robot_config = str(DEPLOY / "zenoh-robot.json5")
     robot = Launcher(load_manifest(DEPLOY / "robot.yaml"), endpoint="tcp/127.0.0.1:7448", listen="tcp/127.0.0.1:7448",
                      uplink="tcp/10.0.0.1:7447")
     argv = {c.spec.name: c.argv[1:] for c in robot.children}
-    assert argv["router"] == ["-m", "services.router", "--log-level", "INFO", "--listen", "tcp/127.0.0.1:7448",
-                              "--connect", "tcp/10.0.0.1:7447", "--config", robot_config]
-    assert argv["bridge"] == ["-m", "services.bridge", "--log-level", "INFO", "--mission", "default", "--mode",
-                              "client", "--connect", "tcp/127.0.0.1:7448", "--config", robot_config]
+    assert argv["router"] == ["-m", "scoutworker.services.router", "--log-level", "INFO",
+                              "--listen", "tcp/127.0.0.1:7448", "--connect", "tcp/10.0.0.1:7447",
+                              "--config", robot_config]
+    assert argv["bridge"] == ["-m", "scoutworker.services.bridge", "--log-level", "INFO",
+                              "--mission", "default", "--mode", "client", "--connect", "tcp/127.0.0.1:7448",
+                              "--config", robot_config]

@@ -9,12 +9,14 @@ import importlib
 import pkgutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-PACKAGES = ("recon", "protocol", "sim", "services", "deploy")
+#: The packages the folders install as (each walked on its own folder: the mapped ones are not under the first).
+PACKAGES = tuple(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"])
 
 
 def test_ruff_finds_nothing():
@@ -23,9 +25,27 @@ def test_ruff_finds_nothing():
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-def test_mypy_finds_nothing_in_the_core_and_the_protocol():
-    done = subprocess.run([sys.executable, "-m", "mypy", "--no-incremental"], capture_output=True, text=True,
-                          cwd=REPO)
+def _installed_view(root: Path) -> Path:
+    """The package as installed (pyproject.toml's package-dir), as symbolic links under ``root``: the type checker
+    reads files, not the import hook of an editable install."""
+    package = root / "scoutworker"
+    package.mkdir()
+    mapping = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    for name, folder in mapping.items():
+        if name == "scoutworker":
+            for entry in (REPO / folder).iterdir():
+                (package / entry.name).symlink_to(entry)
+        else:
+            (package / name.split(".", 1)[1]).symlink_to(REPO / folder)
+    return package
+
+
+def test_mypy_finds_nothing_in_the_core_and_the_protocol(tmp_path):
+    files = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["mypy"]["files"]
+    view = _installed_view(tmp_path)
+    done = subprocess.run([sys.executable, "-m", "mypy", "--no-incremental", "--config-file",
+                           str(REPO / "pyproject.toml"), *(str(view / f) for f in files)],
+                          capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stdout + done.stderr
 
 

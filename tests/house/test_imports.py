@@ -9,13 +9,26 @@ from pathlib import Path
 import networkx as nx
 
 REPO = Path(__file__).resolve().parents[2]
-#: Each package may import the lower ranks only; packages of one rank are independent of each other.
-RANKS = {"recon": 0, "sim": 1, "protocol": 1, "deploy": 2, "services": 3}
+#: The folders of the checkout and the packages they install as (pyproject.toml's package-dir).
+FOLDERS = {"recon": "scoutworker.recon", "sim": "scoutworker.sim", "protocol": "scoutworker.protocol",
+           "deploy": "scoutworker.deploy", "services": "scoutworker.services", "scoutworker": "scoutworker"}
+#: Each layer may import the lower ranks only; layers of one rank are independent of each other. The tools (the
+#: CLI, launcher, benchmarks, budgets, figures: the rest of ``scoutworker``) are the top layer.
+RANKS = {"recon": 0, "sim": 1, "protocol": 1, "deploy": 2, "services": 3, "tools": 4}
 
 
 def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(REPO).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    folder, *parts = path.relative_to(REPO).with_suffix("").parts
+    parts = parts[:-1] if parts[-1] == "__init__" else parts
+    return ".".join([FOLDERS[folder], *parts])
+
+
+def layer(module: str) -> str:
+    """The layer of a module: the folder it comes from, or ``tools`` for the rest of the package."""
+    for folder, package in FOLDERS.items():
+        if folder != "scoutworker" and (module == package or module.startswith(package + ".")):
+            return folder
+    return "tools"
 
 
 def _type_checking_only(tree: ast.AST) -> set[int]:
@@ -28,7 +41,7 @@ def _type_checking_only(tree: ast.AST) -> set[int]:
 
 
 def import_graph() -> nx.DiGraph:
-    files = {_module_name(p): p for pkg in RANKS for p in (REPO / pkg).rglob("*.py")}
+    files = {_module_name(p): p for folder in FOLDERS for p in (REPO / folder).rglob("*.py")}
     graph = nx.DiGraph()
     graph.add_nodes_from(files)
     for name, path in files.items():
@@ -57,17 +70,30 @@ def import_graph() -> nx.DiGraph:
 
 def test_the_walk_sees_the_imports():
     graph = import_graph()
-    assert graph.has_edge("services.planner.node", "recon.planner")
-    assert graph.has_edge("protocol.codec", "protocol.messages")
+    assert graph.has_edge("scoutworker.services.planner.node", "scoutworker.recon.planner")
+    assert graph.has_edge("scoutworker.protocol.codec", "scoutworker.protocol.messages")
     assert graph.number_of_edges() > 200
 
 
 def test_no_package_imports_one_above_or_beside_it():
     upward = [(a, b) for a, b in import_graph().edges
-              if a.split(".")[0] != b.split(".")[0] and RANKS[b.split(".")[0]] >= RANKS[a.split(".")[0]]]
+              if layer(a) != layer(b) and RANKS[layer(b)] >= RANKS[layer(a)]]
     assert upward == []
 
 
 def test_no_import_cycle():
     cycles = [sorted(c) for c in nx.strongly_connected_components(import_graph()) if len(c) > 1]
     assert cycles == []
+
+
+def test_no_import_names_a_folder_instead_of_its_package():
+    """``import recon`` works from a checkout (the folder is on sys.path there) and fails where the wheel is
+    installed: every import of ours names ``scoutworker``."""
+    bare = []
+    for path in [p for folder in [*FOLDERS, "tests"] for p in (REPO / folder).rglob("*.py")]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+            bare += [f"{path.relative_to(REPO)}: {n}" for n in names
+                     if n.split(".")[0] in FOLDERS and n.split(".")[0] != "scoutworker"]
+    assert bare == []

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from protocol.messages import (
+from scoutworker.protocol.messages import (
     MapPatch,
     MapSnapshot,
     Message,

@@ -1,4 +1,4 @@
-"""Tests of protocol.bus: the InProcessBus's ordering, wildcards, queries, drops and stats."""
+"""Tests of scoutworker.protocol.bus: the InProcessBus's ordering, wildcards, queries, drops and stats."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import logging
 
 import pytest
 
-from protocol.bus import Bus, BusStats, InProcessBus
-from protocol.codec import encode
-from protocol.errors import BusClosedError, KeyExprError
-from protocol.keys import MissionKeys
-from protocol.messages import MapSnapshot, MissionSpec, ScoutGoal, ScoutScan
+from scoutworker.protocol.bus import Bus, BusStats, InProcessBus
+from scoutworker.protocol.codec import encode
+from scoutworker.protocol.errors import BusClosedError, KeyExprError
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MapSnapshot, MissionSpec, ScoutGoal, ScoutScan
 
 K = MissionKeys("m1")
 
@@ -109,7 +109,7 @@ def test_raising_callback_is_logged_and_others_still_run(bus, samples, caplog):
     bus.subscribe(K.scan, broken)
     bus.subscribe(K.scan, Recorder(log, "ok"))
     bus.publish(K.scan, samples[ScoutScan])
-    with caplog.at_level(logging.ERROR, logger="protocol.bus"):
+    with caplog.at_level(logging.ERROR, logger="scoutworker.protocol.bus"):
         assert bus.spin() == 2
     assert len(log) == 1
     [record] = caplog.records
@@ -139,7 +139,7 @@ def test_garbage_is_dropped_logged_and_counted(bus, samples, caplog):
     bus.publish_raw(K.scan, b"\x92\x01\x02")
     bus.publish_raw(K.scout_goal, encode(samples[ScoutScan]))  # a valid message of the wrong type for the key
     bus.publish(K.scan, samples[ScoutScan])
-    with caplog.at_level(logging.WARNING, logger="protocol.bus"):
+    with caplog.at_level(logging.WARNING, logger="scoutworker.protocol.bus"):
         assert bus.spin() == 1
     assert [key for _, key, _ in log] == [K.scan]
     assert bus.stats.dropped == {K.scan: 1, K.scout_goal: 1}
@@ -159,7 +159,7 @@ def test_a_message_of_another_mission_on_this_missions_key_is_dropped_and_counte
     foreign = dataclasses.replace(ours, mission="other")
     bus.publish_raw(K.scan, encode(foreign))
     bus.publish_raw(K.scan, encode(ours))
-    with caplog.at_level(logging.WARNING, logger="protocol.bus"):
+    with caplog.at_level(logging.WARNING, logger="scoutworker.protocol.bus"):
         assert bus.spin() == 1
     assert len(log) == 1 and log[0][2].mission == K.name
     assert bus.stats.dropped == {K.scan: 1}
@@ -239,7 +239,7 @@ def test_get_asks_queryables_in_order(bus, samples, caplog):
     bus.declare_queryable(K.map_snapshot, lambda: None)
     bus.declare_queryable("sw/m1/map/*", lambda: snap)
     bus.declare_queryable(K.map_snapshot, lambda: samples[ScoutGoal])
-    with caplog.at_level(logging.ERROR, logger="protocol.bus"):
+    with caplog.at_level(logging.ERROR, logger="scoutworker.protocol.bus"):
         reply = bus.get(K.map_snapshot, timeout_s=0.1)
     assert reply == snap and reply is not snap
     assert [r.getMessage() for r in caplog.records] == [
@@ -252,7 +252,7 @@ def test_get_with_wildcard_and_bad_reply(samples, caplog, roundtrip):
     bus = InProcessBus(roundtrip=roundtrip)
     bus.declare_queryable(K.mission, lambda: "not a message")
     bus.declare_queryable(K.mission, lambda: samples[MissionSpec])
-    with caplog.at_level(logging.ERROR, logger="protocol.bus"):
+    with caplog.at_level(logging.ERROR, logger="scoutworker.protocol.bus"):
         assert bus.get("sw/m1/*") == samples[MissionSpec]
     [record] = caplog.records
     assert str(record.exc_info[1]) == "reply is a str, not a protocol message"
@@ -291,15 +291,15 @@ def test_a_payload_of_an_older_protocol_version_is_delivered_and_named_once_per_
     first on each key says so in one line."""
     import msgpack
 
-    import protocol.bus
-    protocol.bus._OLDER_VERSION_SEEN.clear()
+    import scoutworker.protocol.bus
+    scoutworker.protocol.bus._OLDER_VERSION_SEEN.clear()
     keys = MissionKeys(samples[ScoutScan].mission)
     bus = InProcessBus()
     log: list = []
     bus.subscribe(keys.all, Recorder(log, "all"))
     old = {k: v for k, v in msgpack.unpackb(encode(samples[ScoutScan])).items() if k != "run"}
     old["_type"] = "sw.ScoutScan/1"
-    with caplog.at_level(logging.WARNING, logger="protocol.bus"):
+    with caplog.at_level(logging.WARNING, logger="scoutworker.protocol.bus"):
         for _ in range(3):
             bus.publish_raw(keys.scan, msgpack.packb(old, use_bin_type=True))
         bus.publish(keys.scan, samples[ScoutScan])

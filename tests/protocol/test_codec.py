@@ -1,4 +1,4 @@
-"""Tests of protocol.codec: wire format, round trips of every message type, strict decoding."""
+"""Tests of scoutworker.protocol.codec: wire format, round trips of every message type, strict decoding."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
-from protocol.errors import DecodeError
-from protocol.messages import (
+from scoutworker.protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
+from scoutworker.protocol.errors import DecodeError
+from scoutworker.protocol.messages import (
     MESSAGE_TYPES,
     MapPatch,
     MapSnapshot,
@@ -321,7 +321,8 @@ def test_decode_rejects_non_bytes():
         decode("{}")
 
 
-# -- protocol.limits: refused while decoding, before anything is built from the payload -------------------------
+# -- scoutworker.protocol.limits: refused while decoding, before anything is built from the payload
+# -------------------------
 
 def _mission_spec_with(scenario_bytes: bytes) -> bytes:
     """A MissionSpec payload whose ``scenario`` field is the raw msgpack ``scenario_bytes``."""
@@ -434,7 +435,7 @@ def test_version_1_payloads_decode_without_a_run(samples):
 
 
 def test_decode_tagged_gives_the_payloads_own_tag(samples):
-    from protocol.codec import decode_tagged
+    from scoutworker.protocol.codec import decode_tagged
     msg = samples[ScoutScan]
     assert decode_tagged(encode(msg)) == (msg, "sw.ScoutScan/2")
     legacy = {k: v for k, v in wire(msg).items() if k != "run"} | {"_type": "sw.ScoutScan/1"}

@@ -1,4 +1,5 @@
-"""protocol.journal: a journal reads back what was written, cuts off damage, and replays a node faithfully."""
+"""scoutworker.protocol.journal: a journal reads back what was written, cuts off damage, and replays a node
+faithfully."""
 
 from __future__ import annotations
 
@@ -6,9 +7,9 @@ import os
 
 import pytest
 
-from protocol.bus import InProcessBus
-from protocol.journal import Journal, JournalBus
-from protocol.messages import NodeState
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.journal import Journal, JournalBus
+from scoutworker.protocol.messages import NodeState
 
 KEY = "sw/j/node/state"
 

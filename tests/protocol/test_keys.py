@@ -1,4 +1,4 @@
-"""Tests of protocol.keys: mission key layout, key -> type lookup and Zenoh key matching."""
+"""Tests of scoutworker.protocol.keys: mission key layout, key -> type lookup and Zenoh key matching."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from protocol.errors import KeyExprError, UnknownKeyError
-from protocol.keys import (
+from scoutworker.protocol.errors import KeyExprError, UnknownKeyError
+from scoutworker.protocol.keys import (
     DEFAULT_MISSION,
     KEY_TYPES,
     MissionKeys,
@@ -17,7 +17,7 @@ from protocol.keys import (
     message_type_for,
     split_key,
 )
-from protocol.messages import (
+from scoutworker.protocol.messages import (
     MESSAGE_TYPES,
     MapPatch,
     MapSnapshot,
@@ -146,7 +146,7 @@ def test_invalid_key_expressions():
 
 
 def test_unique_mission_names_are_valid_keys_and_differ():
-    from protocol.keys import MissionKeys, unique_mission
+    from scoutworker.protocol.keys import MissionKeys, unique_mission
     names = {unique_mission("single_passage") for _ in range(50)}
     assert len(names) == 50 and all(n.startswith("single_passage-") and len(n) == len("single_passage-") + 8
                                     for n in names)

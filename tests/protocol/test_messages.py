@@ -1,4 +1,4 @@
-"""Tests of protocol.messages: schemas, coercion, validation and value equality."""
+"""Tests of scoutworker.protocol.messages: schemas, coercion, validation and value equality."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import re
 import numpy as np
 import pytest
 
-from protocol.errors import FieldError, ProtocolError
-from protocol.messages import (
+from scoutworker.protocol.errors import FieldError, ProtocolError
+from scoutworker.protocol.messages import (
     LEGACY_TYPES,
     MESSAGE_TYPES,
     MapPatch,

@@ -1,4 +1,4 @@
-"""Tests of protocol.zenoh_bus and protocol.session over real Zenoh sessions on loopback."""
+"""Tests of scoutworker.protocol.zenoh_bus and scoutworker.protocol.session over real Zenoh sessions on loopback."""
 
 from __future__ import annotations
 
@@ -11,12 +11,18 @@ import numpy as np
 import pytest
 import zenoh
 
-from protocol.codec import ENCODING, encode
-from protocol.errors import BusClosedError, KeyExprError
-from protocol.keys import MissionKeys
-from protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutGoal
-from protocol.session import ConfigError, add_zenoh_arguments, config_from_args, free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
+from scoutworker.protocol.codec import ENCODING, encode
+from scoutworker.protocol.errors import BusClosedError, KeyExprError
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutGoal
+from scoutworker.protocol.session import (
+    ConfigError,
+    add_zenoh_arguments,
+    config_from_args,
+    free_tcp_endpoint,
+    make_config,
+)
+from scoutworker.protocol.zenoh_bus import ZenohBus
 
 pytestmark = pytest.mark.slow                  # Zenoh sessions
 
@@ -101,7 +107,7 @@ def test_garbage_payload_dropped_counted_and_warned_once(pair, caplog):
     a.publish_raw(K.scout_goal, b"\xc1not msgpack")
     a.publish_raw(K.scout_goal, b"\xc1again")  # within the rate-limit period: not logged
     a.publish(K.scout_goal, goal(2))
-    with caplog.at_level(logging.WARNING, logger="protocol.zenoh_bus"):
+    with caplog.at_level(logging.WARNING, logger="scoutworker.protocol.zenoh_bus"):
         spin_until(b, lambda: len(got) == 1)
     assert got == [goal(2)]
     assert b.stats.dropped == {K.scout_goal: 2}
@@ -287,7 +293,7 @@ def test_spin_once_waits_at_most_timeout(pair):
     assert b.spin_once(0.0) == 0
 
 
-# -- protocol.session -------------------------------------------------------------------
+# -- scoutworker.protocol.session -------------------------------------------------------------------
 
 
 def parse(*argv: str) -> argparse.Namespace:
@@ -364,9 +370,9 @@ def test_config_opens_a_session():
 
 
 def test_a_payload_over_the_limit_is_dropped_by_zenoh_before_it_reaches_us(pair):
-    """protocol.limits.MAX_PAYLOAD_BYTES is also Zenoh's reassembly limit: a larger message never reaches even a
-    raw subscriber (nothing holds it whole), and smaller ones on either side of it still arrive in order."""
-    from protocol.limits import MAX_PAYLOAD_BYTES
+    """scoutworker.protocol.limits.MAX_PAYLOAD_BYTES is also Zenoh's reassembly limit: a larger message never reaches
+    even a raw subscriber (nothing holds it whole), and smaller ones on either side of it still arrive in order."""
+    from scoutworker.protocol.limits import MAX_PAYLOAD_BYTES
     a, b = pair
     got = []
     b.subscribe_raw(K.scan, lambda key, data, stamp_ns: got.append(len(data)))

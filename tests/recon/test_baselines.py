@@ -8,7 +8,7 @@ import random
 import numpy as np
 import pytest
 
-from recon.baselines import (
+from scoutworker.recon.baselines import (
     METHODS,
     FullExplorationPolicy,
     InvalidPairwiseDistances,
@@ -18,8 +18,8 @@ from recon.baselines import (
     make_policy,
     tour_objectives,
 )
-from recon.grid import FREE, OCCUPIED, UNKNOWN
-from recon.policies import Candidates, CostWeightedPolicy, GreedyPolicy
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN
+from scoutworker.recon.policies import Candidates, CostWeightedPolicy, GreedyPolicy
 
 
 def on_a_line(x_m, ids, gains, *, provide_pairwise=True) -> Candidates:

@@ -1,13 +1,20 @@
-"""Tests of recon.corridor: the preferred route sigma, its worker corridor R_sigma, sealed unknown, coverage."""
+"""Tests of scoutworker.recon.corridor: the preferred route sigma, its worker corridor R_sigma, sealed unknown,
+coverage."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from recon.corridor import CorridorTargets, preferred_route, route_corridor, segment_corridors, turning_cells
-from recon.footprint import Disk, FootprintMasks, Rectangle
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from scoutworker.recon.corridor import (
+    CorridorTargets,
+    preferred_route,
+    route_corridor,
+    segment_corridors,
+    turning_cells,
+)
+from scoutworker.recon.footprint import Disk, FootprintMasks, Rectangle
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
 
 
 def _cells(flat: np.ndarray, cols: int) -> set[tuple[int, int]]:

@@ -1,4 +1,4 @@
-"""recon.detour: the shortest open disk paths between goal components, where Phase 2 looks."""
+"""scoutworker.recon.detour: the shortest open disk paths between goal components, where Phase 2 looks."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from recon.detour import DetourBands, block_cells
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.infeasibility import PossibleRegions
+from scoutworker.recon.detour import DetourBands, block_cells
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from scoutworker.recon.infeasibility import PossibleRegions
 
 SPEC = GridSpec(100, 100, 0.2)                    # 20 x 20 m
 LEFT, RIGHT = np.array([[4.0, 10.0]]), np.array([[16.0, 10.0]])
@@ -88,10 +88,11 @@ def test_coarse_blocks_never_join_the_two_sides_of_a_one_cell_wall():
 
 
 def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
-    import recon.detour
+    import scoutworker.recon.detour
     calls = []
-    real = recon.detour.dijkstra
-    monkeypatch.setattr(recon.detour, "dijkstra", lambda *a, **k: calls.append(k.get("limit")) or real(*a, **k))
+    real = scoutworker.recon.detour.dijkstra
+    monkeypatch.setattr(scoutworker.recon.detour, "dijkstra",
+                        lambda *a, **k: calls.append(k.get("limit")) or real(*a, **k))
     grid = _wall_with_gap(slice(80, 95))
     regions = _regions(grid)
     bands = DetourBands(SPEC, 1.0)
@@ -115,7 +116,7 @@ def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(r
     """The same with the worker's fit test, on a known map where free cells turn occupied (walls appearing where
     the worker fitted): the kept instance has tested and closed cells off earlier bands, the fresh one only along
     its own, and both give the same corridor and length."""
-    from recon.footprint import FootprintMasks, Rectangle
+    from scoutworker.recon.footprint import FootprintMasks, Rectangle
     masks = FootprintMasks(Rectangle(2 * radius + 1.0, 2 * radius), SPEC.resolution_m, heading_bins=36)
     rng = np.random.default_rng(11)
     misfits = 0
@@ -220,7 +221,7 @@ def test_an_opening_the_disk_passes_but_the_worker_fits_at_no_heading_is_closed_
     """A 1.6 m opening: the proof's disk of the 2 m wide worker passes it (its margins allow two cell diagonals),
     no pose of the worker does. With the worker's masks the band takes the 4.2 m opening instead; while the
     opening's surroundings are partly unknown it stays open."""
-    from recon.footprint import FootprintMasks, Rectangle
+    from scoutworker.recon.footprint import FootprintMasks, Rectangle
     masks = FootprintMasks(Rectangle(3.0, 2.0), SPEC.resolution_m, heading_bins=72)
     grid = _two_openings(slice(46, 54))
     disk_only = _worker_band(grid, None)

@@ -1,4 +1,4 @@
-"""Tests of recon.footprint: validation, radii, corners and the conservative heading/subcell masks."""
+"""Tests of scoutworker.recon.footprint: validation, radii, corners and the conservative heading/subcell masks."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from recon.errors import InvalidFootprint, ReconError
-from recon.footprint import Disk, FootprintMasks, Rectangle, footprint_from_spec
-from recon.grid import GridSpec
+from scoutworker.recon.errors import InvalidFootprint, ReconError
+from scoutworker.recon.footprint import Disk, FootprintMasks, Rectangle, footprint_from_spec
+from scoutworker.recon.grid import GridSpec
 
 SAMPLE_STEP_M = 0.01          # exact footprints are sampled every centimetre, boundary included
 

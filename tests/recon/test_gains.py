@@ -1,4 +1,4 @@
-"""Tests of recon.gains: the three gain tiers, frontier facing weights, and psi(v; U) of a tiny fixture."""
+"""Tests of scoutworker.recon.gains: the three gain tiers, frontier facing weights, and psi(v; U) of a tiny fixture."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
 
-from recon.gains import frontier_facing_weights, tiered_gain, viewpoint_gains
-from recon.grid import FREE, UNKNOWN, GridSpec, frontier_mask
+from scoutworker.recon.gains import frontier_facing_weights, tiered_gain, viewpoint_gains
+from scoutworker.recon.grid import FREE, UNKNOWN, GridSpec, frontier_mask
 
 SPEC = GridSpec(rows=5, cols=7, resolution_m=0.5)
 

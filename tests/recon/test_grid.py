@@ -1,10 +1,10 @@
-"""Tests of recon.grid: cell geometry with origin offsets, windows, and frontier cells."""
+"""Tests of scoutworker.recon.grid: cell geometry with origin offsets, windows, and frontier cells."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
 
 # a 4 x 6 grid of 0.25 m cells whose lower-left corner is at (-1, 2) m: x in [-1, 0.5), y in [2, 3)
 SPEC = GridSpec(rows=4, cols=6, resolution_m=0.25, origin_xy_m=(-1.0, 2.0))
@@ -114,7 +114,7 @@ def test_frontier_mask_diagonal_unknown_is_not_frontier_and_border_is_known():
 
 
 def test_observable_unknown_drops_cells_walled_in_and_keeps_the_ones_a_scan_can_reach():
-    from recon.grid import observable_unknown
+    from scoutworker.recon.grid import observable_unknown
     spec = GridSpec(20, 20, 0.1)
     grid = np.full(spec.shape, FREE, dtype=np.int8)
     grid[2:7, 2:7] = OCCUPIED

@@ -1,11 +1,11 @@
-"""recon.infeasibility: observed obstacles that separate goals for the worker's inscribed disk."""
+"""scoutworker.recon.infeasibility: observed obstacles that separate goals for the worker's inscribed disk."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.infeasibility import PossibleRegions, possible_regions, separated_goals
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from scoutworker.recon.infeasibility import PossibleRegions, possible_regions, separated_goals
 
 SPEC = GridSpec(50, 100, 0.2)                     # 20 x 10 m
 GOALS = np.array([[4.0, 5.0], [16.0, 5.0]])       # either side of x = 10 m

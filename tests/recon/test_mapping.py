@@ -1,4 +1,4 @@
-"""Tests of recon.mapping: simulated ranges, scan integration into the ternary grid, beam directions."""
+"""Tests of scoutworker.recon.mapping: simulated ranges, scan integration into the ternary grid, beam directions."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
-from recon.mapping import beam_angles, integrate_scan, scan_ranges
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
+from scoutworker.recon.mapping import beam_angles, integrate_scan, scan_ranges
 
 # 8 rows x 12 cols of 0.25 m: x in [0, 3), y in [0, 2); a wall fills column 8 (x in [2, 2.25))
 SPEC = GridSpec(rows=8, cols=12, resolution_m=0.25)

@@ -1,4 +1,4 @@
-"""Tests of recon.planner.ScoutPlanner: the map state it keeps incrementally and the gains it scores."""
+"""Tests of scoutworker.recon.planner.ScoutPlanner: the map state it keeps incrementally and the gains it scores."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 
-from recon.footprint import Disk, Rectangle
-from recon.gains import viewpoint_gains
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, frontier_mask
-from recon.planner import PlannerConfig, ScoutPlanner
-from recon.policies import CostWeightedPolicy
-from recon.scout_graph import SensorModel
+from scoutworker.recon.footprint import Disk, Rectangle
+from scoutworker.recon.gains import viewpoint_gains
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, frontier_mask
+from scoutworker.recon.planner import PlannerConfig, ScoutPlanner
+from scoutworker.recon.policies import CostWeightedPolicy
+from scoutworker.recon.scout_graph import SensorModel
 
 SPEC = GridSpec(60, 80, 0.2)
 
@@ -92,7 +92,7 @@ def _homes_planner(geodesic: bool) -> ScoutPlanner:
 
 
 def _two_components():
-    from recon.planner import Components
+    from scoutworker.recon.planner import Components
     # worker vertices: node 1 in the start's component (label 0), node 6 in the goal's (label 1)
     return Components(node_ids=np.array([1, 6, -1, -2]), labels=np.array([0, 1, 0, 1]),
                       goal_labels=np.array([0, 1]), all_connected=False)
@@ -115,7 +115,7 @@ def test_homes_are_nearest_through_the_observed_map_not_through_the_wall():
 def test_the_papers_attempt_rule_counts_every_observation_that_joins_no_goal_components():
     import dataclasses
 
-    from recon.planner import Components
+    from scoutworker.recon.planner import Components
     p = _planner()
     p.config = dataclasses.replace(p.config, progress_attempts=False, max_reconnect_attempts=3)
     apart = Components(node_ids=np.array([-1, -2]), labels=np.array([0, 1]), goal_labels=np.array([0, 1]),
@@ -134,7 +134,7 @@ def test_the_papers_attempt_rule_counts_every_observation_that_joins_no_goal_com
 
 
 def test_the_default_decision_budget_scales_with_the_map():
-    from recon.planner import decision_budget
+    from scoutworker.recon.planner import decision_budget
     assert decision_budget(GridSpec(320, 320, 0.2), 5.0, 1.0) == 820           # a 64 m square, 5 m sensor
     assert decision_budget(GridSpec(1100, 1100, 0.3), 20.0, 4.0) == 1362       # 330 m, 20 m sensor, 4 m spacing
     assert decision_budget(SPEC, 3.0, 1.0) == 300                             # small maps keep 300
@@ -156,7 +156,7 @@ def _walled_planner(gap: bool) -> ScoutPlanner:
 
 
 def _start_and_goal_apart():
-    from recon.planner import Components
+    from scoutworker.recon.planner import Components
     return Components(node_ids=np.array([-1, -2]), labels=np.array([0, 1]), goal_labels=np.array([0, 1]),
                       all_connected=False)
 

@@ -1,5 +1,5 @@
 """ScoutPlanner.decide as a state machine, on hand-built maps: its phases, the transition, and every termination
-reason (recon.planner.Termination), each reached for the reason it names."""
+reason (scoutworker.recon.planner.Termination), each reached for the reason it names."""
 
 from __future__ import annotations
 
@@ -9,11 +9,19 @@ import math
 import numpy as np
 import pytest
 
-from recon.footprint import Disk, Rectangle
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.planner import REASONS, Components, Decision, DecisionKind, PlannerConfig, ScoutPlanner, Termination
-from recon.policies import CostWeightedPolicy
-from recon.scout_graph import SensorModel
+from scoutworker.recon.footprint import Disk, Rectangle
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from scoutworker.recon.planner import (
+    REASONS,
+    Components,
+    Decision,
+    DecisionKind,
+    PlannerConfig,
+    ScoutPlanner,
+    Termination,
+)
+from scoutworker.recon.policies import CostWeightedPolicy
+from scoutworker.recon.scout_graph import SensorModel
 
 SPEC = GridSpec(50, 80, 0.2)                        # 16 x 10 m
 START, GOAL = (2.0, 5.0), (7.0, 5.0)              # 5 m apart: within the validator's reach (2 x 3 m sensor range)
@@ -169,7 +177,7 @@ def test_a_refused_motion_counts_as_a_decision_and_its_node_is_not_chosen_again(
 
 
 def test_the_default_budget_scales_with_the_map():
-    from recon.planner import decision_budget
+    from scoutworker.recon.planner import decision_budget
     assert decision_budget(SPEC, 3.0, 1.0) == 300                             # a small map: the floor
     big = GridSpec(2000, 2000, 0.5)                                           # 1 km x 1 km
     assert decision_budget(big, 5.0, 1.0) == math.ceil(1000 * 1000 / 5.0)

@@ -1,10 +1,10 @@
-"""Tests of recon.policies: J(v) = d*(v) / (1 + eta psi_v) and the greedy baseline, ties included."""
+"""Tests of scoutworker.recon.policies: J(v) = d*(v) / (1 + eta psi_v) and the greedy baseline, ties included."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from recon.policies import Candidates, CostWeightedPolicy, GreedyPolicy
+from scoutworker.recon.policies import Candidates, CostWeightedPolicy, GreedyPolicy
 
 
 def _candidates(ids, gains, distances) -> Candidates:

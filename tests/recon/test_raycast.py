@@ -1,4 +1,5 @@
-"""Tests of recon.raycast: exact cell sequences and entry/exit distances, grid exits, first blocking cell."""
+"""Tests of scoutworker.recon.raycast: exact cell sequences and entry/exit distances, grid exits, first blocking
+cell."""
 
 from __future__ import annotations
 
@@ -6,8 +7,8 @@ import math
 
 import numpy as np
 
-from recon.grid import GridSpec
-from recon.raycast import MIN_SEGMENT_M, first_hit, traverse
+from scoutworker.recon.grid import GridSpec
+from scoutworker.recon.raycast import MIN_SEGMENT_M, first_hit, traverse
 
 SPEC = GridSpec(rows=4, cols=5, resolution_m=0.5, origin_xy_m=(1.0, -1.0))   # x in [1, 3.5), y in [-1, 1)
 

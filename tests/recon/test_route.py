@@ -1,4 +1,4 @@
-"""Tests of recon.route: ordered-goal route extraction on G_W, certification, and unresolved goal pairs."""
+"""Tests of scoutworker.recon.route: ordered-goal route extraction on G_W, certification, and unresolved goal pairs."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from recon.footprint import FootprintMasks, Rectangle
-from recon.grid import FREE, OCCUPIED, GridSpec
-from recon.route import RouteResult, certify, extract_route
-from recon.traversability import ClearanceField, clearance_cap_m
-from recon.worker_graph import WorkerGraphBuilder
+from scoutworker.recon.footprint import FootprintMasks, Rectangle
+from scoutworker.recon.grid import FREE, OCCUPIED, GridSpec
+from scoutworker.recon.route import RouteResult, certify, extract_route
+from scoutworker.recon.traversability import ClearanceField, clearance_cap_m
+from scoutworker.recon.worker_graph import WorkerGraphBuilder
 
 RES = 0.2
 SPEC = GridSpec(45, 60, RES)                              # 12 x 9 m

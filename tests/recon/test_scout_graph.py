@@ -1,4 +1,5 @@
-"""Tests of recon.scout_graph: G_S nodes and bookkeeping, incremental update, scout-safe edges and Vis(v)."""
+"""Tests of scoutworker.recon.scout_graph: G_S nodes and bookkeeping, incremental update, scout-safe edges and
+Vis(v)."""
 
 from __future__ import annotations
 
@@ -9,10 +10,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from recon.footprint import Disk, FootprintMasks
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
-from recon.scout_graph import ScoutGraph, SensorModel
-from recon.traversability import (
+from scoutworker.recon.footprint import Disk, FootprintMasks
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window, frontier_mask
+from scoutworker.recon.scout_graph import ScoutGraph, SensorModel
+from scoutworker.recon.traversability import (
     T_FREE,
     T_OBSTRUCTED,
     T_UNKNOWN,
@@ -21,7 +22,7 @@ from recon.traversability import (
     classify_segments,
     clearance_cap_m,
 )
-from recon.visibility import visible_cells
+from scoutworker.recon.visibility import visible_cells
 
 SPEC = GridSpec(30, 30, 0.2)                              # 6 x 6 m
 MASKS = FootprintMasks(Disk(0.3), 0.2)

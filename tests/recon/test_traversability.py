@@ -1,4 +1,5 @@
-"""Tests of recon.traversability: T(q) of poses, segments, turns and paths; the clearance shortcut; nesting."""
+"""Tests of scoutworker.recon.traversability: T(q) of poses, segments, turns and paths; the clearance shortcut;
+nesting."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from recon.footprint import Disk, FootprintMasks, Rectangle
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
-from recon.traversability import (
+from scoutworker.recon.footprint import Disk, FootprintMasks, Rectangle
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
+from scoutworker.recon.traversability import (
     T_FREE,
     T_OBSTRUCTED,
     T_UNKNOWN,

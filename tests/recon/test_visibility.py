@@ -1,4 +1,4 @@
-"""Tests of recon.visibility: Vis(q; r, phi) with occupied cells blocking and unknown cells passing."""
+"""Tests of scoutworker.recon.visibility: Vis(q; r, phi) with occupied cells blocking and unknown cells passing."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.mapping import beam_angles
-from recon.raycast import first_hit, traverse
-from recon.visibility import directions_for, visible_cells
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from scoutworker.recon.mapping import beam_angles
+from scoutworker.recon.raycast import first_hit, traverse
+from scoutworker.recon.visibility import directions_for, visible_cells
 
 SPEC = GridSpec(rows=5, cols=7, resolution_m=1.0)
 
@@ -127,7 +127,7 @@ def test_off_centre_pose_and_heading_are_rounded_to_the_table():
 
 
 def test_many_poses_are_batched_without_changing_the_answer(monkeypatch):
-    import recon.visibility as vis
+    import scoutworker.recon.visibility as vis
 
     rng = np.random.default_rng(3)
     spec = GridSpec(50, 50, 0.2)
@@ -142,9 +142,9 @@ def test_many_poses_are_batched_without_changing_the_answer(monkeypatch):
 
 @pytest.mark.parametrize("fov_deg, beams", [(360, 360), (360, 90), (180, 120), (90, 45), (270, 61), (40, 1)])
 def test_occluding_a_fan_equals_casting_it_again(fov_deg, beams):
-    """New walls shrink the kept fans (recon.visibility.occlude) to exactly what a fresh cast on the new map sees:
-    the same prefix per beam, the same cells, the same count of ray entries per cell."""
-    from recon.visibility import occlude, visible_fans
+    """New walls shrink the kept fans (scoutworker.recon.visibility.occlude) to exactly what a fresh cast on the new
+    map sees: the same prefix per beam, the same cells, the same count of ray entries per cell."""
+    from scoutworker.recon.visibility import occlude, visible_fans
 
     rng = np.random.default_rng(fov_deg * 1000 + beams)
     spec = GridSpec(50, 60, 0.1, (0.3, -0.4))

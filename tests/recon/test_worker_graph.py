@@ -1,13 +1,14 @@
-"""Tests of recon.worker_graph: G_W from hand-placed G_S poses and edges, goal vertices, components, repair."""
+"""Tests of scoutworker.recon.worker_graph: G_W from hand-placed G_S poses and edges, goal vertices, components,
+repair."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from recon.footprint import Disk, FootprintMasks, Rectangle
-from recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
-from recon.traversability import (
+from scoutworker.recon.footprint import Disk, FootprintMasks, Rectangle
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
+from scoutworker.recon.traversability import (
     T_FREE,
     T_OBSTRUCTED,
     T_UNKNOWN,
@@ -18,7 +19,7 @@ from recon.traversability import (
     clearance_cap_m,
     path_sweep_state,
 )
-from recon.worker_graph import _KEY, WorkerGraphBuilder, goal_vertex
+from scoutworker.recon.worker_graph import _KEY, WorkerGraphBuilder, goal_vertex
 
 RES = 0.2
 SPEC = GridSpec(45, 60, RES)                       # 12 x 9 m
@@ -198,7 +199,7 @@ def test_worker_planner_directly():
 
 def _held_classes_match_the_map(builder, grid, field) -> int:
     """Every definite lattice class the builder keeps equals a fresh check on ``grid``; returns how many."""
-    from recon.worker_graph import _MOVES, _SECTOR, _SECTOR45, _TURN
+    from scoutworker.recon.worker_graph import _MOVES, _SECTOR, _SECTOR45, _TURN
 
     held = builder._lattice
     row, rr, cc = np.nonzero((held != 255) & (held != T_UNKNOWN))
@@ -239,7 +240,7 @@ def test_planner_lattice_classes_are_kept_between_plans_and_forgotten_where_free
 
 
 def test_the_validator_tells_the_builder_of_free_cells_turned_occupied():
-    from recon.validator import WorkerValidator
+    from scoutworker.recon.validator import WorkerValidator
 
     v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), (2.0, 5.9), [(10.0, 1.5)], attach_radius_m=3.0,
                         bridge_radius_m=6.0)

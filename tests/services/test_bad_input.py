@@ -11,17 +11,17 @@ import numpy as np
 import pytest
 import zenoh
 
-from deploy.launcher import Launcher
-from deploy.manifest import load_manifest
-from protocol.codec import encode
-from protocol.keys import MissionKeys
-from protocol.messages import MapPatch
-from protocol.session import free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
-from services.cli import main
-from services.cli_services import run_zenoh_mission
-from services.mission import run_mission
-from sim.scenario import load_scenario
+from scoutworker.cli import main
+from scoutworker.cli.services import run_zenoh_mission
+from scoutworker.launch.launcher import Launcher
+from scoutworker.launch.manifest import load_manifest
+from scoutworker.mission import run_mission
+from scoutworker.protocol.codec import encode
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MapPatch
+from scoutworker.protocol.session import free_tcp_endpoint, make_config
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # Zenoh missions flooded with bad payloads
 
@@ -60,8 +60,8 @@ free_endpoint = free_tcp_endpoint
 
 
 def test_garbage_payloads_decode_to_the_documented_reasons():
-    from protocol.codec import decode
-    from protocol.errors import DecodeError
+    from scoutworker.protocol.codec import decode
+    from scoutworker.protocol.errors import DecodeError
     for payload, reason in GARBAGE.values():
         with pytest.raises(DecodeError) as err:
             decode(payload)
@@ -117,7 +117,8 @@ def test_garbage_on_every_key_during_a_mission_is_dropped_and_the_mission_comple
     # ... logging the key and the reason (the first garbage on each key; the rest are counted).
     for service, keys in SUBSCRIBED.items():
         for key in keys:
-            line = f"[WARNING] [protocol.zenoh_bus]: dropping message on {key}: {GARBAGE[FIRST_KIND[key]][1]}"
+            line = (f"[WARNING] [scoutworker.protocol.zenoh_bus]: dropping message on {key}: "
+                    f"{GARBAGE[FIRST_KIND[key]][1]}")
             assert any(ln.startswith(f"[{service}] ") and ln.endswith(line) for ln in logs.splitlines()), \
                 f"{service} did not log: {line}"
     # The operator's own collector dropped the garbage on the four keys it listens to.
@@ -193,7 +194,7 @@ def _flood(rng: np.random.Generator, tag: str, n: int) -> list[bytes]:
 def test_a_flood_of_random_messages_on_every_key_leaves_the_result_unchanged(scenario_path):
     """10 000 random payloads on every key of the mission, sent at its start, change nothing: every service drops
     them (counted) and the mission ends with the in-process result."""
-    from protocol.keys import message_type_for
+    from scoutworker.protocol.keys import message_type_for
     scenario = load_scenario(scenario_path("single_passage"))
     expected = run_mission(scenario, method="ours", seed=0).result
     rng = np.random.default_rng(11)

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from deploy.launcher import Launcher
-from deploy.manifest import load_manifest
-from protocol.session import free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
-from services.cli_services import MissionStalled, run_zenoh_mission
-from sim.scenario import load_scenario
+from scoutworker.cli.services import MissionStalled, run_zenoh_mission
+from scoutworker.launch.launcher import Launcher
+from scoutworker.launch.manifest import load_manifest
+from scoutworker.protocol.session import free_tcp_endpoint, make_config
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # Zenoh missions with processes killed
 

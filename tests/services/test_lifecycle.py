@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import logging
 
-from protocol.bus import InProcessBus
-from protocol.keys import MissionKeys
-from protocol.messages import NodeState
-from services.bridge.node import BridgeNode
-from services.mapper.node import MapperNode
-from services.mission import mission_spec
-from services.planner.node import PlannerNode
-from services.validator.node import ValidatorNode
-from sim.scenario import load_scenario
+from scoutworker.mission import mission_spec
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import NodeState
+from scoutworker.services.bridge.node import BridgeNode
+from scoutworker.services.mapper.node import MapperNode
+from scoutworker.services.planner.node import PlannerNode
+from scoutworker.services.validator.node import ValidatorNode
+from scoutworker.sim.scenario import load_scenario
 
 KEYS = MissionKeys("lifecycle")
 
@@ -52,8 +52,8 @@ def test_bridge_waits_for_a_missing_service_then_starts_on_its_own(scenario_path
     bridge.tick()                                                      # before the timeout: still waiting
     assert not bridge.started
     clock = bridge._waiting_since
-    monkeypatch.setattr("services.bridge.node.time.monotonic", lambda: clock + 5.1)
-    with caplog.at_level(logging.WARNING, logger="services.bridge.node"):
+    monkeypatch.setattr("scoutworker.services.bridge.node.time.monotonic", lambda: clock + 5.1)
+    with caplog.at_level(logging.WARNING, logger="scoutworker.services.bridge.node"):
         bridge.tick()
     bus.spin(1)
     assert bridge.started and ("scan", 0) in seen

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from recon.baselines import METHODS
-from recon.traversability import T_FREE, classify_segments
-from services.mission import run_mission
-from sim.generate import build
-from sim.scenario import load_scenario
+from scoutworker.mission import run_mission
+from scoutworker.recon.baselines import METHODS
+from scoutworker.recon.traversability import T_FREE, classify_segments
+from scoutworker.sim.generate import build
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # whole missions of every method
 
@@ -75,9 +75,9 @@ def test_full_exploration_ends_with_no_reachable_frontier(single_passage):
 def test_the_paper_variant_and_its_worker_as_scout_baseline_set_the_papers_choices(scenario_path):
     import dataclasses
 
-    from recon.config import PAPER_VARIANT
-    from services.common import planner_config, robot_models
-    from sim.scenario import load_scenario
+    from scoutworker.recon.config import PAPER_VARIANT
+    from scoutworker.services.nodes import planner_config, robot_models
+    from scoutworker.sim.scenario import load_scenario
     sc = load_scenario(scenario_path("single_passage"))
     ours = planner_config(sc, "ours")
     assert all(getattr(ours, k) != v for k, v in PAPER_VARIANT.items())        # our defaults differ from the paper

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from services.cli import main
-from services.mission import run_mission
-from sim.generate import build
-from sim.scenario import load_scenario
+from scoutworker.cli import main
+from scoutworker.mission import run_mission
+from scoutworker.sim.generate import build
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # whole missions and CLI runs
 
@@ -103,14 +103,15 @@ def test_cli_mission_writes_result_and_figure(tmp_path, scenario_path):
     (lambda d: d["scout"]["footprint"].update(radius=-0.3), "scout.footprint.radius"),
     (lambda d: d.update(goals=[[1000.0, 5.0]]), "goals[0]"),
     (lambda d: d["world"].update(map="missing.yaml"), "world.map"),
-    # bounds of sim.limits, each of which once ran out of memory or hung (issue: limits before allocation)
+    # bounds of scoutworker.sim.limits, each of which once ran out of memory or hung (issue: limits before allocation)
     (lambda d: d.update(map_resolution=0.0001), "map_resolution: 0.0001 m cells"),
     (lambda d: d["scout"]["sensor"].update(beams=100_000_000), "scout.sensor.beams: must be <= 65536"),
     (lambda d: d["scout"]["sensor"].update(range=1e6), "scout.sensor: 360 beams of 1e+06 m"),
     (lambda d: d["scout"]["footprint"].update(radius=1e6), "scout.footprint: a circumscribed radius of 1e+06 m"),
     (lambda d: d["worker"]["footprint"].update(length=400.0), "worker.footprint: a circumscribed radius"),
     (lambda d: d["planner"].update(heading_bins=100_000_000), "planner.heading_bins: must be <= 720"),
-    (lambda d: d.update(goals=[[46.0, 18.2]] * 200_000), "goals: at most 1000 goals (sim.limits), got 200000"),
+    (lambda d: d.update(goals=[[46.0, 18.2]] * 200_000),
+     "goals: at most 1000 goals (scoutworker.sim.limits), got 200000"),
     (lambda d: d["planner"].update(candidate_spacing_m=1e-6), "planner.candidate_spacing_m: must be at least the"),
 ])
 def test_cli_bad_scenario_exits_2_naming_the_field(edit, message, tmp_path, scenario_path, capsys):
@@ -184,14 +185,14 @@ def test_a_refused_mission_is_reported_and_the_services_stay_ready_for_the_next(
     """A MissionSpec that cannot run is reported on mission/status (failed, with the reason); every service
     stays ready, and the next valid MissionSpec runs as if the refused one had never come (a goal outside the
     map once left the planner done for good and the next mission hung)."""
-    from protocol.bus import InProcessBus
-    from protocol.keys import MissionKeys
-    from protocol.messages import MissionSpec
-    from services.bridge.node import BridgeNode
-    from services.mapper.node import MapperNode
-    from services.mission import MissionCollector, mission_spec
-    from services.planner.node import PlannerNode
-    from services.validator.node import ValidatorNode
+    from scoutworker.mission import MissionCollector, mission_spec
+    from scoutworker.protocol.bus import InProcessBus
+    from scoutworker.protocol.keys import MissionKeys
+    from scoutworker.protocol.messages import MissionSpec
+    from scoutworker.services.bridge.node import BridgeNode
+    from scoutworker.services.mapper.node import MapperNode
+    from scoutworker.services.planner.node import PlannerNode
+    from scoutworker.services.validator.node import ValidatorNode
 
     scenario = load_scenario(scenario_path("single_passage"))
     expected = run_mission(scenario, method="ours", seed=0).result
@@ -241,8 +242,8 @@ def test_cli_scenario_with_a_yaml_alias_bomb_exits_2_at_once(tmp_path, scenario_
 
 
 def test_the_mission_picture_starts_the_scout_where_the_mission_did():
-    from services.mission import figure_record
-    from sim.scenario import scenario_path
+    from scoutworker.mission import figure_record
+    from scoutworker.sim.scenario import scenario_path
 
     scenario = load_scenario(scenario_path("multi_start"))
     run = run_mission(scenario, seed=0, start_index=3)

@@ -1,4 +1,4 @@
-"""Tests of services.recorder: MCAP recording, splitting, replay, info, recovery and the CLI."""
+"""Tests of scoutworker.services.recorder: MCAP recording, splitting, replay, info, recovery and the CLI."""
 
 from __future__ import annotations
 
@@ -15,15 +15,22 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from protocol.bus import InProcessBus
-from protocol.codec import encode
-from protocol.keys import MissionKeys
-from protocol.messages import MissionStatus, ScoutGoal
-from protocol.session import free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
-from services.recorder import RecordingExistsError, RecordingNotFoundError, format_info, info, recover, replay
-from services.recorder.__main__ import main
-from services.recorder.record import READ_ERRORS, Recorder, recording_files, split_path
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.codec import encode
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MissionStatus, ScoutGoal
+from scoutworker.protocol.session import free_tcp_endpoint, make_config
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.services.recorder import (
+    RecordingExistsError,
+    RecordingNotFoundError,
+    format_info,
+    info,
+    recover,
+    replay,
+)
+from scoutworker.services.recorder.__main__ import main
+from scoutworker.services.recorder.record import READ_ERRORS, Recorder, recording_files, split_path
 
 pytestmark = pytest.mark.slow                  # recorders over Zenoh and in subprocesses
 
@@ -276,7 +283,7 @@ def test_recover_rebuilds_truncated_file(tmp_path):
 
 
 def start_recorder(out: Path, endpoint: str, *flags: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "services.recorder", "-o", str(out), "--mission", "rt",
+    cmd = [sys.executable, "-m", "scoutworker.services.recorder", "-o", str(out), "--mission", "rt",
            "--connect", endpoint, "--mode", "peer", *flags]
     env = dict(os.environ, PYTHONPATH=str(REPO))
     return subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
@@ -432,7 +439,7 @@ def test_cli_info_recover_and_config_error(tmp_path, capsys):
 
 def test_iter_recorded_reads_a_file_whose_writer_was_killed(tmp_path):
     """Without a summary the indexed reader yields nothing; replay and plot stream the records instead."""
-    from services.recorder.replay import iter_recorded
+    from scoutworker.services.recorder.replay import iter_recorded
 
     path = tmp_path / "fix.mcap"
     rows = write_fixture(path)

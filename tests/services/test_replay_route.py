@@ -5,7 +5,7 @@ not lock-step. In Phase 2 the planner waits for the validator's components befor
 and a map patch k+1 that arrives meanwhile is applied at once (PlannerNode's MapMirror; the validator
 likewise serves a graph on a newer map). On a loaded machine the live services are slower than the
 recorded ones, scan k+1 comes early, and the goals diverge (seen at rate 0.5 in about one run in
-three). So the test replays with :func:`services.recorder.replay` at rate 0 through a bus that holds
+three). So the test replays with :func:`scoutworker.services.recorder.replay` at rate 0 through a bus that holds
 scan k until the live planner published goal k-1: exactly the bridge's lock-step, without a bridge.
 """
 
@@ -21,17 +21,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from deploy.launcher import wait_for_port
-from protocol.codec import decode
-from protocol.keys import MissionKeys
-from protocol.messages import MissionSpec, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
-from protocol.session import free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
-from services.cli_services import MISSION_SERVICES, run_zenoh_mission, wait_for_services
-from services.mission import MissionCollector
-from services.recorder import Recorder, iter_recorded, replay
-from services.recording_plot import figure_record_from_mcap
-from sim.scenario import load_scenario
+from scoutworker.cli.services import MISSION_SERVICES, run_zenoh_mission, wait_for_services
+from scoutworker.figures.recording import figure_record_from_mcap
+from scoutworker.launch.launcher import wait_for_port
+from scoutworker.mission import MissionCollector
+from scoutworker.protocol.codec import decode
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MissionSpec, MissionStatus, RouteStatus, ScoutGoal, ScoutScan
+from scoutworker.protocol.session import free_tcp_endpoint, make_config
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.services.recorder import Recorder, iter_recorded, replay
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # recordings replayed over Zenoh
 
@@ -70,7 +70,7 @@ def spawn(*argv: str) -> subprocess.Popen:
 
 
 def service(name: str, endpoint: str) -> subprocess.Popen:
-    return spawn(f"services.{name}", "--mission", K.name, "--mode", "client", "--connect", endpoint,
+    return spawn(f"scoutworker.services.{name}", "--mission", K.name, "--mode", "client", "--connect", endpoint,
                  "--log-level", "WARNING")
 
 
@@ -99,7 +99,7 @@ def test_replayed_scans_reproduce_the_recorded_route_and_goals(scenario_path, tm
     client = make_config(mode="client", connect=[endpoint])
     scenario = load_scenario(scenario_path("single_passage"))
     session_file = tmp_path / "session.mcap"
-    router = spawn("services.router", "--listen", endpoint, "--log-level", "WARNING")
+    router = spawn("scoutworker.services.router", "--listen", endpoint, "--log-level", "WARNING")
     procs: list[subprocess.Popen] = []
     try:
         assert wait_for_port(endpoint, 10.0), "the router never listened"

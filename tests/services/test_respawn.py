@@ -15,13 +15,13 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
-from deploy.launcher import Launcher
-from deploy.manifest import load_manifest
-from protocol.session import free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
-from services.cli_services import MISSION_SERVICES, run_zenoh_mission
-from services.mission import run_mission
-from sim.scenario import load_scenario
+from scoutworker.cli.services import MISSION_SERVICES, run_zenoh_mission
+from scoutworker.launch.launcher import Launcher
+from scoutworker.launch.manifest import load_manifest
+from scoutworker.mission import run_mission
+from scoutworker.protocol.session import free_tcp_endpoint, make_config
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # processes killed and respawned during Zenoh missions
 

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.bus import InProcessBus
-from protocol.keys import MissionKeys
-from services.bridge.node import BridgeNode
-from services.mapper.node import MapperNode
-from services.mission import MissionCollector, mission_spec, run_mission
-from services.planner.node import PlannerNode
-from services.shell import catch_up
-from services.validator.node import ValidatorNode
-from sim.scenario import load_scenario
+from scoutworker.mission import MissionCollector, mission_spec, run_mission
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.services.bridge.node import BridgeNode
+from scoutworker.services.mapper.node import MapperNode
+from scoutworker.services.planner.node import PlannerNode
+from scoutworker.services.shell import catch_up
+from scoutworker.services.validator.node import ValidatorNode
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # whole missions with services restarted
 

@@ -5,16 +5,16 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.bus import InProcessBus
-from protocol.journal import Journal, JournalBus
-from protocol.keys import MissionKeys
-from services.bridge.node import BridgeNode
-from services.mapper.node import MapperNode
-from services.mission import MissionCollector, mission_spec, run_mission
-from services.planner.node import PlannerNode
-from services.shell import catch_up, journal_path, resume
-from services.validator.node import ValidatorNode
-from sim.scenario import load_scenario
+from scoutworker.mission import MissionCollector, mission_spec, run_mission
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.journal import Journal, JournalBus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.services.bridge.node import BridgeNode
+from scoutworker.services.mapper.node import MapperNode
+from scoutworker.services.planner.node import PlannerNode
+from scoutworker.services.shell import catch_up, journal_path, resume
+from scoutworker.services.validator.node import ValidatorNode
+from scoutworker.sim.scenario import load_scenario
 from tests.services.conftest import SCENARIOS
 
 pytestmark = pytest.mark.slow                  # whole missions resumed from journals
@@ -48,7 +48,7 @@ class _Mission:
         jbus = JournalBus(self.bus, Journal(journal_path(self.state_dir, KEYS, name)))
         node = NODES[name](jbus, KEYS)
         node._jbus = jbus
-        if not resume(jbus, node, name, KEYS):                       # as services.shell.serve does
+        if not resume(jbus, node, name, KEYS):                       # as scoutworker.services.shell.serve does
             catch_up(jbus, KEYS, node, timeout_s=0.1)
         self._count(name, jbus)
         return node
@@ -197,7 +197,7 @@ def test_a_message_of_the_robot_loop_lost_in_flight_is_made_good_by_the_scan_sen
 
 
 def test_a_torn_last_record_is_cut_off(tmp_path):
-    from protocol.messages import NodeState
+    from scoutworker.protocol.messages import NodeState
     path = tmp_path / "j.journal"
     journal = Journal(path)
     msg = NodeState(mission="resume", stamp_ns=1, service="mapper", state="active")

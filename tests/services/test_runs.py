@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.bus import InProcessBus
-from protocol.keys import MissionKeys
-from protocol.messages import MissionSpec, NodeState
-from services.bridge.node import BridgeNode
-from services.faults import earlier_run_played_back, recorded_run
-from services.mission import MissionCollector, mission_nodes, mission_spec, run_mission
-from sim.scenario import load_scenario
+from scoutworker.faults import earlier_run_played_back, recorded_run
+from scoutworker.mission import MissionCollector, mission_nodes, mission_spec, run_mission
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MissionSpec, NodeState
+from scoutworker.services.bridge.node import BridgeNode
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # whole missions
 

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import zenoh
 
-from protocol.bus import InProcessBus
-from protocol.keys import MissionKeys
-from protocol.messages import MissionSpec, ScoutGoal
-from protocol.session import free_tcp_endpoint, make_config
-from protocol.zenoh_bus import ZenohBus
-from services.cli_services import summarize
-from services.shell import catch_up
+from scoutworker.cli.services import summarize
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MissionSpec, ScoutGoal
+from scoutworker.protocol.session import free_tcp_endpoint, make_config
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.services.shell import catch_up
 
 pytestmark = pytest.mark.slow                  # service processes over Zenoh
 
@@ -72,14 +72,15 @@ def _open_when_listening(endpoint: str, timeout_s: float = 20.0):
 
 def test_service_declares_liveliness_catches_up_and_exits_cleanly_on_sigterm():
     endpoint = free_endpoint()
-    router = spawn("services.router", "--listen", endpoint)
+    router = spawn("scoutworker.services.router", "--listen", endpoint)
     mapper = None
     try:
         keys = MissionKeys("shell")
         with _open_when_listening(endpoint) as session:
             bus = ZenohBus(session)
             bus.declare_queryable(keys.mission, lambda: spec(keys))   # answered while we spin below
-            mapper = spawn("services.mapper", "--mission", "shell", "--mode", "client", "--connect", endpoint)
+            mapper = spawn("scoutworker.services.mapper", "--mission", "shell", "--mode", "client",
+                           "--connect", endpoint)
             deadline = time.monotonic() + 15.0
             alive = []
             while time.monotonic() < deadline and not alive:
@@ -104,16 +105,16 @@ def test_service_declares_liveliness_catches_up_and_exits_cleanly_on_sigterm():
 
 
 def test_bad_endpoint_exits_2_with_one_line():
-    proc = subprocess.run([sys.executable, "-m", "services.planner", "--connect", "tcp/nohost"],
+    proc = subprocess.run([sys.executable, "-m", "scoutworker.services.planner", "--connect", "tcp/nohost"],
                           capture_output=True, text=True, env=ENV, timeout=30)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "python -m services.planner: error: invalid --connect endpoint 'tcp/nohost': "
+        "python -m scoutworker.services.planner: error: invalid --connect endpoint 'tcp/nohost': "
         "tcp address must be <host>:<port>"]
 
 
 def test_scoutworker_run_router_rejects_bad_listen():
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "run", "router", "--listen", "tcp/1.2.3.4:99999"],
+    proc = subprocess.run([sys.executable, "-m", "scoutworker", "run", "router", "--listen", "tcp/1.2.3.4:99999"],
                           capture_output=True, text=True, env=ENV, timeout=30)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines()[-1] == (

@@ -9,9 +9,9 @@ import time
 
 import pytest
 
-from protocol.session import free_tcp_endpoint
-from services.mission import run_mission
-from sim.scenario import load_scenario
+from scoutworker.mission import run_mission
+from scoutworker.protocol.session import free_tcp_endpoint
+from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # whole missions over Zenoh
 
@@ -30,7 +30,7 @@ def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, t
     result = tmp_path / "out.json"
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "services.cli", "launch", os.path.join(DEPLOY, "local.yaml"),
+        [sys.executable, "-m", "scoutworker", "launch", os.path.join(DEPLOY, "local.yaml"),
          "--listen", free_endpoint(), "--scenario", str(path), "--seed", "0", "--method", "ours",
          "--result", str(result), "--quiet", "--timeout", "80"],
         capture_output=True, text=True, timeout=90, env=dict(os.environ, PYTHONUNBUFFERED="1"))
@@ -62,7 +62,7 @@ def test_other_scenarios_over_zenoh_match_in_process(name, seed, start, scenario
     expected = run_mission(load_scenario(path), method="ours", seed=seed, start_index=start).result
     result = tmp_path / "out.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "services.cli", "launch", os.path.join(DEPLOY, "local.yaml"),
+        [sys.executable, "-m", "scoutworker", "launch", os.path.join(DEPLOY, "local.yaml"),
          "--listen", free_endpoint(), "--scenario", str(path), "--seed", str(seed), "--start-index", str(start),
          "--method", "ours", "--result", str(result), "--quiet", "--timeout", "150"],
         capture_output=True, text=True, timeout=170, env=dict(os.environ, PYTHONUNBUFFERED="1"))

@@ -1,13 +1,13 @@
-"""sim.clairvoyant: the reference tour of a scout that knows the map."""
+"""scoutworker.sim.clairvoyant: the reference tour of a scout that knows the map."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from sim.clairvoyant import clairvoyant, corridor_cells
-from sim.collision import CellGrid
-from sim.oracle import certify_route
-from sim.scenario import FootprintSpec
+from scoutworker.sim.clairvoyant import clairvoyant, corridor_cells
+from scoutworker.sim.collision import CellGrid
+from scoutworker.sim.oracle import certify_route
+from scoutworker.sim.scenario import FootprintSpec
 
 WORKER = FootprintSpec("rectangle", length_m=3.0, width_m=2.0)
 SCOUT = FootprintSpec("disk", radius_m=0.3)

@@ -1,4 +1,4 @@
-"""sim.collision: exact swept footprints, and the planner's free motions are free in the world."""
+"""scoutworker.sim.collision: exact swept footprints, and the planner's free motions are free in the world."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from recon.footprint import FootprintMasks, footprint_from_spec
-from recon.grid import FREE, GridSpec
-from recon.mapping import beam_angles, integrate_scan, scan_ranges
-from recon.traversability import T_FREE, classify_segments
-from sim.collision import CellGrid, path_collision, pose_collides
-from sim.scenario import FootprintSpec
+from scoutworker.recon.footprint import FootprintMasks, footprint_from_spec
+from scoutworker.recon.grid import FREE, GridSpec
+from scoutworker.recon.mapping import beam_angles, integrate_scan, scan_ranges
+from scoutworker.recon.traversability import T_FREE, classify_segments
+from scoutworker.sim.collision import CellGrid, path_collision, pose_collides
+from scoutworker.sim.scenario import FootprintSpec
 
 DISK = FootprintSpec("disk", radius_m=0.3)
 RECT = FootprintSpec("rectangle", length_m=1.2, width_m=0.6)
@@ -118,7 +118,7 @@ def test_planner_free_segments_are_free_in_the_world(ratio, fp):
     """What the planner's grid judges scout-free is free on the ground truth, for a mapper grid coarser, equal
     to or finer than the world's (``ratio`` = mapper resolution / world resolution), disks and rectangles,
     with the mapper's rule for that pairing."""
-    from services.mapper.node import whole_cells_mask, whole_cells_needed
+    from scoutworker.services.mapper.node import whole_cells_mask, whole_cells_needed
     assert whole_cells_needed(0.2, 0.2 * ratio) == (ratio not in (0.5, 1.0))
     n = int(math.ceil(60 * 0.2 / (0.2 * ratio)))
     whole = whole_cells_mask(0.2, GridSpec(n, n, 0.2 * ratio))
@@ -131,7 +131,7 @@ def test_planner_free_segments_are_free_in_the_world(ratio, fp):
 
 
 def test_the_whole_cell_rule_applies_where_map_cells_straddle_world_cells():
-    from services.mapper.node import whole_cells_mask
+    from scoutworker.services.mapper.node import whole_cells_mask
     assert whole_cells_mask(0.5, GridSpec(10, 10, 0.25)) is False          # two map cells per world cell
     # map cells of 0.2 m against world cells of 0.5 m: only [0.4, 0.6) holds a world edge (0.5); [0.8, 1.0) ends on one
     mask = whole_cells_mask(0.5, GridSpec(5, 5, 0.2))
@@ -153,8 +153,8 @@ def test_a_speck_between_two_beams_is_not_marked_free_beyond_the_free_range():
     """A 5 cm obstacle 4.5 m out, crossed by no beam of a 1-degree lidar: without a free range the coarse cell
     holding it is marked free (the whole-cell rule sees no shadow); within the range where beams lie 5 cm apart
     (2.86 m) only, it stays unknown."""
-    from services.mapper.node import free_range_m
-    from sim.scenario import SensorSpec
+    from scoutworker.services.mapper.node import free_range_m
+    from scoutworker.sim.scenario import SensorSpec
     world_res, map_res = 0.05, 0.1
     world = np.zeros((200, 200), dtype=bool)
     world[100, 110] = True                                     # x in [5.5, 5.55), y in [5.0, 5.05)

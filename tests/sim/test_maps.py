@@ -1,4 +1,4 @@
-"""Tests of sim.maps: map_server and MovingAI loaders, the world block, WorldMap geometry."""
+"""Tests of scoutworker.sim.maps: map_server and MovingAI loaders, the world block, WorldMap geometry."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from sim.errors import MapLoadError
-from sim.maps import FREE, OCCUPIED, UNKNOWN, WorldMap, load_map_server, load_movingai, load_world
+from scoutworker.sim.errors import MapLoadError
+from scoutworker.sim.maps import FREE, OCCUPIED, UNKNOWN, WorldMap, load_map_server, load_movingai, load_world
 
 U, F, O = UNKNOWN, FREE, OCCUPIED
 
@@ -271,7 +271,7 @@ def test_movingai_crlf_and_trailing_blank_lines(tmp_path):
         ("@.\n", "type octile\nheight 1\nwidth 2\nsize 3\n", "line 4: expected 'type octile', 'height H', "
          "'width W' or 'map', got 'size 3'"),
         ("@.\n", "type octile\nheight 2000000\nwidth 2000000\nmap\n",
-         "header says 2000000 x 2000000 cells, more than 100,000,000 (sim.limits)"),
+         "header says 2000000 x 2000000 cells, more than 100,000,000 (scoutworker.sim.limits)"),
     ],
 )  # fmt: skip
 def test_movingai_errors(tmp_path, body, header, reason):

@@ -1,12 +1,19 @@
-"""sim.oracle: the ground-truth verdicts of the real-map suite, on small hand-built worlds."""
+"""scoutworker.sim.oracle: the ground-truth verdicts of the real-map suite, on small hand-built worlds."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from sim.collision import CellGrid
-from sim.oracle import DIRECTIONS, certify_route, disk_regions, drive_lattice, pooled_obstacles, route_verdict
-from sim.scenario import FootprintSpec
+from scoutworker.sim.collision import CellGrid
+from scoutworker.sim.oracle import (
+    DIRECTIONS,
+    certify_route,
+    disk_regions,
+    drive_lattice,
+    pooled_obstacles,
+    route_verdict,
+)
+from scoutworker.sim.scenario import FootprintSpec
 
 WORKER = FootprintSpec("rectangle", length_m=3.0, width_m=2.0)
 SCOUT = FootprintSpec("disk", radius_m=0.3)
@@ -82,7 +89,7 @@ def test_the_feasible_proof_drives_forwards_only():
     drives forwards and turns in place cannot, so the route is not proven feasible."""
     import math
 
-    from sim.oracle import inscribed_radius_m
+    from scoutworker.sim.oracle import inscribed_radius_m
     h, rows, cols = 0.1, 140, 240
     yy, xx = (np.mgrid[0:rows, 0:cols] + 0.5) * h
     apex = np.array([200.5 * h, 100.5 * h])

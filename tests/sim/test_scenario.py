@@ -1,4 +1,4 @@
-"""Tests of sim.scenario: parsing, validation messages and the to_dict round trip."""
+"""Tests of scoutworker.sim.scenario: parsing, validation messages and the to_dict round trip."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import yaml
 
-from sim.errors import ScenarioError, SimError
-from sim.maps import FREE, OCCUPIED, UNKNOWN, WorldMap
-from sim.scenario import FootprintSpec, PlannerParams, SensorSpec, load_scenario, scenario_from_dict
+from scoutworker.sim.errors import ScenarioError, SimError
+from scoutworker.sim.maps import FREE, OCCUPIED, UNKNOWN, WorldMap
+from scoutworker.sim.scenario import FootprintSpec, PlannerParams, SensorSpec, load_scenario, scenario_from_dict
 
 # A 10 m x 8 m world at 0.5 m (16 rows x 20 cols): one occupied block at x in [4, 5), y in [2, 3)
 # (rows 4-5, cols 8-9) and one unknown block at x in [9, 10), y in [7, 8) (rows 14-15, cols 18-19).
@@ -315,8 +315,8 @@ def test_scenario_error_is_a_sim_error_and_pickles():
 def test_planner_switches_are_yaml_booleans(tmp_path):
     from pathlib import Path
 
-    from sim.errors import ScenarioError
-    from sim.scenario import scenario_from_dict
+    from scoutworker.sim.errors import ScenarioError
+    from scoutworker.sim.scenario import scenario_from_dict
     shipped = Path(__file__).resolve().parents[2] / "sim" / "scenarios"
     base = yaml.safe_load((shipped / "single_passage.yaml").read_text())
     base["world"]["map"] = str(shipped / base["world"]["map"])
@@ -330,8 +330,8 @@ def test_planner_switches_are_yaml_booleans(tmp_path):
 def test_planner_variant_is_default_or_paper(tmp_path):
     from pathlib import Path
 
-    from sim.errors import ScenarioError
-    from sim.scenario import scenario_from_dict
+    from scoutworker.sim.errors import ScenarioError
+    from scoutworker.sim.scenario import scenario_from_dict
     shipped = Path(__file__).resolve().parents[2] / "sim" / "scenarios"
     base = yaml.safe_load((shipped / "single_passage.yaml").read_text())
     base["world"]["map"] = str(shipped / base["world"]["map"])
@@ -343,7 +343,7 @@ def test_planner_variant_is_default_or_paper(tmp_path):
 
 
 def test_shipped_scenarios_load_by_name_from_any_folder(tmp_path, monkeypatch):
-    from sim.scenario import scenario_path, shipped_scenarios
+    from scoutworker.sim.scenario import scenario_path, shipped_scenarios
     monkeypatch.chdir(tmp_path)
     names = shipped_scenarios()
     assert {"single_passage", "indoor", "urban_large", "maze_1", "aces_0"} <= set(names)

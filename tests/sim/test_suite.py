@@ -1,4 +1,5 @@
-"""sim.suite: the committed real-map suite is what the seeded sampler gives, and every case's truth holds."""
+"""scoutworker.sim.suite: the committed real-map suite is what the seeded sampler gives, and every case's truth
+holds."""
 
 from __future__ import annotations
 
@@ -9,10 +10,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from sim.collision import CellGrid
-from sim.oracle import certify_route
-from sim.scenario import load_scenario
-from sim.suite import OUT_DIR, SUITE_FILE, build, main, write
+from scoutworker.sim.collision import CellGrid
+from scoutworker.sim.oracle import certify_route
+from scoutworker.sim.scenario import load_scenario
+from scoutworker.sim.suite import OUT_DIR, SUITE_FILE, build, main, write
 
 
 @pytest.mark.slow                                  # samples every map of the suite again
@@ -42,8 +43,8 @@ def test_suite_has_feasible_and_infeasible_cases_whose_straight_routes_need_the_
 
 
 def test_a_held_out_draw_writes_loadable_cases_anywhere(tmp_path):
-    """``python -m sim.suite --seed N --out DIR``: the scenario files name their map relative to where they are
-    written, so a draw outside sim/scenarios/maps/ loads; another seed draws other cases; a file that is not a
+    """``python -m scoutworker.sim.suite --seed N --out DIR``: the scenario files name their map relative to where they
+    are written, so a draw outside sim/scenarios/maps/ loads; another seed draws other cases; a file that is not a
     drawn case is left alone."""
     doc = yaml.safe_load(SUITE_FILE.read_text())
     entry = next(e for e in doc["maps"] if e["name"] == "room8")
@@ -78,10 +79,10 @@ def test_the_shipped_cases_name_their_maps_as_a_fresh_draw_would():
 @pytest.mark.parametrize("argv", [["--seed", "3"], ["--seed", "3", "--out", "sim/scenarios/maps/"],
                                   ["--out", "sim/suites"], ["--seed", "-1", "--out", "elsewhere"]])
 def test_a_draw_that_would_overwrite_the_suite_is_refused(argv, monkeypatch, capsys):
-    import sim.suite
+    import scoutworker.sim.suite
 
     monkeypatch.chdir(SUITE_FILE.parents[2])                     # the checkout, for the relative --out
-    monkeypatch.setattr(sim.suite, "write", lambda *a: pytest.fail("refused before writing"))
+    monkeypatch.setattr(scoutworker.sim.suite, "write", lambda *a: pytest.fail("refused before writing"))
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2

@@ -1,4 +1,4 @@
-"""sim.world.SimpleSim: the scout's lidar on the ground truth, its motion, and the motions it refuses."""
+"""scoutworker.sim.world.SimpleSim: the scout's lidar on the ground truth, its motion, and the motions it refuses."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sim.errors import MotionError
-from sim.scenario import FootprintSpec, scenario_from_dict
-from sim.world import SimpleSim
+from scoutworker.sim.errors import MotionError
+from scoutworker.sim.scenario import FootprintSpec, scenario_from_dict
+from scoutworker.sim.world import SimpleSim
 
 
 @pytest.fixture

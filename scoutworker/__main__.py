@@ -1,0 +1,7 @@
+"""``python -m scoutworker``: the ``scoutworker`` command."""
+
+import sys
+
+from scoutworker.cli import main
+
+sys.exit(main())

@@ -1,0 +1,258 @@
+"""``scoutworker bench paper``: the paper's two experiments as parallel in-process missions, with tables and figures."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shlex
+import sys
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from scoutworker.mission import figure_record, run_mission
+from scoutworker.sim.scenario import SHIPPED_SCENARIOS, load_scenario
+
+log = logging.getLogger(__name__)
+
+SCENARIO_DIR = SHIPPED_SCENARIOS
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One experiment of the paper: its default scenarios and methods, and whether every scout start is run."""
+
+    name: str
+    scenarios: tuple[str, ...]
+    methods: tuple[str, ...]
+    all_starts: bool
+
+
+EXPERIMENTS = {
+    "phase1": Experiment("phase1", ("multi_start",), ("ours", "nsga2", "greedy"), all_starts=True),
+    "end_to_end": Experiment("end_to_end", ("single_passage", "double_passage", "infeasible", "urban_large"),
+                             ("ours", "worker-as-scout", "worker-as-scout-paper", "full"), all_starts=False),
+}
+
+
+@dataclass(frozen=True)
+class BenchTask:
+    """One mission of the benchmark; picklable, sent to a worker process. ``figure_path`` asks the
+    worker to draw the mission picture as well."""
+
+    index: int
+    experiment: str
+    scenario: str                   # the scenario's name
+    scenario_path: str
+    method: str
+    seed: int
+    start_index: int
+    figure_path: str | None = None
+
+    def identity(self) -> dict:
+        out = {"experiment": self.experiment, "scenario": self.scenario, "method": self.method, "seed": self.seed}
+        if EXPERIMENTS.get(self.experiment, EXPERIMENTS["end_to_end"]).all_starts:
+            out["start_index"] = self.start_index
+        return out
+
+
+def run_task(task: BenchTask) -> dict:
+    """Run one mission in this (worker) process and return its runs.jsonl record; never raises.
+
+    The record is the result JSON plus ``experiment`` (and ``start_index`` for all-start
+    experiments); a mission that raises gives the task's identity plus ``error``. The mission
+    picture is drawn here because a MissionRun does not pickle; a picture that fails to draw adds
+    ``figure_error`` and keeps the result.
+    """
+    try:
+        scenario = load_scenario(task.scenario_path)
+        run = run_mission(scenario, method=task.method, seed=task.seed, start_index=task.start_index)
+    except Exception as exc:                                        # reported per run, never stops the others
+        return error_record(task, exc)
+    record = {**run.result, **task.identity()}
+    draw_picture(record, run, scenario, task.figure_path)
+    return record
+
+
+def error_record(task, exc: Exception) -> dict:
+    """The runs.jsonl record of a task whose mission raised (call it inside the ``except``)."""
+    return {**task.identity(), "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=8)}
+
+
+def draw_picture(record: dict, run, scenario, path: str | None) -> None:
+    """Draw the mission picture to ``path`` (when given); a picture that fails adds ``figure_error`` to the
+    record and keeps the result."""
+    if path is None:
+        return
+    try:
+        from scoutworker.figures.mission import draw_mission
+        draw_mission(figure_record(run, scenario), path)
+    except Exception as exc:
+        record["figure_error"] = f"{type(exc).__name__}: {exc}"
+
+
+def _scenario_path(name: str) -> Path:
+    """A shipped scenario by name (``single_passage``) or a scenario YAML path of the user's own."""
+    from scoutworker.cli.base import UserError
+    from scoutworker.sim.errors import ScenarioError
+    from scoutworker.sim.scenario import scenario_path
+    try:
+        path = scenario_path(name)
+    except ScenarioError as exc:
+        raise UserError(f"--scenarios: {exc}") from None
+    if not path.is_file():
+        raise UserError(f"--scenarios: no such scenario file {name!r}")
+    return path.resolve()
+
+
+def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
+               figure_dir: Path | None = None) -> list[BenchTask]:
+    """Every mission of the selected experiments: scenarios × methods × (starts) × seeds 0..runs-1.
+
+    ``scenarios`` / ``methods`` replace each experiment's defaults when given. One mission picture
+    per (scenario, method) is asked of its first run (seed 0, start 0).
+    """
+    from scoutworker.cli.base import UserError
+    from scoutworker.sim.errors import ScenarioError
+
+    tasks: list[BenchTask] = []
+    loaded: dict[str, tuple[str, int]] = {}
+    drawn: set[tuple[str, str]] = set()
+    for exp_name in experiments:
+        exp = EXPERIMENTS[exp_name]
+        for sc_arg in scenarios or exp.scenarios:
+            path = str(_scenario_path(sc_arg))
+            if path not in loaded:
+                try:
+                    sc = load_scenario(path)
+                except ScenarioError as exc:
+                    raise UserError(str(exc)) from None
+                loaded[path] = (sc.name, len(sc.scout_starts))
+            name, n_starts = loaded[path]
+            for method in methods or exp.methods:
+                for start in range(n_starts if exp.all_starts else 1):
+                    for seed in range(runs):
+                        figure = None
+                        if figure_dir is not None and (name, method) not in drawn:
+                            drawn.add((name, method))
+                            figure = str(figure_dir / f"mission_{name}_{method}.png")
+                        tasks.append(BenchTask(len(tasks), exp_name, name, path, method, seed, start, figure))
+    return tasks
+
+
+def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: bool = True, run=None) -> list[dict]:
+    """Run ``tasks`` in ``jobs`` worker processes, appending each record to ``runs_path`` as it
+    finishes, then rewrite the file in task order. Returns the records in task order. ``run`` (default
+    :func:`run_task`) turns one task into its record in the worker process."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    records: dict[int, dict] = {}
+    bar = Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   TextColumn("{task.description}"), console=Console(stderr=True), disable=not progress)
+    pool = ProcessPoolExecutor(max_workers=jobs)
+    try:
+        with bar, open(runs_path, "w") as out:
+            _collect(pool, tasks, records, out, bar, run or run_task)
+    except BaseException:                       # Ctrl-C or a write error: drop the queued runs, do not wait for them
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    ordered = [records[t.index] for t in tasks]
+    runs_path.write_text("".join(json.dumps(r) + "\n" for r in ordered))
+    return ordered
+
+
+def _collect(pool, tasks, records: dict, out, bar, run) -> None:
+    """Submit every task, then record each result as it completes (line to ``out``, bar advanced)."""
+    bar_id = bar.add_task("", total=len(tasks))
+    futures = {pool.submit(run, t): t for t in tasks}
+    for future in as_completed(futures):
+        task = futures[future]
+        try:
+            record = future.result()
+        except Exception as exc:                                # the worker process itself died
+            record = {**task.identity(), "error": f"{type(exc).__name__}: {exc}"}
+        if "error" in record:
+            log.error("run %s failed: %s", " ".join(f"{k}={v}" for k, v in task.identity().items()), record["error"])
+        records[task.index] = record
+        out.write(json.dumps(record) + "\n")
+        out.flush()
+        bar.update(bar_id, advance=1, description=f"{task.scenario} {task.method} seed {task.seed}")
+
+
+def _command_line(args) -> str:
+    """The command that reproduces this benchmark, rebuilt from the parsed arguments."""
+    words = ["scoutworker", "bench", "paper", "--runs", str(args.runs), "--jobs", str(args.jobs), "--out", args.out]
+    for flag, values in (("--scenarios", args.scenarios), ("--methods", args.methods),
+                         ("--experiments", args.experiments)):
+        if values:
+            words += [flag, *values]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def cmd_bench(args) -> int:
+    """``scoutworker bench paper``: run, write runs.jsonl / summary.csv / summary.md / figures, print the table."""
+    from scoutworker.bench.report import draw_distance_chart, summarize, write_csv, write_markdown
+    from scoutworker.cli.base import UserError
+    from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_OK
+    from scoutworker.services.nodes import METHODS
+
+    if args.bench_command != "paper":
+        return args.bench_run(args)                     # another bench's own command (bench maps)
+    if args.runs < 1:
+        raise UserError(f"--runs must be at least 1, got {args.runs}")
+    if args.jobs < 1:
+        raise UserError(f"--jobs must be at least 1, got {args.jobs}")
+    for method in args.methods or ():
+        if method not in METHODS:
+            raise UserError(f"--methods: unknown method {method!r} (one of {', '.join(METHODS)})")
+    from scoutworker.recon.baselines import check_method
+    planned = set(args.methods) if args.methods else {m for e in args.experiments for m in EXPERIMENTS[e].methods}
+    for method in sorted(planned):
+        check_method(method)                             # an extra left out: one line, before any mission
+    out = Path(args.out)
+    figures = out / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    experiments = list(dict.fromkeys(args.experiments))
+    tasks = plan_tasks(experiments, runs=args.runs, scenarios=args.scenarios, methods=args.methods,
+                       figure_dir=figures)
+    log.info("bench paper: %d missions on %d processes into %s", len(tasks), args.jobs, out)
+    t0 = time.perf_counter()
+    records = execute(tasks, jobs=args.jobs, runs_path=out / "runs.jsonl", progress=not args.quiet)
+    wall_s = time.perf_counter() - t0
+    rows = summarize(records)
+    write_csv(rows, out / "summary.csv")
+    charts = [p for exp in experiments
+              if (p := draw_distance_chart(rows, exp, figures / f"distance_{exp}.png")) is not None]
+    pictures = sorted(p for t in tasks if t.figure_path and (p := Path(t.figure_path)).is_file())
+    command = _command_line(args)
+    table = write_markdown(rows, out / "summary.md", command=command, wall_s=wall_s,
+                           figures=[p.relative_to(out) for p in charts + pictures])
+    print(table, end="")
+    failed = sum("error" in r for r in records)
+    print(f"{len(records) - failed}/{len(records)} runs completed in {wall_s:.1f} s; phase1 figures are the "
+          f"Phase 1 part of whole missions; results in {out}")
+    if failed:
+        print(f"scoutworker: {failed} run(s) failed; see 'error' in {out / 'runs.jsonl'}", file=sys.stderr)
+        return EXIT_INTERNAL
+    return EXIT_OK
+
+
+def register(subparsers, commands: dict):
+    """Add ``bench`` (with its sub-command ``paper``) to the scoutworker CLI; returns its sub-parsers, where the
+    other benches add theirs (each sets ``bench_run``)."""
+    bench = subparsers.add_parser("bench", help="benchmarks")
+    sub = bench.add_subparsers(dest="bench_command", required=True)
+    p = sub.add_parser("paper", help="the paper's experiments (phase1, end_to_end) against the baselines")
+    p.add_argument("--runs", type=int, default=10, help="seeds per scenario, method and start (default 10)")
+    p.add_argument("--jobs", type=int, default=2, help="parallel worker processes (default 2)")
+    p.add_argument("--out", default="bench_out", help="output directory (default ./bench_out)")
+    p.add_argument("--scenarios", nargs="+", help="scenario names or YAML paths (replaces each experiment's list)")
+    p.add_argument("--methods", nargs="+", help="methods (replaces each experiment's list)")
+    p.add_argument("--experiments", nargs="+", choices=tuple(EXPERIMENTS), default=list(EXPERIMENTS))
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    commands["bench"] = cmd_bench
+    return sub
