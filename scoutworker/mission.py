@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from scoutworker.figures.record import record_from_messages
 from scoutworker.protocol.bus import Bus, InProcessBus
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import (
@@ -153,27 +154,27 @@ def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, star
 
 
 def figure_record(run: MissionRun, scenario: Scenario) -> dict:
-    """The data of the mission picture (scoutworker.figures.mission.draw_mission) from a finished in-process run."""
+    """The data of the mission picture (scoutworker.figures.mission.draw_mission) from a finished in-process run: the
+    fields its messages give (:func:`scoutworker.figures.record.record_from_messages`, as for a recording), and
+    what only the process holds: the planner's map, the path the scout drove (through the G_S waypoints, not the
+    straight joins of its viewpoints), the preferred route and the region a proof closed."""
     planner = run.nodes["planner"].planner
     world = scenario.world
-    c, g, r = run.collector.components, run.collector.graph, run.result
-    return {
-        "scenario": scenario.name, "method": r["method"], "status": r["status"],
-        "scout_distance_m": r["scout_distance_m"],
+    c = run.collector
+    record = {
+        "scenario": scenario.name, "method": run.result["method"],
         "truth": {"obstacles": world.obstacles, "resolution_m": world.resolution_m,
                   "origin_xy_m": tuple(world.origin_xy_m)},
         "map": {"cells": planner.grid, "resolution_m": planner.spec.resolution_m,
                 "origin_xy_m": planner.spec.origin_xy_m},
-        # the path the scout drove (through the G_S waypoints), not the straight joins of its viewpoints
-        "scout_path": np.array(run.nodes["bridge"].sim.path_xy), "scout_start": scenario.scout_start(run.start_index),
+        "scout_start": scenario.scout_start(run.start_index),
         "worker_start": scenario.worker_start, "goals": np.array(scenario.goals),
-        "scout_graph": {"poses": g.poses, "edges": g.edges, "visited": g.visited} if g is not None else None,
-        "worker_components": {"node_ids": c.node_ids, "labels": c.labels, "edges": c.edges} if c is not None else None,
+        **record_from_messages(c.graph, c.components, c.route, c.status),
         "preferred_route": planner.route_xy,
-        "route": np.array(r["route"]) if r["route"] is not None else None,
-        "unresolved": np.array(r["unresolved"]).reshape(-1, 2),
         "closed_region": _closed_region(planner),
     }
+    record["scout_path"] = np.array(run.nodes["bridge"].sim.path_xy)
+    return record
 
 
 def _closed_region(planner) -> dict | None:

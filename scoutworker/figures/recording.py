@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from scoutworker.figures.record import record_from_messages
 from scoutworker.protocol.codec import decode, type_tag
 from scoutworker.protocol.errors import DecodeError
 from scoutworker.protocol.messages import (
@@ -222,18 +223,7 @@ def figure_record_from_mcap(path: str | Path, *, mission: str | None = None) -> 
     record["map"] = _explored_map(traffic.patches, path)
     if record["map"] is None and record.get("truth") is None:
         raise RecordingContentError(path, f"mission {mission!r}: no map patch and no ground truth to draw")
-    g, c, rt, st = traffic.graph, traffic.components, traffic.route, traffic.status
-    record["scout_graph"] = {"poses": g.poses, "edges": g.edges, "visited": g.visited} if g is not None else None
-    record["worker_components"] = ({"node_ids": c.node_ids, "labels": c.labels, "edges": c.edges}
-                                   if c is not None else None)
-    validated = rt is not None and rt.status == "validated"
-    record["status"] = "validated" if validated else "unresolved"
-    record["route"] = rt.route if validated else None
-    record["route_length_m"] = rt.route_length_m if validated else None
-    record["unresolved"] = rt.unresolved if rt is not None else np.zeros((0, 2), dtype=np.int64)
-    if st is not None:
-        record["scout_path"] = st.scout_path
-        record["scout_distance_m"] = st.scout_distance_m
+    record.update(record_from_messages(traffic.graph, traffic.components, traffic.route, traffic.status))
     return record
 
 

@@ -18,7 +18,7 @@ from PIL import Image
 
 from scoutworker.cli import main
 from scoutworker.figures.recording import RecordingContentError, figure_record_from_mcap
-from scoutworker.mission import MissionCollector, mission_spec
+from scoutworker.mission import MissionCollector, MissionRun, figure_record, mission_spec
 from scoutworker.protocol.bus import InProcessBus
 from scoutworker.protocol.codec import encode
 from scoutworker.protocol.keys import MissionKeys
@@ -346,3 +346,23 @@ def test_cli_replay_publishes_only_the_selected_keys(listener, tmp_path):
                    (K.map_patch, encode(_patch(1, 0, 0, [[0, 0, 0, 0, 0], [0, 0, 0, 0, 0]]))),
                    (K.worker_route, encode(_route(1, "validated", True))),
                    (K.worker_route, encode(_route(2, "unresolved", False)))]
+
+
+def test_the_picture_of_a_recording_is_the_picture_of_the_mission(mission_recording):
+    """One record, two sources: what the recording gives equals what the in-process run gives, field by field;
+    the run adds what only the process holds (the driven path, the preferred route, a proof's region)."""
+    path, nodes, collector, scenario = mission_recording
+    run = MissionRun(collector.result(scenario, "ours", 0, 0.0), collector, nodes, InProcessBus(), 0)
+    live, played = figure_record(run, scenario), figure_record_from_mcap(path)
+    assert set(played) == set(live) - {"preferred_route", "closed_region"}
+
+    def same(a, b) -> bool:
+        if isinstance(a, dict):
+            return isinstance(b, dict) and a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+        return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+    for key in sorted(set(played) - {"scout_path"}):
+        assert same(live[key], played[key]), key
+    # the recording's path is the visited viewpoints; the run's is the driven path through them
+    viewpoints, driven = played["scout_path"], live["scout_path"]
+    assert len(driven) >= len(viewpoints) and np.allclose(driven[0], viewpoints[0][:2])

@@ -40,6 +40,7 @@ def _installed_view(root: Path) -> Path:
     return package
 
 
+@pytest.mark.slow                                                   # a type-checker run of about 5 s
 def test_mypy_finds_nothing_in_the_core_and_the_protocol(tmp_path):
     files = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["mypy"]["files"]
     view = _installed_view(tmp_path)

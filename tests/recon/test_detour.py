@@ -111,7 +111,8 @@ def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
     assert calls[-1] == math.inf
 
 
-@pytest.mark.parametrize("radius", [0.6, 1.5])       # coarse blocks of 1 and 4 cells
+# coarse blocks of 1 and 4 cells; the second takes about 6 s, so it runs with the slow tests
+@pytest.mark.parametrize("radius", [0.6, pytest.param(1.5, marks=pytest.mark.slow)])
 def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(radius):
     """The same with the worker's fit test, on a known map where free cells turn occupied (walls appearing where
     the worker fitted): the kept instance has tested and closed cells off earlier bands, the fresh one only along
