@@ -2,7 +2,8 @@
 
 Every key of a mission is ``sw/<mission>/<suffix>``; :data:`KEY_TYPES` maps each suffix to the
 message type published there, so tools (recorder, manifest checks) can type-check traffic.
-Liveliness tokens live under ``sw/<mission>/alive/<service>`` and carry no message.
+Liveliness tokens live under ``sw/<mission>/alive/<service>`` and carry no message; beside it each service
+declares ``sw/<mission>/protocol/<version>/<service>``, the protocol version it speaks (:func:`announced`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import zenoh
 
 from scoutworker.protocol.errors import KeyExprError, UnknownKeyError
 from scoutworker.protocol.messages import (
+    PROTOCOL_VERSION,
     MapPatch,
     MapSnapshot,
     Message,
@@ -29,8 +31,8 @@ from scoutworker.protocol.messages import (
     WorkerComponents,
 )
 
-__all__ = ["DEFAULT_MISSION", "EVERY_KEY", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "any_mission", "key_matches",
-           "unique_mission", "message_type_for", "expect_message_type", "split_key", "check_key"]
+__all__ = ["DEFAULT_MISSION", "EVERY_KEY", "KEY_ROOT", "KEY_TYPES", "MissionKeys", "announced", "any_mission",
+           "key_matches", "unique_mission", "message_type_for", "expect_message_type", "split_key", "check_key"]
 
 #: Mission name used when none is given on the command line.
 DEFAULT_MISSION = "default"
@@ -46,6 +48,7 @@ def any_mission(suffix: str) -> str:
 
 
 _ALIVE = "alive"
+_PROTOCOL = "protocol"
 _FORBIDDEN_CHARS = frozenset("/*$#?")
 
 #: Key suffix (after ``sw/<mission>/``) -> message type published on it.
@@ -93,7 +96,7 @@ class MissionKeys:
 
     __slots__ = ("name", "prefix", "all", "mission", "scan", "map_patch", "map_snapshot",
                  "scout_goal", "scout_graph", "worker_components", "worker_route", "status",
-                 "node_state", "alive_all")
+                 "node_state", "alive_all", "protocol_all")
 
     def __init__(self, mission: str) -> None:
         _check_chunk("mission name", mission)
@@ -113,11 +116,22 @@ class MissionKeys:
         self.status = f"{p}/mission/status"
         self.node_state = f"{p}/node/state"  # NodeState: services active for the mission (lifecycle)
         self.alive_all = f"{p}/{_ALIVE}/*"
+        self.protocol_all = f"{p}/{_PROTOCOL}/*/*"
 
     def alive(self, service: str) -> str:
         """Liveliness token key of ``service`` (``sw/<m>/alive/<service>``)."""
         _check_chunk("service name", service)
         return f"{self.prefix}/{_ALIVE}/{service}"
+
+    def protocol(self, service: str, version: int = PROTOCOL_VERSION) -> str:
+        """Liveliness token key by which ``service`` announces the protocol version it speaks
+        (``sw/<m>/protocol/<version>/<service>``).
+
+        >>> MissionKeys("demo").protocol("planner", 2)
+        'sw/demo/protocol/2/planner'
+        """
+        _check_chunk("service name", service)
+        return f"{self.prefix}/{_PROTOCOL}/{int(version)}/{service}"
 
     def typed(self) -> dict[str, type[Message]]:
         """Full key -> message type, for every typed key of this mission."""
@@ -154,7 +168,36 @@ def split_key(key: str) -> tuple[str, str]:
     alive, _, service = suffix.partition("/")
     if suffix in KEY_TYPES or (alive == _ALIVE and service and "/" not in service):
         return mission, suffix
+    if alive == _PROTOCOL and _announcement(suffix) is not None:
+        return mission, suffix
     raise UnknownKeyError(key, f"unknown suffix {suffix!r}")
+
+
+def _announcement(suffix: str) -> tuple[str, int] | None:
+    """(service, version) of a ``protocol/<version>/<service>`` suffix, else None."""
+    parts = suffix.split("/")
+    if len(parts) != 3 or parts[0] != _PROTOCOL or not parts[1].isdigit() or not parts[2]:
+        return None
+    return parts[2], int(parts[1])
+
+
+def announced(keys: MissionKeys, tokens) -> dict[str, set[int]]:
+    """Service -> the protocol versions announced by the liveliness tokens ``tokens`` (keys, as
+    :meth:`~scoutworker.protocol.zenoh_bus.ZenohBus.alive` returns them) of the mission of ``keys``; tokens of
+    other missions or of another form are left out.
+
+    >>> k = MissionKeys("demo")
+    >>> announced(k, [k.protocol("planner", 2), k.protocol("validator", 3), k.alive("planner")])
+    {'planner': {2}, 'validator': {3}}
+    """
+    out: dict[str, set[int]] = {}
+    head = keys.prefix + "/"
+    for token in tokens:
+        if str(token).startswith(head):
+            found = _announcement(str(token)[len(head):])
+            if found is not None:
+                out.setdefault(found[0], set()).add(found[1])
+    return out
 
 
 def message_type_for(key: str) -> type[Message] | None:

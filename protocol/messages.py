@@ -33,8 +33,13 @@ from scoutworker.recon.cells import FREE, OCCUPIED, UNKNOWN
 __all__ = [
     "Message", "MissionSpec", "ScoutScan", "MapPatch", "MapSnapshot", "ScoutGoal", "ScoutGraph",
     "WorkerComponents", "RouteStatus", "MissionStatus", "NodeState", "MESSAGE_TYPES", "FieldSpec",
-    "message_fields", "messages_equal", "OCCUPANCY_VALUES", "LEGACY_TYPES", "new_run_id",
+    "message_fields", "messages_equal", "OCCUPANCY_VALUES", "LEGACY_TYPES", "new_run_id", "PROTOCOL_VERSION",
 ]
+
+#: The version of the wire protocol this build speaks: every type tag ends in it (``sw.ScoutScan/2``), and each
+#: service announces it when it comes up (:meth:`scoutworker.protocol.keys.MissionKeys.protocol`), so that robot and
+#: base running different releases are told apart before a mission, not by the messages it drops.
+PROTOCOL_VERSION = 2
 
 #: Ternary occupancy values of map cells: unknown, free, occupied (as in nav_msgs/OccupancyGrid; the core's).
 OCCUPANCY_VALUES = (int(UNKNOWN), int(FREE), int(OCCUPIED))
@@ -114,7 +119,7 @@ class MissionSpec(Message):
     """The mission: scenario (plain dict, checked by the scenario loader), method and seed. Its ``run`` names this
     run of the mission (:func:`new_run_id`); every message the services make for it carries the same."""
 
-    TYPE: ClassVar[str] = "sw.MissionSpec/2"
+    TYPE: ClassVar[str] = f"sw.MissionSpec/{PROTOCOL_VERSION}"
 
     seed: int
     method: str
@@ -130,7 +135,7 @@ class MissionSpec(Message):
 class ScoutScan(Message):
     """One lidar scan of iteration ``seq`` taken at ``pose``; ``inf`` range = no return."""
 
-    TYPE: ClassVar[str] = "sw.ScoutScan/2"
+    TYPE: ClassVar[str] = f"sw.ScoutScan/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "angles_rad": ("float32", 1), "ranges_m": ("float32", 1)}
 
@@ -155,7 +160,7 @@ class ScoutScan(Message):
 class MapPatch(Message):
     """The window ``[row0:row0+h, col0:col0+w]`` of the ternary grid that scan ``seq`` changed."""
 
-    TYPE: ClassVar[str] = "sw.MapPatch/2"
+    TYPE: ClassVar[str] = f"sw.MapPatch/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"cells": ("int8", 2)}
 
     seq: int
@@ -182,7 +187,7 @@ class MapPatch(Message):
 class MapSnapshot(Message):
     """The whole ternary grid at map ``version``; row 0 is the bottom row (y = origin y)."""
 
-    TYPE: ClassVar[str] = "sw.MapSnapshot/2"
+    TYPE: ClassVar[str] = f"sw.MapSnapshot/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"cells": ("int8", 2)}
 
     version: int
@@ -200,7 +205,7 @@ class MapSnapshot(Message):
 class ScoutGoal(Message):
     """The planner's answer to scan ``seq``: drive ``path`` (n, 3) poses to ``node_id``."""
 
-    TYPE: ClassVar[str] = "sw.ScoutGoal/2"
+    TYPE: ClassVar[str] = f"sw.ScoutGoal/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"path": ("float64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"path": 3}
 
@@ -217,7 +222,7 @@ class ScoutGoal(Message):
 class ScoutGraph(Message):
     """The scout graph G_S after iteration ``seq``; ``request`` asks the validator for work."""
 
-    TYPE: ClassVar[str] = "sw.ScoutGraph/2"
+    TYPE: ClassVar[str] = f"sw.ScoutGraph/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "node_ids": ("int64", 1), "poses": ("float64", 2), "visited": ("bool", 1),
         "gains": ("float64", 1), "edges": ("int64", 2)}
@@ -251,7 +256,7 @@ class ScoutGraph(Message):
 class WorkerComponents(Message):
     """Components of the worker graph G_W; goal vertex i has id ``-1 - i`` in ``edges``."""
 
-    TYPE: ClassVar[str] = "sw.WorkerComponents/2"
+    TYPE: ClassVar[str] = f"sw.WorkerComponents/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "node_ids": ("int64", 1), "labels": ("int64", 1), "goal_labels": ("int64", 1),
         "edges": ("int64", 2)}
@@ -282,7 +287,7 @@ class WorkerComponents(Message):
 class RouteStatus(Message):
     """The worker route through every goal (``validated``) or the goal pairs still unresolved."""
 
-    TYPE: ClassVar[str] = "sw.RouteStatus/2"
+    TYPE: ClassVar[str] = f"sw.RouteStatus/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "route": ("float64", 2), "goal_indices_on_route": ("int64", 1),
         "unresolved": ("int64", 2)}
@@ -314,7 +319,7 @@ class RouteStatus(Message):
 class MissionStatus(Message):
     """Mission progress: phase, coverage in [0, 1], scout travel (m) and decision time (ms)."""
 
-    TYPE: ClassVar[str] = "sw.MissionStatus/2"
+    TYPE: ClassVar[str] = f"sw.MissionStatus/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"scout_path": ("float64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"scout_path": 2}
     STATES: ClassVar[tuple[str, ...]] = ("running", "finished", "failed")
@@ -348,7 +353,7 @@ class NodeState(Message):
     until the services it needs are active. Every active service answers a ``waiting`` by publishing its state
     again, so a bridge that starts late still learns who is up."""
 
-    TYPE: ClassVar[str] = "sw.NodeState/2"
+    TYPE: ClassVar[str] = f"sw.NodeState/{PROTOCOL_VERSION}"
     STATES: ClassVar[tuple[str, ...]] = ("waiting", "active")
 
     service: str
@@ -366,7 +371,8 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
 
 #: Tags of the first protocol version -> message class. Version 1 had no ``run``; its payloads (recordings,
 #: journals made before version 2) decode with ``run=""``, and nothing is sent in it any more.
-LEGACY_TYPES: dict[str, type[Message]] = {cls.TYPE[:-2] + "/1": cls for cls in MESSAGE_TYPES.values()}
+LEGACY_TYPES: dict[str, type[Message]] = {cls.TYPE.rpartition("/")[0] + "/1": cls
+                                          for cls in MESSAGE_TYPES.values()}
 
 
 def new_run_id() -> str:

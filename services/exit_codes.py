@@ -14,6 +14,8 @@ EXIT_UNREACHABLE = 4
 EXIT_SERVICES_MISSING = 5
 #: A service reported the mission failed, or it did not end within ``--timeout``.
 EXIT_MISSION_FAILED = 6
+#: The mission's services speak another protocol version than this build (robot and base on different releases).
+EXIT_PROTOCOL_MISMATCH = 7
 #: Interrupted (SIGINT) before the end: 128 + 2, as shells report it.
 EXIT_INTERRUPTED = 130
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import logging
 import os
 import signal
@@ -16,8 +17,8 @@ import zenoh
 from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.errors import KeyExprError
 from scoutworker.protocol.journal import Journal, JournalBus, JournalError
-from scoutworker.protocol.keys import DEFAULT_MISSION, MissionKeys
-from scoutworker.protocol.messages import MissionSpec
+from scoutworker.protocol.keys import DEFAULT_MISSION, MissionKeys, announced
+from scoutworker.protocol.messages import PROTOCOL_VERSION, MissionSpec
 from scoutworker.protocol.session import (
     ConfigError,
     add_zenoh_arguments,
@@ -149,6 +150,28 @@ def resume(bus: JournalBus, node: object, service: str, keys: MissionKeys | None
     return True
 
 
+def release() -> str:
+    """The installed scoutworker release (``0+unknown`` in a checkout that is not installed)."""
+    try:
+        return importlib.metadata.version("scoutworker")
+    except importlib.metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+def protocol_mismatches(bus: ZenohBus, keys: MissionKeys, service: str) -> list[str]:
+    """One line for each service up on the mission that announced another protocol version than this build's
+    (robot and base on different releases): said by the one that comes up second. Empty where the access control
+    does not let this service ask (the operator's check before a mission remains)."""
+    try:
+        versions = announced(keys, bus.alive(keys.protocol_all, timeout_s=0.5))
+    except zenoh.ZError:
+        return []
+    return [f"{peer} speaks protocol {'/'.join(map(str, sorted(v - {PROTOCOL_VERSION})))}, this {service} "
+            f"{PROTOCOL_VERSION} (scoutworker {release()}): its messages will be dropped; install one release on "
+            "robot and base"
+            for peer, v in sorted(versions.items()) if v - {PROTOCOL_VERSION}]
+
+
 def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
           stop: threading.Event, state_dir: str | Path | None = None) -> object:
     """Attach ``node_cls`` to ``bus``, catch up (or resume from the journal under ``state_dir``), declare the
@@ -159,8 +182,12 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     bus.declare_publishers(k for k in keys.typed() if k != keys.map_snapshot)   # the snapshot is a queryable
     if not (isinstance(bus, JournalBus) and resume(bus, node, service, keys)):
         catch_up(bus, keys, node)
+    bus.declare_token(keys.protocol(service))       # the protocol version, announced before alive
     bus.declare_token(keys.alive(service))  # after catching up: alive means subscribed and ready
-    logging.getLogger(f"scoutworker.services.{service}").info("%s ready on mission %r", service, keys.name)
+    logger = logging.getLogger(f"scoutworker.services.{service}")
+    logger.info("%s ready on mission %r", service, keys.name)
+    for line in protocol_mismatches(bus, keys, service):
+        logger.error("%s", line)
     tick = getattr(node, "tick", None)             # periodic work of a node (timeouts), if it has any
     asked = time.monotonic()
     try:

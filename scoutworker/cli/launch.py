@@ -145,7 +145,8 @@ def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endp
             if "recorder" in launcher.names:
                 from scoutworker.cli.services import wait_for_services
                 from scoutworker.protocol.keys import MissionKeys
-                wait_for_services(bus, MissionKeys(args.mission), (*MISSION_SERVICES, "recorder"), args.wait, stop)
+                wait_for_services(bus, MissionKeys(args.mission), (*MISSION_SERVICES, "recorder"), args.wait, stop,
+                                  check=False)                 # the mission's own wait checks the protocol
             return mission_over_zenoh(args, scenario, bus, stop)
         finally:
             bus.close()

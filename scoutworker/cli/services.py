@@ -12,8 +12,9 @@ import time
 from scoutworker.cli.base import report_result, scenario_from_args
 from scoutworker.protocol.codec import decode
 from scoutworker.protocol.errors import DecodeError, KeyExprError
-from scoutworker.protocol.keys import DEFAULT_MISSION, EVERY_KEY, MissionKeys, check_key
+from scoutworker.protocol.keys import DEFAULT_MISSION, EVERY_KEY, MissionKeys, announced, check_key
 from scoutworker.protocol.messages import (
+    PROTOCOL_VERSION,
     MapPatch,
     MapSnapshot,
     Message,
@@ -23,11 +24,18 @@ from scoutworker.protocol.messages import (
     ScoutScan,
 )
 from scoutworker.protocol.session import ConfigError, add_zenoh_arguments, config_from_args
-from scoutworker.services.exit_codes import EXIT_MISSION_FAILED, EXIT_OK, EXIT_SERVICES_MISSING, EXIT_STALLED
+from scoutworker.services.exit_codes import (
+    EXIT_MISSION_FAILED,
+    EXIT_OK,
+    EXIT_PROTOCOL_MISMATCH,
+    EXIT_SERVICES_MISSING,
+    EXIT_STALLED,
+)
 from scoutworker.services.nodes import MISSION_SERVICES
+from scoutworker.services.shell import release
 
-__all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "register", "run_zenoh_mission", "summarize",
-           "wait_for_services"]
+__all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "ProtocolMismatch", "check_protocol", "register",
+           "run_zenoh_mission", "summarize", "wait_for_services"]
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +50,11 @@ class MissionTimeout(RuntimeError):
 
 class ServicesMissing(MissionTimeout):
     """Some of the mission's services were not alive (no liveliness token) within the allowed time."""
+
+
+class ProtocolMismatch(RuntimeError):
+    """Services of the mission speak another protocol version than this build: robot and base run different
+    releases. Raised before the mission is published."""
 
 
 class MissionStalled(MissionTimeout):
@@ -60,24 +73,45 @@ class MissionStalled(MissionTimeout):
 
 
 def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout_s: float = 10.0,
-                      stop: threading.Event | None = None) -> None:
-    """Spin ``bus`` until a liveliness token of every service in ``services`` is up.
+                      stop: threading.Event | None = None, check: bool = True) -> None:
+    """Spin ``bus`` until a liveliness token of every service in ``services`` is up; then, with ``check``, see that
+    they speak this build's protocol version (:func:`check_protocol`).
 
     Raises
     ------
     ServicesMissing
         Naming the services still missing after ``timeout_s`` seconds.
+    ProtocolMismatch
+        Naming the services that announced another protocol version.
     """
     wanted = {keys.alive(s) for s in services}
     deadline = time.monotonic() + timeout_s
     while True:
         missing = wanted.difference(bus.alive(keys.alive_all, timeout_s=0.5))
         if not missing:
-            return
+            break
         if time.monotonic() >= deadline or (stop is not None and stop.is_set()):
             names = sorted(k.rsplit("/", 1)[1] for k in missing)
             raise ServicesMissing(f"services not alive after {timeout_s:.0f} s: {', '.join(names)}")
         bus.spin_once(0.1)
+    if check:
+        check_protocol(bus, keys, services)
+
+
+def check_protocol(bus, keys: MissionKeys, services=MISSION_SERVICES) -> None:
+    """Raise :class:`ProtocolMismatch` when a service of ``services`` announced another protocol version than this
+    build's (:meth:`~scoutworker.protocol.keys.MissionKeys.protocol`); a service that announced none (a release
+    before the announcement) is named in one warning and let be: its payloads are still checked one by one."""
+    versions = announced(keys, bus.alive(keys.protocol_all, timeout_s=0.5))
+    wrong = {s: sorted(versions[s]) for s in services if versions.get(s, {PROTOCOL_VERSION}) != {PROTOCOL_VERSION}}
+    silent = [s for s in services if s not in versions]
+    if silent:
+        log.warning("%s announced no protocol version (an older scoutworker release?); this one speaks %d",
+                    ", ".join(silent), PROTOCOL_VERSION)
+    if wrong:
+        who = ", ".join(f"{s} speaks {'/'.join(map(str, v))}" for s, v in sorted(wrong.items()))
+        raise ProtocolMismatch(f"protocol versions differ: {who}, this scoutworker ({release()}) speaks "
+                               f"{PROTOCOL_VERSION}; install one release on robot and base")
 
 
 def run_zenoh_mission(bus, scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
@@ -213,6 +247,10 @@ def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> in
         print(f"scoutworker: {exc} (started with the same --mission? `scoutworker echo 'sw/**'` shows who is "
               "there)", file=sys.stderr)
         return EXIT_SERVICES_MISSING
+    except ProtocolMismatch as exc:
+        end()
+        print(f"scoutworker: {exc}", file=sys.stderr)
+        return EXIT_PROTOCOL_MISMATCH
     except (MissionFailed, MissionTimeout) as exc:
         end()
         print(f"scoutworker: mission failed: {exc}", file=sys.stderr)

@@ -142,10 +142,13 @@ def _role_rules(role: str, publishes: Iterable[str], subscribes: Iterable[str], 
         rules.append(("ingress", ["declare_subscriber"], [EVERY_KEY]))
         rules.append(("egress", ["put"], [EVERY_KEY]))
     if tokens:
-        rules.append(("ingress", ["liveliness_token"], [key(f"alive/{t}") for t in sorted(tokens)]))
+        # alive, and the protocol version it speaks (any version: a mismatch must reach the check that names it)
+        rules.append(("ingress", ["liveliness_token"],
+                      [key(f"{kind}/{t}") for t in sorted(tokens) for kind in ("alive", "protocol/*")]))
     if watches_alive:
-        rules.append(("ingress", ["liveliness_query", "declare_liveliness_subscriber"], [key("alive/*")]))
-        rules.append(("egress", ["liveliness_token", "reply"], [key("alive/*")]))
+        rules.append(("ingress", ["liveliness_query", "declare_liveliness_subscriber"],
+                      [key("alive/*"), key("protocol/*/*")]))
+        rules.append(("egress", ["liveliness_token", "reply"], [key("alive/*"), key("protocol/*/*")]))
     return [{"id": f"{role}:{i}", "messages": messages, "flows": [flow], "permission": "allow",
              "key_exprs": exprs} for i, (flow, messages, exprs) in enumerate(rules)]
 

@@ -180,6 +180,12 @@ def test_the_access_control_allows_each_role_only_what_its_manifest_lists():
     assert _allowed(acl, "recorder", "put", "egress", "sw/m/scout/scan")      # it reads everything
     assert _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/alive/bridge")
     assert not _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/alive/planner")
+    # each announces the protocol version it speaks, any version, under its own name only; the operator reads them
+    assert _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/protocol/2/bridge")
+    assert _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/protocol/3/bridge")
+    assert not _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/protocol/2/planner")
+    assert _allowed(acl, "operator", "liveliness_query", "ingress", "sw/m/protocol/2/bridge")
+    assert _allowed(acl, "operator", "liveliness_token", "egress", "sw/m/protocol/3/validator")
 
 
 def test_each_router_of_the_robot_and_base_profile_grants_the_other_router_what_is_behind_it():

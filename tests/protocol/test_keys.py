@@ -11,6 +11,7 @@ from scoutworker.protocol.keys import (
     DEFAULT_MISSION,
     KEY_TYPES,
     MissionKeys,
+    announced,
     check_key,
     expect_message_type,
     key_matches,
@@ -19,6 +20,7 @@ from scoutworker.protocol.keys import (
 )
 from scoutworker.protocol.messages import (
     MESSAGE_TYPES,
+    PROTOCOL_VERSION,
     MapPatch,
     MapSnapshot,
     MissionSpec,
@@ -153,3 +155,20 @@ def test_unique_mission_names_are_valid_keys_and_differ():
     odd = unique_mission("a/b*c d")                          # key-unsafe characters are replaced
     assert odd.startswith("a_b_c_d-")
     MissionKeys(odd)                                         # a valid mission name
+
+
+def test_each_service_announces_its_protocol_version_under_a_key_of_its_own():
+    keys = MissionKeys("m1")
+    assert keys.protocol("planner") == f"sw/m1/protocol/{PROTOCOL_VERSION}/planner"
+    assert keys.protocol_all == "sw/m1/protocol/*/*"
+    assert split_key(keys.protocol("planner", 7)) == ("m1", "protocol/7/planner")
+    assert message_type_for(keys.protocol("planner")) is None
+    with pytest.raises(UnknownKeyError):
+        split_key("sw/m1/protocol/two/planner")
+    tokens = [keys.protocol("planner", 2), keys.protocol("planner", 3), keys.protocol("mapper", 2),
+              keys.alive("planner"), MissionKeys("other").protocol("validator", 9), "sw/m1/protocol/x/bridge"]
+    assert announced(keys, tokens) == {"planner": {2, 3}, "mapper": {2}}
+
+
+def test_every_type_tag_ends_in_the_protocol_version():
+    assert {tag.rpartition("/")[2] for tag in MESSAGE_TYPES} == {str(PROTOCOL_VERSION)}
