@@ -4,6 +4,7 @@ ours, and the shipped scenarios and manifests by name."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import venv
@@ -22,8 +23,13 @@ def installed(tmp_path_factory):
     """(the venv's scoutworker command, a folder outside the checkout, the wheel). The venv sees this
     interpreter's packages for the dependencies (``--system-site-packages``) and holds the wheel itself."""
     root = tmp_path_factory.mktemp("wheel")
+    # built from a copy: a build in the checkout would leave build/lib behind, whose stale modules a later build
+    # packs too
+    source = root / "source"
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(".git", "build", "*.egg-info", "__pycache__",
+                                                                 ".pytest_cache", ".hypothesis", "docs", "out*"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--disable-pip-version-check",
-                    "-w", str(root / "dist"), str(REPO)], check=True, capture_output=True, cwd=root, timeout=300)
+                    "-w", str(root / "dist"), str(source)], check=True, capture_output=True, cwd=root, timeout=300)
     wheel = next((root / "dist").glob("scoutworker-*.whl"))
     venv.EnvBuilder(system_site_packages=True, with_pip=False).create(root / "venv")
     python = root / "venv" / "bin" / "python"
