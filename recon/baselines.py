@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import random
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -13,8 +14,34 @@ from .policies import Candidates, CostWeightedPolicy, GreedyPolicy, ViewpointPol
 
 logger = logging.getLogger(__name__)
 
+
+
+@dataclass(frozen=True)
+class Method:
+    """What a method of the benchmarks is, in one place: its viewpoint policy (:func:`make_policy`), whether the
+    explorer is the worker itself (worker-as-scout: the planner plans and the simulator drives the worker's
+    footprint), whether it follows the paper's words literally (the planner's ``PAPER_VARIANT``), and whether it
+    explores everything instead of validating the route (``full``)."""
+
+    name: str
+    policy: str                         # "ours" (J = d* / (1 + eta psi)), "greedy", "nsga2" or "full"
+    worker_explores: bool = False
+    paper_variant: bool = False
+    explore_all: bool = False
+
+
+#: Every method, by name (the ``method`` field of a result).
+METHOD_TABLE: dict[str, Method] = {m.name: m for m in (
+    Method("ours", "ours"),
+    Method("greedy", "greedy"),
+    Method("nsga2", "nsga2"),
+    Method("worker-as-scout", "ours", worker_explores=True),
+    Method("worker-as-scout-paper", "ours", worker_explores=True, paper_variant=True),
+    Method("full", "full", explore_all=True),
+)}
+
 #: Method names accepted by :func:`make_policy` (the ``method`` field of a result).
-METHODS = ("ours", "greedy", "nsga2", "worker-as-scout", "worker-as-scout-paper", "full")
+METHODS = tuple(METHOD_TABLE)
 
 #: Probability that a pair of offspring undergoes ordered crossover (Deb et al. 2002 use 0.9).
 CROSSOVER_PROB = 0.9
@@ -229,19 +256,26 @@ def check_method(method: str) -> None:
         _deap()
 
 
+def method_of(name: str) -> Method:
+    """The :class:`Method` of a name of :data:`METHODS`; :class:`UnknownMethod` otherwise."""
+    try:
+        return METHOD_TABLE[name]
+    except KeyError:
+        raise UnknownMethod(name) from None
+
+
 def make_policy(method: str, *, eta: float, seed: int) -> ViewpointPolicy:
     """The viewpoint policy of a method of :data:`METHODS`.
 
     "worker-as-scout" uses our policy (its difference, the scout footprint, is set by the mission), so its
     policy's ``name`` is "ours"; "full" needs the planner to supply :func:`exploration_gains`.
     """
-    if method in ("ours", "worker-as-scout", "worker-as-scout-paper"):
+    policy = method_of(method).policy
+    if policy == "ours":
         return CostWeightedPolicy(eta=eta)
-    if method == "greedy":
+    if policy == "greedy":
         return GreedyPolicy()
-    if method == "nsga2":
+    if policy == "nsga2":
         check_method(method)                          # here, not mid-mission
         return NSGA2Policy(seed=seed)
-    if method == "full":
-        return FullExplorationPolicy(eta=eta)
-    raise UnknownMethod(method)
+    return FullExplorationPolicy(eta=eta)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from scoutworker.protocol.messages import MissionSpec, NodeState
-from scoutworker.recon.baselines import METHODS  # noqa: F401 (re-exported: the one list of methods)
+from scoutworker.recon.baselines import METHODS, method_of  # METHODS re-exported: the one list of methods
 from scoutworker.recon.config import PAPER_VARIANT, PlannerConfig
 from scoutworker.recon.grid import GridSpec
 from scoutworker.recon.planner import bridging_reach_m
@@ -61,7 +61,7 @@ def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
     shared = ({f.name for f in dataclasses.fields(PlannerConfig)}
               & {f.name for f in dataclasses.fields(scenario.planner)})
     config = PlannerConfig(**{name: getattr(scenario.planner, name) for name in sorted(shared)})
-    if scenario.planner.variant == "paper" or method == "worker-as-scout-paper":
+    if scenario.planner.variant == "paper" or method_of(method).paper_variant:
         config = dataclasses.replace(config, **PAPER_VARIANT)
     return config
 
@@ -79,10 +79,13 @@ class RobotModels:
     worker: object
 
 
+def explorer_footprint(scenario: Scenario, method: str):
+    """The footprint block of the robot that explores: the worker's for worker-as-scout, else the scout's."""
+    return scenario.worker_footprint if method_of(method).worker_explores else scenario.scout_footprint
+
+
 def robot_models(scenario: Scenario, method: str) -> RobotModels:
-    worker = footprint_of(scenario.worker_footprint)
-    scout = worker if method.startswith("worker-as-scout") else footprint_of(scenario.scout_footprint)
-    return RobotModels(scout, worker)
+    return RobotModels(footprint_of(explorer_footprint(scenario, method)), footprint_of(scenario.worker_footprint))
 
 
 class RunGate:

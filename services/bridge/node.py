@@ -11,7 +11,7 @@ import numpy as np
 from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
-from scoutworker.services.nodes import MISSION_SERVICES, RunGate, now_ns, scenario_of
+from scoutworker.services.nodes import MISSION_SERVICES, RunGate, explorer_footprint, now_ns, scenario_of
 from scoutworker.sim.errors import MotionError, SimError
 from scoutworker.sim.world import SimpleSim
 
@@ -72,8 +72,7 @@ class BridgeNode:
         try:
             scenario = scenario_of(spec)
             # worker-as-scout explores with the worker's body: the simulated robot is the worker
-            body = scenario.worker_footprint if spec.method.startswith("worker-as-scout") else scenario.scout_footprint
-            self.sim = SimpleSim(scenario, spec.scout_start_index, footprint=body)
+            self.sim = SimpleSim(scenario, spec.scout_start_index, footprint=explorer_footprint(scenario, spec.method))
         except (SimError, ArithmeticError) as exc:
             log.error("cannot start the simulator: %s", exc)
             return

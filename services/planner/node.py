@@ -20,7 +20,7 @@ from scoutworker.protocol.messages import (
     ScoutScan,
     WorkerComponents,
 )
-from scoutworker.recon.baselines import make_policy
+from scoutworker.recon.baselines import make_policy, method_of
 from scoutworker.recon.errors import ReconError
 from scoutworker.recon.planner import REASONS, Components, DecisionKind, ScoutPlanner
 from scoutworker.services.nodes import (
@@ -89,7 +89,8 @@ class PlannerNode:
             policy = make_policy(spec.method, eta=config.eta, seed=spec.seed)
             self.planner = ScoutPlanner(map_grid(sc), models.scout, sensor_model(sc), models.worker,
                                         sc.worker_start[:2], sc.goals, sc.scout_start(spec.scout_start_index),
-                                        config, policy, seed=spec.seed, explore_all=spec.method == "full")
+                                        config, policy, seed=spec.seed,
+                                        explore_all=method_of(spec.method).explore_all)
         except (SimError, ReconError, ValueError, ArithmeticError, ModuleNotFoundError) as exc:
             # the mission is refused, not the planner: it reports why and stays ready for the next MissionSpec
             # (a method whose extra this installation left out, too)

@@ -197,3 +197,18 @@ def test_make_policy_unknown_method_lists_valid_names():
     assert isinstance(err.value, UnknownMethod)
     assert str(err.value) == ("unknown method 'apn'; valid methods: ours, greedy, nsga2, worker-as-scout, "
                               "worker-as-scout-paper, full")
+
+
+def test_what_each_method_is_is_said_once():
+    from scoutworker.recon.baselines import METHOD_TABLE, METHODS, UnknownMethod, make_policy, method_of
+    from scoutworker.recon.policies import CostWeightedPolicy, GreedyPolicy
+
+    assert METHODS == tuple(METHOD_TABLE) and len(set(METHODS)) == len(METHODS)
+    assert {m for m in METHODS if method_of(m).worker_explores} == {"worker-as-scout", "worker-as-scout-paper"}
+    assert {m for m in METHODS if method_of(m).paper_variant} == {"worker-as-scout-paper"}
+    assert {m for m in METHODS if method_of(m).explore_all} == {"full"}
+    for name in ("ours", "worker-as-scout", "worker-as-scout-paper"):
+        assert type(make_policy(name, eta=1.0, seed=0)) is CostWeightedPolicy
+    assert type(make_policy("greedy", eta=1.0, seed=0)) is GreedyPolicy
+    with pytest.raises(UnknownMethod, match="unknown method 'nope'"):
+        method_of("nope")
