@@ -41,6 +41,24 @@ class WorkerValidator:
         self.last = self.builder.build(self.grid, self.clearance, ids, poses, edges)
         return self.last
 
+    def final_check(self, node_ids: np.ndarray, poses: np.ndarray, edges: np.ndarray,
+                    max_builds: int = 10) -> WorkerGraph | None:
+        """Before goals are reported unconnected at the end of a mission: G_W again with the bridging planner's 16
+        headings and every failed bridge tried again on the final map (:meth:`WorkerGraphBuilder.refine`), build
+        after build while one finds a bridge or spends its whole bridge budget, at most ``max_builds``. During the
+        mission the 8-direction lattice alone keeps decisions cheap (and the scout's travel as the benchmarks
+        measured it); the verdict is the one place where a route missed costs the whole mission. None when the 16
+        headings were on throughout."""
+        if not self.builder.refine():
+            return None
+        wg = self.evaluate(node_ids, poses, edges)
+        for _ in range(max_builds - 1):
+            spent = wg.bridge_attempts >= self.builder.max_bridges_per_build
+            if wg.all_goals_connected() or not (wg.bridges or spent):
+                break
+            wg = self.evaluate(node_ids, poses, edges)
+        return wg
+
     def route(self, wg: WorkerGraph | None = None) -> RouteResult:
         wg = wg if wg is not None else self.last
         if wg is None:

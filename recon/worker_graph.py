@@ -197,6 +197,22 @@ class WorkerGraphBuilder:
             return list(range(_LATTICE_CLASSES))
         return [*range(0, _HEADINGS, 2), _TURN, *range(_SECTOR45, _LATTICE_CLASSES)]
 
+    def refine(self) -> bool:
+        """Turn on the 16 headings for what is left to find (the final check before a connection is reported
+        unresolved): the lattice keeps every class it has classified, and the bridges that failed (with the
+        8-direction lattice, and on the map of their time) are tried again. False when the 16 headings were
+        on already, and nothing changed."""
+        if self.fine_headings:
+            return False
+        kept = self.lattice_classes()
+        self.fine_headings = True
+        if self._lattice is not None:
+            lattice = np.full((len(self.lattice_classes()), *self.spec.shape), _UNSET, dtype=np.uint8)
+            lattice[kept] = self._lattice                    # every class: row k is class k
+            self._lattice = lattice
+        self._edge_cache = {k: v for k, v in self._edge_cache.items() if v != "failed"}
+        return True
+
     def forget_free(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """Cells that were free turned occupied: what was found free where the footprint may cover them (lattice
         classes now, worker vertices and edges at the next build) is checked again. Every other change keeps a

@@ -97,6 +97,8 @@ class ValidatorNode:
         self._pending = None
         v = self.validator
         wg = v.evaluate(graph.node_ids, graph.poses, graph.edges)
+        if graph.request == "final" and not wg.all_goals_connected():
+            wg = v.final_check(graph.node_ids, graph.poses, graph.edges) or wg
         labels = wg._labels()
         nodes = np.fromiter(wg.graph.nodes, dtype=np.int64, count=wg.graph.number_of_nodes())
         ids = np.sort(nodes[nodes >= 0])

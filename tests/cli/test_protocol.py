@@ -18,7 +18,7 @@ from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import PROTOCOL_VERSION
 from scoutworker.protocol.session import ROUTER_ENV, free_tcp_endpoint, make_config
 from scoutworker.protocol.zenoh_bus import ZenohBus
-from scoutworker.services.exit_codes import EXIT_PROTOCOL_MISMATCH
+from scoutworker.services.exit_codes import EXIT_PROTOCOL_MISMATCH, EXIT_STALLED
 
 pytestmark = pytest.mark.slow                  # a router and services in subprocesses
 
@@ -117,5 +117,5 @@ def test_a_service_that_announces_no_version_is_a_warning_not_a_refusal(router):
                                "--timeout", "20"], env=env, capture_output=True, text=True, timeout=60)
     finally:
         peers.close()
-    assert proc.returncode != EXIT_PROTOCOL_MISMATCH, proc.stderr
+    assert proc.returncode == EXIT_STALLED, proc.stderr
     assert "bridge announced no protocol version" in proc.stderr

@@ -1,4 +1,5 @@
-"""Tests of the recording sub-commands of ``scoutworker`` (record, replay, info, plot, recover) and recording_plot."""
+"""Tests of the recording sub-commands of ``scoutworker`` (record, replay, info, plot, recover) and the mission
+record read back from a recording."""
 
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ from scoutworker.sim.scenario import load_scenario
 pytestmark = pytest.mark.slow                  # whole missions recorded, CLI subprocesses
 
 REPO = Path(__file__).resolve().parents[2]
-ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
+ENV = dict(os.environ, PYTHONUNBUFFERED="1")
 K = MissionKeys("cli")
 T0_NS = 1_000_000_000
 

@@ -4,14 +4,16 @@ packages (those inside functions too, not those only for type checkers)."""
 from __future__ import annotations
 
 import ast
+import re
+import tomllib
 from pathlib import Path
 
 import networkx as nx
 
 REPO = Path(__file__).resolve().parents[2]
 #: The folders of the checkout and the packages they install as (pyproject.toml's package-dir).
-FOLDERS = {"recon": "scoutworker.recon", "sim": "scoutworker.sim", "protocol": "scoutworker.protocol",
-           "deploy": "scoutworker.deploy", "services": "scoutworker.services", "scoutworker": "scoutworker"}
+FOLDERS = {folder: package for package, folder in
+           tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"].items()}
 #: Each layer may import the lower ranks only; layers of one rank are independent of each other. The tools (the
 #: CLI, launcher, benchmarks, budgets, figures: the rest of ``scoutworker``) are the top layer.
 RANKS = {"recon": 0, "sim": 1, "protocol": 1, "deploy": 2, "services": 3, "tools": 4}
@@ -88,12 +90,36 @@ def test_no_import_cycle():
 
 def test_no_import_names_a_folder_instead_of_its_package():
     """``import recon`` works from a checkout (the folder is on sys.path there) and fails where the wheel is
-    installed: every import of ours names ``scoutworker``."""
+    installed: every import of ours names ``scoutworker``, and so does every module named in a string (``-m``
+    arguments, ``import_module``, patch targets, ``python -c`` scripts)."""
+    bare_top = {folder for folder in FOLDERS if folder != "scoutworker"}
+    dotted = re.compile(rf"^({'|'.join(sorted(bare_top))})(\.\w+)+$")
+    script = re.compile(rf"(^|\n)\s*(from|import) ({'|'.join(sorted(bare_top))})\b")
+    # the modules of ours as a folder-relative name would spell them (``sim.world``)
+    modules = {_module_name(p).removeprefix("scoutworker.")
+               for folder in bare_top for p in (REPO / folder).rglob("*.py")}
     bare = []
     for path in [p for folder in [*FOLDERS, "tests"] for p in (REPO / folder).rglob("*.py")]:
         for node in ast.walk(ast.parse(path.read_text())):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
                      [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
-            bare += [f"{path.relative_to(REPO)}: {n}" for n in names
-                     if n.split(".")[0] in FOLDERS and n.split(".")[0] != "scoutworker"]
+            bare += [f"{path.relative_to(REPO)}: {n}" for n in names if n.split(".")[0] in bare_top]
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and (
+                    (dotted.match(node.value) and _names_a_module(node.value, modules)) or script.search(node.value)):
+                bare.append(f"{path.relative_to(REPO)}: {node.value[:60]!r}")
     assert bare == []
+
+
+def _names_a_module(text: str, modules: set[str]) -> bool:
+    """Whether a dotted string starts with a module of ours (``sim.world.SimpleSim``), not a file name."""
+    parts = text.split(".")
+    return any(".".join(parts[:k]) in modules for k in range(len(parts), 1, -1))
+
+
+def test_the_package_root_imports_nothing_of_ours():
+    """Every import of the core runs ``scoutworker/__init__.py`` first: it must not pull the tools in."""
+    tree = ast.parse((REPO / "scoutworker" / "__init__.py").read_text())
+    ours = [n for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))
+            for n in ([a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""])
+            if n.split(".")[0] == "scoutworker" or (isinstance(node, ast.ImportFrom) and node.level)]
+    assert ours == []

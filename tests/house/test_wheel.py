@@ -7,6 +7,7 @@ import json
 import shutil
 import subprocess
 import sys
+import tomllib
 import venv
 import zipfile
 from pathlib import Path
@@ -40,13 +41,26 @@ def installed(tmp_path_factory):
     return root / "venv" / "bin" / "scoutworker", python, away, wheel
 
 
-def test_the_wheel_holds_one_top_level_package(installed):
+def _installed_names() -> set[str]:
+    """Every module and shipped data file of the checkout, as the wheel must name it (pyproject's package-dir and
+    package-data)."""
+    conf = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    names = set()
+    for package, folder in conf["package-dir"].items():
+        root, prefix = REPO / folder, package.replace(".", "/")
+        names |= {f"{prefix}/{p.relative_to(root)}" for p in root.rglob("*.py") if "__pycache__" not in p.parts}
+        for pattern in conf["package-data"].get(package, []):
+            names |= {f"{prefix}/{p.relative_to(root)}" for p in root.glob(pattern) if p.is_file()}
+    return names
+
+
+def test_the_wheel_holds_one_top_level_package_and_everything_of_the_checkout(installed):
     *_, wheel = installed
     with zipfile.ZipFile(wheel) as whl:
-        tops = {name.split("/")[0] for name in whl.namelist() if not name.split("/")[0].endswith(".dist-info")}
-        assert tops == {"scoutworker"}
-        assert "scoutworker/deploy/local.yaml" in whl.namelist()
-        assert "scoutworker/sim/scenarios/indoor.yaml" in whl.namelist()
+        listed = {n for n in whl.namelist() if not n.split("/")[0].endswith(".dist-info")}
+    assert {name.split("/")[0] for name in listed} == {"scoutworker"}
+    assert _installed_names() <= listed, sorted(_installed_names() - listed)[:10]
+    assert {"scoutworker/deploy/local.yaml", "scoutworker/sim/scenarios/indoor.yaml"} <= listed
 
 
 def test_the_installed_package_is_the_wheel_not_the_checkout(installed):
@@ -56,12 +70,28 @@ def test_the_installed_package_is_the_wheel_not_the_checkout(installed):
     assert Path(where).is_relative_to(python.parent.parent) and not Path(where).is_relative_to(REPO)
 
 
+#: A mission by name in the venv's interpreter, then the files of every module of ours it loaded: the venv sees the
+#: dependencies of this interpreter, and with them the finder of an editable install, which would hand over any
+#: module the wheel lacks from the checkout.
+_MISSION_AND_MODULES = """
+import json, sys
+from scoutworker.cli import main
+code = main(["mission", "indoor", "--quiet", "--result", "indoor.json"])
+print(json.dumps([code, sorted(m.__file__ for n, m in sys.modules.items()
+                               if n.split(".")[0] == "scoutworker" and getattr(m, "__file__", None))]))
+"""
+
+
 def test_a_shipped_scenario_and_manifest_run_by_name_outside_the_checkout(installed):
-    command, _, away, _ = installed
-    mission = subprocess.run([str(command), "mission", "indoor", "--quiet", "--result", "indoor.json"],
-                             capture_output=True, text=True, cwd=away, timeout=300)
+    command, python, away, _ = installed
+    mission = subprocess.run([str(python), "-c", _MISSION_AND_MODULES], capture_output=True, text=True, cwd=away,
+                             timeout=300)
     assert mission.returncode == 0, mission.stderr
-    assert json.loads((away / "indoor.json").read_text())["status"] == "validated"
+    code, files = json.loads(mission.stdout.strip().splitlines()[-1])
+    assert code == 0 and json.loads((away / "indoor.json").read_text())["status"] == "validated"
+    venv = python.parent.parent
+    assert len(files) > 20 and all(Path(f).is_relative_to(venv) for f in files), \
+        [f for f in files if not Path(f).is_relative_to(venv)][:5]
     launch = subprocess.run([str(command), "launch", "local", "--scenario", "single_passage", "--result", "sp.json"],
                             capture_output=True, text=True, cwd=away, timeout=300)
     assert launch.returncode == 0, launch.stderr[-3000:]

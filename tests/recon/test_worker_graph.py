@@ -403,3 +403,43 @@ def test_the_planner_turns_a_corridor_corner_at_the_oracles_headings(width_cells
             np.testing.assert_array_equal(path[0], a)
             np.testing.assert_array_equal(path[-1], b)
     assert (found[False], found[True]) == (eight, sixteen)
+
+
+def test_the_final_check_turns_the_corner_the_mission_lattice_could_not():
+    """With the 8-direction lattice the corner of a 2.0 m corridor stays unbridged (and the bridge is cached as
+    failed); refined, the builder keeps what it classified, tries the failed bridge again with the 16 headings and
+    joins the goals with a certified path. Refining twice changes nothing."""
+    grid = _corner(10)
+    field = ClearanceField(grid, SPEC, clearance_cap_m(WORKER))
+    goals = np.array([[1.7, 1.7], [8.6, 6.9]])
+    none = np.zeros(0, dtype=np.int64)
+    builder = WorkerGraphBuilder(SPEC, WORKER, goals, 3.0, 20.0)
+    first = builder.build(grid, field, none, np.zeros((0, 3)), np.zeros((0, 2), dtype=np.int64))
+    assert not first.all_goals_connected() and first.bridge_attempts == 1
+    assert list(builder._edge_cache.values()) == ["failed"]
+    held = {k: builder._lattice[i].copy() for i, k in enumerate(builder.lattice_classes())}
+    assert builder.refine() and builder.fine_headings and not builder.refine()
+    assert builder._lattice.shape[0] == len(builder.lattice_classes()) > len(held)
+    for k, row in held.items():
+        np.testing.assert_array_equal(builder._lattice[k], row)
+    again = builder.build(grid, field, none, np.zeros((0, 3)), np.zeros((0, 2), dtype=np.int64))
+    assert again.all_goals_connected() and again.bridges == 1
+    path = again.edge_path(goal_vertex(0), goal_vertex(1))
+    segs, turns = path_sweep_state(grid, SPEC, WORKER, path, field)
+    assert (segs == T_FREE).all() and (turns == T_FREE).all()
+
+
+def test_the_validators_final_check_joins_what_the_mission_lattice_left_apart():
+    from scoutworker.recon.validator import WorkerValidator
+
+    none, no_poses, no_edges = np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 2), dtype=np.int64)
+    for fine in (False, True):
+        v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), [1.7, 1.7], [[8.6, 6.9]], attach_radius_m=3.0,
+                            bridge_radius_m=20.0, fine_headings=fine)
+        v.apply_patch(0, 0, _corner(10))
+        assert v.evaluate(none, no_poses, no_edges).all_goals_connected() == fine
+        final = v.final_check(none, no_poses, no_edges)
+        if fine:
+            assert final is None                                    # nothing left to refine
+        else:
+            assert final.all_goals_connected() and v.route(final).status == "validated"

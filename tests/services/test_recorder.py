@@ -285,7 +285,7 @@ def test_recover_rebuilds_truncated_file(tmp_path):
 def start_recorder(out: Path, endpoint: str, *flags: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "scoutworker.services.recorder", "-o", str(out), "--mission", "rt",
            "--connect", endpoint, "--mode", "peer", *flags]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env = dict(os.environ)
     return subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
 

@@ -37,7 +37,7 @@ pytestmark = pytest.mark.slow                  # recordings replayed over Zenoh
 
 K = MissionKeys("replay")
 REPO = Path(__file__).resolve().parents[2]
-ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(REPO))
+ENV = dict(os.environ, PYTHONUNBUFFERED="1")
 LIVE_SERVICES = ("mapper", "planner", "validator")
 #: How long the gate waits for the live planner's goal before a scan [s].
 GOAL_TIMEOUT_S = 20.0
