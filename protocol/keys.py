@@ -158,17 +158,17 @@ def split_key(key: str) -> tuple[str, str]:
     Raises
     ------
     UnknownKeyError
-        If ``key`` is not ``sw/<mission>/<suffix>`` with a suffix of :data:`KEY_TYPES` or
-        ``alive/<service>``.
+        If ``key`` is not ``sw/<mission>/<suffix>`` with a suffix of :data:`KEY_TYPES`, ``alive/<service>`` or
+        ``protocol/<version>/<service>``.
     """
     parts = key.split("/", 2)
     if len(parts) < 3 or parts[0] != KEY_ROOT or not parts[1]:
         raise UnknownKeyError(key, f"not under {KEY_ROOT}/<mission>/")
     mission, suffix = parts[1], parts[2]
-    alive, _, service = suffix.partition("/")
-    if suffix in KEY_TYPES or (alive == _ALIVE and service and "/" not in service):
+    head, _, service = suffix.partition("/")
+    if suffix in KEY_TYPES or (head == _ALIVE and service and "/" not in service):
         return mission, suffix
-    if alive == _PROTOCOL and _announcement(suffix) is not None:
+    if head == _PROTOCOL and _announcement(suffix) is not None:
         return mission, suffix
     raise UnknownKeyError(key, f"unknown suffix {suffix!r}")
 

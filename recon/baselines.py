@@ -15,7 +15,6 @@ from .policies import Candidates, CostWeightedPolicy, GreedyPolicy, ViewpointPol
 logger = logging.getLogger(__name__)
 
 
-
 @dataclass(frozen=True)
 class Method:
     """What a method of the benchmarks is, in one place: its viewpoint policy (:func:`make_policy`), whether the
@@ -27,7 +26,11 @@ class Method:
     policy: str                         # "ours" (J = d* / (1 + eta psi)), "greedy", "nsga2" or "full"
     worker_explores: bool = False
     paper_variant: bool = False
-    explore_all: bool = False
+
+    @property
+    def explore_all(self) -> bool:
+        """Full exploration: the planner supplies the exploration gains and skips the route phases."""
+        return self.policy == "full"
 
 
 #: Every method, by name (the ``method`` field of a result).
@@ -37,7 +40,7 @@ METHOD_TABLE: dict[str, Method] = {m.name: m for m in (
     Method("nsga2", "nsga2"),
     Method("worker-as-scout", "ours", worker_explores=True),
     Method("worker-as-scout-paper", "ours", worker_explores=True, paper_variant=True),
-    Method("full", "full", explore_all=True),
+    Method("full", "full"),
 )}
 
 #: Method names accepted by :func:`make_policy` (the ``method`` field of a result).
@@ -278,4 +281,6 @@ def make_policy(method: str, *, eta: float, seed: int) -> ViewpointPolicy:
     if policy == "nsga2":
         check_method(method)                          # here, not mid-mission
         return NSGA2Policy(seed=seed)
-    return FullExplorationPolicy(eta=eta)
+    if policy == "full":
+        return FullExplorationPolicy(eta=eta)
+    raise ValueError(f"method {method!r}: no policy {policy!r}")

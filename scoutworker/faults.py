@@ -35,7 +35,13 @@ import numpy as np
 import yaml
 import zenoh
 
-from scoutworker.cli.services import MISSION_SERVICES, MissionStalled, MissionTimeout, run_zenoh_mission
+from scoutworker.cli.services import (
+    MISSION_SERVICES,
+    MissionStalled,
+    MissionTimeout,
+    ProtocolMismatch,
+    run_zenoh_mission,
+)
 from scoutworker.launch.launcher import Launcher
 from scoutworker.launch.manifest import SHIPPED_MANIFESTS, load_manifest
 from scoutworker.launch.security import make_certificates
@@ -96,7 +102,7 @@ def _zenoh_mission(scenario, workdir: Path, mission: str, *, manifest: str = "lo
             got: dict | str = run_zenoh_mission(
                 bus, scenario, mission=mission, on_status=None if during is None else (lambda s: during(s, launcher)),
                 services=services, wait_s=30.0, timeout_s=600.0, stall_s=60.0)
-        except (MissionStalled, MissionTimeout, MissionFailed) as exc:
+        except (MissionStalled, MissionTimeout, MissionFailed, ProtocolMismatch) as exc:
             got = f"{type(exc).__name__}: {exc}"
         finally:
             stop.set()

@@ -1,4 +1,4 @@
-"""The process shell shared by every service: flags, Zenoh session, liveliness token, spin until a signal."""
+"""The process shell shared by every service: flags, Zenoh session, liveliness tokens, spin until a signal."""
 
 from __future__ import annotations
 
@@ -166,7 +166,7 @@ def protocol_mismatches(bus: ZenohBus, keys: MissionKeys, service: str) -> list[
         versions = announced(keys, bus.alive(keys.protocol_all, timeout_s=0.5))
     except zenoh.ZError:
         return []
-    return [f"{peer} speaks protocol {'/'.join(map(str, sorted(v - {PROTOCOL_VERSION})))}, this {service} "
+    return [f"{peer} speaks protocol {'/'.join(map(str, sorted(v - {PROTOCOL_VERSION})))}, this {service} speaks "
             f"{PROTOCOL_VERSION} (scoutworker {release()}): its messages will be dropped; install one release on "
             "robot and base"
             for peer, v in sorted(versions.items()) if v - {PROTOCOL_VERSION}]
@@ -175,7 +175,7 @@ def protocol_mismatches(bus: ZenohBus, keys: MissionKeys, service: str) -> list[
 def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
           stop: threading.Event, state_dir: str | Path | None = None) -> object:
     """Attach ``node_cls`` to ``bus``, catch up (or resume from the journal under ``state_dir``), declare the
-    liveliness token, spin until ``stop`` is set."""
+    liveliness tokens (the protocol version, then alive), spin until ``stop`` is set."""
     if state_dir is not None:
         bus = JournalBus(bus, Journal(journal_path(state_dir, keys, service)))
     node = node_cls(bus, keys)

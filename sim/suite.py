@@ -1,5 +1,6 @@
-"""The real-map suite: seeded routes on public maps, labelled by the ground-truth oracle (``python -m
-scoutworker.sim.suite``).
+"""The real-map suite: seeded routes on public maps, labelled by the ground-truth oracle.
+
+``python -m scoutworker.sim.suite`` writes it.
 
 ``sim/suites/maps.yaml`` lists the maps (``sim/worlds/``, with their sources and licences), the robot setting
 of each and how many cases to draw. For every map the sampler draws a worker start and ordered goals on free

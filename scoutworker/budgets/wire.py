@@ -282,7 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = measure(args.scenario, method=args.method, seed=args.seed, endpoint=args.endpoint, logs=logs)
     except Exception as exc:                             # CLI: show the services' logs with the failure
         print(logs.getvalue()[-4000:], file=sys.stderr)
-        print(f"wire_budget: {type(exc).__name__}: {exc}", file=sys.stderr)
+        print(f"scoutworker.budgets.wire: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     print(format_report(report))
     if args.json:

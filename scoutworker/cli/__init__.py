@@ -28,6 +28,7 @@ from scoutworker.services.nodes import METHODS
 
 __all__ = ["EXIT_INTERNAL", "EXIT_OK", "EXIT_USAGE", "UserError", "build_parser", "main", "version"]
 
+
 def _mission_parser(sub) -> None:
     p = sub.add_parser("mission", help="run a whole mission in one process (in-process bus)")
     p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),

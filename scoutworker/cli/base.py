@@ -8,6 +8,7 @@ import json
 import sys
 from pathlib import Path
 
+from scoutworker.services.shell import release
 from scoutworker.sim.scenario import SHIPPED_SCENARIOS
 
 __all__ = ["DEFAULT_SCENARIO", "UserError", "progress", "report_result", "scenario_from_args", "summary_line",
@@ -21,13 +22,8 @@ class UserError(Exception):
 
 
 def version() -> str:
-    """The installed distribution's version (``unknown`` from a checkout that was never installed)."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as dist_version
-    try:
-        return dist_version("scoutworker")
-    except PackageNotFoundError:
-        return "unknown"
+    """The installed distribution's version (:func:`scoutworker.services.shell.release`)."""
+    return release()
 
 
 def progress(quiet: bool):

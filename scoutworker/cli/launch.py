@@ -142,12 +142,9 @@ def _launch_mission(args: argparse.Namespace, launcher: Launcher, scenario, endp
         watchdog = threading.Thread(target=_watch, args=(launcher, stop), name="respawn", daemon=True)
         watchdog.start()
         try:
-            if "recorder" in launcher.names:
-                from scoutworker.cli.services import wait_for_services
-                from scoutworker.protocol.keys import MissionKeys
-                wait_for_services(bus, MissionKeys(args.mission), (*MISSION_SERVICES, "recorder"), args.wait, stop,
-                                  check=False)                 # the mission's own wait checks the protocol
-            return mission_over_zenoh(args, scenario, bus, stop)
+            # with a recorder, the mission waits for it too (its first messages are recorded)
+            services = (*MISSION_SERVICES, "recorder") if "recorder" in launcher.names else MISSION_SERVICES
+            return mission_over_zenoh(args, scenario, bus, stop, services=services)
         finally:
             bus.close()
 

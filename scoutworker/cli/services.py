@@ -73,9 +73,9 @@ class MissionStalled(MissionTimeout):
 
 
 def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout_s: float = 10.0,
-                      stop: threading.Event | None = None, check: bool = True) -> None:
-    """Spin ``bus`` until a liveliness token of every service in ``services`` is up; then, with ``check``, see that
-    they speak this build's protocol version (:func:`check_protocol`).
+                      stop: threading.Event | None = None) -> None:
+    """Spin ``bus`` until a liveliness token of every service in ``services`` is up; then see that they speak this
+    build's protocol version (:func:`check_protocol`).
 
     Raises
     ------
@@ -94,8 +94,7 @@ def wait_for_services(bus, keys: MissionKeys, services=MISSION_SERVICES, timeout
             names = sorted(k.rsplit("/", 1)[1] for k in missing)
             raise ServicesMissing(f"services not alive after {timeout_s:.0f} s: {', '.join(names)}")
         bus.spin_once(0.1)
-    if check:
-        check_protocol(bus, keys, services)
+    check_protocol(bus, keys, services)
 
 
 def check_protocol(bus, keys: MissionKeys, services=MISSION_SERVICES) -> None:
@@ -228,8 +227,9 @@ def _zenoh_config(args: argparse.Namespace):
         raise UserError(str(exc)) from None
 
 
-def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> int:
-    """Run the mission of ``args`` on ``bus`` with the progress display; the exit status."""
+def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None, services=MISSION_SERVICES) -> int:
+    """Run the mission of ``args`` on ``bus`` with the progress display, once ``services`` are up and speak this
+    build's protocol; the exit status."""
     from scoutworker.cli.base import progress as _progress
     from scoutworker.mission import MissionFailed
 
@@ -237,7 +237,7 @@ def mission_over_zenoh(args: argparse.Namespace, scenario, bus, stop=None) -> in
     try:
         result = run_zenoh_mission(bus, scenario, method=args.method, seed=args.seed, start_index=args.start_index,
                                    mission=args.mission, on_status=show, wait_s=args.wait, timeout_s=args.timeout,
-                                   stall_s=args.stall, stop=stop)
+                                   stall_s=args.stall, stop=stop, services=services)
     except MissionStalled as exc:
         end()
         print(f"scoutworker: mission stalled: {exc}", file=sys.stderr)

@@ -142,9 +142,12 @@ def _role_rules(role: str, publishes: Iterable[str], subscribes: Iterable[str], 
         rules.append(("ingress", ["declare_subscriber"], [EVERY_KEY]))
         rules.append(("egress", ["put"], [EVERY_KEY]))
     if tokens:
-        # alive, and the protocol version it speaks (any version: a mismatch must reach the check that names it)
+        # alive, and the protocol version it speaks (any version: a mismatch must reach the check that names it);
+        # each service reads the others' versions when it comes up (names only, no payload)
         rules.append(("ingress", ["liveliness_token"],
                       [key(f"{kind}/{t}") for t in sorted(tokens) for kind in ("alive", "protocol/*")]))
+        rules.append(("ingress", ["liveliness_query"], [key("protocol/*/*")]))
+        rules.append(("egress", ["liveliness_token", "reply"], [key("protocol/*/*")]))
     if watches_alive:
         rules.append(("ingress", ["liveliness_query", "declare_liveliness_subscriber"],
                       [key("alive/*"), key("protocol/*/*")]))

@@ -80,6 +80,7 @@ def run_record(args: argparse.Namespace) -> int:
         recorder = Recorder(session, args.output, keys=keys, max_size_mb=args.max_size,
                             max_duration_s=args.max_duration, overwrite=args.overwrite, resume=args.resume)
         try:
+            recorder.bus.declare_token(mission.protocol("recorder"))    # the version it records, then alive
             recorder.bus.declare_token(mission.alive("recorder"))
             logger.info("recording %s (%s)", " ".join(keys), connection_of(args))
             quiet_since = time.monotonic()

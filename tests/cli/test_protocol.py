@@ -102,7 +102,7 @@ def test_a_service_beside_a_peer_of_another_protocol_says_so_once(router):
     assert K.protocol("planner") in tokens                              # it announces its own version
     said = [line for line in log.splitlines() if "speaks protocol" in line]
     assert len(said) == 1 and " ERROR " in said[0], log
-    assert f"validator speaks protocol {NEWER}, this planner {PROTOCOL_VERSION}" in said[0]
+    assert f"validator speaks protocol {NEWER}, this planner speaks {PROTOCOL_VERSION}" in said[0]
 
 
 def test_a_service_that_announces_no_version_is_a_warning_not_a_refusal(router):

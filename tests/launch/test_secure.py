@@ -185,6 +185,8 @@ def test_the_access_control_allows_each_role_only_what_its_manifest_lists():
     assert _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/protocol/3/bridge")
     assert not _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/protocol/2/planner")
     assert _allowed(acl, "operator", "liveliness_query", "ingress", "sw/m/protocol/2/bridge")
+    assert _allowed(acl, "bridge", "liveliness_query", "ingress", "sw/m/protocol/2/planner")   # its check
+    assert not _allowed(acl, "bridge", "liveliness_query", "ingress", "sw/m/alive/planner")
     assert _allowed(acl, "operator", "liveliness_token", "egress", "sw/m/protocol/3/validator")
 
 
