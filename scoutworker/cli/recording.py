@@ -117,10 +117,33 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return _run(_recover, args)
 
 
+def _export(args: argparse.Namespace) -> int:
+    from scoutworker.export.foxglove_mcap import export_foxglove
+    src, out = args.foxglove
+    if Path(out).resolve() == Path(src).resolve():
+        return _user_error(f"{out}: the output would overwrite the recording")
+    if not Path(out).parent.is_dir():
+        return _user_error(f"{out}: directory {Path(out).parent} does not exist")
+    try:
+        summary = export_foxglove(src, out, mission=args.mission, map_period_s=args.map_period,
+                                  overwrite=args.overwrite)
+    except FileExistsError as exc:
+        return _user_error(str(exc))
+    counts = ", ".join(f"{topic} {n}" for topic, n in summary.written.items())
+    print(f"wrote {out}: mission {summary.mission}: {counts}")
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """``scoutworker export --foxglove IN.mcap OUT.mcap``: a recording in Foxglove's schemas."""
+    return _run(_export, args)
+
+
 # -- argument parsers ---------------------------------------------------------------------------------------------
 
 def register(sub, commands: dict) -> None:
-    """Add ``record``, ``replay``, ``info``, ``plot`` and ``recover`` to the ``scoutworker`` sub-parsers."""
+    """Add ``record``, ``replay``, ``info``, ``plot``, ``recover`` and ``export`` to the ``scoutworker``
+    sub-parsers."""
     from scoutworker.services.recorder.args import (
         add_info_arguments,
         add_record_arguments,
@@ -146,3 +169,13 @@ def register(sub, commands: dict) -> None:
 
     add_recover_arguments(sub.add_parser("recover", help="rebuild a recording whose recorder was killed"))
     commands["recover"] = cmd_recover
+
+    p = sub.add_parser("export", help="write a recording in another tool's format (Foxglove's schemas)")
+    p.add_argument("--foxglove", nargs=2, required=True, metavar=("IN.mcap", "OUT.mcap"),
+                   help="map, scans, tf, graphs, route, goals and status as foxglove.Grid, LaserScan, "
+                        "FrameTransform, SceneUpdate and Log (needs the foxglove extra)")
+    p.add_argument("--mission", default=None, help="mission to export (default: the first recorded)")
+    p.add_argument("--map-period", type=float, default=1.0, metavar="S",
+                   help="at most one whole map per S seconds of log time, and the last (default 1.0)")
+    p.add_argument("--overwrite", action="store_true", help="replace OUT.mcap if it exists")
+    commands["export"] = cmd_export

@@ -95,6 +95,8 @@ def test_version_and_method_choices(capsys):
     ("matplotlib", ["mission", "--quiet", "--figure", "{tmp}/out.png"],
      "needs matplotlib: pip install 'scoutworker[plot]'"),
     ("deap", ["mission", "--quiet", "--method", "nsga2"], "needs deap: pip install 'scoutworker[bench]'"),
+    ("foxglove", ["export", "--foxglove", "{tmp}/in.mcap", "{tmp}/out.mcap"],
+     "needs foxglove: pip install 'scoutworker[foxglove]'"),
 ])
 def test_a_command_that_needs_an_extra_left_out_says_which_in_one_line(blocked, argv, needs, tmp_path, monkeypatch,
                                                                        capsys):
@@ -108,4 +110,4 @@ def test_a_command_that_needs_an_extra_left_out_says_which_in_one_line(blocked, 
     monkeypatch.setitem(sys.modules, blocked, None)                   # import blocked: as if not installed
     assert main([a.format(tmp=tmp_path) for a in argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1] == f"scoutworker: mission {needs}"
+    assert err[-1] == f"scoutworker: {argv[0]} {needs}"

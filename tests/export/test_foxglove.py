@@ -1,0 +1,139 @@
+"""scoutworker export --foxglove: a recorded mission written again with Foxglove's schemas, read back here with the
+official MCAP reader and protobuf (from the schemas the file carries), and compared with the mission itself."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from mcap.reader import make_reader
+
+from scoutworker.cli import main
+from scoutworker.export.foxglove_mcap import TOPICS, _uniform_runs, export_foxglove
+from scoutworker.mission import MissionCollector, mission_spec
+from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import ScoutScan
+from scoutworker.services.bridge.node import BridgeNode
+from scoutworker.services.mapper.node import MapperNode
+from scoutworker.services.planner.node import PlannerNode
+from scoutworker.services.recorder import Recorder
+from scoutworker.services.validator.node import ValidatorNode
+from scoutworker.sim.scenario import load_scenario, scenario_path
+
+K = MissionKeys("fx")
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """An in-process mission recorded by a Recorder on its bus: (path, nodes, collector, scans)."""
+    path = tmp_path_factory.mktemp("fx") / "session.mcap"
+    bus = InProcessBus()
+    nodes = {"bridge": BridgeNode(bus, K), "mapper": MapperNode(bus, K), "planner": PlannerNode(bus, K),
+             "validator": ValidatorNode(bus, K)}
+    collector = MissionCollector(bus, K)
+    scans: list[ScoutScan] = []
+    bus.subscribe(K.scan, lambda key, msg: scans.append(msg))
+    scenario = load_scenario(scenario_path("single_passage"))
+    with Recorder(bus, path, keys=(K.all,)):
+        bus.publish(K.mission, mission_spec(scenario, K, method="ours", seed=0, start_index=0))
+        bus.spin()
+    assert collector.done and collector.route.status == "validated"
+    return path, nodes, collector, scans
+
+
+def _read(path: Path) -> dict[str, list]:
+    """Topic -> [(log time, decoded protobuf message)], decoded from the schemas in the file."""
+    out: dict[str, list] = {}
+    classes = {}
+    with open(path, "rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            assert schema.encoding == "protobuf" and channel.message_encoding == "protobuf"
+            if schema.id not in classes:
+                files = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+                pool = descriptor_pool.DescriptorPool()
+                for f in files.file:
+                    pool.Add(f)
+                classes[schema.id] = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            out.setdefault(channel.topic, []).append((message.log_time, classes[schema.id].FromString(message.data),
+                                                      schema.name))
+    return out
+
+
+def test_the_export_shows_the_mission_in_foxglove_schemas(recorded, tmp_path):
+    path, nodes, collector, scans = recorded
+    out = tmp_path / "foxglove.mcap"
+    summary = export_foxglove(path, out, map_period_s=0.0)
+    got = _read(out)
+    assert {topic: rows[0][2] for topic, rows in got.items()} == TOPICS
+    assert {topic: len(rows) for topic, rows in got.items()} == summary.written
+    for rows in got.values():
+        times = [t for t, _, _ in rows]
+        assert times == sorted(times)
+
+    # the last whole map is the mission's map, cell for cell, where the planner has it
+    grid = nodes["planner"].planner.grid
+    spec = nodes["planner"].planner.spec
+    last = got["/map"][-1][1]
+    assert (last.column_count, last.row_stride, last.cell_stride) == (grid.shape[1], grid.shape[1], 1)
+    assert (last.cell_size.x, last.cell_size.y) == (spec.resolution_m, spec.resolution_m)
+    assert (last.pose.position.x, last.pose.position.y) == tuple(spec.origin_xy_m)
+    assert [(f.name, f.offset) for f in last.fields] == [("occupancy", 0)]
+    np.testing.assert_array_equal(np.frombuffer(last.data, dtype=np.int8).reshape(grid.shape), grid)
+
+    # the scout: one transform per scan, at its pose; each scan's ranges in order, angles in base_link
+    tf = got["/tf"]
+    assert len(tf) == len(scans)
+    for (_, t, _), scan in zip(tf, scans):
+        x, y, yaw = scan.pose
+        assert (t.parent_frame_id, t.child_frame_id) == ("map", "base_link")
+        assert (t.translation.x, t.translation.y) == pytest.approx((x, y))
+        assert 2 * np.arctan2(t.rotation.z, t.rotation.w) == pytest.approx(yaw)
+    ranges = np.concatenate([np.array(m.ranges) for _, m, _ in got["/scan"]])
+    np.testing.assert_array_equal(ranges, np.concatenate([s.ranges_m for s in scans]).astype(float))
+    first = got["/scan"][-1][1]
+    yaw = scans[-1].pose[2]
+    assert first.frame_id == "base_link"
+    assert first.start_angle == pytest.approx(float(scans[-1].angles_rad[0]) - yaw, abs=1e-6)
+
+    # the validated route, as a strip through its points
+    route = got["/worker/route"][-1][1].entities[0].lines[0]
+    np.testing.assert_allclose([(p.x, p.y) for p in route.points], collector.route.route)
+    # goals and the worker start, and the final status
+    goals = got["/goals"][0][1].entities[0]
+    assert len(goals.spheres) == 1 and len(goals.cubes) == 1
+    assert got["/status"][-1][1].message.startswith("finished:")
+    # the scout graph's last picture has an edge per graph edge
+    lines = got["/scout/graph"][-1][1].entities[0].lines[0]
+    assert len(lines.points) == 2 * len(collector.graph.edges)
+
+
+def test_whole_maps_come_at_a_bounded_rate_and_the_last_is_kept(recorded, tmp_path):
+    path, *_ = recorded
+    every = export_foxglove(path, tmp_path / "a.mcap", map_period_s=0.0).written["/map"]
+    bounded = export_foxglove(path, tmp_path / "b.mcap", map_period_s=3600.0).written["/map"]
+    assert every > 5 and bounded == 2                       # the first patch, then the last one
+
+
+def test_the_look_around_splits_into_evenly_spaced_scans():
+    sector = np.linspace(-0.8, 0.8, 5)
+    merged = np.concatenate([sector, sector + 1.6, sector + 3.2])
+    runs = _uniform_runs(merged)
+    assert [(r.start, r.stop) for r in runs] == [(0, 5), (5, 10), (10, 15)]
+    assert [(r.start, r.stop) for r in _uniform_runs(sector)] == [(0, 5)]
+
+
+def test_the_command_says_what_it_wrote_and_refuses_in_one_line(recorded, tmp_path, capsys):
+    path, *_ = recorded
+    out = tmp_path / "x.mcap"
+    assert main(["export", "--foxglove", str(path), str(out)]) == 0
+    assert capsys.readouterr().out.startswith(f"wrote {out}: mission fx: /map ")
+    assert main(["export", "--foxglove", str(path), str(out)]) == 2                  # exists
+    assert main(["export", "--foxglove", str(path), str(path)]) == 2                 # onto its input
+    assert main(["export", "--foxglove", str(tmp_path / "none.mcap"), str(tmp_path / "y.mcap")]) == 2
+    assert main(["export", "--foxglove", str(path), str(out), "--mission", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 4 and all(line.startswith("scoutworker: ") for line in err)
+    assert "exists (--overwrite replaces it)" in err[0] and "no messages of mission 'nope'" in err[3]
