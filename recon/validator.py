@@ -47,8 +47,8 @@ class WorkerValidator:
         headings and every failed bridge tried again on the final map (:meth:`WorkerGraphBuilder.refine`), build
         after build while one finds a bridge or spends its whole bridge budget, at most ``max_builds``. During the
         mission the 8-direction lattice alone keeps decisions cheap (and the scout's travel as the benchmarks
-        measured it); the verdict is the one place where a route missed costs the whole mission. None when the 16
-        headings were on throughout."""
+        measured it); the verdict is the one place where a route missed costs the whole mission. None when there
+        is nothing to refine (the 16 headings on throughout and no failed bridge)."""
         if not self.builder.refine():
             return None
         wg = self.evaluate(node_ids, poses, edges)

@@ -199,18 +199,21 @@ class WorkerGraphBuilder:
 
     def refine(self) -> bool:
         """Turn on the 16 headings for what is left to find (the final check before a connection is reported
-        unresolved): the lattice keeps every class it has classified, and the bridges that failed (with the
-        8-direction lattice, and on the map of their time) are tried again. False when the 16 headings were
-        on already, and nothing changed."""
-        if self.fine_headings:
+        unresolved): the lattice keeps every class it has classified, and the bridges that failed (on the map of
+        their time, with the 8-direction lattice unless the 16 headings were on) are tried again. False when
+        nothing changed: the 16 headings on already and no failed bridge to retry."""
+        failed = [k for k, v in self._edge_cache.items() if v == "failed"]
+        if self.fine_headings and not failed:
             return False
-        kept = self.lattice_classes()
-        self.fine_headings = True
-        if self._lattice is not None:
-            lattice = np.full((len(self.lattice_classes()), *self.spec.shape), _UNSET, dtype=np.uint8)
-            lattice[kept] = self._lattice                    # every class: row k is class k
-            self._lattice = lattice
-        self._edge_cache = {k: v for k, v in self._edge_cache.items() if v != "failed"}
+        for k in failed:
+            del self._edge_cache[k]
+        if not self.fine_headings:
+            kept = self.lattice_classes()
+            self.fine_headings = True
+            if self._lattice is not None:
+                lattice = np.full((len(self.lattice_classes()), *self.spec.shape), _UNSET, dtype=np.uint8)
+                lattice[kept] = self._lattice                # every class: row k is class k
+                self._lattice = lattice
         return True
 
     def forget_free(self, rows: np.ndarray, cols: np.ndarray) -> None:

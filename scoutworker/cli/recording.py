@@ -1,7 +1,9 @@
-"""Recording sub-commands of ``scoutworker``: ``record``, ``replay``, ``info``, ``plot`` and ``recover`` (MCAP).
+"""Recording sub-commands of ``scoutworker``: ``record``, ``replay``, ``info``, ``plot``, ``recover`` and ``export``
+(MCAP).
 
-Like ``ros2 bag record|play|info``; the work is done by :mod:`scoutworker.services.recorder` and
-:mod:`scoutworker.figures.recording`, this module only parses flags and maps failures to exit codes:
+Like ``ros2 bag record|play|info``; the work is done by :mod:`scoutworker.services.recorder`,
+:mod:`scoutworker.figures.recording` and :mod:`scoutworker.export`; this module only parses flags and maps failures
+to exit codes:
 a missing, unreadable or non-MCAP file, a bad key expression or Zenoh flag is a user error
 (one line on stderr, exit status 2); a Zenoh session that cannot be opened exits with 1.
 """
@@ -56,6 +58,8 @@ def _run(function, args: argparse.Namespace, *, progress: bool = False) -> int:
             raise
         return _user_error(str(exc))
     except (IsADirectoryError, NotADirectoryError, PermissionError, FileNotFoundError) as exc:
+        if exc.strerror is None:                       # raised without errno fields (foxglove's writer): its text
+            return _user_error(f"{args.command}: {exc}")
         return _user_error(f"{exc.filename or args.command}: {exc.strerror}")
     except zenoh.ZError as exc:
         from scoutworker.protocol.session import connection_of, unreachable, zenoh_error_line
@@ -127,7 +131,7 @@ def _export(args: argparse.Namespace) -> int:
     try:
         summary = export_foxglove(src, out, mission=args.mission, map_period_s=args.map_period,
                                   overwrite=args.overwrite)
-    except FileExistsError as exc:
+    except (FileExistsError, ValueError) as exc:
         return _user_error(str(exc))
     counts = ", ".join(f"{topic} {n}" for topic, n in summary.written.items())
     print(f"wrote {out}: mission {summary.mission}: {counts}")

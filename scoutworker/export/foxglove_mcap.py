@@ -7,8 +7,10 @@ REP 105 (``map``, ``base_link``), so that the 3D panel and the log panel show it
 ========================  ======================  =========================================================
 topic                     schema                  from
 ========================  ======================  =========================================================
-``/map``                  ``foxglove.Grid``       every ``MapPatch`` applied in version order; the whole map,
-                                                  at most once per ``map_period_s`` of log time, and the last
+``/map``                  ``foxglove.Grid``       the ``MapPatch`` es applied as they came (a repeat of a version
+                                                  already applied, or a patch of another grid, left out); the
+                                                  whole map at most once per ``map_period_s`` of log time, and
+                                                  the last
 ``/scan``                 ``foxglove.LaserScan``  each ``ScoutScan``, in ``base_link`` (the look-around at the
                                                   start: one message per sector, same time)
 ``/tf``                   ``foxglove.FrameTransform``  ``map`` -> ``base_link`` at each scan's pose
@@ -20,7 +22,8 @@ topic                     schema                  from
 ``/status``               ``foxglove.Log``        each ``MissionStatus`` (errors at level error)
 ========================  ======================  =========================================================
 
-Every message keeps the log time of the message it comes from. Occupancy values are those of the map
+Every message keeps the log time of the message it comes from. The output is written beside its final name and
+moved there once complete, so a failed export leaves no file behind. Occupancy values are those of the map
 (-1 unknown, 0 free, 100 occupied, as in ``nav_msgs/OccupancyGrid``), one int8 field ``occupancy``.
 """
 
@@ -114,14 +117,17 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
     except ModuleNotFoundError as exc:
         raise ModuleNotFoundError("export --foxglove needs foxglove-sdk: pip install 'scoutworker[foxglove]'",
                                   name="foxglove") from exc
+    if not map_period_s >= 0.0 or not math.isfinite(map_period_s):
+        raise ValueError(f"map period must be a finite number of seconds >= 0, got {map_period_s}")
     source, output = Path(source), Path(output)
-    traffic = _read(source)
-    mission = _pick(source, traffic, mission)
     if output.exists() and not overwrite:
         raise FileExistsError(f"{output} exists (--overwrite replaces it)")
+    traffic = _read(source)
+    mission = _pick(source, traffic, mission)
 
     ctx = foxglove.Context()
-    writer = foxglove.open_mcap(output, allow_overwrite=overwrite, context=ctx)
+    partial = output.with_name(f".{output.name}.partial")
+    writer = foxglove.open_mcap(partial, allow_overwrite=True, context=ctx)
     kinds = {"/map": fc.GridChannel, "/scan": fc.LaserScanChannel, "/tf": fc.FrameTransformChannel,
              "/status": fc.LogChannel}
     chans = {topic: kinds.get(topic, fc.SceneUpdateChannel)(topic, context=ctx) for topic in TOPICS}
@@ -159,6 +165,8 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
     pending_map_ns: int | None = None
     version = 0
     pose_of: dict[int, np.ndarray] = {}
+    skipped_patches = 0
+    complete = False
 
     def flush_map(t_ns: int) -> None:
         nonlocal last_map_ns, pending_map_ns
@@ -190,11 +198,12 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
         for t_ns, msg in traffic.messages[mission]:
             if isinstance(msg, MapPatch):
                 shape = (msg.rows, msg.cols, float(msg.resolution_m), tuple(map(float, msg.origin_xy_m)))
-                if geometry is None or shape != geometry:
+                if geometry is None:
                     geometry, grid = shape, np.full((msg.rows, msg.cols), UNKNOWN, dtype=np.int8)
-                if msg.version < version:
-                    logger.debug("map patch %d after %d: applied in arrival order", msg.version, version)
-                version = max(version, msg.version)
+                if shape != geometry or msg.version <= version:
+                    skipped_patches += 1                 # another grid, or a version already applied (a repeat)
+                    continue
+                version = msg.version
                 h, w = msg.cells.shape
                 grid[msg.row0:msg.row0 + h, msg.col0:msg.col0 + w] = msg.cells
                 if last_map_ns is None or t_ns - last_map_ns >= map_period_s * 1e9:
@@ -210,7 +219,7 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
                                                                     w=math.cos(yaw / 2))), t_ns)
                 angles = np.asarray(msg.angles_rad, dtype=float) - yaw        # the bridge gives them in map
                 ranges = np.asarray(msg.ranges_m, dtype=float)
-                for run in _uniform_runs(angles):
+                for run in _uniform_runs(angles) if angles.size else []:
                     a = angles[run]
                     log("/scan", fm.LaserScan(timestamp=stamp(t_ns), frame_id="base_link",
                                               pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
@@ -231,6 +240,7 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
             elif isinstance(msg, WorkerComponents):
                 goals = goal_points
                 label_of = dict(zip(np.asarray(msg.node_ids).tolist(), np.asarray(msg.labels).tolist()))
+                label_of.update({-1 - k: int(lab) for k, lab in enumerate(np.asarray(msg.goal_labels).tolist())})
                 by_label: dict[int, list] = {}
                 for u, v in np.asarray(msg.edges).tolist():
                     a, b = _vertex(u, pose_of, goals), _vertex(v, pose_of, goals)
@@ -252,7 +262,7 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
                 else:
                     goals = goal_points
                     pairs = [(goals[a], goals[b]) for a, b in np.asarray(msg.unresolved).reshape(-1, 2).tolist()
-                             if goals is not None and max(a, b) < len(goals)]
+                             if goals is not None and 0 <= min(a, b) and max(a, b) < len(goals)]
                     drawn = line(np.array(pairs, dtype=float).reshape(-1, 2, 2), (0.3, 0.3, 0.3), 2.0)
                 log("/worker/route", fm.SceneUpdate(entities=[entity(t_ns, "route", lines=[drawn])]), t_ns)
             elif isinstance(msg, MissionStatus):
@@ -263,8 +273,14 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
                 log("/status", fm.Log(timestamp=stamp(t_ns), level=level, message=text, name="planner"), t_ns)
         if pending_map_ns is not None:
             flush_map(pending_map_ns)
+        complete = True
     finally:
         writer.close()
+        if not complete:
+            partial.unlink(missing_ok=True)
+    partial.replace(output)
+    if skipped_patches:
+        logger.warning("%s: left out %d map patches (repeated versions, or another grid)", source, skipped_patches)
     return summary
 
 

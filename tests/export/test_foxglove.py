@@ -14,6 +14,7 @@ from scoutworker.cli import main
 from scoutworker.export.foxglove_mcap import TOPICS, _uniform_runs, export_foxglove
 from scoutworker.mission import MissionCollector, mission_spec
 from scoutworker.protocol.bus import InProcessBus
+from scoutworker.protocol.codec import encode
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import ScoutScan
 from scoutworker.services.bridge.node import BridgeNode
@@ -93,10 +94,13 @@ def test_the_export_shows_the_mission_in_foxglove_schemas(recorded, tmp_path):
         assert 2 * np.arctan2(t.rotation.z, t.rotation.w) == pytest.approx(yaw)
     ranges = np.concatenate([np.array(m.ranges) for _, m, _ in got["/scan"]])
     np.testing.assert_array_equal(ranges, np.concatenate([s.ranges_m for s in scans]).astype(float))
-    first = got["/scan"][-1][1]
-    yaw = scans[-1].pose[2]
-    assert first.frame_id == "base_link"
-    assert first.start_angle == pytest.approx(float(scans[-1].angles_rad[0]) - yaw, abs=1e-6)
+    # one LaserScan per scan here (a 360 degree sensor), its angles in base_link: the map-frame beams less the yaw
+    assert len(got["/scan"]) == len(scans) and len({s.pose[2] for s in scans}) > 1
+    for (_, m, _), scan in zip(got["/scan"], scans):
+        yaw = scan.pose[2]
+        assert m.frame_id == "base_link"
+        assert m.start_angle == pytest.approx(float(scan.angles_rad[0]) - yaw, abs=1e-5)
+        assert m.end_angle == pytest.approx(float(scan.angles_rad[-1]) - yaw, abs=1e-5)
 
     # the validated route, as a strip through its points
     route = got["/worker/route"][-1][1].entities[0].lines[0]
@@ -105,16 +109,51 @@ def test_the_export_shows_the_mission_in_foxglove_schemas(recorded, tmp_path):
     goals = got["/goals"][0][1].entities[0]
     assert len(goals.spheres) == 1 and len(goals.cubes) == 1
     assert got["/status"][-1][1].message.startswith("finished:")
-    # the scout graph's last picture has an edge per graph edge
+    # the scout graph's last picture: each edge between the poses of its ends
+    graph = collector.graph
     lines = got["/scout/graph"][-1][1].entities[0].lines[0]
-    assert len(lines.points) == 2 * len(collector.graph.edges)
+    ends = np.array([(p.x, p.y) for p in lines.points]).reshape(-1, 2, 2)
+    pose = {int(i): graph.poses[k, :2] for k, i in enumerate(graph.node_ids)}
+    np.testing.assert_allclose(ends, [[pose[int(u)], pose[int(v)]] for u, v in graph.edges])
 
 
 def test_whole_maps_come_at_a_bounded_rate_and_the_last_is_kept(recorded, tmp_path):
-    path, *_ = recorded
+    path, nodes, *_ = recorded
     every = export_foxglove(path, tmp_path / "a.mcap", map_period_s=0.0).written["/map"]
     bounded = export_foxglove(path, tmp_path / "b.mcap", map_period_s=3600.0).written["/map"]
     assert every > 5 and bounded == 2                       # the first patch, then the last one
+    grid = nodes["planner"].planner.grid
+    last = _read(tmp_path / "b.mcap")["/map"][-1][1]
+    np.testing.assert_array_equal(np.frombuffer(last.data, dtype=np.int8).reshape(grid.shape), grid)
+
+
+def test_a_look_around_of_sectors_and_a_scan_without_beams(tmp_path):
+    """A sensor of less than a full circle turns in place at the start: its merged scan is written as one
+    LaserScan per sector; a scan without beams still moves the scout and writes no LaserScan."""
+    sector = np.linspace(-0.5, 0.5, 11, dtype=np.float32)
+    yaw = 0.3
+    look = np.concatenate([sector + yaw, sector + yaw + 1.0, sector + yaw + 2.0]).astype(np.float32)
+    rows = [(look, np.arange(look.size, dtype=np.float32)), (np.zeros(0, np.float32), np.zeros(0, np.float32))]
+    src = tmp_path / "in.mcap"
+    with Recorder(InProcessBus(), src, keys=(K.all,)) as rec:
+        for seq, (angles, ranges) in enumerate(rows):
+            scan = ScoutScan(mission=K.name, stamp_ns=1, seq=seq, pose=(1.0, 2.0, yaw), angles_rad=angles,
+                             ranges_m=ranges, range_max_m=20.0, scout_distance_m=0.0, motion_ok=True, error="")
+            rec.write(K.scan, encode(scan), 1_000_000_000 + seq)
+    summary = export_foxglove(src, tmp_path / "out.mcap")
+    assert summary.written["/tf"] == 2 and summary.written["/scan"] == 3
+    scans = [m for _, m, _ in _read(tmp_path / "out.mcap")["/scan"]]
+    assert [(round(m.start_angle, 5), round(m.end_angle, 5)) for m in scans] == [(-0.5, 0.5), (0.5, 1.5), (1.5, 2.5)]
+    assert np.concatenate([np.array(m.ranges) for m in scans]).tolist() == rows[0][1].tolist()
+
+
+def test_a_failed_export_leaves_no_file(recorded, tmp_path, monkeypatch):
+    import scoutworker.export.foxglove_mcap as fx
+    path, *_ = recorded
+    monkeypatch.setattr(fx, "_uniform_runs", lambda angles: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        export_foxglove(path, tmp_path / "out.mcap")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_the_look_around_splits_into_evenly_spaced_scans():
@@ -133,7 +172,9 @@ def test_the_command_says_what_it_wrote_and_refuses_in_one_line(recorded, tmp_pa
     assert main(["export", "--foxglove", str(path), str(out)]) == 2                  # exists
     assert main(["export", "--foxglove", str(path), str(path)]) == 2                 # onto its input
     assert main(["export", "--foxglove", str(tmp_path / "none.mcap"), str(tmp_path / "y.mcap")]) == 2
-    assert main(["export", "--foxglove", str(path), str(out), "--mission", "nope"]) == 2
+    assert main(["export", "--foxglove", str(path), str(tmp_path / "z.mcap"), "--mission", "nope"]) == 2
+    assert main(["export", "--foxglove", str(path), str(tmp_path / "w.mcap"), "--map-period", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 4 and all(line.startswith("scoutworker: ") for line in err)
+    assert len(err) == 5 and all(line.startswith("scoutworker: ") for line in err)
+    assert "map period must be a finite number of seconds >= 0" in err[4]
     assert "exists (--overwrite replaces it)" in err[0] and "no messages of mission 'nope'" in err[3]

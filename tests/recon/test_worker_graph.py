@@ -418,7 +418,7 @@ def test_the_final_check_turns_the_corner_the_mission_lattice_could_not():
     assert not first.all_goals_connected() and first.bridge_attempts == 1
     assert list(builder._edge_cache.values()) == ["failed"]
     held = {k: builder._lattice[i].copy() for i, k in enumerate(builder.lattice_classes())}
-    assert builder.refine() and builder.fine_headings and not builder.refine()
+    assert builder.refine() and builder.fine_headings and not builder.refine()   # nothing failed since
     assert builder._lattice.shape[0] == len(builder.lattice_classes()) > len(held)
     for k, row in held.items():
         np.testing.assert_array_equal(builder._lattice[k], row)
@@ -440,6 +440,24 @@ def test_the_validators_final_check_joins_what_the_mission_lattice_left_apart():
         assert v.evaluate(none, no_poses, no_edges).all_goals_connected() == fine
         final = v.final_check(none, no_poses, no_edges)
         if fine:
-            assert final is None                                    # nothing left to refine
+            assert final is None                                    # nothing failed, nothing left to refine
         else:
             assert final.all_goals_connected() and v.route(final).status == "validated"
+
+
+def test_the_final_check_retries_a_bridge_that_failed_on_an_earlier_map():
+    """With the 16 headings on throughout, a bridge that failed while the corridor was still unknown is tried
+    again on the final map."""
+    from scoutworker.recon.validator import WorkerValidator
+
+    none, no_poses, no_edges = np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 2), dtype=np.int64)
+    v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), [1.7, 1.7], [[8.6, 6.9]], attach_radius_m=3.0,
+                        bridge_radius_m=20.0, fine_headings=True)
+    early = _corner(10)
+    early[15:20, 35:45] = UNKNOWN                                   # a stretch of the corridor not yet seen
+    v.apply_patch(0, 0, early)
+    assert not v.evaluate(none, no_poses, no_edges).all_goals_connected()
+    v.apply_patch(0, 0, _corner(10))                                # seen: free (unknown -> free keeps the cache)
+    assert not v.evaluate(none, no_poses, no_edges).all_goals_connected()   # the failed bridge is not retried
+    final = v.final_check(none, no_poses, no_edges)
+    assert final is not None and final.all_goals_connected()
