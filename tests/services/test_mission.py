@@ -29,6 +29,24 @@ def _dense(route):
                       for a, b in zip(route[:-1], route[1:])])
 
 
+def test_the_validators_final_check_gives_the_verdict_the_mission_lattice_missed(route_feasible, monkeypatch):
+    """maze_1 of the real-map suite: during the mission the 8-direction bridging lattice cannot turn the 3 x 2 m
+    worker round a 2.8 m corridor corner, so the scout stops on the attempt budget; the final check's 16 headings
+    validate the route on the map it built, at the same distance. Without the final check the same mission ends
+    unresolved."""
+    from scoutworker.recon.validator import WorkerValidator
+    from scoutworker.sim.scenario import SHIPPED_SCENARIOS
+
+    sc = load_scenario(SHIPPED_SCENARIOS / "maps" / "maze_1.yaml")
+    r = run_mission(sc, seed=0).result
+    assert (r["status"], r["termination"]) == ("validated", "reconnection_attempts_exhausted")
+    fp = sc.worker_footprint
+    assert route_feasible(r["route"], sc.world, fp.length_m, fp.width_m)
+    monkeypatch.setattr(WorkerValidator, "final_check", lambda self, *a, **k: None)
+    without = run_mission(sc, seed=0).result
+    assert without["status"] == "unresolved" and without["scout_distance_m"] == r["scout_distance_m"]
+
+
 @pytest.mark.parametrize("name", ["single_passage", "double_passage"])
 def test_passage_scenarios_validate_a_detour(name, scenario_path, route_feasible):
     sc = load_scenario(scenario_path(name))
