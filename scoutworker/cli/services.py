@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 
 #: Services ``scoutworker run`` can start (module ``scoutworker.services.<name>``); a mission needs MISSION_SERVICES
 #: of them alive before it is published.
-SERVICES = ("router", *MISSION_SERVICES, "recorder")
+SERVICES = ("router", *MISSION_SERVICES, "recorder", "foxglove")
 
 
 class MissionTimeout(RuntimeError):
@@ -211,6 +211,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.service == "recorder":
         from scoutworker.services.recorder.__main__ import main
         return main(argv, prog="scoutworker run recorder")
+    if args.service == "foxglove":
+        from scoutworker.services.foxglove.__main__ import main as foxglove_main
+        return foxglove_main(argv, prog="scoutworker run foxglove")
     import importlib
 
     from scoutworker.services.shell import run_node

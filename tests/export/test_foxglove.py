@@ -11,13 +11,14 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
 from scoutworker.cli import main
-from scoutworker.export.foxglove_mcap import TOPICS, _uniform_runs, export_foxglove
+from scoutworker.export.foxglove_mcap import TOPICS, export_foxglove
 from scoutworker.mission import MissionCollector, mission_spec
 from scoutworker.protocol.bus import InProcessBus
 from scoutworker.protocol.codec import encode
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import ScoutScan
 from scoutworker.services.bridge.node import BridgeNode
+from scoutworker.services.foxglove.scene import uniform_runs
 from scoutworker.services.mapper.node import MapperNode
 from scoutworker.services.planner.node import PlannerNode
 from scoutworker.services.recorder import Recorder
@@ -148,9 +149,9 @@ def test_a_look_around_of_sectors_and_a_scan_without_beams(tmp_path):
 
 
 def test_a_failed_export_leaves_no_file(recorded, tmp_path, monkeypatch):
-    import scoutworker.export.foxglove_mcap as fx
+    import scoutworker.services.foxglove.scene as scene
     path, *_ = recorded
-    monkeypatch.setattr(fx, "_uniform_runs", lambda angles: 1 / 0)
+    monkeypatch.setattr(scene, "uniform_runs", lambda angles: 1 / 0)
     with pytest.raises(ZeroDivisionError):
         export_foxglove(path, tmp_path / "out.mcap")
     assert list(tmp_path.iterdir()) == []
@@ -159,9 +160,9 @@ def test_a_failed_export_leaves_no_file(recorded, tmp_path, monkeypatch):
 def test_the_look_around_splits_into_evenly_spaced_scans():
     sector = np.linspace(-0.8, 0.8, 5)
     merged = np.concatenate([sector, sector + 1.6, sector + 3.2])
-    runs = _uniform_runs(merged)
+    runs = uniform_runs(merged)
     assert [(r.start, r.stop) for r in runs] == [(0, 5), (5, 10), (10, 15)]
-    assert [(r.start, r.stop) for r in _uniform_runs(sector)] == [(0, 5)]
+    assert [(r.start, r.stop) for r in uniform_runs(sector)] == [(0, 5)]
 
 
 def test_the_command_says_what_it_wrote_and_refuses_in_one_line(recorded, tmp_path, capsys):
@@ -178,3 +179,59 @@ def test_the_command_says_what_it_wrote_and_refuses_in_one_line(recorded, tmp_pa
     assert len(err) == 5 and all(line.startswith("scoutworker: ") for line in err)
     assert "map period must be a finite number of seconds >= 0" in err[4]
     assert "exists (--overwrite replaces it)" in err[0] and "no messages of mission 'nope'" in err[3]
+
+
+@pytest.mark.slow                                               # a service in a subprocess, a Zenoh session
+def test_the_live_service_serves_the_mission_over_foxgloves_websocket(recorded, tmp_path):
+    """``scoutworker run foxglove``: a WebSocket server of Foxglove's protocol that draws the mission as its
+    messages cross Zenoh (here the recorded mission, replayed); with ``--mcap`` it writes what it serves, which is
+    what the export writes."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from scoutworker.protocol.session import free_tcp_endpoint, make_config
+    from scoutworker.protocol.zenoh_bus import ZenohBus
+    from scoutworker.services.recorder import replay
+
+    path, nodes, collector, scans = recorded
+    endpoint = free_tcp_endpoint()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    bus = ZenohBus.open(make_config(mode="peer", listen=[endpoint], connect=[]))
+    served = tmp_path / "live.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "scoutworker.services.foxglove", "--mission", K.name,
+                             "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served)],
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline, answer = time.monotonic() + 30, b""
+        while time.monotonic() < deadline and not answer:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=2) as ws:
+                    ws.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                               b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                               b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n")
+                    answer = ws.recv(1024)
+            except OSError:
+                time.sleep(0.2)
+        time.sleep(1.0)                                         # the service's subscription reaches the bus
+        assert replay(path, bus, rate=0) > 0
+        time.sleep(2.0)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+        bus.close()
+    assert answer.startswith(b"HTTP/1.1 101"), (answer, out)
+    assert proc.returncode == 0, out
+    live = _read(served)
+    assert set(live) == set(TOPICS), out
+    assert len(live["/tf"]) == len(scans)
+    grid = nodes["planner"].planner.grid
+    np.testing.assert_array_equal(np.frombuffer(live["/map"][-1][1].data, dtype=np.int8).reshape(grid.shape), grid)
+    np.testing.assert_allclose([(p.x, p.y) for p in live["/worker/route"][-1][1].entities[0].lines[0].points],
+                               collector.route.route)

@@ -1,0 +1,110 @@
+"""``python -m scoutworker.services.foxglove`` (``scoutworker run foxglove``): the mission, live, in Foxglove.
+
+A Foxglove WebSocket server (``foxglove-sdk``, the ``foxglove`` extra) that draws the mission's messages as they
+cross Zenoh, with the same topics as ``scoutworker export --foxglove`` (:mod:`.scene`): open Foxglove, connect to
+``ws://HOST:8765``. It only listens, so it runs on the robot or the base station, beside any other service; with
+``--mcap FILE`` it also writes what it serves. A payload that does not decode is logged and dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import time
+
+import zenoh
+
+from scoutworker.protocol.codec import decode
+from scoutworker.protocol.errors import DecodeError
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.session import ConfigError, config_from_args, connection_of, zenoh_error_line
+from scoutworker.protocol.zenoh_bus import ZenohBus
+from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, EXIT_USAGE, UNREACHABLE_HINT
+from scoutworker.services.foxglove.scene import DRAWN, FoxgloveScene, foxglove_modules
+from scoutworker.services.shell import LOG_FORMAT, SPIN_PERIOD_S, build_parser, install_stop_handlers
+
+log = logging.getLogger("scoutworker.services.foxglove")
+
+
+def parser(prog: str | None = None):
+    p = build_parser("foxglove", prog)
+    p.add_argument("--host", default="127.0.0.1", help="address the WebSocket server binds (default 127.0.0.1; "
+                                                       "0.0.0.0 for Foxglove on another machine)")
+    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765, Foxglove's)")
+    p.add_argument("--map-period", type=float, default=1.0, metavar="S",
+                   help="at most one whole map per S seconds (default 1.0)")
+    p.add_argument("--mcap", default=None, metavar="FILE", help="also write what is served to this MCAP file")
+    return p
+
+
+def main(argv=None, prog: str | None = None) -> int:
+    """Serve until SIGINT/SIGTERM; the exit status (2 bad flags or the extra left out, 4 no router)."""
+    args = parser(prog).parse_args(argv)
+    logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
+    logging.getLogger().setLevel(args.log_level)
+    try:
+        foxglove, _, _ = foxglove_modules("scoutworker run foxglove")
+    except ModuleNotFoundError as exc:
+        print(f"{prog or 'python -m scoutworker.services.foxglove'}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        keys = MissionKeys(args.mission)
+        conf = config_from_args(args)
+        ctx = foxglove.Context()
+        scene = FoxgloveScene(ctx, map_period_s=args.map_period)
+    except (ConfigError, ValueError) as exc:
+        print(f"{prog or 'python -m scoutworker.services.foxglove'}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    stop = install_stop_handlers()
+    log.info("foxglove connecting: %s", connection_of(args))
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        log.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
+                  UNREACHABLE_HINT)
+        return EXIT_UNREACHABLE
+    writer = None
+    try:
+        server = foxglove.start_server(name=f"scoutworker {keys.name}", host=args.host, port=args.port,
+                                       context=ctx)
+    except Exception as exc:                        # the port taken, an address not ours: one line
+        session.close()
+        log.error("cannot serve on %s:%d: %s", args.host, args.port, exc)
+        return EXIT_USAGE
+    dropped = 0
+
+    def on_raw(key: str, payload: bytes, stamp_ns: int) -> None:
+        nonlocal dropped
+        try:
+            msg = decode(payload)
+        except DecodeError as exc:
+            dropped += 1
+            log.warning("dropping message on %s: %s", key, exc)
+            return
+        if isinstance(msg, DRAWN) and msg.mission == keys.name:
+            scene.add(stamp_ns, msg)
+
+    try:
+        if args.mcap:
+            writer = foxglove.open_mcap(args.mcap, allow_overwrite=True, context=ctx)
+        bus = ZenohBus(session)
+        bus.subscribe_raw(keys.all, on_raw)
+        log.info("foxglove serving mission %r on ws://%s:%d", keys.name, args.host, server.port)
+        while not stop.is_set():
+            bus.spin_once(SPIN_PERIOD_S)
+            scene.tick(time.time_ns())
+        scene.finish()
+    except zenoh.ZError as exc:
+        log.error("zenoh session failed: %s", zenoh_error_line(exc))
+        return EXIT_INTERNAL
+    finally:
+        server.stop()
+        if writer is not None:
+            writer.close()
+        session.close()
+    log.info("foxglove stopped: %s; %d dropped", ", ".join(f"{t} {n}" for t, n in scene.written.items()), dropped)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

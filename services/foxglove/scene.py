@@ -1,0 +1,287 @@
+"""A mission's messages in Foxglove's well-known schemas (``foxglove-sdk``, the ``foxglove`` extra).
+
+One converter for a recording written again (``scoutworker export --foxglove``) and for the live service
+(``scoutworker run foxglove``). Frames of REP 105 (``map``, ``base_link``):
+
+========================  ===========================  =======================================================
+topic                     schema                       from
+========================  ===========================  =======================================================
+``/map``                  ``foxglove.Grid``            the ``MapPatch`` es applied as they come (a repeat of a
+                                                       version already applied, or a patch of another grid, left
+                                                       out); the whole map at most once per ``map_period_s``, and
+                                                       the last
+``/scan``                 ``foxglove.LaserScan``       each ``ScoutScan``, in ``base_link`` (the look-around at the
+                                                       start: one message per sector, same time)
+``/tf``                   ``foxglove.FrameTransform``  ``map`` -> ``base_link`` at each scan's pose
+``/scout/graph``          ``foxglove.SceneUpdate``     G_S: edges, viewpoints visited
+``/worker/components``    ``foxglove.SceneUpdate``     G_W, one colour per component
+``/worker/route``         ``foxglove.SceneUpdate``     the validated route (a line), or the goal pairs left
+                                                       unresolved (straight lines)
+``/goals``                ``foxglove.SceneUpdate``     worker start and goals, from the ``MissionSpec``
+``/status``               ``foxglove.Log``             each ``MissionStatus`` (errors at level error)
+========================  ===========================  =======================================================
+
+Occupancy values are those of the map (-1 unknown, 0 free, 100 occupied, as in ``nav_msgs/OccupancyGrid``), one
+int8 field ``occupancy``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from scoutworker.protocol.messages import (
+    MapPatch,
+    MissionSpec,
+    MissionStatus,
+    RouteStatus,
+    ScoutGraph,
+    ScoutScan,
+    WorkerComponents,
+)
+from scoutworker.recon.grid import UNKNOWN
+
+__all__ = ["DRAWN", "FoxgloveScene", "TOPICS", "goal_points", "uniform_runs"]
+
+#: Output topic -> Foxglove schema name.
+TOPICS = {"/map": "foxglove.Grid", "/scan": "foxglove.LaserScan", "/tf": "foxglove.FrameTransform",
+          "/scout/graph": "foxglove.SceneUpdate", "/worker/components": "foxglove.SceneUpdate",
+          "/worker/route": "foxglove.SceneUpdate", "/goals": "foxglove.SceneUpdate", "/status": "foxglove.Log"}
+
+#: The message types the scene draws.
+DRAWN = (MissionSpec, MapPatch, ScoutScan, ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)
+
+#: Component colours (RGB, tab10), cycled by label.
+_PALETTE = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74),
+            (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.5, 0.5, 0.5), (0.74, 0.74, 0.13), (0.09, 0.75, 0.81))
+
+
+def foxglove_modules(what: str):
+    """``(foxglove, foxglove.channels, foxglove.messages)``; one line naming the extra when it is left out."""
+    try:
+        import foxglove
+        from foxglove import channels, messages
+    except ModuleNotFoundError as exc:
+        raise ModuleNotFoundError(f"{what} needs foxglove-sdk: pip install 'scoutworker[foxglove]'",
+                                  name="foxglove") from exc
+    return foxglove, channels, messages
+
+
+def uniform_runs(angles: np.ndarray) -> list[slice]:
+    """The stretches of ``angles`` spaced evenly (a LaserScan each): one for a plain scan, one per sector for the
+    merged look-around."""
+    if angles.size < 3:
+        return [slice(0, angles.size)]
+    step = np.diff(angles)
+    cut = np.flatnonzero(np.abs(np.diff(step)) > 1e-4) + 2       # a beam whose spacing to the last differs
+    starts = [0, *[int(c) for c in cut if 0 < c < angles.size]]
+    runs, begin = [], 0
+    for s in starts[1:]:
+        if s - begin >= 2:
+            runs.append(slice(begin, s))
+            begin = s
+    runs.append(slice(begin, angles.size))
+    return runs
+
+
+def goal_points(spec: MissionSpec | None) -> np.ndarray | None:
+    """Worker start, then the goals (rows 0..m, as the goal indices of the route status count them)."""
+    if spec is None:
+        return None
+    try:
+        start = np.asarray((spec.scenario.get("worker") or {}).get("start"), dtype=float)[:2]
+        goals = np.asarray(spec.scenario.get("goals", []), dtype=float).reshape(-1, 2)
+    except (TypeError, ValueError, IndexError):
+        return None
+    return np.vstack([start.reshape(1, 2), goals]) if start.size == 2 else None
+
+
+class FoxgloveScene:
+    """Converts one mission's messages (:meth:`add`, with their log time) into Foxglove messages logged on the
+    channels of ``context`` (an MCAP writer's, a WebSocket server's, or both). ``written`` counts per topic."""
+
+    def __init__(self, context, *, map_period_s: float = 1.0):
+        if not map_period_s >= 0.0 or not math.isfinite(map_period_s):
+            raise ValueError(f"map period must be a finite number of seconds >= 0, got {map_period_s}")
+        _, fc, self.fm = foxglove_modules("drawing for Foxglove")
+        kinds = {"/map": fc.GridChannel, "/scan": fc.LaserScanChannel, "/tf": fc.FrameTransformChannel,
+                 "/status": fc.LogChannel}
+        self._chans = {topic: kinds.get(topic, fc.SceneUpdateChannel)(topic, context=context) for topic in TOPICS}
+        self.written = {topic: 0 for topic in TOPICS}
+        self.map_period_ns = map_period_s * 1e9
+        self.skipped_patches = 0
+        self._grid: np.ndarray | None = None
+        self._geometry: tuple | None = None
+        self._version = 0
+        self._last_map_ns: int | None = None
+        self._pending_map_ns: int | None = None
+        self._pose_of: dict[int, np.ndarray] = {}
+        self._goals: np.ndarray | None = None
+
+    # -- output --------------------------------------------------------------------------------------------------
+    def _log(self, topic: str, msg: Any, t_ns: int) -> None:
+        self._chans[topic].log(msg, log_time=int(t_ns))
+        self.written[topic] += 1
+
+    def _stamp(self, t_ns: int):
+        return self.fm.Timestamp(int(t_ns) // 1_000_000_000, int(t_ns) % 1_000_000_000)
+
+    def _color(self, rgb, a: float = 1.0):
+        return self.fm.Color(r=rgb[0], g=rgb[1], b=rgb[2], a=a)
+
+    def _at(self, x: float, y: float, z: float = 0.0):
+        fm = self.fm
+        return fm.Pose(position=fm.Vector3(x=float(x), y=float(y), z=z), orientation=fm.Quaternion(w=1.0))
+
+    def _line(self, segments: np.ndarray, rgb, thickness: float, kind=None):
+        """Line segments (k, 2, 2) [m] (a strip of points (k, 2) when ``kind`` says so)."""
+        fm = self.fm
+        return fm.LinePrimitive(type=kind if kind is not None else fm.LinePrimitiveLineType.LineList,
+                                thickness=thickness, scale_invariant=True,
+                                points=[fm.Point3(x=float(x), y=float(y), z=0.0)
+                                        for x, y in np.asarray(segments).reshape(-1, 2)],
+                                color=self._color(rgb))
+
+    def _entity(self, t_ns: int, ident: str, **primitives):
+        return self.fm.SceneEntity(timestamp=self._stamp(t_ns), frame_id="map", id=ident, **primitives)
+
+    # -- input ---------------------------------------------------------------------------------------------------
+    def add(self, t_ns: int, msg: Any) -> None:
+        """Draw one message of the mission (other types are left alone)."""
+        handler = self._HANDLERS.get(type(msg))
+        if handler is not None:
+            handler(self, int(t_ns), msg)
+
+    def tick(self, now_ns: int) -> None:
+        """Write the whole map if patches wait and the period has passed (a live scene between patches)."""
+        if self._pending_map_ns is not None and now_ns - (self._last_map_ns or 0) >= self.map_period_ns:
+            self._flush_map(now_ns)
+
+    def finish(self) -> None:
+        """Write the whole map once more if patches came since the last one."""
+        if self._pending_map_ns is not None:
+            self._flush_map(self._pending_map_ns)
+
+    def _flush_map(self, t_ns: int) -> None:
+        fm = self.fm
+        assert self._grid is not None and self._geometry is not None
+        rows, cols, res, (ox, oy) = self._geometry
+        self._log("/map", fm.Grid(timestamp=self._stamp(t_ns), frame_id="map",
+                                  pose=fm.Pose(position=fm.Vector3(x=ox, y=oy, z=0.0),
+                                               orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                                  column_count=cols, cell_size=fm.Vector2(x=res, y=res), row_stride=cols,
+                                  cell_stride=1,
+                                  fields=[fm.PackedElementField(name="occupancy", offset=0,
+                                                                type=fm.PackedElementFieldNumericType.Int8)],
+                                  data=self._grid.tobytes()), t_ns)
+        self._last_map_ns, self._pending_map_ns = t_ns, None
+
+    def _on_spec(self, t_ns: int, spec: MissionSpec) -> None:
+        fm = self.fm
+        self._goals = pts = goal_points(spec)
+        if pts is None:
+            return
+        self._log("/goals", fm.SceneUpdate(entities=[self._entity(
+            t_ns, "goals",
+            cubes=[fm.CubePrimitive(pose=self._at(*pts[0]), size=fm.Vector3(x=0.6, y=0.6, z=0.6),
+                                    color=self._color((0.87, 0.6, 0.0)))],
+            spheres=[fm.SpherePrimitive(pose=self._at(x, y), size=fm.Vector3(x=0.8, y=0.8, z=0.8),
+                                        color=self._color((1.0, 1.0, 1.0))) for x, y in pts[1:]],
+            texts=[fm.TextPrimitive(pose=self._at(x, y, 1.0), billboard=True, font_size=14.0, scale_invariant=True,
+                                    color=self._color((0.0, 0.0, 0.0)), text=str(k))
+                   for k, (x, y) in enumerate(pts[1:], start=1)])]), t_ns)
+
+    def _on_patch(self, t_ns: int, msg: MapPatch) -> None:
+        shape = (msg.rows, msg.cols, float(msg.resolution_m), tuple(map(float, msg.origin_xy_m)))
+        if self._geometry is None:
+            self._geometry, self._grid = shape, np.full((msg.rows, msg.cols), UNKNOWN, dtype=np.int8)
+        if shape != self._geometry or msg.version <= self._version:
+            self.skipped_patches += 1                   # another grid, or a version already applied (a repeat)
+            return
+        assert self._grid is not None
+        self._version = msg.version
+        h, w = msg.cells.shape
+        self._grid[msg.row0:msg.row0 + h, msg.col0:msg.col0 + w] = msg.cells
+        if self._last_map_ns is None or t_ns - self._last_map_ns >= self.map_period_ns:
+            self._flush_map(t_ns)
+        else:
+            self._pending_map_ns = t_ns
+
+    def _on_scan(self, t_ns: int, msg: ScoutScan) -> None:
+        fm = self.fm
+        x, y, yaw = (float(v) for v in msg.pose)
+        self._log("/tf", fm.FrameTransform(timestamp=self._stamp(t_ns), parent_frame_id="map",
+                                           child_frame_id="base_link", translation=fm.Vector3(x=x, y=y, z=0.0),
+                                           rotation=fm.Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2),
+                                                                  w=math.cos(yaw / 2))), t_ns)
+        angles = np.asarray(msg.angles_rad, dtype=float) - yaw                # the bridge gives them in map
+        ranges = np.asarray(msg.ranges_m, dtype=float)
+        for run in uniform_runs(angles) if angles.size else []:
+            a = angles[run]
+            self._log("/scan", fm.LaserScan(timestamp=self._stamp(t_ns), frame_id="base_link",
+                                            pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
+                                                         orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                                            start_angle=float(a[0]), end_angle=float(a[-1]),
+                                            ranges=ranges[run].tolist()), t_ns)
+
+    def _on_graph(self, t_ns: int, msg: ScoutGraph) -> None:
+        fm = self.fm
+        poses = np.asarray(msg.poses, dtype=float)[:, :2]
+        self._pose_of = dict(zip(np.asarray(msg.node_ids).tolist(), poses))
+        index = {int(i): k for k, i in enumerate(np.asarray(msg.node_ids).tolist())}
+        edges = np.array([[index[int(u)], index[int(v)]] for u, v in np.asarray(msg.edges)
+                          if int(u) in index and int(v) in index], dtype=np.int64).reshape(-1, 2)
+        visited = poses[np.asarray(msg.visited, dtype=bool)]
+        self._log("/scout/graph", fm.SceneUpdate(entities=[self._entity(
+            t_ns, "scout_graph", lines=[self._line(poses[edges], (0.55, 0.58, 0.64), 1.0)],
+            spheres=[fm.SpherePrimitive(pose=self._at(px, py), size=fm.Vector3(x=0.25, y=0.25, z=0.25),
+                                        color=self._color((0.12, 0.47, 0.71))) for px, py in visited])]), t_ns)
+
+    def _vertex(self, node: int) -> np.ndarray | None:
+        """Position of a worker vertex: a scout graph node, or goal ``-1 - node`` (worker start = goal 0)."""
+        if node >= 0:
+            return self._pose_of.get(node)
+        k = -1 - node
+        return self._goals[k] if self._goals is not None and k < len(self._goals) else None
+
+    def _on_components(self, t_ns: int, msg: WorkerComponents) -> None:
+        fm = self.fm
+        label_of = dict(zip(np.asarray(msg.node_ids).tolist(), np.asarray(msg.labels).tolist()))
+        label_of.update({-1 - k: int(lab) for k, lab in enumerate(np.asarray(msg.goal_labels).tolist())})
+        by_label: dict[int, list] = {}
+        for u, v in np.asarray(msg.edges).tolist():
+            a, b = self._vertex(u), self._vertex(v)
+            if a is None or b is None:
+                continue
+            by_label.setdefault(int(label_of.get(u, label_of.get(v, -1))), []).append((a, b))
+        entities = [self._entity(t_ns, f"component_{lab}",
+                                 lines=[self._line(np.array(segs, dtype=float), _PALETTE[lab % len(_PALETTE)], 3.0)])
+                    for lab, segs in sorted(by_label.items())]
+        self._log("/worker/components", fm.SceneUpdate(
+            deletions=[fm.SceneEntityDeletion(timestamp=self._stamp(t_ns), type=fm.SceneEntityDeletionType.All)],
+            entities=entities), t_ns)
+
+    def _on_route(self, t_ns: int, msg: RouteStatus) -> None:
+        fm = self.fm
+        if msg.status == "validated" and len(msg.route) >= 2:
+            drawn = self._line(np.asarray(msg.route, dtype=float), (0.84, 0.1, 0.37), 5.0,
+                               kind=fm.LinePrimitiveLineType.LineStrip)
+        else:
+            goals = self._goals
+            pairs = [(goals[a], goals[b]) for a, b in np.asarray(msg.unresolved).reshape(-1, 2).tolist()
+                     if goals is not None and 0 <= min(a, b) and max(a, b) < len(goals)]
+            drawn = self._line(np.array(pairs, dtype=float).reshape(-1, 2, 2), (0.3, 0.3, 0.3), 2.0)
+        self._log("/worker/route", fm.SceneUpdate(entities=[self._entity(t_ns, "route", lines=[drawn])]), t_ns)
+
+    def _on_status(self, t_ns: int, msg: MissionStatus) -> None:
+        fm = self.fm
+        level = fm.LogLevel.Error if msg.state == "failed" else fm.LogLevel.Info
+        text = (f"{msg.state}: iteration {msg.iterations}, phase {msg.phase}, scout {msg.scout_distance_m:.1f} m, "
+                f"coverage {msg.coverage:.2f}" + (f", {msg.reason}" if msg.reason else "")
+                + (f": {msg.error_msg}" if msg.error_msg else ""))
+        self._log("/status", fm.Log(timestamp=self._stamp(t_ns), level=level, message=text, name="planner"), t_ns)
+
+    _HANDLERS = {MissionSpec: _on_spec, MapPatch: _on_patch, ScoutScan: _on_scan, ScoutGraph: _on_graph,
+                 WorkerComponents: _on_components, RouteStatus: _on_route, MissionStatus: _on_status}
