@@ -235,3 +235,19 @@ def test_the_live_service_serves_the_mission_over_foxgloves_websocket(recorded, 
     np.testing.assert_array_equal(np.frombuffer(live["/map"][-1][1].data, dtype=np.int8).reshape(grid.shape), grid)
     np.testing.assert_allclose([(p.x, p.y) for p in live["/worker/route"][-1][1].entities[0].lines[0].points],
                                collector.route.route)
+
+
+def test_the_shipped_layout_is_the_one_built_and_shows_every_topic():
+    import json
+
+    from scoutworker.launch.manifest import SHIPPED_MANIFESTS
+    from scoutworker.services.foxglove.layout import mission_layout
+
+    shipped = (SHIPPED_MANIFESTS / "foxglove-layout.json").read_text()
+    # regenerate: python -m scoutworker.services.foxglove.layout deploy/foxglove-layout.json
+    assert shipped == mission_layout()
+    layout = json.loads(shipped)
+    three_d, logs = (item["content"] for item in layout["content"]["items"])
+    assert set(three_d["config"]["topics"]) == {t for t, s in TOPICS.items() if s not in ("foxglove.FrameTransform",
+                                                                                           "foxglove.Log")}
+    assert three_d["config"]["fixedFrame"] == "map" and logs["config"]["topicToRender"] == "/status"
