@@ -71,8 +71,15 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
     complete = False
     try:
         scene = FoxgloveScene(ctx, map_period_s=map_period_s)
+        undrawable = 0
         for t_ns, msg in traffic.messages[mission]:
-            scene.add(t_ns, msg)
+            try:
+                scene.add(t_ns, msg)
+            except (ValueError, IndexError, TypeError) as exc:     # well-formed, but not drawable: this one only
+                undrawable += 1
+                logger.debug("%s: cannot draw a %s: %s", source, type(msg).__name__, exc)
+        if undrawable:
+            logger.warning("%s: left out %d messages that cannot be drawn", source, undrawable)
         scene.finish()
         complete = True
     finally:

@@ -82,7 +82,11 @@ def main(argv=None, prog: str | None = None) -> int:
             log.warning("dropping message on %s: %s", key, exc)
             return
         if isinstance(msg, DRAWN) and msg.mission == keys.name:
-            scene.add(stamp_ns, msg)
+            try:
+                scene.add(stamp_ns, msg)
+            except (ValueError, IndexError, TypeError) as exc:   # well-formed, but not drawable: this one only
+                dropped += 1
+                log.warning("cannot draw %s on %s: %s", type(msg).__name__, key, exc)
 
     try:
         if args.mcap:
