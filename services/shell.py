@@ -204,6 +204,18 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     return node
 
 
+def open_session(conf, args, service: str):
+    """Say where ``service`` connects and open its Zenoh session; None, after one error line, when the router
+    cannot be reached."""
+    logging.getLogger(f"scoutworker.services.{service}").info("%s connecting: %s", service, connection_of(args))
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        log.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
+                  UNREACHABLE_HINT)
+        return None
+
+
 def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     """Run one service until SIGINT/SIGTERM; returns the exit status (scoutworker.services.exit_codes: 0 clean, 2 bad
     flags or config, 4 the router cannot be reached)."""
@@ -217,12 +229,8 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
     except (ConfigError, KeyExprError) as exc:
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
     stop = install_stop_handlers()
-    logging.getLogger(f"scoutworker.services.{service}").info("%s connecting: %s", service, connection_of(args))
-    try:
-        session = zenoh.open(conf)
-    except zenoh.ZError as exc:
-        log.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
-                  UNREACHABLE_HINT)
+    session = open_session(conf, args, service)
+    if session is None:
         return EXIT_UNREACHABLE
     try:
         with session:

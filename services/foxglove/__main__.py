@@ -17,11 +17,11 @@ import zenoh
 from scoutworker.protocol.codec import decode
 from scoutworker.protocol.errors import DecodeError
 from scoutworker.protocol.keys import MissionKeys
-from scoutworker.protocol.session import ConfigError, config_from_args, connection_of, zenoh_error_line
+from scoutworker.protocol.session import ConfigError, config_from_args, zenoh_error_line
 from scoutworker.protocol.zenoh_bus import ZenohBus
-from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, EXIT_USAGE, UNREACHABLE_HINT
+from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, EXIT_USAGE
 from scoutworker.services.foxglove.scene import DRAWN, FoxgloveScene, foxglove_modules
-from scoutworker.services.shell import LOG_FORMAT, SPIN_PERIOD_S, build_parser, install_stop_handlers
+from scoutworker.services.shell import LOG_FORMAT, SPIN_PERIOD_S, build_parser, install_stop_handlers, open_session
 
 log = logging.getLogger("scoutworker.services.foxglove")
 
@@ -56,12 +56,8 @@ def main(argv=None, prog: str | None = None) -> int:
         print(f"{prog or 'python -m scoutworker.services.foxglove'}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     stop = install_stop_handlers()
-    log.info("foxglove connecting: %s", connection_of(args))
-    try:
-        session = zenoh.open(conf)
-    except zenoh.ZError as exc:
-        log.error("cannot reach the Zenoh router (%s): %s; %s", connection_of(args), zenoh_error_line(exc),
-                  UNREACHABLE_HINT)
+    session = open_session(conf, args, "foxglove")
+    if session is None:
         return EXIT_UNREACHABLE
     writer = None
     try:

@@ -56,7 +56,8 @@ def test_services_started_one_by_one_without_flags_run_a_mission(tmp_path):
 
 def test_no_router_is_one_line_and_exit_4_for_services_and_clients():
     env = _env(free_tcp_endpoint())                                          # nothing listens there
-    for argv in (["run", "mapper"], ["mission", "start", str(SCENARIO), "--quiet"], ["echo", "--count", "1"],
+    for argv in (["run", "mapper"], ["run", "foxglove"], ["mission", "start", str(SCENARIO), "--quiet"],
+                 ["echo", "--count", "1"],
                  ["record", "-o", "/nonexistent/x.mcap"]):
         proc = subprocess.run([*CLI, *argv], env=env, capture_output=True, text=True, timeout=60)
         assert proc.returncode == EXIT_UNREACHABLE, (argv, proc.stderr)
