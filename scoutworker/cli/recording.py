@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -128,10 +129,12 @@ def _export(args: argparse.Namespace) -> int:
         return _user_error(f"{out}: the output would overwrite the recording")
     if not Path(out).parent.is_dir():
         return _user_error(f"{out}: directory {Path(out).parent} does not exist")
+    if not (math.isfinite(args.map_period) and args.map_period >= 0):
+        return _user_error(f"--map-period: must be a finite number of seconds >= 0, got {args.map_period}")
     try:
         summary = export_foxglove(src, out, mission=args.mission, map_period_s=args.map_period,
                                   overwrite=args.overwrite)
-    except (FileExistsError, ValueError) as exc:
+    except FileExistsError as exc:
         return _user_error(str(exc))
     counts = ", ".join(f"{topic} {n}" for topic, n in summary.written.items())
     print(f"wrote {out}: mission {summary.mission}: {counts}")

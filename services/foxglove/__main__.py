@@ -14,8 +14,8 @@ import time
 
 import zenoh
 
-from scoutworker.protocol.codec import decode
-from scoutworker.protocol.errors import DecodeError
+from scoutworker.protocol.bus import decode_on
+from scoutworker.protocol.errors import DecodeError, UnknownKeyError
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.session import ConfigError, config_from_args, zenoh_error_line
 from scoutworker.protocol.zenoh_bus import ZenohBus
@@ -43,7 +43,7 @@ def main(argv=None, prog: str | None = None) -> int:
     logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
     logging.getLogger().setLevel(args.log_level)
     try:
-        foxglove, _, _ = foxglove_modules("scoutworker run foxglove")
+        foxglove, _, _ = foxglove_modules("the Foxglove service")
     except ModuleNotFoundError as exc:
         print(f"{prog or 'python -m scoutworker.services.foxglove'}: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -61,38 +61,45 @@ def main(argv=None, prog: str | None = None) -> int:
         return EXIT_UNREACHABLE
     writer = None
     try:
+        if args.mcap:
+            writer = foxglove.open_mcap(args.mcap, allow_overwrite=True, context=ctx)
         server = foxglove.start_server(name=f"scoutworker {keys.name}", host=args.host, port=args.port,
                                        context=ctx)
-    except Exception as exc:                        # the port taken, an address not ours: one line
+    except Exception as exc:                        # the port taken, an address not ours, an --mcap not writable
+        if writer is not None:
+            writer.close()
         session.close()
-        log.error("cannot serve on %s:%d: %s", args.host, args.port, exc)
+        log.error("cannot serve on %s:%d%s: %s", args.host, args.port,
+                  f" (--mcap {args.mcap})" if args.mcap else "", exc)
         return EXIT_USAGE
     dropped = 0
 
     def on_raw(key: str, payload: bytes, stamp_ns: int) -> None:
         nonlocal dropped
         try:
-            msg = decode(payload)
-        except DecodeError as exc:
+            msg = decode_on(key, payload)            # of the type its key carries, and of the key's mission
+        except (DecodeError, UnknownKeyError) as exc:
             dropped += 1
             log.warning("dropping message on %s: %s", key, exc)
             return
         if isinstance(msg, DRAWN) and msg.mission == keys.name:
             try:
                 scene.add(stamp_ns, msg)
-            except (ValueError, IndexError, TypeError) as exc:   # well-formed, but not drawable: this one only
+            except Exception as exc:                 # well-formed, but not drawable: this one only
+                # (the rule for every service: a message is logged and dropped, it never stops the service)
                 dropped += 1
                 log.warning("cannot draw %s on %s: %s", type(msg).__name__, key, exc)
 
     try:
-        if args.mcap:
-            writer = foxglove.open_mcap(args.mcap, allow_overwrite=True, context=ctx)
         bus = ZenohBus(session)
         bus.subscribe_raw(keys.all, on_raw)
         log.info("foxglove serving mission %r on ws://%s:%d", keys.name, args.host, server.port)
         while not stop.is_set():
             bus.spin_once(SPIN_PERIOD_S)
-            scene.tick(time.time_ns())
+            try:
+                scene.tick(time.time_ns())
+            except Exception:                         # a map that cannot be drawn: said, and the service goes on
+                log.exception("cannot draw the map")
         scene.finish()
     except zenoh.ZError as exc:
         log.error("zenoh session failed: %s", zenoh_error_line(exc))

@@ -1,7 +1,8 @@
 """The Foxglove layout of a mission, built with ``foxglove-sdk``'s layout types: a 3D panel in the ``map`` frame
-showing every topic of :mod:`.scene` (the map coloured by occupancy, the scans, the graphs, the route, the goals)
-beside the log panel of ``/status``. ``deploy/foxglove-layout.json`` is this, for Foxglove's "Import layout"
-(``python -m scoutworker.services.foxglove.layout`` writes it; a test checks the file is up to date)."""
+showing every topic of :mod:`.scene` (the map in its cells' colours: unknown clear, free light, occupied dark; the
+scans, the graphs, the route, the goals) beside the log panel of ``/status``. ``deploy/foxglove-layout.json`` is
+this, for Foxglove's "Import layout" (``python -m scoutworker.services.foxglove.layout`` writes it; a test checks the
+file is up to date)."""
 
 from __future__ import annotations
 
@@ -22,10 +23,8 @@ def mission_layout() -> str:
     topics: dict = {}
     for topic, schema in TOPICS.items():
         if schema == "foxglove.Grid":
-            topics[topic] = fl.BaseRendererGridTopicSettings(visible=True, color_mode="gradient",
-                                                             color_field="occupancy",
-                                                             gradient=("#e6e6e6ff", "#1a1a1aff"), min_value=0.0,
-                                                             max_value=100.0, draw_behind=True)
+            topics[topic] = fl.BaseRendererGridTopicSettings(visible=True, color_mode="rgba-fields",
+                                                             draw_behind=True)
         elif schema == "foxglove.LaserScan":
             topics[topic] = fl.BaseRendererLaserScanTopicSettings(visible=True, point_size=3.0, color_mode="flat",
                                                                   flat_color="#2ca02cff")

@@ -21,8 +21,10 @@ topic                     schema                       from
 ``/status``               ``foxglove.Log``             each ``MissionStatus`` (errors at level error)
 ========================  ===========================  =======================================================
 
-Occupancy values are those of the map (-1 unknown, 0 free, 100 occupied, as in ``nav_msgs/OccupancyGrid``), one
-int8 field ``occupancy``.
+Each grid cell holds the map's value in the int8 field ``occupancy`` (-1 unknown, 0 free, 100 occupied, as in
+``nav_msgs/OccupancyGrid``) and its colour in ``red``, ``green``, ``blue``, ``alpha`` (unknown clear, free light,
+occupied dark), so the layout draws the three apart. A grid larger than :data:`scoutworker.sim.limits.MAX_GRID_CELLS`
+is not drawn; a ``MissionSpec`` of another run starts the scene afresh.
 """
 
 from __future__ import annotations
@@ -41,7 +43,8 @@ from scoutworker.protocol.messages import (
     ScoutScan,
     WorkerComponents,
 )
-from scoutworker.recon.grid import UNKNOWN
+from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN
+from scoutworker.sim.limits import MAX_GRID_CELLS
 
 __all__ = ["DRAWN", "FoxgloveScene", "TOPICS", "goal_points", "uniform_runs"]
 
@@ -52,6 +55,9 @@ TOPICS = {"/map": "foxglove.Grid", "/scan": "foxglove.LaserScan", "/tf": "foxglo
 
 #: The message types the scene draws.
 DRAWN = (MissionSpec, MapPatch, ScoutScan, ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)
+
+#: Cell colours (RGBA) of unknown, free and occupied cells.
+_CELL_RGBA = {int(UNKNOWN): (128, 128, 128, 0), int(FREE): (235, 235, 235, 255), int(OCCUPIED): (30, 30, 30, 255)}
 
 #: Component colours (RGB, tab10), cycled by label.
 _PALETTE = ((0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74),
@@ -119,6 +125,17 @@ class FoxgloveScene:
         self._pending_map_ns: int | None = None
         self._pose_of: dict[int, np.ndarray] = {}
         self._goals: np.ndarray | None = None
+        self._run: str | None = None
+        lut = np.zeros((256, 4), dtype=np.uint8)
+        for value, rgba in _CELL_RGBA.items():
+            lut[value & 0xFF] = rgba
+        self._lut = lut
+
+    def _reset(self) -> None:
+        """Forget the map and the graphs (a new run of the mission)."""
+        self._grid, self._geometry, self._version = None, None, 0
+        self._last_map_ns = self._pending_map_ns = None
+        self._pose_of = {}
 
     # -- output --------------------------------------------------------------------------------------------------
     def _log(self, topic: str, msg: Any, t_ns: int) -> None:
@@ -149,10 +166,14 @@ class FoxgloveScene:
 
     # -- input ---------------------------------------------------------------------------------------------------
     def add(self, t_ns: int, msg: Any) -> None:
-        """Draw one message of the mission (other types are left alone)."""
+        """Draw one message of the mission (other types are left alone); once a ``MissionSpec`` was seen, only
+        messages of its run."""
         handler = self._HANDLERS.get(type(msg))
-        if handler is not None:
-            handler(self, int(t_ns), msg)
+        if handler is None:
+            return
+        if not isinstance(msg, MissionSpec) and self._run is not None and getattr(msg, "run", "") != self._run:
+            return
+        handler(self, int(t_ns), msg)
 
     def tick(self, now_ns: int) -> None:
         """Write the whole map if patches wait and the period has passed (a live scene between patches)."""
@@ -168,18 +189,25 @@ class FoxgloveScene:
         fm = self.fm
         assert self._grid is not None and self._geometry is not None
         rows, cols, res, (ox, oy) = self._geometry
+        cells = np.empty((rows, cols, 5), dtype=np.uint8)
+        cells[..., 0] = self._grid.view(np.uint8)
+        cells[..., 1:] = self._lut[cells[..., 0]]
+        kind = fm.PackedElementFieldNumericType
+        fields = [fm.PackedElementField(name="occupancy", offset=0, type=kind.Int8)]
+        fields += [fm.PackedElementField(name=name, offset=k, type=kind.Uint8)
+                   for k, name in enumerate(("red", "green", "blue", "alpha"), start=1)]
         self._log("/map", fm.Grid(timestamp=self._stamp(t_ns), frame_id="map",
                                   pose=fm.Pose(position=fm.Vector3(x=ox, y=oy, z=0.0),
                                                orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
-                                  column_count=cols, cell_size=fm.Vector2(x=res, y=res), row_stride=cols,
-                                  cell_stride=1,
-                                  fields=[fm.PackedElementField(name="occupancy", offset=0,
-                                                                type=fm.PackedElementFieldNumericType.Int8)],
-                                  data=self._grid.tobytes()), t_ns)
+                                  column_count=cols, cell_size=fm.Vector2(x=res, y=res), row_stride=5 * cols,
+                                  cell_stride=5, fields=fields, data=cells.tobytes()), t_ns)
         self._last_map_ns, self._pending_map_ns = t_ns, None
 
     def _on_spec(self, t_ns: int, spec: MissionSpec) -> None:
         fm = self.fm
+        if self._run is not None and spec.run != self._run:
+            self._reset()
+        self._run = spec.run
         self._goals = pts = goal_points(spec)
         if pts is None:
             return
@@ -195,6 +223,9 @@ class FoxgloveScene:
 
     def _on_patch(self, t_ns: int, msg: MapPatch) -> None:
         shape = (msg.rows, msg.cols, float(msg.resolution_m), tuple(map(float, msg.origin_xy_m)))
+        if msg.rows * msg.cols > MAX_GRID_CELLS:
+            self.skipped_patches += 1                   # more cells than any scenario may have: not drawn
+            return
         if self._geometry is None:
             self._geometry, self._grid = shape, np.full((msg.rows, msg.cols), UNKNOWN, dtype=np.int8)
         if shape != self._geometry or msg.version <= self._version:

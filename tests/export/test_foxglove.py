@@ -46,6 +46,12 @@ def recorded(tmp_path_factory):
     return path, nodes, collector, scans
 
 
+def _occupancy(grid_msg, shape) -> np.ndarray:
+    """The int8 ``occupancy`` field of a foxglove.Grid (the first byte of each 5-byte cell)."""
+    cells = np.frombuffer(grid_msg.data, dtype=np.uint8).reshape(*shape, grid_msg.cell_stride)
+    return cells[..., 0].view(np.int8)
+
+
 def _read(path: Path) -> dict[str, list]:
     """Topic -> [(log time, decoded protobuf message)], decoded from the schemas in the file."""
     out: dict[str, list] = {}
@@ -79,11 +85,16 @@ def test_the_export_shows_the_mission_in_foxglove_schemas(recorded, tmp_path):
     grid = nodes["planner"].planner.grid
     spec = nodes["planner"].planner.spec
     last = got["/map"][-1][1]
-    assert (last.column_count, last.row_stride, last.cell_stride) == (grid.shape[1], grid.shape[1], 1)
+    assert (last.column_count, last.row_stride, last.cell_stride) == (grid.shape[1], 5 * grid.shape[1], 5)
     assert (last.cell_size.x, last.cell_size.y) == (spec.resolution_m, spec.resolution_m)
     assert (last.pose.position.x, last.pose.position.y) == tuple(spec.origin_xy_m)
-    assert [(f.name, f.offset) for f in last.fields] == [("occupancy", 0)]
-    np.testing.assert_array_equal(np.frombuffer(last.data, dtype=np.int8).reshape(grid.shape), grid)
+    assert [(f.name, f.offset) for f in last.fields] == [("occupancy", 0), ("red", 1), ("green", 2), ("blue", 3),
+                                                         ("alpha", 4)]
+    np.testing.assert_array_equal(_occupancy(last, grid.shape), grid)
+    # the colours tell unknown (clear), free and occupied apart
+    rgba = np.frombuffer(last.data, dtype=np.uint8).reshape(*grid.shape, 5)[..., 1:]
+    assert (rgba[grid == -1][:, 3] == 0).all() and (rgba[grid == 0][:, 3] == 255).all()
+    assert rgba[grid == 100][:, 0].max() < rgba[grid == 0][:, 0].min()
 
     # the scout: one transform per scan, at its pose; each scan's ranges in order, angles in base_link
     tf = got["/tf"]
@@ -125,7 +136,7 @@ def test_whole_maps_come_at_a_bounded_rate_and_the_last_is_kept(recorded, tmp_pa
     assert every > 5 and bounded == 2                       # the first patch, then the last one
     grid = nodes["planner"].planner.grid
     last = _read(tmp_path / "b.mcap")["/map"][-1][1]
-    np.testing.assert_array_equal(np.frombuffer(last.data, dtype=np.int8).reshape(grid.shape), grid)
+    np.testing.assert_array_equal(_occupancy(last, grid.shape), grid)
 
 
 def test_a_look_around_of_sectors_and_a_scan_without_beams(tmp_path):
@@ -177,7 +188,7 @@ def test_the_command_says_what_it_wrote_and_refuses_in_one_line(recorded, tmp_pa
     assert main(["export", "--foxglove", str(path), str(tmp_path / "w.mcap"), "--map-period", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 5 and all(line.startswith("scoutworker: ") for line in err)
-    assert "map period must be a finite number of seconds >= 0" in err[4]
+    assert "--map-period: must be a finite number of seconds >= 0" in err[4]
     assert "exists (--overwrite replaces it)" in err[0] and "no messages of mission 'nope'" in err[3]
 
 
@@ -205,7 +216,8 @@ def test_the_live_service_serves_the_mission_over_foxgloves_websocket(recorded, 
     bus = ZenohBus.open(make_config(mode="peer", listen=[endpoint], connect=[]))
     served = tmp_path / "live.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "scoutworker.services.foxglove", "--mission", K.name,
-                             "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served)],
+                             "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served),
+                             "--map-period", "0.5"],
                             env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
@@ -223,6 +235,7 @@ def test_the_live_service_serves_the_mission_over_foxgloves_websocket(recorded, 
         assert replay(path, bus, rate=0) > 0
         time.sleep(2.0)
     finally:
+        stopped_ns = time.time_ns()
         proc.send_signal(signal.SIGINT)
         out = proc.communicate(timeout=30)[0]
         bus.close()
@@ -232,7 +245,9 @@ def test_the_live_service_serves_the_mission_over_foxgloves_websocket(recorded, 
     assert set(live) == set(TOPICS), out
     assert len(live["/tf"]) == len(scans)
     grid = nodes["planner"].planner.grid
-    np.testing.assert_array_equal(np.frombuffer(live["/map"][-1][1].data, dtype=np.int8).reshape(grid.shape), grid)
+    np.testing.assert_array_equal(_occupancy(live["/map"][-1][1], grid.shape), grid)
+    # the live scene writes the waiting map on its own clock, before shutdown (the first patch is written at once)
+    assert any(t < stopped_ns for t, _, _ in live["/map"][1:]), [t for t, _, _ in live["/map"]]
     np.testing.assert_allclose([(p.x, p.y) for p in live["/worker/route"][-1][1].entities[0].lines[0].points],
                                collector.route.route)
 
@@ -251,3 +266,28 @@ def test_the_shipped_layout_is_the_one_built_and_shows_every_topic():
     assert set(three_d["config"]["topics"]) == {t for t, s in TOPICS.items() if s not in ("foxglove.FrameTransform",
                                                                                            "foxglove.Log")}
     assert three_d["config"]["fixedFrame"] == "map" and logs["config"]["topicToRender"] == "/status"
+
+
+def test_a_new_run_starts_the_scene_afresh_and_messages_of_another_run_are_not_drawn(recorded, tmp_path):
+    """A second run under the same mission name (a relaunch) restarts its map versions: its map is drawn from
+    scratch, and a stale message of the first run that arrives late is left out."""
+    from scoutworker.protocol.messages import MapPatch, MissionSpec
+
+    def spec(run):
+        return MissionSpec(mission=K.name, stamp_ns=1, run=run, seed=0, method="ours", scout_start_index=0,
+                           scenario={"worker": {"start": [0.0, 0.0, 0.0]}, "goals": [[1.0, 1.0]]})
+
+    def patch(run, version, value):
+        return MapPatch(mission=K.name, stamp_ns=1, run=run, seq=version, version=version, row0=0, col0=0,
+                        cells=np.full((2, 2), value, dtype=np.int8), rows=2, cols=2, resolution_m=0.5,
+                        origin_xy_m=(0.0, 0.0))
+
+    src = tmp_path / "in.mcap"
+    rows = [spec("a"), patch("a", 1, 100), patch("a", 2, 100), spec("b"), patch("b", 1, 0), patch("a", 3, 100)]
+    with Recorder(InProcessBus(), src, keys=(K.all,)) as rec:
+        for i, msg in enumerate(rows):
+            key = K.mission if isinstance(msg, MissionSpec) else K.map_patch
+            rec.write(key, encode(msg), 1_000_000_000 + i)
+    summary = export_foxglove(src, tmp_path / "out.mcap", map_period_s=0.0)
+    maps = [_occupancy(m, (2, 2)) for _, m, _ in _read(tmp_path / "out.mcap")["/map"]]
+    assert summary.written["/map"] == 3 and (maps[-1] == 0).all()       # run b's patch 1 drawn, run a's 3 not
