@@ -21,7 +21,14 @@ from scoutworker.protocol.session import ConfigError, config_from_args, zenoh_er
 from scoutworker.protocol.zenoh_bus import ZenohBus
 from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_UNREACHABLE, EXIT_USAGE
 from scoutworker.services.foxglove.scene import DRAWN, FoxgloveScene, foxglove_modules
-from scoutworker.services.shell import LOG_FORMAT, SPIN_PERIOD_S, build_parser, install_stop_handlers, open_session
+from scoutworker.services.shell import (
+    CATCH_UP_TIMEOUT_S,
+    LOG_FORMAT,
+    SPIN_PERIOD_S,
+    build_parser,
+    install_stop_handlers,
+    open_session,
+)
 
 log = logging.getLogger("scoutworker.services.foxglove")
 
@@ -35,6 +42,20 @@ def parser(prog: str | None = None):
                    help="at most one whole map per S seconds (default 1.0)")
     p.add_argument("--mcap", default=None, metavar="FILE", help="also write what is served to this MCAP file")
     return p
+
+
+def catch_up(bus: ZenohBus, keys: MissionKeys, scene: FoxgloveScene) -> None:
+    """Started mid-mission: the ``MissionSpec`` (goals, run) and the mapper's whole map, asked for as the other
+    services ask (nothing answers before a mission: then the scene starts with the first message)."""
+    for key in (keys.mission, keys.map_snapshot):
+        try:
+            answer = bus.get(key, timeout_s=CATCH_UP_TIMEOUT_S)
+        except (DecodeError, UnknownKeyError) as exc:
+            log.warning("dropping the answer on %s: %s", key, exc)
+            continue
+        if isinstance(answer, DRAWN) and answer.mission == keys.name:
+            scene.add(time.time_ns(), answer)
+            log.info("caught up: %s", type(answer).__name__)
 
 
 def main(argv=None, prog: str | None = None) -> int:
@@ -93,6 +114,7 @@ def main(argv=None, prog: str | None = None) -> int:
     try:
         bus = ZenohBus(session)
         bus.subscribe_raw(keys.all, on_raw)
+        catch_up(bus, keys, scene)
         log.info("foxglove serving mission %r on ws://%s:%d", keys.name, args.host, server.port)
         while not stop.is_set():
             bus.spin_once(SPIN_PERIOD_S)

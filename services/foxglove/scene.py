@@ -36,6 +36,7 @@ import numpy as np
 
 from scoutworker.protocol.messages import (
     MapPatch,
+    MapSnapshot,
     MissionSpec,
     MissionStatus,
     RouteStatus,
@@ -53,8 +54,8 @@ TOPICS = {"/map": "foxglove.Grid", "/scan": "foxglove.LaserScan", "/tf": "foxglo
           "/scout/graph": "foxglove.SceneUpdate", "/worker/components": "foxglove.SceneUpdate",
           "/worker/route": "foxglove.SceneUpdate", "/goals": "foxglove.SceneUpdate", "/status": "foxglove.Log"}
 
-#: The message types the scene draws.
-DRAWN = (MissionSpec, MapPatch, ScoutScan, ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)
+#: The message types the scene draws (a ``MapSnapshot``, the mapper's answer to a late joiner, as a whole patch).
+DRAWN = (MissionSpec, MapPatch, MapSnapshot, ScoutScan, ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)
 
 #: Cell colours (RGBA) of unknown, free and occupied cells.
 _CELL_RGBA = {int(UNKNOWN): (128, 128, 128, 0), int(FREE): (235, 235, 235, 255), int(OCCUPIED): (30, 30, 30, 255)}
@@ -240,6 +241,12 @@ class FoxgloveScene:
         else:
             self._pending_map_ns = t_ns
 
+    def _on_snapshot(self, t_ns: int, msg: MapSnapshot) -> None:
+        rows, cols = msg.cells.shape
+        self._on_patch(t_ns, MapPatch(mission=msg.mission, stamp_ns=msg.stamp_ns, run=msg.run, seq=0,
+                                      version=msg.version, row0=0, col0=0, cells=msg.cells, rows=rows, cols=cols,
+                                      resolution_m=msg.resolution_m, origin_xy_m=msg.origin_xy_m))
+
     def _on_scan(self, t_ns: int, msg: ScoutScan) -> None:
         fm = self.fm
         x, y, yaw = (float(v) for v in msg.pose)
@@ -314,5 +321,6 @@ class FoxgloveScene:
                 + (f": {msg.error_msg}" if msg.error_msg else ""))
         self._log("/status", fm.Log(timestamp=self._stamp(t_ns), level=level, message=text, name="planner"), t_ns)
 
-    _HANDLERS = {MissionSpec: _on_spec, MapPatch: _on_patch, ScoutScan: _on_scan, ScoutGraph: _on_graph,
+    _HANDLERS = {MissionSpec: _on_spec, MapPatch: _on_patch, MapSnapshot: _on_snapshot, ScoutScan: _on_scan,
+                 ScoutGraph: _on_graph,
                  WorkerComponents: _on_components, RouteStatus: _on_route, MissionStatus: _on_status}

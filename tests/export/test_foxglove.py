@@ -291,3 +291,54 @@ def test_a_new_run_starts_the_scene_afresh_and_messages_of_another_run_are_not_d
     summary = export_foxglove(src, tmp_path / "out.mcap", map_period_s=0.0)
     maps = [_occupancy(m, (2, 2)) for _, m, _ in _read(tmp_path / "out.mcap")["/map"]]
     assert summary.written["/map"] == 3 and (maps[-1] == 0).all()       # run b's patch 1 drawn, run a's 3 not
+
+
+@pytest.mark.slow                                               # a service in a subprocess, a Zenoh session
+def test_the_live_service_started_mid_mission_asks_for_the_mission_and_the_map(recorded, tmp_path):
+    """Started after the mission: it asks for the MissionSpec and the mapper's whole map, as the other services do,
+    and draws the goals and the map before any new message arrives."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from scoutworker.protocol.codec import decode
+    from scoutworker.protocol.messages import MapSnapshot, MissionSpec
+    from scoutworker.protocol.session import free_tcp_endpoint, make_config
+    from scoutworker.protocol.zenoh_bus import ZenohBus
+    from scoutworker.services.recorder import iter_recorded
+
+    path, nodes, *_ = recorded
+    spec = next(m for m in (decode(r.data) for _, r in iter_recorded(path)) if isinstance(m, MissionSpec))
+    grid = nodes["mapper"].grid
+    mapper_spec = nodes["planner"].planner.spec
+    snapshot = MapSnapshot(mission=K.name, stamp_ns=1, run=spec.run, version=99, cells=grid.copy(),
+                           resolution_m=mapper_spec.resolution_m, origin_xy_m=tuple(mapper_spec.origin_xy_m))
+    endpoint = free_tcp_endpoint()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    bus = ZenohBus.open(make_config(mode="peer", listen=[endpoint], connect=[]))
+    bus.declare_queryable(K.mission, lambda: spec)
+    bus.declare_queryable(K.map_snapshot, lambda: snapshot)
+    served = tmp_path / "late.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "scoutworker.services.foxglove", "--mission", K.name,
+                             "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served)],
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and proc.poll() is None:
+            bus.spin_once(0.05)                                   # answers the service's queries
+            if served.exists() and served.stat().st_size > 0 and time.monotonic() > deadline - 14:
+                break
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+        bus.close()
+    assert proc.returncode == 0, out
+    late = _read(served)
+    assert len(late.get("/goals", [])) == 1, out
+    np.testing.assert_array_equal(_occupancy(late["/map"][-1][1], grid.shape), grid)
