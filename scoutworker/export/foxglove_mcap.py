@@ -13,21 +13,13 @@ import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
-from scoutworker.protocol.codec import decode
-from scoutworker.protocol.errors import DecodeError
-from scoutworker.protocol.messages import MissionSpec
+from scoutworker.figures.recording import pick_mission, recorded_missions
 from scoutworker.services.foxglove.scene import DRAWN, TOPICS, FoxgloveScene, foxglove_modules
-from scoutworker.services.recorder import RecorderError, iter_recorded
 
-__all__ = ["ExportError", "ExportSummary", "TOPICS", "export_foxglove"]
+__all__ = ["ExportSummary", "TOPICS", "export_foxglove"]
 
 logger = logging.getLogger(__name__)
-
-
-class ExportError(RecorderError):
-    """A readable recording that holds nothing of the mission asked for."""
 
 
 @dataclass
@@ -47,7 +39,7 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
     ------
     RecordingNotFoundError, CorruptRecordingError
         No such recording, or not an MCAP file.
-    ExportError
+    RecordingContentError
         The mission is not in the recording, or several missions and no ``MissionSpec`` to choose one.
     FileExistsError
         ``output`` exists and ``overwrite`` is not set.
@@ -62,8 +54,8 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
     source, output = Path(source), Path(output)
     if output.exists() and not overwrite:
         raise FileExistsError(f"{output} exists (--overwrite replaces it)")
-    traffic = _read(source)
-    mission = _pick(source, traffic, mission)
+    missions, spec_order = recorded_missions(source, DRAWN)
+    mission = pick_mission(source, missions, spec_order, mission, "nothing to export: no message of a mission recorded")
 
     ctx = foxglove.Context()
     partial = output.with_name(f".{output.name}.partial")
@@ -72,7 +64,7 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
     try:
         scene = FoxgloveScene(ctx, map_period_s=map_period_s)
         undrawable = 0
-        for t_ns, msg in traffic.messages[mission]:
+        for t_ns, msg in missions[mission]:
             try:
                 scene.add(t_ns, msg)
             except (ValueError, IndexError, TypeError) as exc:     # well-formed, but not drawable: this one only
@@ -91,50 +83,4 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
         logger.warning("%s: left out %d map patches (repeated versions, or another grid)", source,
                        scene.skipped_patches)
     return ExportSummary(mission, dict(scene.written))
-
-
-@dataclass
-class _Traffic:
-    messages: dict[str, list[tuple[int, Any]]] = field(default_factory=dict)
-    spec: dict[str, MissionSpec] = field(default_factory=dict)
-    first_ns: dict[str, int] = field(default_factory=dict)
-    spec_order: list[str] = field(default_factory=list)
-
-
-def _read(path: Path) -> _Traffic:
-    """Decode the recording's messages of the exported types, by mission, in log-time order."""
-    out = _Traffic()
-    undecodable = 0
-    for _channel, message in iter_recorded(path):
-        try:
-            msg = decode(message.data)
-        except DecodeError:
-            undecodable += 1
-            continue
-        if not isinstance(msg, DRAWN):
-            continue
-        out.messages.setdefault(msg.mission, []).append((int(message.log_time), msg))
-        out.first_ns.setdefault(msg.mission, int(message.log_time))
-        if isinstance(msg, MissionSpec) and msg.mission not in out.spec:
-            out.spec[msg.mission] = msg
-            out.spec_order.append(msg.mission)
-    if undecodable:
-        logger.warning("%s: skipped %d undecodable payloads", path, undecodable)
-    return out
-
-
-def _pick(path: Path, traffic: _Traffic, mission: str | None) -> str:
-    if mission is not None:
-        if mission not in traffic.messages:
-            raise ExportError(f"{path}: no messages of mission {mission!r} "
-                              f"(recorded: {', '.join(sorted(traffic.messages)) or 'none'})")
-        return mission
-    if traffic.spec_order:
-        return traffic.spec_order[0]
-    if len(traffic.messages) == 1:
-        return next(iter(traffic.messages))
-    if not traffic.messages:
-        raise ExportError(f"{path}: nothing to export: no message of a mission recorded")
-    raise ExportError(f"{path}: several missions ({', '.join(sorted(traffic.messages))}) and no MissionSpec: "
-                      "name one with --mission")
 

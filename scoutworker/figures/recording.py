@@ -43,15 +43,13 @@ from scoutworker.protocol.messages import (
 from scoutworker.recon.grid import UNKNOWN
 from scoutworker.services.recorder import RecorderError, iter_recorded
 
-__all__ = ["RecordingContentError", "figure_record_from_mcap", "plot_recording"]
+__all__ = ["RecordingContentError", "figure_record_from_mcap", "pick_mission", "plot_recording", "recorded_missions"]
 
 logger = logging.getLogger(__name__)
 
 #: The message types a picture is built from, at either protocol version; other channels (scans, goals) are not
 #: decoded.
 _DRAWN = (MissionSpec, MapPatch, ScoutGraph, WorkerComponents, RouteStatus, MissionStatus)
-_DRAWN_TYPES = frozenset([type_tag(cls) for cls in _DRAWN]
-                         + [tag for tag, cls in LEGACY_TYPES.items() if cls in _DRAWN])
 
 
 class RecordingContentError(RecorderError):
@@ -91,13 +89,16 @@ class _MissionTraffic:
             self.status = msg
 
 
-def _read(path: Path) -> tuple[dict[str, _MissionTraffic], list[str]]:
-    """Decode the drawn channels of ``path``; mission name -> traffic, and mission names in spec order."""
-    missions: dict[str, _MissionTraffic] = {}
+def recorded_missions(path: Path, classes: tuple[type, ...]) -> tuple[dict[str, list[tuple[int, Any]]], list[str]]:
+    """The messages of ``classes`` (either protocol version) that ``path`` recorded, decoded: mission name ->
+    ``[(log time, message)]`` in log-time order, and the mission names in the order of their first ``MissionSpec``.
+    Channels of other types are not decoded; an undecodable payload is counted and left out."""
+    tags = frozenset([type_tag(cls) for cls in classes] + [tag for tag, cls in LEGACY_TYPES.items() if cls in classes])
+    missions: dict[str, list[tuple[int, Any]]] = {}
     spec_order: list[str] = []
     undecodable = 0
     for channel, message in iter_recorded(path):
-        if channel.metadata.get("type") not in _DRAWN_TYPES:
+        if channel.metadata.get("type") not in tags:
             continue
         try:
             msg = decode(message.data)
@@ -105,13 +106,39 @@ def _read(path: Path) -> tuple[dict[str, _MissionTraffic], list[str]]:
             undecodable += 1
             logger.debug("%s: skipped an undecodable payload on %s: %s", path, channel.topic, exc)
             continue
-        traffic = missions.setdefault(msg.mission, _MissionTraffic())
-        if isinstance(msg, MissionSpec) and traffic.spec is None:
+        if isinstance(msg, MissionSpec) and msg.mission not in spec_order:
             spec_order.append(msg.mission)
-        traffic.add(msg)
+        missions.setdefault(msg.mission, []).append((int(message.log_time), msg))
     if undecodable:
         logger.warning("%s: skipped %d undecodable payloads", path, undecodable)
     return missions, spec_order
+
+
+def pick_mission(path: Path, missions: dict, spec_order: list[str], mission: str | None, nothing: str) -> str:
+    """The mission asked for, or by default the first whose ``MissionSpec`` was recorded, else the only one.
+
+    Raises
+    ------
+    RecordingContentError
+        The mission is not recorded (``nothing``: the reason when no mission is), or several are and no
+        ``MissionSpec`` chooses one.
+    """
+    if mission is None:
+        if spec_order:
+            mission = spec_order[0]
+        elif len(missions) == 1:
+            mission = next(iter(missions))
+        elif not missions:
+            raise RecordingContentError(path, nothing)
+        else:
+            raise RecordingContentError(path, f"several missions ({', '.join(sorted(missions))}) and no "
+                                              "MissionSpec: name one (--mission)")
+        if len(missions) > 1:
+            logger.info("%s holds missions %s; taking %r", path, ", ".join(sorted(missions)), mission)
+    if mission not in missions:
+        raise RecordingContentError(path, f"no messages of mission {mission!r} "
+                                          f"(recorded: {', '.join(sorted(missions)) or 'none'})")
+    return mission
 
 
 def _explored_map(patches: list[MapPatch], path: Path) -> dict[str, Any] | None:
@@ -199,24 +226,12 @@ def figure_record_from_mcap(path: str | Path, *, mission: str | None = None) -> 
         ``MissionSpec`` to choose one, or there is neither a map patch nor a ground truth to draw.
     """
     path = Path(path)
-    missions, spec_order = _read(path)
-    if mission is None:
-        if spec_order:
-            mission = spec_order[0]
-        elif len(missions) == 1:
-            mission = next(iter(missions))
-        elif not missions:
-            raise RecordingContentError(path, "nothing to draw: no mission, map, graph, route or status "
-                                              "message recorded")
-        else:
-            raise RecordingContentError(path, f"several missions ({', '.join(sorted(missions))}) and no "
-                                              "MissionSpec: name one")
-        if len(missions) > 1:
-            logger.info("%s holds missions %s; drawing %r", path, ", ".join(sorted(missions)), mission)
-    traffic = missions.get(mission)
-    if traffic is None:
-        raise RecordingContentError(path, f"no messages of mission {mission!r} "
-                                          f"(recorded: {', '.join(sorted(missions)) or 'none'})")
+    missions, spec_order = recorded_missions(path, _DRAWN)
+    mission = pick_mission(path, missions, spec_order, mission,
+                           "nothing to draw: no mission, map, graph, route or status message recorded")
+    traffic = _MissionTraffic()
+    for _, msg in missions[mission]:
+        traffic.add(msg)
     record: dict[str, Any] = {"scenario": mission}
     if traffic.spec is not None:
         record.update(_scenario_fields(traffic.spec))

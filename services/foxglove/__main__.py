@@ -48,11 +48,7 @@ def catch_up(bus: ZenohBus, keys: MissionKeys, scene: FoxgloveScene) -> None:
     """Started mid-mission: the ``MissionSpec`` (goals, run) and the mapper's whole map, asked for as the other
     services ask (nothing answers before a mission: then the scene starts with the first message)."""
     for key in (keys.mission, keys.map_snapshot):
-        try:
-            answer = bus.get(key, timeout_s=CATCH_UP_TIMEOUT_S)
-        except (DecodeError, UnknownKeyError) as exc:
-            log.warning("dropping the answer on %s: %s", key, exc)
-            continue
+        answer = bus.get(key, timeout_s=CATCH_UP_TIMEOUT_S)        # None, or a reply decoded as its key's type
         if isinstance(answer, DRAWN) and answer.mission == keys.name:
             scene.add(time.time_ns(), answer)
             log.info("caught up: %s", type(answer).__name__)

@@ -267,10 +267,14 @@ class FoxgloveScene:
     def _on_graph(self, t_ns: int, msg: ScoutGraph) -> None:
         fm = self.fm
         poses = np.asarray(msg.poses, dtype=float)[:, :2]
-        self._pose_of = dict(zip(np.asarray(msg.node_ids).tolist(), poses))
-        index = {int(i): k for k, i in enumerate(np.asarray(msg.node_ids).tolist())}
-        edges = np.array([[index[int(u)], index[int(v)]] for u, v in np.asarray(msg.edges)
-                          if int(u) in index and int(v) in index], dtype=np.int64).reshape(-1, 2)
+        ids = np.asarray(msg.node_ids, dtype=np.int64)
+        self._pose_of = dict(zip(ids.tolist(), poses))
+        # each edge end as a row of poses; edges naming an id the graph does not hold are left out
+        order = np.argsort(ids, kind="stable")
+        ends = np.asarray(msg.edges, dtype=np.int64).reshape(-1, 2)
+        at = np.searchsorted(ids[order], ends).clip(0, max(ids.size - 1, 0))
+        held = (ids[order][at] == ends).all(axis=1) if ids.size else np.zeros(len(ends), dtype=bool)
+        edges = order[at[held]] if ids.size else np.zeros((0, 2), dtype=np.int64)
         visited = poses[np.asarray(msg.visited, dtype=bool)]
         self._log("/scout/graph", fm.SceneUpdate(entities=[self._entity(
             t_ns, "scout_graph", lines=[self._line(poses[edges], (0.55, 0.58, 0.64), 1.0)],
