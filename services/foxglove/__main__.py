@@ -54,6 +54,20 @@ def catch_up(bus: ZenohBus, keys: MissionKeys, scene: FoxgloveScene) -> None:
             log.info("caught up: %s", type(answer).__name__)
 
 
+def _latch_listener(scene: FoxgloveScene, base: type):
+    """A server listener that sends a subscribing client the topic's last message (:meth:`FoxgloveScene.replay`);
+    ``base`` is foxglove-sdk's ServerListener (imported with the extra)."""
+
+    class Latch(base):
+        def on_subscribe(self, client, channel) -> None:
+            try:
+                scene.replay(channel.topic)
+            except Exception:                   # on the server's thread: said, never raised into it
+                log.exception("cannot send %s to a new subscriber", channel.topic)
+
+    return Latch()
+
+
 def main(argv=None, prog: str | None = None) -> int:
     """Serve until SIGINT/SIGTERM; the exit status (2 bad flags or the extra left out, 4 no router)."""
     args = parser(prog).parse_args(argv)
@@ -67,8 +81,9 @@ def main(argv=None, prog: str | None = None) -> int:
     try:
         keys = MissionKeys(args.mission)
         conf = config_from_args(args)
-        ctx = foxglove.Context()
-        scene = FoxgloveScene(ctx, map_period_s=args.map_period)
+        live = foxglove.Context()                        # the server's; the recording has its own, so the
+        record = foxglove.Context() if args.mcap else None   # copies a late viewer is sent are not written
+        scene = FoxgloveScene(live, map_period_s=args.map_period, record_context=record)
     except (ConfigError, ValueError) as exc:
         print(f"{prog or 'python -m scoutworker.services.foxglove'}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -79,9 +94,9 @@ def main(argv=None, prog: str | None = None) -> int:
     writer = None
     try:
         if args.mcap:
-            writer = foxglove.open_mcap(args.mcap, allow_overwrite=True, context=ctx)
+            writer = foxglove.open_mcap(args.mcap, allow_overwrite=True, context=record)
         server = foxglove.start_server(name=f"scoutworker {keys.name}", host=args.host, port=args.port,
-                                       context=ctx)
+                                       context=live, server_listener=_latch_listener(scene, foxglove.ServerListener))
     except Exception as exc:                        # the port taken, an address not ours, an --mcap not writable
         if writer is not None:
             writer.close()

@@ -107,15 +107,24 @@ def goal_points(spec: MissionSpec | None) -> np.ndarray | None:
 
 class FoxgloveScene:
     """Converts one mission's messages (:meth:`add`, with their log time) into Foxglove messages logged on the
-    channels of ``context`` (an MCAP writer's, a WebSocket server's, or both). ``written`` counts per topic."""
+    channels of ``context`` (an MCAP writer's, a WebSocket server's, or both) and of ``record_context`` if given.
+    ``written`` counts per topic.
 
-    def __init__(self, context, *, map_period_s: float = 1.0):
+    The last message of each topic but the log is kept, and :meth:`replay` logs it again on ``context`` alone: a
+    live server calls it when a client subscribes, so a viewer that connects mid-mission sees the goals, the
+    graphs and the scout at once, as a ROS 2 subscriber of a transient-local topic would (a recording beside it,
+    on ``record_context``, gets no copies)."""
+
+    def __init__(self, context, *, map_period_s: float = 1.0, record_context=None):
         if not map_period_s >= 0.0 or not math.isfinite(map_period_s):
             raise ValueError(f"map period must be a finite number of seconds >= 0, got {map_period_s}")
         _, fc, self.fm = foxglove_modules("drawing for Foxglove")
         kinds = {"/map": fc.GridChannel, "/scan": fc.LaserScanChannel, "/tf": fc.FrameTransformChannel,
                  "/status": fc.LogChannel}
         self._chans = {topic: kinds.get(topic, fc.SceneUpdateChannel)(topic, context=context) for topic in TOPICS}
+        self._recorded = ({topic: kinds.get(topic, fc.SceneUpdateChannel)(topic, context=record_context)
+                           for topic in TOPICS} if record_context is not None else {})
+        self._latest: dict[str, tuple[Any, int]] = {}
         self.written = {topic: 0 for topic in TOPICS}
         self.map_period_ns = map_period_s * 1e9
         self.skipped_patches = 0
@@ -134,6 +143,7 @@ class FoxgloveScene:
 
     def _reset(self) -> None:
         """Forget the map and the graphs (a new run of the mission)."""
+        self._latest = {}
         self._grid, self._geometry, self._version = None, None, 0
         self._last_map_ns = self._pending_map_ns = None
         self._pose_of = {}
@@ -141,7 +151,20 @@ class FoxgloveScene:
     # -- output --------------------------------------------------------------------------------------------------
     def _log(self, topic: str, msg: Any, t_ns: int) -> None:
         self._chans[topic].log(msg, log_time=int(t_ns))
+        if self._recorded:
+            self._recorded[topic].log(msg, log_time=int(t_ns))
+        if topic != "/status":                      # a log line is an event, not a state to show late
+            self._latest[topic] = (msg, int(t_ns))
         self.written[topic] += 1
+
+    def replay(self, topic: str) -> bool:
+        """Log the last message of ``topic`` again on ``context`` (not counted in ``written``); False when there
+        is none (no message yet, the log, or a topic not drawn). Safe from another thread (a server's callback)."""
+        latest = self._latest.get(topic)
+        if latest is None:
+            return False
+        self._chans[topic].log(latest[0], log_time=latest[1])
+        return True
 
     def _stamp(self, t_ns: int):
         return self.fm.Timestamp(int(t_ns) // 1_000_000_000, int(t_ns) % 1_000_000_000)

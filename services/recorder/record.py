@@ -4,10 +4,11 @@ Layout of a recording (rosbag2-like, readable by any MCAP tool):
 
 - one Channel per (key, type tag), topic = the Zenoh key, ``message_encoding`` ``msgpack``,
   metadata ``{"type": <tag>}``; normally a key carries one type, so one channel per key;
-- one Schema per type tag, named by the tag (``sw.ScoutScan/2``) with schema encoding ``""``
-  and empty data: the MCAP spec allows an empty schema encoding for self-describing message
-  encodings, and our msgpack maps name their own fields. Payloads that do not decode are still
-  recorded, on a channel of type ``"unknown"`` without schema (schema id 0);
+- one Schema per type tag, named by the tag (``sw.ScoutScan/2``), with schema encoding
+  ``jsonschema`` and the message's JSON Schema (:mod:`scoutworker.protocol.schema`), so generic
+  tools show field names and ``mcap doctor`` has nothing to warn of; a tag of another build is
+  named with an empty schema (the spec's self-describing case). Payloads that do not decode are
+  still recorded, on a channel of type ``"unknown"`` without schema (schema id 0);
 - ``log_time`` = receive time (ns since the epoch), ``publish_time`` = the message's
   ``stamp_ns`` (``log_time`` for undecodable payloads), ``sequence`` = per-channel counter
   from 1, continued across split files so gaps stay visible;
@@ -43,6 +44,7 @@ from scoutworker.protocol.codec import MCAP_ENCODING, decode_tagged, encode
 from scoutworker.protocol.errors import DecodeError
 from scoutworker.protocol.keys import EVERY_KEY, check_key
 from scoutworker.protocol.messages import Message
+from scoutworker.protocol.schema import SCHEMA_ENCODING, known_tag, schema_data
 from scoutworker.protocol.zenoh_bus import ZenohBus
 
 __all__ = [
@@ -197,8 +199,12 @@ class _McapFile:
             if tag != UNKNOWN_TYPE:
                 schema_id = self.schemas.get(tag, 0)
                 if schema_id == 0:
-                    schema_id = self.writer.register_schema(
-                        name=tag, encoding=SchemaEncoding.SelfDescribing, data=b"")
+                    if known_tag(tag):              # field names and types for generic tools
+                        schema_id = self.writer.register_schema(
+                            name=tag, encoding=SCHEMA_ENCODING, data=schema_data(tag))
+                    else:                           # a type of another build: named, not described
+                        schema_id = self.writer.register_schema(
+                            name=tag, encoding=SchemaEncoding.SelfDescribing, data=b"")
                     self.schemas[tag] = schema_id
             channel_id = self.writer.register_channel(
                 topic=key, message_encoding=MCAP_ENCODING, schema_id=schema_id,

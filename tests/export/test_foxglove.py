@@ -342,3 +342,79 @@ def test_the_live_service_started_mid_mission_asks_for_the_mission_and_the_map(r
     late = _read(served)
     assert len(late.get("/goals", [])) == 1, out
     np.testing.assert_array_equal(_occupancy(late["/map"][-1][1], grid.shape), grid)
+
+
+def test_a_viewer_that_connects_mid_mission_is_sent_the_last_goals_and_map_at_once(recorded, tmp_path):
+    """Latched topics: a Foxglove client that connects after the scene was drawn, with no new message coming,
+    still receives the goals and the map as soon as it subscribes (a real WebSocket client of Foxglove's
+    protocol); the recording beside the server gets no copies."""
+    import json
+    import os
+    import signal
+    import socket
+    import struct
+    import subprocess
+    import sys
+    import time
+
+    from websockets.sync.client import connect
+
+    from scoutworker.protocol.codec import decode
+    from scoutworker.protocol.messages import MapSnapshot, MissionSpec
+    from scoutworker.protocol.session import free_tcp_endpoint, make_config
+    from scoutworker.protocol.zenoh_bus import ZenohBus
+    from scoutworker.services.recorder import iter_recorded
+
+    path, nodes, *_ = recorded
+    spec = next(m for m in (decode(r.data) for _, r in iter_recorded(path)) if isinstance(m, MissionSpec))
+    grid = nodes["mapper"].grid
+    mapper_spec = nodes["planner"].planner.spec
+    snapshot = MapSnapshot(mission=K.name, stamp_ns=1, run=spec.run, version=99, cells=grid.copy(),
+                           resolution_m=mapper_spec.resolution_m, origin_xy_m=tuple(mapper_spec.origin_xy_m))
+    endpoint = free_tcp_endpoint()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    bus = ZenohBus.open(make_config(mode="peer", listen=[endpoint], connect=[]))
+    bus.declare_queryable(K.mission, lambda: spec)
+    bus.declare_queryable(K.map_snapshot, lambda: snapshot)
+    served = tmp_path / "latched.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "scoutworker.services.foxglove", "--mission", K.name,
+                             "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served)],
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    got: dict[str, bytes] = {}
+    try:
+        start = time.monotonic()
+        while time.monotonic() - start < 5 and proc.poll() is None:
+            bus.spin_once(0.05)                                   # answers the catch-up queries, then nothing new
+        channels, deadline = {}, time.monotonic() + 20
+        while not channels and time.monotonic() < deadline:
+            try:
+                ws = connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], open_timeout=2)
+            except OSError:
+                time.sleep(0.2)
+                continue
+            with ws:
+                while set(channels) < {"/goals", "/map"} and time.monotonic() < deadline:
+                    frame = ws.recv(timeout=5)
+                    if isinstance(frame, str) and json.loads(frame).get("op") == "advertise":
+                        channels.update((c["topic"], c["id"]) for c in json.loads(frame)["channels"])
+                ids = {1: "/goals", 2: "/map"}
+                ws.send(json.dumps({"op": "subscribe",
+                                    "subscriptions": [{"id": i, "channelId": channels[t]} for i, t in ids.items()]}))
+                while len(got) < 2 and time.monotonic() < deadline:
+                    frame = ws.recv(timeout=5)
+                    if isinstance(frame, bytes) and frame[0] == 1:      # messageData: op, subscription, time, data
+                        got[ids[struct.unpack_from("<I", frame, 1)[0]]] = frame[13:]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out = proc.communicate(timeout=30)[0]
+        bus.close()
+    assert proc.returncode == 0, out
+    assert set(got) == {"/goals", "/map"}, out
+    recorded_scene = _read(served)
+    assert len(recorded_scene["/goals"]) == 1 and len(recorded_scene["/map"]) == 1    # no copies written
+    classes = {name: cls for name, cls in ((e[2], type(e[1])) for topic in recorded_scene.values() for e in topic)}
+    assert classes["foxglove.SceneUpdate"].FromString(got["/goals"]) == recorded_scene["/goals"][0][1]
+    np.testing.assert_array_equal(_occupancy(classes["foxglove.Grid"].FromString(got["/map"]), grid.shape), grid)

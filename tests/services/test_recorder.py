@@ -11,6 +11,8 @@ import threading
 import time
 from pathlib import Path
 
+import jsonschema
+import msgpack
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -19,6 +21,7 @@ from scoutworker.protocol.bus import InProcessBus
 from scoutworker.protocol.codec import encode
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import MissionStatus, ScoutGoal
+from scoutworker.protocol.schema import schema_data
 from scoutworker.protocol.session import free_tcp_endpoint, make_config
 from scoutworker.protocol.zenoh_bus import ZenohBus
 from scoutworker.services.recorder import (
@@ -105,7 +108,11 @@ def test_record_over_zenoh(pair, tmp_path):
         K.status: ("msgpack", {"type": "sw.MissionStatus/2"}),
         K.scan: ("msgpack", {"type": "unknown"})}
     schemas = {s.name: (s.encoding, s.data) for s in mcap_summary.schemas.values()}
-    assert schemas == {"sw.ScoutGoal/2": ("", b""), "sw.MissionStatus/2": ("", b"")}
+    assert schemas == {tag: ("jsonschema", schema_data(tag)) for tag in ("sw.ScoutGoal/2", "sw.MissionStatus/2")}
+    for _, channel, message in records:                # every decodable message validates against its schema
+        if channel.schema_id:
+            schema = json.loads(mcap_summary.schemas[channel.schema_id].data)
+            jsonschema.validate(msgpack.unpackb(message.data), schema, cls=jsonschema.Draft202012Validator)
     assert channels[K.scan].schema_id == 0
     assert [(c.topic, m.data) for _, c, m in records] == sent
     assert [(c.topic, m.sequence) for _, c, m in records] == [

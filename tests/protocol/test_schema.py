@@ -1,0 +1,79 @@
+"""scoutworker.protocol.schema: the JSON Schema of every message type, checked against the codec's payloads."""
+
+from __future__ import annotations
+
+import json
+
+import jsonschema
+import msgpack
+import pytest
+
+from scoutworker.protocol.codec import encode
+from scoutworker.protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, message_fields
+from scoutworker.protocol.schema import json_schema, known_tag, schema_data
+
+from .conftest import STAMP_NS
+from .conftest import sample_messages as _shared_samples
+
+
+def sample_messages() -> dict:
+    """The shared samples and a NodeState: one message of every type."""
+    from scoutworker.protocol.messages import NodeState
+    samples = _shared_samples()
+    samples[NodeState] = NodeState(mission="m1", stamp_ns=STAMP_NS, run="0123456789abcdef", service="mapper",
+                                   state="active")
+    return samples
+
+
+def _payload(message) -> dict:
+    return msgpack.unpackb(encode(message), raw=False)
+
+
+@pytest.mark.parametrize("tag", sorted(MESSAGE_TYPES) + sorted(LEGACY_TYPES))
+def test_every_schema_is_a_valid_draft_2020_12_schema_naming_every_field(tag):
+    schema = json_schema(tag)
+    jsonschema.Draft202012Validator.check_schema(schema)
+    cls = MESSAGE_TYPES.get(tag) or LEGACY_TYPES[tag]
+    names = {s.name for s in message_fields(cls)} - ({"run"} if tag in LEGACY_TYPES else set())
+    assert set(schema["properties"]) == names | {"_type"} == set(schema["required"])
+    assert schema["title"] == tag and schema["description"]
+    assert json.loads(schema_data(tag)) == schema and schema_data(tag) == schema_data(tag)
+
+
+def test_every_type_has_a_sample():
+    assert set(sample_messages()) == set(MESSAGE_TYPES.values())
+
+
+@pytest.mark.parametrize("cls", sorted(sample_messages(), key=lambda c: c.TYPE), ids=lambda c: c.TYPE)
+def test_the_codec_payload_of_each_sample_validates(cls):
+    message = sample_messages()[cls]
+    jsonschema.validate(_payload(message), json_schema(cls.TYPE), cls=jsonschema.Draft202012Validator)
+
+
+def test_a_payload_that_breaks_the_definition_fails_its_schema():
+    """Wrong type, missing field, extra field, wrong array dtype or column count, wrong tuple length: each one
+    is caught, so the schema says something."""
+    from scoutworker.protocol.messages import ScoutGraph, ScoutScan
+    validator = jsonschema.Draft202012Validator
+    scan = _payload(sample_messages()[ScoutScan])
+    broken = [dict(scan, seq="3"), {k: v for k, v in scan.items() if k != "pose"}, dict(scan, extra=1),
+              dict(scan, pose=[0.0, 1.0]), dict(scan, ranges_m=dict(scan["ranges_m"], dtype="float64")),
+              dict(scan, _type="sw.MapPatch/2")]
+    schema = json_schema(ScoutScan.TYPE)
+    for payload in broken:
+        assert not validator(schema).is_valid(payload), payload
+    graph = _payload(sample_messages()[ScoutGraph])
+    arrays = [k for k, v in graph.items() if isinstance(v, dict) and len(v.get("shape", [])) == 2]
+    fixed = [s.name for s in message_fields(ScoutGraph) if s.columns is not None]
+    assert fixed and set(fixed) <= set(arrays)
+    wide = dict(graph)
+    wide[fixed[0]] = dict(graph[fixed[0]], shape=[graph[fixed[0]]["shape"][0], 99])
+    assert not validator(json_schema(ScoutGraph.TYPE)).is_valid(wide)
+
+
+def test_a_legacy_tag_has_no_run_and_unknown_tags_have_no_schema():
+    legacy = next(iter(LEGACY_TYPES))
+    assert known_tag(legacy) and "run" not in json_schema(legacy)["properties"]
+    assert not known_tag("sw.Nothing/2")
+    with pytest.raises(KeyError, match="unknown message type"):
+        json_schema("sw.Nothing/2")
