@@ -16,9 +16,13 @@ takes over. Such a cell can hold no pose of a certified route, so the test only 
 disk.
 
 Distances run on a coarse copy of the possible cells, 8-connected, so a decision pays for a small graph. A coarse
-cell is passable when any of its fine cells is possible
-(optimistic), and coarse cells are no wider than keeps possible cells on the two sides of a one-cell wall in
-blocks that are not neighbours, unless the map is so large that the coarse graph would exceed its node cap.
+cell is passable when any of its fine cells is possible (optimistic), and coarse cells are no wider than keeps
+possible cells on the two sides of a one-cell wall in blocks that are not neighbours, unless the map is so large
+that the coarse graph would exceed its node cap. Wider blocks are joined only where a fine step (8-neighbours)
+joins a possible cell of one to a possible cell of the other, so every fine path still runs along coarse edges,
+and the coarse graph neither steps through a wall on a block's side nor cuts a corner the disk cannot pass. A
+wall thinner than a block that runs inside one is still crossed there: the band may point at an opening that is
+not there, until the cells on one side of the wall are no longer possible.
 """
 
 from __future__ import annotations
@@ -42,14 +46,20 @@ _OFF_MAP = np.int8(-2)
 _STEPS = ((0, 1), (1, 0), (1, 1), (1, -1))
 
 
-def block_cells(spec: GridSpec, radius_m: float, max_nodes: int) -> int:
-    """Fine cells per coarse cell side. Possible cells keep ``radius - sqrt(2) res`` from every obstacle cell,
-    so two on opposite sides of a wall are at least twice that apart; any two cells of coarse neighbours lie
-    within sqrt(8) blocks of each other, so blocks that small cannot join them."""
+def sound_block_cells(spec: GridSpec, radius_m: float) -> int:
+    """The widest block (fine cells per side) whose coarse neighbours cannot join possible cells on the two sides
+    of a one-cell wall. Possible cells keep ``radius - sqrt(2) res`` from every obstacle cell, so two on opposite
+    sides of a wall are at least twice that apart; any two cells of coarse neighbours lie within sqrt(8) blocks
+    of each other, so blocks that small cannot join them."""
     res = spec.resolution_m
-    sound = int(math.floor(2 * (radius_m - math.sqrt(2) * res) / (math.sqrt(8) * res) - 1e-9))
+    return max(1, int(math.floor(2 * (radius_m - math.sqrt(2) * res) / (math.sqrt(8) * res) - 1e-9)))
+
+
+def block_cells(spec: GridSpec, radius_m: float, max_nodes: int) -> int:
+    """Fine cells per coarse cell side: the sound size (:func:`sound_block_cells`), or wider where the map is so
+    large that the coarse graph would exceed ``max_nodes``."""
     cap = int(math.ceil(math.sqrt(spec.rows * spec.cols / max(1, max_nodes))))
-    return max(1, sound, cap)
+    return max(sound_block_cells(spec, radius_m), cap)
 
 
 def _on_shortest(da: np.ndarray, db: np.ndarray, best: float) -> np.ndarray:
@@ -70,21 +80,28 @@ class DetourBands:
         self.spec = spec
         self._fit = _FitTest(spec, masks) if masks is not None and masks.footprint.heading_dependent else None
         self.b = block_cells(spec, radius_m, max_nodes)
+        # blocks wider than the sound size may hold possible cells on both sides of a wall: test their joins
+        self._test_joins = self.b > sound_block_cells(spec, radius_m)
         self.shape = (-(-spec.rows // self.b), -(-spec.cols // self.b))
         cr, cc = self.shape
         idx = np.arange(cr * cc).reshape(cr, cc)
         srcs, dsts, ws = [], [], []
+        self._pair_start = [0]                                     # each step's first pair (one per edge, undirected)
         for dr, dc in _STEPS:
             a = (slice(0, cr - dr), slice(max(0, -dc), cc - max(0, dc)))
             b = (slice(dr, cr), slice(max(0, dc), cc - max(0, -dc)))
             srcs.append(idx[a].reshape(-1))
             dsts.append(idx[b].reshape(-1))
             ws.append(np.full(srcs[-1].size, math.hypot(dr, dc)))
+            self._pair_start.append(self._pair_start[-1] + srcs[-1].size)
         # both directions stored, so the searches run directed (an undirected one transposes the graph each call)
         src, dst, w = np.concatenate(srcs + dsts), np.concatenate(dsts + srcs), np.concatenate(ws + ws)
+        pairs = self._pair_start[-1]
         order = np.lexsort((dst, src))                             # CSR order, so weights can be set in place
-        self._src, self._dst, self._w = src, dst, w
-        self._src, self._dst, self._w = self._src[order], self._dst[order], self._w[order]
+        self._src, self._dst, self._w = src[order], dst[order], w[order]
+        self._pair = (np.arange(2 * pairs) % pairs)[order]          # each edge's pair
+        self._edges_of_pair = np.argsort(self._pair, kind="stable").reshape(pairs, 2)
+        self._pair_open = np.ones(pairs, dtype=bool)               # blocks joined by a fine step, once weighted
         n = cr * cc
         self._graph = csr_matrix((self._w.copy(), self._dst, np.searchsorted(self._src, np.arange(n + 1))),
                                  shape=(n, n))
@@ -99,6 +116,17 @@ class DetourBands:
         self._hint = 0.0                                           # the last length found, as a search limit
 
     # -- the coarse graph --------------------------------------------------------------------------------------
+    def _open_blocks(self, possible: np.ndarray, R0: int, R1: int, C0: int, C1: int) -> np.ndarray:
+        """The fine cells of blocks [R0, R1) x [C0, C1) a disk path may use (possible, and not a cell the
+        worker is known to misfit), as (rows, b, cols, b); off the map is closed."""
+        b = self.b
+        padded = np.zeros(((R1 - R0) * b, (C1 - C0) * b), dtype=bool)
+        part = possible[R0 * b:R1 * b, C0 * b:C1 * b]
+        if self._fit is not None:
+            part = part & ~self._fit.misfit[R0 * b:R1 * b, C0 * b:C1 * b]
+        padded[:part.shape[0], :part.shape[1]] = part
+        return padded.reshape(R1 - R0, b, C1 - C0, b)
+
     def _coarse(self, possible: np.ndarray,
                 box: tuple[int, int, int, int] | None = None) -> tuple[np.ndarray, tuple[int, int]]:
         """Coarse cells holding a possible cell the worker is not known to misfit (flat), or only those of the
@@ -106,22 +134,73 @@ class DetourBands:
         b = self.b
         r0, r1, c0, c1 = box if box is not None else (0, possible.shape[0], 0, possible.shape[1])
         R0, R1, C0, C1 = r0 // b, -(-r1 // b), c0 // b, -(-c1 // b)
-        padded = np.zeros(((R1 - R0) * b, (C1 - C0) * b), dtype=bool)
-        part = possible[R0 * b:R1 * b, C0 * b:C1 * b]
-        if self._fit is not None:
-            part = part & ~self._fit.misfit[R0 * b:R1 * b, C0 * b:C1 * b]
-        padded[:part.shape[0], :part.shape[1]] = part
-        return np.asarray(padded.reshape(R1 - R0, b, C1 - C0, b).any(axis=(1, 3))), (R0, C0)
+        return np.asarray(self._open_blocks(possible, R0, R1, C0, C1).any(axis=(1, 3))), (R0, C0)
+
+    def _joined(self, possible: np.ndarray, R0: int, R1: int, C0: int, C1: int) -> tuple[np.ndarray, np.ndarray]:
+        """The pairs of neighbouring blocks with both blocks in [R0, R1) x [C0, C1), and for each whether a fine
+        step (8-neighbours) joins an open cell of one to an open cell of the other. Every fine path runs through
+        blocks joined so, so the coarse graph stays optimistic; without the test, blocks larger than the sound
+        size (a large map's node cap) let the graph step through a thin wall or cut a building's corner."""
+        o = self._open_blocks(possible, R0, R1, C0, C1)
+        cr, cc = self.shape
+        rows, cols = np.arange(R0, R1), np.arange(C0, C1)
+        ids, joined = [], []
+
+        def near(cells: np.ndarray, axis: int) -> np.ndarray:   # a cell or its neighbour along the block side
+            out = cells.copy()
+            lo, hi = [slice(None)] * cells.ndim, [slice(None)] * cells.ndim
+            lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+            out[tuple(lo)] |= cells[tuple(hi)]
+            out[tuple(hi)] |= cells[tuple(lo)]
+            return out
+
+        for k, (dr, dc) in enumerate(_STEPS):
+            if dr == 0:          # right: the last column of A and the first of B, rows one apart at most
+                ok = (o[:, :, :-1, -1] & near(o[:, :, 1:, 0], 1)).any(axis=1)
+                ar, ac = rows, cols[:-1]
+            elif dc == 0:        # down
+                ok = (o[:-1, -1, :, :] & near(o[1:, 0, :, :], 2)).any(axis=2)
+                ar, ac = rows[:-1], cols
+            elif dc == 1:        # down and right: the corner cells
+                ok = o[:-1, -1, :-1, -1] & o[1:, 0, 1:, 0]
+                ar, ac = rows[:-1], cols[:-1]
+            else:                # down and left
+                ok = o[:-1, -1, 1:, 0] & o[1:, 0, :-1, -1]
+                ar, ac = rows[:-1], cols[1:]
+            width = cc - abs(dc)
+            ids.append((self._pair_start[k] + ar[:, None] * width + (ac[None, :] - max(0, -dc))).reshape(-1))
+            joined.append(ok.reshape(-1))
+        return np.concatenate(ids), np.concatenate(joined)
+
+    def _close_pairs(self, possible: np.ndarray, R0: int, R1: int, C0: int, C1: int) -> bool:
+        """Test the pairs of blocks touching [R0, R1) x [C0, C1) (:meth:`_joined`) and close those no fine step
+        joins any more; True when one closed. Blocks no wider than the sound size need no test (a one-cell wall
+        already keeps its two sides in blocks that are not neighbours)."""
+        if not self._test_joins:
+            return False
+        cr, cc = self.shape
+        ids, joined = self._joined(possible, max(0, R0 - 1), min(cr, R1 + 1), max(0, C0 - 1), min(cc, C1 + 1))
+        closed = ids[~joined & self._pair_open[ids]]
+        if closed.size == 0:
+            return False
+        self._pair_open[closed] = False
+        edges = self._edges_of_pair[closed].reshape(-1)
+        self._graph.data[edges] = np.inf
+        self._closed_since = np.concatenate([self._closed_since, self._src[edges]])
+        self._distances = {}
+        return True
 
     def _refresh(self, regions: PossibleRegions) -> None:
         """Bring the weights up to the possible cells. They only ever close, so only the blocks over the window
-        that changed are looked at, a coarse cell that closed has its edges set to inf both ways, and nothing
-        else changes."""
+        that changed are looked at, a coarse cell that closed has its edges set to inf both ways, a pair of
+        blocks no fine step joins any more has its edge set to inf, and nothing else changes."""
         if regions.version == self._version:
             return
         if self._version is None:
             ok = self._coarse(regions.possible)[0].reshape(-1)
             self._graph.data[:] = np.where(ok[self._src] & ok[self._dst], self._w, np.inf)
+            self._passable = ok
+            self._close_pairs(regions.possible, 0, self.shape[0], 0, self.shape[1])
             self._last = None
         else:
             ok = self._passable.copy()
@@ -130,6 +209,8 @@ class DetourBands:
                 part, (R0, C0) = self._coarse(regions.possible, box)
                 ok.reshape(self.shape)[R0:R0 + part.shape[0], C0:C0 + part.shape[1]] &= part
             self._close_coarse(np.flatnonzero(self._passable & ~ok))
+            if box is not None:
+                self._close_pairs(regions.possible, R0, R0 + part.shape[0], C0, C0 + part.shape[1])
         self._passable = ok
         self._version = regions.version
         self._distances = {}
@@ -252,10 +333,10 @@ class DetourBands:
         alive = np.zeros(self._passable.size, dtype=bool)
         alive[block[ok]] = True
         closed = np.unique(block[~alive[block]])
-        if closed.size == 0:
-            return False
-        self._close_coarse(closed)
-        return True
+        if closed.size:
+            self._close_coarse(closed)
+        joins_closed = self._close_pairs(possible, int(rs.min()), int(rs.max()) + 1, int(cs.min()), int(cs.max()) + 1)
+        return bool(closed.size) or joins_closed
 
     def _close_coarse(self, closed: np.ndarray) -> None:
         """Close coarse cells: their edges to inf both ways, kept distances dropped."""

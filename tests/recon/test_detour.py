@@ -87,6 +87,90 @@ def test_coarse_blocks_never_join_the_two_sides_of_a_one_cell_wall():
     assert length == math.inf
 
 
+def _capped_wall(cells: np.ndarray, radius: float = 0.6, max_nodes: int = 400):
+    """A known free map (20 x 20 m at 0.2 m) with ``cells`` (rows, cols) occupied, searched from x = 4 m to 16 m
+    on coarse blocks that a node cap makes wider (5 cells) than the disk's sound size (1 cell)."""
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[cells] = OCCUPIED
+    regions = PossibleRegions(SPEC, radius)
+    regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
+    bands = DetourBands(SPEC, radius, max_nodes=max_nodes)
+    assert bands.b == 5 and block_cells(SPEC, radius, 10**9) == 1
+    return bands, bands.band(regions, LEFT, RIGHT, 0.0, grid)
+
+
+def test_capped_blocks_do_not_step_through_a_wall_on_their_side():
+    """Both blocks beside a one-cell wall on a block side hold possible cells, but no fine step joins them: the
+    coarse graph has no edge across (without the join test the band crosses a closed wall)."""
+    closed = (slice(None), 50)                                        # x = 10 m, the first column of a block
+    _, (cells, length) = _capped_wall(closed)
+    assert length == math.inf and cells.size == 0
+    opened = np.ones(SPEC.shape, dtype=bool)
+    opened[:, 50] = False
+    opened[80:95, 50] = True                                          # a 3 m gap in the same wall
+    bands, (cells, length) = _capped_wall(~opened)
+    assert np.isfinite(length)
+    rows = np.divmod(cells, SPEC.cols)[0][np.divmod(cells, SPEC.cols)[1] == 50]
+    assert rows.size and rows.min() >= 80 and rows.max() < 95         # through the gap only
+
+
+def test_capped_blocks_do_not_cut_a_corner_across_a_diagonal_wall():
+    """A wall of whole blocks along the blocks' diagonal (a building's corners in a chain): the blocks on either
+    side of it are diagonal neighbours whose corner cells lie beside the wall, where the disk does not fit, so
+    no diagonal edge joins them (without the join test the coarse graph cuts every corner)."""
+    wall = np.zeros(SPEC.shape, dtype=bool)
+    for k in range(20):
+        wall[5 * k:5 * k + 5, 5 * k:5 * k + 5] = True
+    _, (cells, length) = _capped_wall(wall)
+    assert length == math.inf and cells.size == 0
+
+
+def test_every_coarse_edge_joins_open_cells_by_a_fine_step():
+    """On random walls under a node cap, each open coarse edge has a fine 8-step from an open cell of one block
+    to an open cell of the other, and each closed edge between two passable blocks has none (checked cell by
+    cell)."""
+    rng = np.random.default_rng(3)
+    radius = 0.6
+    for _ in range(3):
+        grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+        for _ in range(12):
+            r0, c0 = rng.integers(0, 100, size=2)
+            if rng.random() < 0.5:
+                grid[r0, max(0, c0 - 20):c0 + 20] = OCCUPIED
+            else:
+                grid[max(0, r0 - 20):r0 + 20, c0] = OCCUPIED
+        regions = PossibleRegions(SPEC, radius)
+        regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
+        bands = DetourBands(SPEC, radius, max_nodes=400)
+        bands.band(regions, LEFT, RIGHT, 0.0, grid)
+        b, cc = bands.b, bands.shape[1]
+        open_ = regions.possible
+        rows, cols = np.nonzero(open_)
+        block = (rows // b) * cc + cols // b
+        cell_block = np.full(SPEC.shape, -1)
+        cell_block[rows, cols] = block
+        joined = set()
+        for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+            r2, c2 = rows + dr, cols + dc
+            inside = (r2 < SPEC.rows) & (c2 >= 0) & (c2 < SPEC.cols)
+            other = cell_block[r2[inside], c2[inside]]
+            mine = block[inside]
+            keep = (other >= 0) & (other != mine)
+            joined |= {(int(x), int(y)) for x, y in zip(mine[keep], other[keep])}
+            joined |= {(int(y), int(x)) for x, y in zip(mine[keep], other[keep])}
+        passable = bands._passable
+        seen_closed = 0
+        for src, dst, w in zip(bands._src, bands._dst, bands._graph.data):
+            if not (passable[src] and passable[dst]):
+                assert w == math.inf
+            elif np.isfinite(w):
+                assert (int(src), int(dst)) in joined
+            else:
+                assert (int(src), int(dst)) not in joined
+                seen_closed += 1
+        assert seen_closed > 0                                         # the join test closed edges
+
+
 def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
     import scoutworker.recon.detour
     calls = []
@@ -145,20 +229,22 @@ def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(r
     assert misfits > 0                                                 # the fit test closed cells
 
 
-@pytest.mark.parametrize("radius", [0.6, 1.5])       # coarse blocks of 1 and 4 cells
-def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
-    """Cells closing one batch at a time (the incremental weights over the changed window, the kept band, the
-    search limits and their doubling, the band reused as components grow or found again within itself) give the
-    same corridor and length as a new instance on the final cells, on random maps with walls appearing, some of
-    which cut the map in two (no path)."""
+# coarse blocks of 1 and 4 cells (sound sizes), and of 5 cells set by a node cap over a disk whose sound size is 1
+@pytest.mark.parametrize("radius, max_nodes", [(0.6, 65536), (1.5, 65536), (0.6, 400)])
+def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius, max_nodes):
+    """Cells closing one batch at a time (the incremental weights over the changed window, the joins of blocks
+    tested again there, the kept band, the search limits and their doubling, the band reused as components grow
+    or found again within itself) give the same corridor and length as a new instance on the final cells, on
+    random maps with walls appearing, some of which cut the map in two (no path)."""
     rng = np.random.default_rng(7)
     assert (block_cells(SPEC, radius, 65536) > 1) == (radius > 1)
+    assert block_cells(SPEC, radius, max_nodes) == (5 if max_nodes == 400 else block_cells(SPEC, radius, 65536))
     grow = np.random.default_rng(11)                   # the components' growth, apart from the walls' draws
     no_path, reused = 0, []
     for trial in range(10):
         grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
         regions = PossibleRegions(SPEC, radius)
-        kept = DetourBands(SPEC, radius)
+        kept = DetourBands(SPEC, radius, max_nodes=max_nodes)
         real_reuse = kept._reuse
         kept._reuse = lambda *args, real=real_reuse: reused.append(real(*args)) or reused[-1]
         a, b = rng.uniform(1, 19, size=(3, 2)), rng.uniform(1, 19, size=(2, 2))
@@ -180,13 +266,15 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius):
             if rng.random() < 0.3:                                     # versions skipped between calls
                 continue
             got = kept.band(regions, a, b, radius, grid)
-            afresh = DetourBands(SPEC, radius)
+            afresh = DetourBands(SPEC, radius, max_nodes=max_nodes)
             fresh = afresh.band(regions, a, b, radius, grid)
             no_path += fresh[1] == math.inf
             assert np.array_equal(kept._graph.data, afresh._graph.data)      # the weights, edge for edge
             assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
             assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
-    assert no_path > 0                                                 # the no-path case was met
+    # a one-cell wall inside a block wider than the sound size stays crossable (module text): under the cap the
+    # walls across the map leave a path
+    assert no_path > 0 or max_nodes == 400                             # the no-path case was met
     assert sum(r is not None for r in reused) > 0 and sum(r is None for r in reused) > 0
 
 
