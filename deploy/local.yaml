@@ -90,3 +90,13 @@ processes:
     parameters: {log_level: INFO}
     respawn: true                      # a respawned recorder goes on with its file (--resume)
     respawn_limit: 3
+
+  foxglove:                            # the mission live in Foxglove (the `foxglove` extra); started only with
+    host: base                         # `--foxglove [HOST:]PORT`; it reads sw/<mission>/** and asks for these two
+    optional: true
+    parameters: {log_level: INFO}
+    respawn: true
+    respawn_limit: 3
+    subscribes:
+      mission: sw.MissionSpec/2
+      map/snapshot: sw.MapSnapshot/2

@@ -4,6 +4,7 @@ endpoints, the state directory, a mission run to its end with the processes resp
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import logging
 import shutil
 import sys
@@ -32,6 +33,9 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("manifest", help="launch manifest YAML, or a shipped one by name (local, robot, base, ...)")
     p.add_argument("--scenario", help="publish this scenario's mission, wait for it to end, then stop")
     p.add_argument("--record", metavar="FILE.mcap", help="start the recorder, writing this file")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT", type=foxglove_address,
+                   help="start the live Foxglove server, bound to HOST (default 127.0.0.1; 0.0.0.0 for Foxglove on "
+                        "another machine) and PORT (Foxglove's is 8765); the `foxglove` extra")
     p.add_argument("--hosts", nargs="+", choices=("robot", "base"), help="only start these host groups")
     p.add_argument("--endpoint", "--connect", dest="endpoint", metavar="ENDPOINT",
                    help="router endpoint to connect to (default: the manifest's, else " + DEFAULT_ENDPOINT + "); "
@@ -46,6 +50,18 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
                         "where it died (default: a new temporary directory, removed when the launch ends; a "
                         "directory given here is kept, and a launch with the same --mission resumes from it)")
     add_mission_arguments(p)
+
+
+def foxglove_address(text: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` -> (host, port); host 127.0.0.1 when left out."""
+    host, _, port = text.rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        number = -1
+    if not 0 < number < 65536 or (host and not host.strip()):
+        raise argparse.ArgumentTypeError(f"expected [HOST:]PORT with a port in 1..65535, got {text!r}")
+    return (host or "127.0.0.1"), number
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
@@ -72,6 +88,12 @@ def cmd_launch(args: argparse.Namespace) -> int:
             validate_endpoint(uplink, "connect")
         if manifest.zenoh.get("config"):
             make_config(config_file=manifest.zenoh["config"])   # a config that does not parse: exit 2 now
+        if args.foxglove is not None:
+            if "foxglove" not in manifest.processes:
+                raise UserError(f"--foxglove: {manifest.name} has no foxglove process (deploy/local.yaml and "
+                                "deploy/base.yaml have one)")
+            if importlib.util.find_spec("foxglove") is None:
+                raise UserError("--foxglove needs the foxglove extra: pip install 'scoutworker[foxglove]'")
     except (ManifestError, ConfigError) as exc:
         raise UserError(str(exc)) from None
     scenario = None
@@ -88,7 +110,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     try:
         _writable(state_dir)
         launcher = Launcher(manifest, endpoint=endpoint, listen=listen, mission=args.mission, record=args.record,
-                            hosts=args.hosts, uplink=uplink, state_dir=state_dir, certs=args.certs)
+                            hosts=args.hosts, uplink=uplink, state_dir=state_dir, certs=args.certs,
+                            foxglove=args.foxglove)
         if launcher.certs is not None:
             for child in launcher.children:                   # every certificate there before anything starts
                 certificate_files(launcher.certs, identity(child.spec.name, child.spec.host))

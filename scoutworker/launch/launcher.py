@@ -164,7 +164,9 @@ class Launcher:
         Another router our router links to (the robot's router to the base station's); None leaves it to the
         manifest's Zenoh config file.
     record
-        MCAP output of the recorder; None leaves out processes marked ``optional``.
+        MCAP output of the recorder; None leaves the recorder out (it is marked ``optional``).
+    foxglove
+        ``(host, port)`` the live Foxglove server binds; None leaves it out (it is marked ``optional``).
     hosts
         Host groups to start (default: all of the manifest).
     state_dir
@@ -181,7 +183,8 @@ class Launcher:
     def __init__(self, manifest: Manifest, *, endpoint: str | None, listen: str | None = None,
                  mission: str = "default", record: str | None = None, hosts: Sequence[str] | None = None,
                  output: IO[str] | None = None, uplink: str | None = None,
-                 state_dir: str | Path | None = None, certs: str | Path | None = None) -> None:
+                 state_dir: str | Path | None = None, certs: str | Path | None = None,
+                 foxglove: tuple[str, int] | None = None) -> None:
         self.manifest = manifest
         self.state_dir = state_dir
         self.certs = certs if certs is not None else manifest.zenoh.get("certs")
@@ -203,12 +206,14 @@ class Launcher:
         for spec in manifest.processes.values():
             if hosts is not None and spec.host not in hosts:
                 continue
-            if spec.optional and not (spec.name == "recorder" and record):
+            wanted = {"recorder": record is not None, "foxglove": foxglove is not None}
+            if spec.optional and not wanted.get(spec.name, False):
                 continue
-            self.children.append(_Child(spec, self._argv(spec, mission, record)))
+            self.children.append(_Child(spec, self._argv(spec, mission, record, foxglove)))
         self._stopping = False
 
-    def _argv(self, spec: ProcessSpec, mission: str, record: str | None) -> list[str]:
+    def _argv(self, spec: ProcessSpec, mission: str, record: str | None,
+              foxglove: tuple[str, int] | None = None) -> list[str]:
         argv = [sys.executable, "-m", spec.module, *spec.arguments()]
         if self.certs is not None:
             argv += ["--certs", str(self.certs), "--identity", identity(spec.name, spec.host)]
@@ -223,6 +228,8 @@ class Launcher:
         else:
             if spec.name == "recorder":
                 argv += ["-o", str(record), "--overwrite"]
+            elif spec.name == "foxglove" and foxglove is not None:
+                argv += ["--host", foxglove[0], "--port", str(foxglove[1])]
             elif self.state_dir is not None and spec.name in JOURNALED:
                 argv += ["--state-dir", str(self.state_dir)]
             argv += ["--mission", mission, "--mode", "client"]

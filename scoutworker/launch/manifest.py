@@ -20,7 +20,8 @@ log = logging.getLogger(__name__)
 
 #: Service name -> Python module run as ``python -m <module>``.
 KNOWN_SERVICES: Mapping[str, str] = {
-    name: f"scoutworker.services.{name}" for name in ("router", "bridge", "mapper", "planner", "validator", "recorder")}
+    name: f"scoutworker.services.{name}" for name in ("router", "bridge", "mapper", "planner", "validator", "recorder",
+                                                          "foxglove")}
 #: Host groups a process can belong to.
 HOST_GROUPS = ("robot", "base")
 _PROCESS_FIELDS = frozenset({"host", "parameters", "publishes", "subscribes", "respawn", "respawn_limit",
@@ -52,7 +53,7 @@ class ProcessSpec:
     respawn, respawn_limit
         Restart the process when it dies, at most ``respawn_limit`` times (like ros2 launch).
     optional
-        Only started on request (the recorder: with ``--record``).
+        Only started on request (the recorder: with ``--record``; the live Foxglove server: with ``--foxglove``).
     """
 
     name: str

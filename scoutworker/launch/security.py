@@ -5,8 +5,9 @@ Every process of a secure deployment holds a certificate whose common name is it
 client without a certificate of that CA cannot connect at all. Each router then allows a role only what its
 manifest says the role does (``publishes``/``subscribes``), by certificate common name, and denies everything
 else (Zenoh's ``access_control``): only the planner may put scout goals, only the operator missions, and the
-recorder reads everything and writes nothing. What a router sees of the other host group arrives through the
-other group's router, so that router's certificate gets the rights of the processes behind it.
+recorder and the live Foxglove server read everything and write nothing. What a router sees of the other host
+group arrives through the other group's router, so that router's certificate gets the rights of the processes
+behind it.
 
 ``scoutworker certs DIR`` writes the CA and one certificate per role (ECDSA P-256, one year); keep
 ``ca.key`` off the robots. For a real deployment use your own PKI: the file names are all that matter.
@@ -28,8 +29,12 @@ from scoutworker.protocol.session import CA_CERTIFICATE
 __all__ = ["QUERYABLE", "ROLES", "SecurityError", "access_control", "identity", "make_certificates",
            "write_access_control"]
 
+#: Roles that read every key of the mission and write none: the recorder, the live Foxglove server.
+READS_ALL = frozenset({"recorder", "foxglove"})
+
 #: Every role of the shipped manifests: the two routers, the services and the operator.
-ROLES = ("router-base", "router-robot", "bridge", "mapper", "planner", "validator", "recorder", "operator")
+ROLES = ("router-base", "router-robot", "bridge", "mapper", "planner", "validator", "recorder", "foxglove",
+         "operator")
 #: Keys that are also served as queryables: publishing one means answering queries on it, subscribing to one
 #: means asking it (manifest convention, deploy/local.yaml).
 QUERYABLE = frozenset({"mission", "map/snapshot"})
@@ -163,7 +168,7 @@ def _roles_of(manifest: Manifest) -> dict[str, dict]:
         if p.name == "router":
             continue
         roles[p.name] = {"publishes": set(p.publishes), "subscribes": set(p.subscribes),
-                         "reads_all": p.name == "recorder", "watches_alive": False, "tokens": {p.name}}
+                         "reads_all": p.name in READS_ALL, "watches_alive": False, "tokens": {p.name}}
     if manifest.operator.get("publishes") or manifest.operator.get("subscribes"):
         roles["operator"] = {"publishes": set(manifest.operator.get("publishes", {})),
                              "subscribes": set(manifest.operator.get("subscribes", {})), "reads_all": False,

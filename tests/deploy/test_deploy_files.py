@@ -16,7 +16,7 @@ def test_robot_and_base_edges_close_only_together():
     robot, base = load_manifest(DEPLOY / "robot.yaml"), load_manifest(DEPLOY / "base.yaml")
     check_edges([robot, base])
     assert list(robot.processes) == ["router", "bridge", "mapper", "planner"]
-    assert list(base.processes) == ["router", "validator", "recorder"]
+    assert list(base.processes) == ["router", "validator", "recorder", "foxglove"]
     assert robot.hosts() == {"robot"} and base.hosts() == {"base"}
     assert robot.peers == (DEPLOY / "base.yaml",) and base.peers == (DEPLOY / "robot.yaml",)
     assert [m.name for m in load_peers(robot)] == ["base"]

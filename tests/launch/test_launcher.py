@@ -50,6 +50,10 @@ def test_router_and_service_start_prefix_their_logs_and_stop_cleanly():
     out = io.StringIO()
     launcher = Launcher(manifest, endpoint=endpoint, mission="t", output=out)
     assert launcher.names == ["router", "mapper"]              # optional recorder left out without --record
+    served = Launcher(parse_manifest("processes:\n  mapper: {host: robot}\n  foxglove: {host: base, optional: true}\n"),
+                      endpoint=endpoint, mission="t", output=out, foxglove=("0.0.0.0", 9876))
+    assert served.names == ["mapper", "foxglove"]               # optional, started when asked for
+    assert served.children[1].argv[3:7] == ["--host", "0.0.0.0", "--port", "9876"]
     assert launcher.children[1].argv[-6:] == ["--mission", "t", "--mode", "client", "--connect", endpoint]
     with launcher:
         assert wait_for_port(endpoint, 1.0)

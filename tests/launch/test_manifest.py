@@ -24,9 +24,9 @@ processes:
 def test_shipped_local_manifest_validates():
     m = load_manifest(DEPLOY / "local.yaml")
     check_edges(m)
-    assert list(m.processes) == ["router", "bridge", "mapper", "planner", "validator", "recorder"]
+    assert list(m.processes) == ["router", "bridge", "mapper", "planner", "validator", "recorder", "foxglove"]
     assert m.hosts() == {"robot", "base"}
-    assert m.processes["recorder"].optional
+    assert m.processes["recorder"].optional and m.processes["foxglove"].optional
     assert m.zenoh == {"connect": ["tcp/127.0.0.1:7447"]}
 
 
@@ -72,7 +72,7 @@ def test_edges_checked_across_manifests():
 
 @pytest.mark.parametrize("text, message", [
     ("processes: {navigator: {host: robot}}",
-     "<manifest>: unknown service 'navigator' (one of router, bridge, mapper, planner, validator, recorder)"),
+     "<manifest>: unknown service 'navigator' (one of router, bridge, mapper, planner, validator, recorder, foxglove)"),
     ("processes: {bridge: {host: moon}}",
      "<manifest>: processes.bridge.host: must be one of robot, base, got 'moon'"),
     ("processes: {bridge: {host: robot, publishes: {scout/teleport: sw.ScoutScan/2}}}",
@@ -101,7 +101,7 @@ def test_launch_of_a_bad_manifest_exits_2_with_one_line(tmp_path, capsys):
     assert main(["launch", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"scoutworker: {bad}: unknown service 'navigator' "
-                   "(one of router, bridge, mapper, planner, validator, recorder)"]
+                   "(one of router, bridge, mapper, planner, validator, recorder, foxglove)"]
 
 
 def test_missing_manifest_file(tmp_path):

@@ -66,12 +66,24 @@ def _mission(launcher: Launcher, endpoint: str, certs: Path, mission: str, durin
 
 
 def test_a_mission_on_the_secure_profile_ends_as_in_process(certs, reference, tmp_path):
+    """With the live Foxglove server beside it (`--foxglove`): under its own role it draws the mission."""
+    import re
+    import socket
     endpoint = _tls_endpoint()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    out = io.StringIO()
     launcher = Launcher(load_manifest(DEPLOY / "secure-local.yaml"), endpoint=endpoint, mission="secure",
-                        output=io.StringIO(), state_dir=tmp_path, certs=certs)
+                        output=out, state_dir=tmp_path, certs=certs, foxglove=("127.0.0.1", port))
+    assert "foxglove" in launcher.names
     got = _mission(launcher, endpoint, certs, "secure")
     for field in FIELDS:
         assert got[field] == reference[field], field
+    stopped = [ln for ln in out.getvalue().splitlines() if ln.startswith("[foxglove]") and "foxglove stopped" in ln]
+    assert stopped, out.getvalue()[-3000:]
+    written = {topic: int(n) for topic, n in re.findall(r"(/[\w/]+) (\d+)", stopped[-1])}
+    assert written["/map"] > 0 and written["/scan"] > 0 and written["/worker/route"] > 0, stopped[-1]
 
 
 def _attacker(endpoint: str, certs: Path | None, identity: str | None, mission: str, seen: list, sent: list,
@@ -99,9 +111,10 @@ def _attacker(endpoint: str, certs: Path | None, identity: str | None, mission: 
         bus.close()
 
 
-@pytest.mark.parametrize("role", ["recorder", "validator"])
+@pytest.mark.parametrize("role", ["recorder", "foxglove", "validator"])
 def test_a_client_with_another_role_cannot_steer_the_scout(certs, reference, tmp_path, role):
-    """The recorder reads every key and the validator is a mission service; neither may put a goal or a status."""
+    """The recorder and the Foxglove server read every key and the validator is a mission service; none may put a
+    goal or a status."""
     endpoint = _tls_endpoint()
     launcher = Launcher(load_manifest(DEPLOY / "secure-local.yaml"), endpoint=endpoint, mission="steer",
                         output=io.StringIO(), state_dir=tmp_path, certs=certs)
@@ -171,13 +184,18 @@ def test_the_access_control_allows_each_role_only_what_its_manifest_lists():
     acl = access_control(local)
     assert acl["default_permission"] == "deny"
     roles = {s["id"] for s in acl["subjects"]}
-    assert roles == {"bridge", "mapper", "planner", "validator", "recorder", "operator"}
+    assert roles == {"bridge", "mapper", "planner", "validator", "recorder", "foxglove", "operator"}
     put = {role for role in roles if _allowed(acl, role, "put", "ingress", "sw/m/scout/goal")}
     assert put == {"planner"}
     assert {role for role in roles if _allowed(acl, role, "put", "ingress", "sw/m/mission")} == {"operator"}
     assert {role for role in roles if _allowed(acl, role, "put", "ingress", "sw/m/mission/status")} == {"planner"}
     assert not any(_allowed(acl, "recorder", "put", "ingress", f"sw/m/{k}") for k in ("scout/goal", "x", "mission"))
     assert _allowed(acl, "recorder", "put", "egress", "sw/m/scout/scan")      # it reads everything
+    # the live Foxglove server reads everything, asks for the mission and the whole map, and writes nothing
+    assert not any(_allowed(acl, "foxglove", "put", "ingress", f"sw/m/{k}") for k in ("scout/goal", "x", "mission"))
+    assert _allowed(acl, "foxglove", "put", "egress", "sw/m/scout/graph")
+    assert all(_allowed(acl, "foxglove", "query", "ingress", f"sw/m/{k}") for k in ("mission", "map/snapshot"))
+    assert not _allowed(acl, "foxglove", "declare_queryable", "ingress", "sw/m/map/snapshot")
     assert _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/alive/bridge")
     assert not _allowed(acl, "bridge", "liveliness_token", "ingress", "sw/m/alive/planner")
     # each announces the protocol version it speaks, any version, under its own name only; the operator reads them
@@ -195,7 +213,7 @@ def test_each_router_of_the_robot_and_base_profile_grants_the_other_router_what_
     assert [p.name for p in load_peers(base)] == ["secure-robot"] and [p.name for p in load_peers(robot)] == [
         "secure-base"]
     on_base, on_robot = access_control(base, load_peers(base)), access_control(robot, load_peers(robot))
-    assert {s["id"] for s in on_base["subjects"]} == {"validator", "recorder", "operator", "router-robot"}
+    assert {s["id"] for s in on_base["subjects"]} == {"validator", "recorder", "foxglove", "operator", "router-robot"}
     assert {s["id"] for s in on_robot["subjects"]} == {"bridge", "mapper", "planner", "router-base"}
     assert _allowed(on_base, "router-robot", "put", "ingress", "sw/m/scout/goal")        # the planner's, behind it
     assert not _allowed(on_base, "router-robot", "put", "ingress", "sw/m/mission")

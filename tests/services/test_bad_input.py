@@ -147,7 +147,7 @@ def test_launch_of_a_manifest_that_does_not_parse_exits_2(tmp_path, capsys):
 def test_launch_of_a_manifest_naming_an_unknown_service_exits_2(tmp_path, capsys):
     err = _launch(tmp_path, capsys, "processes: {teleporter: {host: robot}}\n")
     assert err == [f"scoutworker: {tmp_path / 'm.yaml'}: unknown service 'teleporter' "
-                   "(one of router, bridge, mapper, planner, validator, recorder)"]
+                   "(one of router, bridge, mapper, planner, validator, recorder, foxglove)"]
 
 
 def test_launch_with_a_zenoh_config_that_does_not_parse_exits_2(tmp_path, capsys):
@@ -170,6 +170,19 @@ def test_launch_of_the_robot_with_a_bad_connect_endpoint_exits_2(capsys):
     assert main(["launch", str(DEPLOY_LOCAL.with_name("robot.yaml")), "--connect", "tcp/base"]) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
         "scoutworker: invalid --connect endpoint 'tcp/base': tcp address must be <host>:<port>"]
+
+
+def test_launch_with_foxglove_needs_a_port_and_a_manifest_that_has_the_server(tmp_path, capsys):
+    (tmp_path / "m.yaml").write_text(GOOD)
+    with pytest.raises(SystemExit) as exit_:
+        main(["launch", str(tmp_path / "m.yaml"), "--foxglove", "localhost:http"])
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "scoutworker launch: error: argument --foxglove: expected [HOST:]PORT with a port in 1..65535, "
+        "got 'localhost:http'")
+    err = _launch(tmp_path, capsys, GOOD, "{}", "--foxglove", "8765")
+    assert err == ["scoutworker: --foxglove: m has no foxglove process (deploy/local.yaml and deploy/base.yaml "
+                   "have one)"]
 
 
 FLOOD_PER_KEY = 10_000
