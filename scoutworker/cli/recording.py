@@ -123,17 +123,19 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from scoutworker.export.foxglove_mcap import export_foxglove
-    src, out = args.foxglove
+    src, out = args.foxglove or args.rosbag2
     if Path(out).resolve() == Path(src).resolve():
         return _user_error(f"{out}: the output would overwrite the recording")
     if not Path(out).parent.is_dir():
         return _user_error(f"{out}: directory {Path(out).parent} does not exist")
     if not (math.isfinite(args.map_period) and args.map_period >= 0):
         return _user_error(f"--map-period: must be a finite number of seconds >= 0, got {args.map_period}")
+    if args.foxglove:
+        from scoutworker.export.foxglove_mcap import export_foxglove as export
+    else:
+        from scoutworker.export.rosbag2 import export_rosbag2 as export
     try:
-        summary = export_foxglove(src, out, mission=args.mission, map_period_s=args.map_period,
-                                  overwrite=args.overwrite)
+        summary = export(src, out, mission=args.mission, map_period_s=args.map_period, overwrite=args.overwrite)
     except FileExistsError as exc:
         return _user_error(str(exc))
     counts = ", ".join(f"{topic} {n}" for topic, n in summary.written.items())
@@ -142,7 +144,8 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """``scoutworker export --foxglove IN.mcap OUT.mcap``: a recording in Foxglove's schemas."""
+    """``scoutworker export --foxglove IN.mcap OUT.mcap`` (Foxglove's schemas) or ``--rosbag2 IN.mcap OUT_DIR`` (a
+    ROS 2 bag)."""
     return _run(_export, args)
 
 
@@ -177,12 +180,16 @@ def register(sub, commands: dict) -> None:
     add_recover_arguments(sub.add_parser("recover", help="rebuild a recording whose recorder was killed"))
     commands["recover"] = cmd_recover
 
-    p = sub.add_parser("export", help="write a recording in another tool's format (Foxglove's schemas)")
-    p.add_argument("--foxglove", nargs=2, required=True, metavar=("IN.mcap", "OUT.mcap"),
-                   help="map, scans, tf, graphs, route, goals and status as foxglove.Grid, LaserScan, "
-                        "FrameTransform, SceneUpdate and Log (needs the foxglove extra)")
+    p = sub.add_parser("export", help="write a recording in another tool's format (Foxglove's schemas, a ROS 2 bag)")
+    form = p.add_mutually_exclusive_group(required=True)
+    form.add_argument("--foxglove", nargs=2, metavar=("IN.mcap", "OUT.mcap"),
+                      help="map, scans, tf, graphs, route, goals and status as foxglove.Grid, LaserScan, "
+                           "FrameTransform, SceneUpdate and Log (needs the foxglove extra)")
+    form.add_argument("--rosbag2", nargs=2, metavar=("IN.mcap", "OUT_DIR"),
+                      help="a ROS 2 bag (MCAP storage): /map OccupancyGrid, /scan LaserScan, /tf, /scout/pose "
+                           "PoseStamped, /scout/plan and /worker/route Path, /goals PoseArray (needs the ros extra)")
     p.add_argument("--mission", default=None, help="mission to export (default: the first recorded)")
     p.add_argument("--map-period", type=float, default=1.0, metavar="S",
                    help="at most one whole map per S seconds of log time, and the last (default 1.0)")
-    p.add_argument("--overwrite", action="store_true", help="replace OUT.mcap if it exists")
+    p.add_argument("--overwrite", action="store_true", help="replace the output if it exists (a bag: only a bag)")
     commands["export"] = cmd_export

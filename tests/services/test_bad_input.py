@@ -51,7 +51,8 @@ KINDS = list(GARBAGE)
 FIRST_KIND = {key: KINDS[i % len(KINDS)] for i, key in enumerate(KEYS.typed())}
 #: What each mission service subscribes to: its manifest block, less map/snapshot (only ever queried).
 SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes if suffix != "map/snapshot"]
-              for service, spec in load_manifest(DEPLOY_LOCAL).processes.items() if spec.subscribes}
+              for service, spec in load_manifest(DEPLOY_LOCAL).processes.items()
+              if spec.subscribes and not spec.optional}      # the optional Foxglove server is not launched here
 _STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped, "
                       r"(\d+) of another run$", re.M)
 

@@ -1,0 +1,110 @@
+"""scoutworker export --rosbag2: a recorded mission written as a ROS 2 bag, read back with ``rosbags``' own reader
+and CDR deserialiser, and compared with the mission itself."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from scoutworker.cli import main
+from scoutworker.export.rosbag2 import TOPICS, export_rosbag2
+from scoutworker.protocol.codec import decode
+from scoutworker.protocol.messages import MissionSpec, ScoutGoal
+from scoutworker.services.recorder import iter_recorded
+
+STORE = get_typestore(Stores.ROS2_HUMBLE)
+
+
+def _read(bag: Path) -> dict[str, list]:
+    """Topic -> [(bag time, message)], deserialised from the bag's connections."""
+    out: dict[str, list] = {}
+    with Reader(bag) as reader:
+        assert {c.topic: c.msgtype for c in reader.connections} == TOPICS
+        for connection, t_ns, raw in reader.messages():
+            out.setdefault(connection.topic, []).append((t_ns, STORE.deserialize_cdr(raw, connection.msgtype)))
+    return out
+
+
+def _stamp_ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def test_the_bag_holds_the_same_map_scans_and_routes(recorded, tmp_path):
+    path, nodes, collector, scans = recorded
+    out = tmp_path / "bag"
+    summary = export_rosbag2(path, out, map_period_s=0.0)
+    assert (out / "metadata.yaml").is_file() and not list(tmp_path.glob(".*partial*"))
+    bag = _read(out)
+    assert {t: len(v) for t, v in bag.items()} == {t: n for t, n in summary.written.items() if n}
+    # the map: the mapper's final grid, cell for cell, with the geometry of its spec
+    spec = nodes["planner"].planner.spec
+    grid = nodes["mapper"].grid
+    last = bag["/map"][-1][1]
+    assert (last.info.height, last.info.width) == grid.shape and last.header.frame_id == "map"
+    assert last.info.resolution == pytest.approx(spec.resolution_m, rel=1e-6)        # float32 in ROS
+    assert (last.info.origin.position.x, last.info.origin.position.y) == pytest.approx(tuple(spec.origin_xy_m))
+    np.testing.assert_array_equal(last.data.reshape(grid.shape), grid)
+    # every scan: a pose, a transform and its beams in base_link (the recorded angles are in map)
+    assert len(bag["/tf"]) == len(bag["/scout/pose"]) == len(scans)
+    for (t_ns, tf), (_, pose), scan in zip(bag["/tf"], bag["/scout/pose"], scans):
+        (transform,) = tf.transforms
+        assert (transform.header.frame_id, transform.child_frame_id) == ("map", "base_link")
+        assert _stamp_ns(transform.header) == t_ns
+        x, y, yaw = scan.pose
+        assert (transform.transform.translation.x, transform.transform.translation.y) == pytest.approx((x, y))
+        q = pose.pose.orientation
+        assert 2 * math.atan2(q.z, q.w) == pytest.approx(math.remainder(yaw, 2 * math.tau), abs=1e-9)
+    beams = sum(len(m.ranges) for _, m in bag["/scan"])
+    assert beams == sum(len(s.ranges_m) for s in scans)
+    first = bag["/scan"][0][1]
+    assert first.header.frame_id == "base_link" and first.range_max == pytest.approx(scans[0].range_max_m)
+    angles = first.angle_min + first.angle_increment * np.arange(len(first.ranges))
+    np.testing.assert_allclose(angles, np.asarray(scans[0].angles_rad)[:len(angles)] - scans[0].pose[2], atol=1e-6)
+    np.testing.assert_array_equal(first.ranges, np.asarray(scans[0].ranges_m)[:len(first.ranges)])
+    # the validated route, the goals and the scout's plans
+    route = bag["/worker/route"][-1][1]
+    np.testing.assert_allclose([(p.pose.position.x, p.pose.position.y) for p in route.poses], collector.route.route)
+    recorded_msgs = [decode(r.data) for _, r in iter_recorded(path)]
+    mission = next(m for m in recorded_msgs if isinstance(m, MissionSpec))
+    goals = [(p.position.x, p.position.y) for p in bag["/goals"][0][1].poses]
+    start = tuple(mission.scenario["worker"]["start"][:2])
+    assert goals == pytest.approx([start, *map(tuple, mission.scenario["goals"])])
+    plans = [m for m in recorded_msgs if isinstance(m, ScoutGoal) and len(m.path)]
+    assert len(bag["/scout/plan"]) == len(plans)
+    np.testing.assert_allclose([(p.pose.position.x, p.pose.position.y) for p in bag["/scout/plan"][0][1].poses],
+                               plans[0].path[:, :2])
+
+
+def test_whole_maps_come_at_a_bounded_rate_and_the_last_is_kept(recorded, tmp_path):
+    path, nodes, *_ = recorded
+    every = export_rosbag2(path, tmp_path / "every", map_period_s=0.0).written["/map"]
+    export_rosbag2(path, tmp_path / "hourly", map_period_s=3600.0)
+    hourly = _read(tmp_path / "hourly")
+    assert every > 2 and len(hourly["/map"]) == 2                                # the first and the last
+    np.testing.assert_array_equal(hourly["/map"][-1][1].data.reshape(nodes["mapper"].grid.shape),
+                                  nodes["mapper"].grid)
+
+
+def test_the_command_writes_a_bag_replaces_only_a_bag_and_refuses_in_one_line(recorded, tmp_path, capsys):
+    path, *_ = recorded
+    out = tmp_path / "bag"
+    assert main(["export", "--rosbag2", str(path), str(out)]) == 0
+    said = capsys.readouterr().out
+    assert said.startswith(f"wrote {out}: mission fx: /map ") and ", /worker/route " in said
+    assert main(["export", "--rosbag2", str(path), str(out)]) == 2
+    assert capsys.readouterr().err.strip() == f"scoutworker: {out} exists (--overwrite replaces it)"
+    assert main(["export", "--rosbag2", str(path), str(out), "--overwrite"]) == 0
+    capsys.readouterr()
+    other = tmp_path / "not_a_bag"
+    other.mkdir()
+    (other / "keep.txt").write_text("mine")
+    assert main(["export", "--rosbag2", str(path), str(other), "--overwrite"]) == 2
+    assert capsys.readouterr().err.strip() == f"scoutworker: {other} exists and is not a ROS 2 bag: not replaced"
+    assert (other / "keep.txt").read_text() == "mine"
+    assert main(["export", "--rosbag2", str(tmp_path / "nothing.mcap"), str(tmp_path / "b2")]) == 2
+    assert not (tmp_path / "b2").exists()
