@@ -155,6 +155,7 @@ class ScoutPlanner:
         self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m, masks=worker_masks) \
             if config.detour_bands else None
         self._detour_width_m = worker_footprint.circumscribed_radius_m
+        self._corridor_cells: np.ndarray | None = None    # the last detour corridor's cells (flat)
         self._proof_checked = -1                           # the regions' version the goals were last checked at
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
         self.proven_pairs: list[tuple[int, int]] = []      # goal pairs proven not joinable (0 = worker start)
@@ -435,6 +436,7 @@ class ScoutPlanner:
         regions, detours = self._regions, self._detours
         assert regions is not None and detours is not None   # both kept with detour_bands
         band, length = detours.band(regions, a, b, self._detour_width_m, self.grid)
+        self._corridor_cells = band
         corridor = observable_unknown(self.grid, band[self.grid.reshape(-1)[band] == UNKNOWN])
         progress = (round(length, 6), int(corridor.size)) if np.isfinite(length) else None
         missing = [gi for gi in pair if lab[gi] < 0]
@@ -530,6 +532,16 @@ class ScoutPlanner:
         d, _ = cKDTree(a).query(b, distance_upper_bound=reach)
         return bool(np.isfinite(d).any())
 
+    def _vertices_on_corridor(self, components: Components, active: set[int]) -> int:
+        """How many worker vertices of the components ``active`` lie on the last detour corridor's cells."""
+        cells = self._corridor_cells
+        if not active or cells is None or cells.size == 0:
+            return 0
+        ids = components.node_ids[np.isin(components.labels, list(active)) & (components.node_ids >= 0)]
+        r, c = self.spec.cell_of(self.graph.poses[ids, 0], self.graph.poses[ids, 1])
+        inside = self.spec.in_bounds(r, c)
+        return int(np.isin(r[inside] * self.spec.cols + c[inside], cells).sum())
+
     def _count_attempt(self, components: Components, band: tuple[float, int] | None = None) -> bool:
         """Count a failed reconnection attempt; True when the budget is spent.
 
@@ -541,6 +553,13 @@ class ScoutPlanner:
         and open unknown cells, from :meth:`_detour_targets`). Progress resets the count. While the components are
         farther apart the scout is still searching for a detour, which is not an attempt; that search ends when no
         positive-gain viewpoint remains.
+
+        With ``seen_corridor_attempts``, while the corridor is seen whole (no open unknown cell left on it) and its
+        ends are still not joined, the components growing away from it or the goal areas being seen are no
+        progress: the shortest connection the map allows has been looked at entirely, and what the scout adds
+        elsewhere does not bring it nearer. Worker vertices of the active components on the corridor's cells
+        growing in number still is (the validator bridges between vertices), as are a new corridor and goals
+        joined.
         """
         lab = components.goal_labels
         n_groups = len(set(lab.tolist()))
@@ -562,7 +581,9 @@ class ScoutPlanner:
         # the corridor's unknown cells against the best for a corridor of its length (a new length, longer when a
         # stretch closed or shorter when the components grew, is progress)
         bests = self._p2.best if self._p2.best is not None else {}
-        now = {"size": size, "seen": -unseen}
+        seen_whole = self.config.seen_corridor_attempts and band is not None and band[1] == 0
+        on = self._vertices_on_corridor(components, active) if self.config.seen_corridor_attempts else 0
+        now = {"size": size, "seen": -unseen, "on": on}
         first = not bests
         progress = not first and -n_groups > bests["groups"]
         bests["groups"] = max(-n_groups, bests.get("groups", -n_groups))
@@ -571,7 +592,7 @@ class ScoutPlanner:
             bests[pair] = dict(now, corridor=band)
             progress = progress or not first
         else:
-            progress = progress or any(now[k] > held[k] for k in now)
+            progress = progress or now["on"] > held["on"] or (any(now[k] > held[k] for k in now) and not seen_whole)
             held.update({k: max(now[k], held[k]) for k in now})
             if band is not None and (held["corridor"] is None or held["corridor"][0] != band[0]
                                      or band[1] < held["corridor"][1]):

@@ -53,8 +53,10 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def foxglove_address(text: str) -> tuple[str, int]:
-    """``[HOST:]PORT`` -> (host, port); host 127.0.0.1 when left out."""
+    """``[HOST:]PORT`` -> (host, port); host 127.0.0.1 when left out, an IPv6 address in brackets (``[::1]:8765``)."""
     host, _, port = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
     try:
         number = int(port)
     except ValueError:
@@ -92,6 +94,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
             if "foxglove" not in manifest.processes:
                 raise UserError(f"--foxglove: {manifest.name} has no foxglove process (deploy/local.yaml and "
                                 "deploy/base.yaml have one)")
+            if args.hosts is not None and manifest.processes["foxglove"].host not in args.hosts:
+                raise UserError(f"--foxglove: the foxglove process runs on {manifest.processes['foxglove'].host}, "
+                                f"which --hosts {' '.join(args.hosts)} leaves out")
             if importlib.util.find_spec("foxglove") is None:
                 raise UserError("--foxglove needs the foxglove extra: pip install 'scoutworker[foxglove]'")
     except (ManifestError, ConfigError) as exc:

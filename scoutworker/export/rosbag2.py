@@ -1,9 +1,9 @@
 """A recording as a ROS 2 bag: ``scoutworker export --rosbag2 IN.mcap OUT_DIR``.
 
 One mission of a recording written again as a rosbag2 directory (``metadata.yaml`` and an MCAP storage file, bag
-version 8, which ROS 2 Humble and later read) with the ROS 2 message types a ROS user's tools already know,
-serialised to CDR by ``rosbags`` (the ``ros`` extra), for ``ros2 bag play`` and the tools a ROS user has, with no
-package of ours:
+version 8, which rosbag2 reads from Humble on with its MCAP storage plugin) with the ROS 2 message types a ROS
+user's tools already know, serialised to CDR by ``rosbags`` (the ``ros`` extra), for ``ros2 bag play`` and the
+tools a ROS user has, with no package of ours:
 
 ============== ============================= =========================================================================
 topic          type                          from
@@ -221,9 +221,12 @@ def export_rosbag2(source: str | Path, output: str | Path, *, mission: str | Non
     missions, spec_order = recorded_missions(source, EXPORTED)
     mission = pick_mission(source, missions, spec_order, mission, "nothing to export: no message of a mission recorded")
 
-    partial = output.with_name(f".{output.name}.partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    complete = False
+    # written under its own name (rosbag2 names the storage file, and the MCAP's own metadata, after the bag) in a
+    # hidden directory beside it, then moved into place whole
+    staging = output.with_name(f".{output.name}.partial")
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir()
+    partial = staging / output.name
     try:
         with Writer(partial, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
             bag = _Bag(writer, typestore, map_period_s)
@@ -235,17 +238,11 @@ def export_rosbag2(source: str | Path, output: str | Path, *, mission: str | Non
                     unwritable += 1
                     logger.debug("%s: cannot write a %s: %s", source, type(msg).__name__, exc)
             bag.finish()
-        complete = True
+        if output.exists():
+            shutil.rmtree(output)
+        partial.replace(output)
     finally:
-        if not complete:
-            shutil.rmtree(partial, ignore_errors=True)
-    if output.exists():
-        shutil.rmtree(output)
-    partial.replace(output)
-    # the storage file is named after the directory it was written in
-    for stored in output.glob(f".{output.name}.partial*"):
-        stored.rename(output / stored.name.replace(f".{output.name}.partial", output.name, 1))
-    _rename_in_metadata(output, f".{output.name}.partial", output.name)
+        shutil.rmtree(staging, ignore_errors=True)
     if unwritable:
         logger.warning("%s: left out %d messages that cannot be written", source, unwritable)
     if bag.skipped_patches:
@@ -253,14 +250,3 @@ def export_rosbag2(source: str | Path, output: str | Path, *, mission: str | Non
                        bag.skipped_patches)
     return BagExportSummary(mission, dict(bag.written))
 
-
-def _rename_in_metadata(bag: Path, old: str, new: str) -> None:
-    """Point ``metadata.yaml``'s file names at the renamed storage files."""
-    import yaml
-    path = bag / "metadata.yaml"
-    meta = yaml.safe_load(path.read_text())
-    info = meta["rosbag2_bagfile_information"]
-    info["relative_file_paths"] = [p.replace(old, new, 1) for p in info["relative_file_paths"]]
-    for f in info.get("files", []):
-        f["path"] = f["path"].replace(old, new, 1)
-    path.write_text(yaml.safe_dump(meta, sort_keys=False))

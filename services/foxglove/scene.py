@@ -30,6 +30,7 @@ is not drawn; a ``MissionSpec`` of another run starts the scene afresh.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any
 
 import numpy as np
@@ -112,8 +113,10 @@ class FoxgloveScene:
 
     The last message of each topic but the log is kept, and :meth:`replay` logs it again on ``context`` alone: a
     live server calls it when a client subscribes, so a viewer that connects mid-mission sees the goals, the
-    graphs and the scout at once, as a ROS 2 subscriber of a transient-local topic would (a recording beside it,
-    on ``record_context``, gets no copies)."""
+    graphs and the scout at once, as a ROS 2 subscriber of a transient-local topic would. The copy goes to every
+    viewer of that topic (the SDK logs to a whole server, not to one client), which shows the same state again;
+    a recording beside it, on ``record_context``, gets no copies. A lock keeps a copy from overtaking a newer
+    message of its topic."""
 
     def __init__(self, context, *, map_period_s: float = 1.0, record_context=None):
         if not map_period_s >= 0.0 or not math.isfinite(map_period_s):
@@ -125,6 +128,7 @@ class FoxgloveScene:
         self._recorded = ({topic: kinds.get(topic, fc.SceneUpdateChannel)(topic, context=record_context)
                            for topic in TOPICS} if record_context is not None else {})
         self._latest: dict[str, tuple[Any, int]] = {}
+        self._lock = threading.Lock()                  # logging and replay, from the server's thread
         self.written = {topic: 0 for topic in TOPICS}
         self.map_period_ns = map_period_s * 1e9
         self.skipped_patches = 0
@@ -143,27 +147,30 @@ class FoxgloveScene:
 
     def _reset(self) -> None:
         """Forget the map and the graphs (a new run of the mission)."""
-        self._latest = {}
+        with self._lock:
+            self._latest = {}
         self._grid, self._geometry, self._version = None, None, 0
         self._last_map_ns = self._pending_map_ns = None
         self._pose_of = {}
 
     # -- output --------------------------------------------------------------------------------------------------
     def _log(self, topic: str, msg: Any, t_ns: int) -> None:
-        self._chans[topic].log(msg, log_time=int(t_ns))
+        with self._lock:
+            self._chans[topic].log(msg, log_time=int(t_ns))
+            if topic != "/status":                  # a log line is an event, not a state to show late
+                self._latest[topic] = (msg, int(t_ns))
         if self._recorded:
             self._recorded[topic].log(msg, log_time=int(t_ns))
-        if topic != "/status":                      # a log line is an event, not a state to show late
-            self._latest[topic] = (msg, int(t_ns))
         self.written[topic] += 1
 
     def replay(self, topic: str) -> bool:
         """Log the last message of ``topic`` again on ``context`` (not counted in ``written``); False when there
         is none (no message yet, the log, or a topic not drawn). Safe from another thread (a server's callback)."""
-        latest = self._latest.get(topic)
-        if latest is None:
-            return False
-        self._chans[topic].log(latest[0], log_time=latest[1])
+        with self._lock:
+            latest = self._latest.get(topic)
+            if latest is None:
+                return False
+            self._chans[topic].log(latest[0], log_time=latest[1])
         return True
 
     def _stamp(self, t_ns: int):

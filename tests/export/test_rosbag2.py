@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
@@ -39,6 +40,9 @@ def test_the_bag_holds_the_same_map_scans_and_routes(recorded, tmp_path):
     out = tmp_path / "bag"
     summary = export_rosbag2(path, out, map_period_s=0.0)
     assert (out / "metadata.yaml").is_file() and not list(tmp_path.glob(".*partial*"))
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["relative_file_paths"] and all((out / p).is_file() for p in meta["relative_file_paths"])
+    assert not any(b".partial" in f.read_bytes() for f in out.iterdir())      # every name is the bag's own
     bag = _read(out)
     assert {t: len(v) for t, v in bag.items()} == {t: n for t, n in summary.written.items() if n}
     # the map: the mapper's final grid, cell for cell, with the geometry of its spec

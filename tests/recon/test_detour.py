@@ -195,9 +195,11 @@ def test_distances_are_kept_until_the_possible_cells_change(monkeypatch):
     assert calls[-1] == math.inf
 
 
-# coarse blocks of 1 and 4 cells; the second takes about 6 s, so it runs with the slow tests
-@pytest.mark.parametrize("radius", [0.6, pytest.param(1.5, marks=pytest.mark.slow)])
-def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(radius):
+# coarse blocks of 1 and 4 cells (the second takes about 6 s, so it runs with the slow tests), and of 5 cells set
+# by a node cap, where the fit test's closures also close the joins of blocks
+@pytest.mark.parametrize("radius, max_nodes", [(0.6, 65536), pytest.param(1.5, 65536, marks=pytest.mark.slow),
+                                               (0.6, 400)])
+def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(radius, max_nodes):
     """The same with the worker's fit test, on a known map where free cells turn occupied (walls appearing where
     the worker fitted): the kept instance has tested and closed cells off earlier bands, the fresh one only along
     its own, and both give the same corridor and length."""
@@ -208,7 +210,7 @@ def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(r
     for trial in range(4):
         grid = np.full(SPEC.shape, FREE, dtype=np.int8)
         regions = PossibleRegions(SPEC, radius)
-        kept = DetourBands(SPEC, radius, masks=masks)
+        kept = DetourBands(SPEC, radius, masks=masks, max_nodes=max_nodes)
         a, b = rng.uniform(1, 19, size=(2, 2)), rng.uniform(1, 19, size=(2, 2))
         for step in range(10):
             r0, c0 = rng.integers(0, 100, size=2)
@@ -222,7 +224,7 @@ def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(r
             regions.close(cells)
             kept.occupied_from_free(was_free)
             got = kept.band(regions, a, b, radius, grid)
-            fresh = DetourBands(SPEC, radius, masks=masks).band(regions, a, b, radius, grid)
+            fresh = DetourBands(SPEC, radius, masks=masks, max_nodes=max_nodes).band(regions, a, b, radius, grid)
             assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
             assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
         misfits += int(kept._fit.misfit.sum())
@@ -261,6 +263,11 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius, max_nodes):
                 length, r0, c0 = 100, (0 if not horizontal else r0), (0 if horizontal else c0)
             rr = np.full(length, r0) if horizontal else np.clip(r0 + np.arange(length), 0, 99)
             cc = np.clip(c0 + np.arange(length), 0, 99) if horizontal else np.full(length, c0)
+            if max_nodes == 400:                       # under the cap, walls as thick as two blocks, so they cut
+                across = np.arange(9)[:, None]
+                rr, cc = np.broadcast_arrays(np.clip(rr[None, :] + (across if horizontal else 0), 0, 99),
+                                             np.clip(cc[None, :] + (0 if horizontal else across), 0, 99))
+                rr, cc = rr.reshape(-1), cc.reshape(-1)
             grid[rr, cc] = OCCUPIED
             regions.close(SPEC.flat(rr, cc))
             if rng.random() < 0.3:                                     # versions skipped between calls
@@ -272,9 +279,7 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius, max_nodes):
             assert np.array_equal(kept._graph.data, afresh._graph.data)      # the weights, edge for edge
             assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
             assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
-    # a one-cell wall inside a block wider than the sound size stays crossable (module text): under the cap the
-    # walls across the map leave a path
-    assert no_path > 0 or max_nodes == 400                             # the no-path case was met
+    assert no_path > 0                                                 # the no-path case was met
     assert sum(r is not None for r in reused) > 0 and sum(r is None for r in reused) > 0
 
 

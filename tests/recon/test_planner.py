@@ -196,3 +196,53 @@ def test_observing_the_corridor_is_progress_for_the_attempt_rule():
     shorter = [(20.0, 900), (15.0, 500), (15.0, 400), (15.0, 300)]
     assert counts(shorter, limit=1) == ([False] * 4, 0)
     assert counts(shorter + [(15.0, 300)], limit=1) == ([False] * 4 + [True], 1)
+
+
+def test_components_growing_while_the_corridor_is_seen_whole_are_no_progress():
+    """The corridor seen whole (no open unknown cell) and its ends not joined: the active components growing
+    elsewhere no longer reset the count (``seen_corridor_attempts``); without the setting each growth does. A
+    corridor with unknown cells again is progress either way."""
+    import dataclasses
+
+    from scoutworker.recon.planner import Components
+
+    def grown(n: int) -> Components:           # the start's component holds n more worker vertices each time
+        ids = np.concatenate([np.arange(n), [-1, -2]])
+        return Components(node_ids=ids, labels=np.concatenate([np.zeros(n, dtype=int), [0, 1]]),
+                          goal_labels=np.array([0, 1]), all_connected=False)
+
+    def counts(setting: bool, bands):
+        p = _walled_planner(gap=True)
+        p.config = dataclasses.replace(p.config, max_reconnect_attempts=3, seen_corridor_attempts=setting)
+        p._active_within_reach = lambda components, pair: True
+        return [p._count_attempt(grown(k), band) for k, band in enumerate(bands)], p._p2.failed_attempts
+
+    seen = [(20.0, 0)] * 5
+    assert counts(True, seen) == ([False, False, False, True, True], 4)
+    assert counts(False, seen) == ([False] * 5, 0)
+    assert counts(True, [(20.0, 0), (20.0, 0), (20.0, 0), (24.0, 50), (24.0, 0)]) == ([False] * 5, 0)
+
+
+def test_worker_vertices_on_the_seen_corridor_are_progress():
+    """With ``seen_corridor_attempts``, a new worker vertex of the active components on the corridor's cells resets
+    the count; vertices off it do not."""
+    import dataclasses
+
+    from scoutworker.recon.planner import Components
+    p = _walled_planner(gap=True)
+    p.config = dataclasses.replace(p.config, max_reconnect_attempts=3, seen_corridor_attempts=True)
+    p._active_within_reach = lambda components, pair: True
+    nodes = p.graph.poses.shape[0]
+    assert nodes >= 2
+    r, c = p.spec.cell_of(p.graph.poses[1, 0], p.graph.poses[1, 1])
+    p._corridor_cells = np.array([int(r) * SPEC.cols + int(c)])     # node 1's cell lies on the corridor
+
+    def comps(ids) -> Components:
+        ids = np.asarray(list(ids) + [-1, -2])
+        return Components(node_ids=ids, labels=np.concatenate([np.zeros(len(ids) - 2, dtype=int), [0, 1]]),
+                          goal_labels=np.array([0, 1]), all_connected=False)
+
+    seen = (20.0, 0)
+    assert p._vertices_on_corridor(comps([0, 1]), {0}) == 1 and p._vertices_on_corridor(comps([0]), {0}) == 0
+    calls = [p._count_attempt(comps(ids), seen) for ids in ([0], [0], [0], [0, 1], [0, 1])]
+    assert calls == [False, False, False, False, False] and p._p2.failed_attempts == 1

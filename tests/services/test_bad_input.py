@@ -184,6 +184,11 @@ def test_launch_with_foxglove_needs_a_port_and_a_manifest_that_has_the_server(tm
     err = _launch(tmp_path, capsys, GOOD, "{}", "--foxglove", "8765")
     assert err == ["scoutworker: --foxglove: m has no foxglove process (deploy/local.yaml and deploy/base.yaml "
                    "have one)"]
+    assert main(["launch", str(DEPLOY_LOCAL), "--hosts", "robot", "--foxglove", "8765"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "scoutworker: --foxglove: the foxglove process runs on base, which --hosts robot leaves out"]
+    from scoutworker.cli.launch import foxglove_address
+    assert foxglove_address("[::1]:8765") == ("::1", 8765) and foxglove_address("8765") == ("127.0.0.1", 8765)
 
 
 FLOOD_PER_KEY = 10_000
