@@ -83,7 +83,8 @@ def test_a_mission_on_the_secure_profile_ends_as_in_process(certs, reference, tm
     stopped = [ln for ln in out.getvalue().splitlines() if ln.startswith("[foxglove]") and "foxglove stopped" in ln]
     assert stopped, out.getvalue()[-3000:]
     written = {topic: int(n) for topic, n in re.findall(r"(/[\w/]+) (\d+)", stopped[-1])}
-    assert written["/map"] > 0 and written["/scan"] > 0 and written["/worker/route"] > 0, stopped[-1]
+    # what streams through the mission (the final route may reach it after the launch stops it)
+    assert written["/map"] > 0 and written["/scan"] > 0 and written["/scout/graph"] > 0, stopped[-1]
 
 
 def _attacker(endpoint: str, certs: Path | None, identity: str | None, mission: str, seen: list, sent: list,
