@@ -54,6 +54,10 @@ def catch_up(bus: ZenohBus, keys: MissionKeys, scene: FoxgloveScene) -> None:
             log.info("caught up: %s", type(answer).__name__)
 
 
+#: On stop, how long to wait for the messages already on their way [s].
+DRAIN_S = 0.2
+
+
 def _latch_listener(scene: FoxgloveScene, base: type):
     """A server listener that sends a subscribing client the topic's last message (:meth:`FoxgloveScene.replay`);
     ``base`` is foxglove-sdk's ServerListener (imported with the extra)."""
@@ -133,6 +137,7 @@ def main(argv=None, prog: str | None = None) -> int:
                 scene.tick(time.time_ns())
             except Exception:                         # a map that cannot be drawn: said, and the service goes on
                 log.exception("cannot draw the map")
+        bus.spin_once(DRAIN_S)                        # what arrived with the stop (a mission's last route) is drawn
         scene.finish()
     except zenoh.ZError as exc:
         log.error("zenoh session failed: %s", zenoh_error_line(exc))
