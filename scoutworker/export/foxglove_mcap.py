@@ -79,8 +79,8 @@ def export_foxglove(source: str | Path, output: str | Path, *, mission: str | No
         if not complete:
             partial.unlink(missing_ok=True)
     partial.replace(output)
-    if scene.skipped_patches:
+    if scene.map.skipped:
         logger.warning("%s: left out %d map patches (repeated versions, or another grid)", source,
-                       scene.skipped_patches)
+                       scene.map.skipped)
     return ExportSummary(mission, dict(scene.written))
 

@@ -35,8 +35,7 @@ import numpy as np
 
 from scoutworker.figures.recording import pick_mission, recorded_missions
 from scoutworker.protocol.messages import MapPatch, MapSnapshot, MissionSpec, RouteStatus, ScoutGoal, ScoutScan
-from scoutworker.services.foxglove.scene import goal_points, uniform_runs
-from scoutworker.sim.limits import MAX_GRID_CELLS
+from scoutworker.services.foxglove.scene import WholeMap, goal_points, uniform_runs
 
 __all__ = ["TOPICS", "BagExportSummary", "export_rosbag2"]
 
@@ -67,13 +66,7 @@ class _Bag:
         self.connections = {topic: writer.add_connection(topic, msgtype, typestore=typestore)
                             for topic, msgtype in TOPICS.items()}
         self.written = {topic: 0 for topic in TOPICS}
-        self.map_period_ns = map_period_s * 1e9
-        self.skipped_patches = 0
-        self._grid: np.ndarray | None = None
-        self._geometry: tuple | None = None
-        self._version = 0
-        self._last_map_ns: int | None = None
-        self._pending_map_ns: int | None = None
+        self.map = WholeMap(map_period_s)
 
     # -- building blocks -----------------------------------------------------------------------------------------
     def _write(self, topic: str, msg: Any, t_ns: int) -> None:
@@ -103,13 +96,9 @@ class _Bag:
 
     # -- input ---------------------------------------------------------------------------------------------------
     def add(self, t_ns: int, msg: Any) -> None:
-        if isinstance(msg, MapSnapshot):
-            rows, cols = msg.cells.shape
-            msg = MapPatch(mission=msg.mission, stamp_ns=msg.stamp_ns, run=msg.run, seq=0, version=msg.version,
-                           row0=0, col0=0, cells=msg.cells, rows=rows, cols=cols, resolution_m=msg.resolution_m,
-                           origin_xy_m=msg.origin_xy_m)
-        if isinstance(msg, MapPatch):
-            self._on_patch(t_ns, msg)
+        if isinstance(msg, (MapPatch, MapSnapshot)):
+            if self.map.add(t_ns, msg):
+                self._write_map(t_ns)
         elif isinstance(msg, ScoutScan):
             self._on_scan(t_ns, msg)
         elif isinstance(msg, ScoutGoal) and len(msg.path):
@@ -125,39 +114,20 @@ class _Bag:
 
     def finish(self) -> None:
         """Write the whole map once more if patches came since the last one."""
-        if self._pending_map_ns is not None:
-            self._write_map(self._pending_map_ns)
-
-    def _on_patch(self, t_ns: int, msg: MapPatch) -> None:
-        shape = (msg.rows, msg.cols, float(msg.resolution_m), tuple(map(float, msg.origin_xy_m)))
-        if msg.rows * msg.cols > MAX_GRID_CELLS:
-            self.skipped_patches += 1                    # more cells than any scenario may have
-            return
-        if self._geometry is None:
-            self._geometry, self._grid = shape, np.full((msg.rows, msg.cols), -1, dtype=np.int8)
-        if shape != self._geometry or msg.version <= self._version:
-            self.skipped_patches += 1                    # another grid, or a version already applied
-            return
-        assert self._grid is not None
-        self._version = msg.version
-        h, w = msg.cells.shape
-        self._grid[msg.row0:msg.row0 + h, msg.col0:msg.col0 + w] = msg.cells
-        if self._last_map_ns is None or t_ns - self._last_map_ns >= self.map_period_ns:
-            self._write_map(t_ns)
-        else:
-            self._pending_map_ns = t_ns
+        if self.map.pending is not None:
+            self._write_map(self.map.pending)
 
     def _write_map(self, t_ns: int) -> None:
         T = self.types
-        assert self._grid is not None and self._geometry is not None
-        rows, cols, res, (ox, oy) = self._geometry
+        assert self.map.grid is not None and self.map.geometry is not None
+        rows, cols, res, (ox, oy) = self.map.geometry
         stamp = self._header(t_ns, "map")
         info = T["nav_msgs/msg/MapMetaData"](map_load_time=stamp.stamp, resolution=res, width=cols, height=rows,
                                              origin=self._pose(ox, oy))
         # row 0 at the origin, y growing with the row: nav_msgs/OccupancyGrid's own layout
         self._write("/map", T["nav_msgs/msg/OccupancyGrid"](header=stamp, info=info,
-                                                            data=self._grid.reshape(-1).copy()), t_ns)
-        self._last_map_ns, self._pending_map_ns = t_ns, None
+                                                            data=self.map.grid.reshape(-1).copy()), t_ns)
+        self.map.written(t_ns)
 
     def _on_scan(self, t_ns: int, msg: ScoutScan) -> None:
         T = self.types
@@ -245,8 +215,7 @@ def export_rosbag2(source: str | Path, output: str | Path, *, mission: str | Non
         shutil.rmtree(staging, ignore_errors=True)
     if unwritable:
         logger.warning("%s: left out %d messages that cannot be written", source, unwritable)
-    if bag.skipped_patches:
-        logger.warning("%s: left out %d map patches (repeated versions, or another grid)", source,
-                       bag.skipped_patches)
+    if bag.map.skipped:
+        logger.warning("%s: left out %d map patches (repeated versions, or another grid)", source, bag.map.skipped)
     return BagExportSummary(mission, dict(bag.written))
 

@@ -106,6 +106,57 @@ def goal_points(spec: MissionSpec | None) -> np.ndarray | None:
     return np.vstack([start.reshape(1, 2), goals]) if start.size == 2 else None
 
 
+class WholeMap:
+    """The mapper's patches (and snapshots) gathered into the whole grid, and when to write it whole: at once for
+    the first patch, then at most once per ``period_s`` of log time, and the last (:meth:`pending`). Patches of
+    another grid, repeated versions and grids larger than any scenario may have are counted in ``skipped``."""
+
+    def __init__(self, period_s: float):
+        self.period_ns = period_s * 1e9
+        self.skipped = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.grid: np.ndarray | None = None
+        self.geometry: tuple | None = None              # rows, cols, resolution [m], origin (x, y) [m]
+        self._version = 0
+        self._last_ns: int | None = None
+        self.pending: int | None = None                 # log time of patches not yet written whole
+
+    def add(self, t_ns: int, msg: MapPatch | MapSnapshot) -> bool:
+        """Apply a patch (a snapshot as a whole patch); True when the whole map is due now (then :meth:`written`)."""
+        if isinstance(msg, MapSnapshot):
+            rows, cols = msg.cells.shape
+            msg = MapPatch(mission=msg.mission, stamp_ns=msg.stamp_ns, run=msg.run, seq=0, version=msg.version,
+                           row0=0, col0=0, cells=msg.cells, rows=rows, cols=cols, resolution_m=msg.resolution_m,
+                           origin_xy_m=msg.origin_xy_m)
+        shape = (msg.rows, msg.cols, float(msg.resolution_m), tuple(map(float, msg.origin_xy_m)))
+        if msg.rows * msg.cols > MAX_GRID_CELLS:
+            self.skipped += 1                           # more cells than any scenario may have
+            return False
+        if self.geometry is None:
+            self.geometry, self.grid = shape, np.full((msg.rows, msg.cols), UNKNOWN, dtype=np.int8)
+        if shape != self.geometry or msg.version <= self._version:
+            self.skipped += 1                           # another grid, or a version already applied (a repeat)
+            return False
+        assert self.grid is not None
+        self._version = msg.version
+        h, w = msg.cells.shape
+        self.grid[msg.row0:msg.row0 + h, msg.col0:msg.col0 + w] = msg.cells
+        if self._last_ns is None or t_ns - self._last_ns >= self.period_ns:
+            return True
+        self.pending = int(t_ns)
+        return False
+
+    def due(self, now_ns: int) -> bool:
+        """Patches wait and the period has passed since the last whole map."""
+        return self.pending is not None and now_ns - (self._last_ns or 0) >= self.period_ns
+
+    def written(self, t_ns: int) -> None:
+        """The whole map was written at ``t_ns``."""
+        self._last_ns, self.pending = int(t_ns), None
+
+
 class FoxgloveScene:
     """Converts one mission's messages (:meth:`add`, with their log time) into Foxglove messages logged on the
     channels of ``context`` (an MCAP writer's, a WebSocket server's, or both) and of ``record_context`` if given.
@@ -130,13 +181,7 @@ class FoxgloveScene:
         self._latest: dict[str, tuple[Any, int]] = {}
         self._lock = threading.Lock()                  # logging and replay, from the server's thread
         self.written = {topic: 0 for topic in TOPICS}
-        self.map_period_ns = map_period_s * 1e9
-        self.skipped_patches = 0
-        self._grid: np.ndarray | None = None
-        self._geometry: tuple | None = None
-        self._version = 0
-        self._last_map_ns: int | None = None
-        self._pending_map_ns: int | None = None
+        self.map = WholeMap(map_period_s)
         self._pose_of: dict[int, np.ndarray] = {}
         self._goals: np.ndarray | None = None
         self._run: str | None = None
@@ -149,8 +194,7 @@ class FoxgloveScene:
         """Forget the map and the graphs (a new run of the mission)."""
         with self._lock:
             self._latest = {}
-        self._grid, self._geometry, self._version = None, None, 0
-        self._last_map_ns = self._pending_map_ns = None
+        self.map.reset()
         self._pose_of = {}
 
     # -- output --------------------------------------------------------------------------------------------------
@@ -208,20 +252,20 @@ class FoxgloveScene:
 
     def tick(self, now_ns: int) -> None:
         """Write the whole map if patches wait and the period has passed (a live scene between patches)."""
-        if self._pending_map_ns is not None and now_ns - (self._last_map_ns or 0) >= self.map_period_ns:
+        if self.map.due(now_ns):
             self._flush_map(now_ns)
 
     def finish(self) -> None:
         """Write the whole map once more if patches came since the last one."""
-        if self._pending_map_ns is not None:
-            self._flush_map(self._pending_map_ns)
+        if self.map.pending is not None:
+            self._flush_map(self.map.pending)
 
     def _flush_map(self, t_ns: int) -> None:
         fm = self.fm
-        assert self._grid is not None and self._geometry is not None
-        rows, cols, res, (ox, oy) = self._geometry
+        assert self.map.grid is not None and self.map.geometry is not None
+        rows, cols, res, (ox, oy) = self.map.geometry
         cells = np.empty((rows, cols, 5), dtype=np.uint8)
-        cells[..., 0] = self._grid.view(np.uint8)
+        cells[..., 0] = self.map.grid.view(np.uint8)
         cells[..., 1:] = self._lut[cells[..., 0]]
         kind = fm.PackedElementFieldNumericType
         fields = [fm.PackedElementField(name="occupancy", offset=0, type=kind.Int8)]
@@ -232,7 +276,7 @@ class FoxgloveScene:
                                                orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
                                   column_count=cols, cell_size=fm.Vector2(x=res, y=res), row_stride=5 * cols,
                                   cell_stride=5, fields=fields, data=cells.tobytes()), t_ns)
-        self._last_map_ns, self._pending_map_ns = t_ns, None
+        self.map.written(t_ns)
 
     def _on_spec(self, t_ns: int, spec: MissionSpec) -> None:
         fm = self.fm
@@ -252,30 +296,9 @@ class FoxgloveScene:
                                     color=self._color((0.0, 0.0, 0.0)), text=str(k))
                    for k, (x, y) in enumerate(pts[1:], start=1)])]), t_ns)
 
-    def _on_patch(self, t_ns: int, msg: MapPatch) -> None:
-        shape = (msg.rows, msg.cols, float(msg.resolution_m), tuple(map(float, msg.origin_xy_m)))
-        if msg.rows * msg.cols > MAX_GRID_CELLS:
-            self.skipped_patches += 1                   # more cells than any scenario may have: not drawn
-            return
-        if self._geometry is None:
-            self._geometry, self._grid = shape, np.full((msg.rows, msg.cols), UNKNOWN, dtype=np.int8)
-        if shape != self._geometry or msg.version <= self._version:
-            self.skipped_patches += 1                   # another grid, or a version already applied (a repeat)
-            return
-        assert self._grid is not None
-        self._version = msg.version
-        h, w = msg.cells.shape
-        self._grid[msg.row0:msg.row0 + h, msg.col0:msg.col0 + w] = msg.cells
-        if self._last_map_ns is None or t_ns - self._last_map_ns >= self.map_period_ns:
+    def _on_patch(self, t_ns: int, msg: MapPatch | MapSnapshot) -> None:
+        if self.map.add(t_ns, msg):
             self._flush_map(t_ns)
-        else:
-            self._pending_map_ns = t_ns
-
-    def _on_snapshot(self, t_ns: int, msg: MapSnapshot) -> None:
-        rows, cols = msg.cells.shape
-        self._on_patch(t_ns, MapPatch(mission=msg.mission, stamp_ns=msg.stamp_ns, run=msg.run, seq=0,
-                                      version=msg.version, row0=0, col0=0, cells=msg.cells, rows=rows, cols=cols,
-                                      resolution_m=msg.resolution_m, origin_xy_m=msg.origin_xy_m))
 
     def _on_scan(self, t_ns: int, msg: ScoutScan) -> None:
         fm = self.fm
@@ -355,6 +378,6 @@ class FoxgloveScene:
                 + (f": {msg.error_msg}" if msg.error_msg else ""))
         self._log("/status", fm.Log(timestamp=self._stamp(t_ns), level=level, message=text, name="planner"), t_ns)
 
-    _HANDLERS = {MissionSpec: _on_spec, MapPatch: _on_patch, MapSnapshot: _on_snapshot, ScoutScan: _on_scan,
+    _HANDLERS = {MissionSpec: _on_spec, MapPatch: _on_patch, MapSnapshot: _on_patch, ScoutScan: _on_scan,
                  ScoutGraph: _on_graph,
                  WorkerComponents: _on_components, RouteStatus: _on_route, MissionStatus: _on_status}

@@ -269,15 +269,13 @@ def test_a_new_run_starts_the_scene_afresh_and_messages_of_another_run_are_not_d
 
 
 @pytest.mark.slow                                               # a service in a subprocess, a Zenoh session
-def test_the_live_service_started_mid_mission_asks_for_the_mission_and_the_map(recorded, tmp_path):
-    """Started after the mission: it asks for the MissionSpec and the mapper's whole map, as the other services do,
-    and draws the goals and the map before any new message arrives."""
+def _late_service(recorded, served):
+    """A bus that answers the MissionSpec and the mapper's whole map of the recorded mission, and the live service
+    started after it, writing ``served``: (bus, process, WebSocket port, the mapper's grid)."""
     import os
-    import signal
     import socket
     import subprocess
     import sys
-    import time
 
     from scoutworker.protocol.codec import decode
     from scoutworker.protocol.messages import MapSnapshot, MissionSpec
@@ -298,11 +296,21 @@ def test_the_live_service_started_mid_mission_asks_for_the_mission_and_the_map(r
     bus = ZenohBus.open(make_config(mode="peer", listen=[endpoint], connect=[]))
     bus.declare_queryable(K.mission, lambda: spec)
     bus.declare_queryable(K.map_snapshot, lambda: snapshot)
-    served = tmp_path / "late.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "scoutworker.services.foxglove", "--mission", K.name,
                              "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served)],
                             env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
+    return bus, proc, port, grid
+
+
+def test_the_live_service_started_mid_mission_asks_for_the_mission_and_the_map(recorded, tmp_path):
+    """Started after the mission: it asks for the MissionSpec and the mapper's whole map, as the other services do,
+    and draws the goals and the map before any new message arrives."""
+    import signal
+    import time
+
+    served = tmp_path / "late.mcap"
+    bus, proc, _, grid = _late_service(recorded, served)
     try:
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and proc.poll() is None:
@@ -324,40 +332,14 @@ def test_a_viewer_that_connects_mid_mission_is_sent_the_last_goals_and_map_at_on
     still receives the goals and the map as soon as it subscribes (a real WebSocket client of Foxglove's
     protocol); the recording beside the server gets no copies."""
     import json
-    import os
     import signal
-    import socket
     import struct
-    import subprocess
-    import sys
     import time
 
     from websockets.sync.client import connect
 
-    from scoutworker.protocol.codec import decode
-    from scoutworker.protocol.messages import MapSnapshot, MissionSpec
-    from scoutworker.protocol.session import free_tcp_endpoint, make_config
-    from scoutworker.protocol.zenoh_bus import ZenohBus
-    from scoutworker.services.recorder import iter_recorded
-
-    path, nodes, *_ = recorded
-    spec = next(m for m in (decode(r.data) for _, r in iter_recorded(path)) if isinstance(m, MissionSpec))
-    grid = nodes["mapper"].grid
-    mapper_spec = nodes["planner"].planner.spec
-    snapshot = MapSnapshot(mission=K.name, stamp_ns=1, run=spec.run, version=99, cells=grid.copy(),
-                           resolution_m=mapper_spec.resolution_m, origin_xy_m=tuple(mapper_spec.origin_xy_m))
-    endpoint = free_tcp_endpoint()
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    bus = ZenohBus.open(make_config(mode="peer", listen=[endpoint], connect=[]))
-    bus.declare_queryable(K.mission, lambda: spec)
-    bus.declare_queryable(K.map_snapshot, lambda: snapshot)
     served = tmp_path / "latched.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "scoutworker.services.foxglove", "--mission", K.name,
-                             "--mode", "client", "--connect", endpoint, "--port", str(port), "--mcap", str(served)],
-                            env=dict(os.environ, PYTHONUNBUFFERED="1"), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    bus, proc, port, grid = _late_service(recorded, served)
     got: dict[str, bytes] = {}
     try:
         start = time.monotonic()
