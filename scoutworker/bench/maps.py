@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scoutworker.bench.paper import draw_picture, error_record, execute
+from scoutworker.bench.paper import add_executor_arguments, draw_picture, error_record, execute
 from scoutworker.mission import run_mission
 from scoutworker.services.nodes import METHODS as ALL
 from scoutworker.sim.clairvoyant import clairvoyant
@@ -223,6 +223,7 @@ def add_parser(sub) -> None:
     p.add_argument("--methods", nargs="+", default=list(METHODS), help=f"methods (default {' '.join(METHODS)})")
     p.add_argument("--no-figures", action="store_true", help="skip the mission pictures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_executor_arguments(p)
     p.set_defaults(bench_run=cmd_bench_maps)
 
 
@@ -244,7 +245,8 @@ def cmd_bench_maps(args) -> int:
     if not tasks:
         raise UserError("--cases: no case of the suite matches")
     t0 = time.perf_counter()
-    records = execute(tasks, jobs=args.jobs, runs_path=out / "runs.jsonl", progress=not args.quiet, run=run_map_task)
+    records = execute(tasks, jobs=args.jobs, runs_path=out / "runs.jsonl", progress=not args.quiet, run=run_map_task,
+                      executor=args.executor, resume=args.resume)
     wall_s = time.perf_counter() - t0
     pooled = summarize_maps(records, args.methods)
     (out / "pooled.json").write_text(json.dumps(pooled, indent=1) + "\n")

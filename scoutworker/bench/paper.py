@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import shlex
@@ -142,24 +143,94 @@ def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
     return tasks
 
 
-def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: bool = True, run=None) -> list[dict]:
-    """Run ``tasks`` in ``jobs`` worker processes, appending each record to ``runs_path`` as it
-    finishes, then rewrite the file in task order. Returns the records in task order. ``run`` (default
-    :func:`run_task`) turns one task into its record in the worker process."""
+#: ``--executor`` values besides a scheduler address: worker processes here, or a Dask cluster started here.
+LOCAL, DASK_LOCAL = "local", "dask-local"
+#: How long to try to reach a Dask scheduler [s].
+SCHEDULER_TIMEOUT_S = 30.0
+
+
+@contextlib.contextmanager
+def open_executor(executor: str | None, jobs: int):
+    """A ``concurrent.futures`` executor for the missions: ``local`` (default) ``jobs`` worker processes here;
+    ``dask-local`` a Dask distributed cluster of ``jobs`` single-threaded worker processes started here; any other
+    value the address of a running Dask scheduler (``tcp://host:8786``), whose workers need scoutworker installed.
+    The same task gives the same record on any of them (the missions are deterministic)."""
+    if executor in (None, LOCAL):
+        pool = ProcessPoolExecutor(max_workers=jobs)
+        try:
+            yield pool
+        except BaseException:                   # Ctrl-C or a write error: drop the queued runs, do not wait
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ModuleNotFoundError as exc:
+        raise ModuleNotFoundError(f"--executor {executor} needs dask distributed: pip install 'scoutworker[cluster]'",
+                                  name="distributed") from exc
+    with contextlib.ExitStack() as stack:
+        if executor == DASK_LOCAL:
+            cluster = stack.enter_context(LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                                       dashboard_address=None))
+            client = stack.enter_context(Client(cluster))
+        else:
+            from scoutworker.cli.base import UserError
+            try:
+                client = stack.enter_context(Client(executor, timeout=SCHEDULER_TIMEOUT_S))
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise UserError(f"--executor {executor}: cannot reach the Dask scheduler: {exc}") from None
+        pool = client.get_executor()
+        try:
+            yield pool
+        except BaseException:
+            pool.shutdown(wait=False)
+            raise
+        pool.shutdown()
+
+
+def _done_records(runs_path: Path, tasks: list) -> dict[int, dict]:
+    """The records of ``runs_path`` (an interrupted sweep's) that answer tasks, by task index: runs that ended
+    with an error, and a last line cut short by the interruption, are run again."""
+    wanted: dict[tuple, int] = {}
+    for t in tasks:
+        wanted[tuple(sorted(t.identity().items()))] = t.index
+    keysets = {tuple(sorted(t.identity())) for t in tasks}
+    done: dict[int, dict] = {}
+    for line in runs_path.read_text().splitlines():
+        try:
+            record = json.loads(line)
+        except ValueError:
+            continue                            # the line the interruption cut
+        if not isinstance(record, dict) or "error" in record:
+            continue
+        for keys in keysets:
+            if all(k in record for k in keys):
+                index = wanted.get(tuple((k, record[k]) for k in keys))
+                if index is not None:
+                    done[index] = record
+    return done
+
+
+def execute(tasks: list[BenchTask], *, jobs: int, runs_path: Path, progress: bool = True, run=None,
+            executor: str | None = None, resume: bool = False) -> list[dict]:
+    """Run ``tasks`` on ``jobs`` workers of ``executor`` (:func:`open_executor`), appending each record to
+    ``runs_path`` as it finishes, then rewrite the file in task order. Returns the records in task order. ``run``
+    (default :func:`run_task`) turns one task into its record in the worker process. With ``resume``, the tasks
+    whose records ``runs_path`` already holds are not run again (an interrupted sweep goes on)."""
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    records: dict[int, dict] = {}
+    records: dict[int, dict] = _done_records(runs_path, tasks) if resume and runs_path.is_file() else {}
+    todo = [t for t in tasks if t.index not in records]
+    if records:
+        log.info("resuming: %d of %d runs already in %s", len(records), len(tasks), runs_path)
     bar = Progress(TextColumn("bench"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                    TextColumn("{task.description}"), console=Console(stderr=True), disable=not progress)
-    pool = ProcessPoolExecutor(max_workers=jobs)
-    try:
-        with bar, open(runs_path, "w") as out:
-            _collect(pool, tasks, records, out, bar, run or run_task)
-    except BaseException:                       # Ctrl-C or a write error: drop the queued runs, do not wait for them
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    pool.shutdown()
+    if resume and records:                      # the file holds them already, maybe with a cut line: rewrite it
+        runs_path.write_text("".join(json.dumps(records[t.index]) + "\n" for t in tasks if t.index in records))
+    with open_executor(executor, jobs) as pool, bar, open(runs_path, "a" if resume else "w") as out:
+        _collect(pool, todo, records, out, bar, run or run_task)
     ordered = [records[t.index] for t in tasks]
     runs_path.write_text("".join(json.dumps(r) + "\n" for r in ordered))
     return ordered
@@ -221,7 +292,8 @@ def cmd_bench(args) -> int:
                        figure_dir=figures)
     log.info("bench paper: %d missions on %d processes into %s", len(tasks), args.jobs, out)
     t0 = time.perf_counter()
-    records = execute(tasks, jobs=args.jobs, runs_path=out / "runs.jsonl", progress=not args.quiet)
+    records = execute(tasks, jobs=args.jobs, runs_path=out / "runs.jsonl", progress=not args.quiet,
+                      executor=args.executor, resume=args.resume)
     wall_s = time.perf_counter() - t0
     rows = summarize(records)
     write_csv(rows, out / "summary.csv")
@@ -241,6 +313,16 @@ def cmd_bench(args) -> int:
     return EXIT_OK
 
 
+def add_executor_arguments(p) -> None:
+    """``--executor`` and ``--resume``, shared by the benches."""
+    p.add_argument("--executor", default=LOCAL, metavar="local|dask-local|ADDRESS",
+                   help="where the missions run: local worker processes (default), a Dask distributed cluster "
+                        "started here with --jobs workers (dask-local), or the Dask scheduler at ADDRESS "
+                        "(tcp://host:8786; its workers need scoutworker installed); the cluster extra")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the runs OUT/runs.jsonl already holds (an interrupted sweep) and run the rest")
+
+
 def register(subparsers, commands: dict):
     """Add ``bench`` (with its sub-command ``paper``) to the scoutworker CLI; returns its sub-parsers, where the
     other benches add theirs (each sets ``bench_run``)."""
@@ -254,5 +336,6 @@ def register(subparsers, commands: dict):
     p.add_argument("--methods", nargs="+", help="methods (replaces each experiment's list)")
     p.add_argument("--experiments", nargs="+", choices=tuple(EXPERIMENTS), default=list(EXPERIMENTS))
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_executor_arguments(p)
     commands["bench"] = cmd_bench
     return sub

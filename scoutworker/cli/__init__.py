@@ -84,7 +84,7 @@ COMMANDS = {"mission": cmd_mission}
 
 
 #: Modules of the optional extras (pyproject.toml) -> the extra that installs them: a robot runs without them.
-OPTIONAL = {"matplotlib": "plot", "deap": "bench", "foxglove": "foxglove", "rosbags": "ros"}
+OPTIONAL = {"matplotlib": "plot", "deap": "bench", "foxglove": "foxglove", "rosbags": "ros", "distributed": "cluster"}
 
 
 def main(argv: list[str] | None = None) -> int:
