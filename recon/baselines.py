@@ -65,6 +65,12 @@ def _deap():
     return creator, tools
 
 
+def _deap_random_users() -> list:
+    """The DEAP modules whose operators the baseline uses, each of which draws from its ``random`` name."""
+    from deap.tools import crossover, emo, mutation, selection
+    return [crossover, emo, mutation, selection]
+
+
 class InvalidPairwiseDistances(ReconError):
     """The candidates' pairwise G_S distance matrix is missing or malformed."""
 
@@ -119,9 +125,9 @@ class NSGA2Policy:
     positive gain ranks first; ties go to the larger gain, then the shorter travel, then the lexicographically
     smallest tour); the scout drives to its FIRST viewpoint and the planner asks again after the observation.
 
-    A decision is a pure function of the candidates and ``seed``: DEAP draws from the global ``random`` module,
-    which is seeded with ``seed`` for the run and restored afterwards (not thread-safe against other users of
-    the global generator during a decision). Needs ``Candidates.pairwise_m`` whenever K >= 2.
+    A decision is a pure function of the candidates and ``seed``: DEAP draws from a generator of the run's own,
+    seeded with ``seed`` (:meth:`_evolve`), so other users of the global ``random`` do not change it; two NSGA-II
+    decisions must not run at once in one process. Needs ``Candidates.pairwise_m`` whenever K >= 2.
     """
 
     name = "nsga2"
@@ -196,26 +202,34 @@ class NSGA2Policy:
         return matrix
 
     def _evolve(self, matrix: np.ndarray, gains: np.ndarray, budget_m: float) -> list:
-        """Run NSGA-II with the global ``random`` seeded for the run; returns the final population."""
+        """Run NSGA-II on a generator of its own, seeded for the run; returns the final population.
+
+        DEAP's operators draw from the ``random`` their modules imported; for the run those names point at this
+        generator, so another thread drawing from the global ``random`` meanwhile (a Dask worker's event loop)
+        cannot change the tours, and the global stream is left as it was."""
         creator, tools = _deap()
         k = gains.shape[0]
-        saved = random.getstate()
-        random.seed(self.seed)
+        rng = random.Random(self.seed)
+        modules = _deap_random_users()
+        saved = [m.random for m in modules]
+        for m in modules:
+            m.random = rng
         try:
-            pop = [creator.ScoutTour(random.sample(range(k), k)) for _ in range(self.population)]
+            pop = [creator.ScoutTour(rng.sample(range(k), k)) for _ in range(self.population)]
             self._evaluate(pop, matrix, gains, budget_m)
             pop = tools.selNSGA2(pop, self.population)             # assigns the crowding distances
             for _ in range(self.generations):
                 offspring = [creator.ScoutTour(ind) for ind in tools.selTournamentDCD(pop, self.population)]
                 for a, b in zip(offspring[::2], offspring[1::2]):
-                    if random.random() <= CROSSOVER_PROB:
+                    if rng.random() <= CROSSOVER_PROB:
                         tools.cxOrdered(a, b)
                     tools.mutShuffleIndexes(a, indpb=1.0 / k)
                     tools.mutShuffleIndexes(b, indpb=1.0 / k)
                 self._evaluate(offspring, matrix, gains, budget_m)
                 pop = tools.selNSGA2(pop + offspring, self.population)
         finally:
-            random.setstate(saved)
+            for m, before in zip(modules, saved):
+                m.random = before
         return pop
 
     @staticmethod

@@ -172,7 +172,7 @@ def open_executor(executor: str | None, jobs: int):
     with contextlib.ExitStack() as stack:
         if executor == DASK_LOCAL:
             cluster = stack.enter_context(LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None))
+                                                       dashboard_address=":0", silence_logs=logging.WARNING))
             client = stack.enter_context(Client(cluster))
         else:
             from scoutworker.cli.base import UserError
@@ -180,6 +180,7 @@ def open_executor(executor: str | None, jobs: int):
                 client = stack.enter_context(Client(executor, timeout=SCHEDULER_TIMEOUT_S))
             except (OSError, TimeoutError, ValueError) as exc:
                 raise UserError(f"--executor {executor}: cannot reach the Dask scheduler: {exc}") from None
+        log.info("bench on the Dask cluster of %s (dashboard %s)", client.scheduler.address, client.dashboard_link)
         pool = client.get_executor()
         try:
             yield pool

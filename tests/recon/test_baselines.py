@@ -212,3 +212,38 @@ def test_what_each_method_is_is_said_once():
     assert type(make_policy("greedy", eta=1.0, seed=0)) is GreedyPolicy
     with pytest.raises(UnknownMethod, match="unknown method 'nope'"):
         method_of("nope")
+
+
+def test_the_front_does_not_change_while_another_thread_draws_from_the_global_random():
+    """A Dask worker's event loop draws from the global ``random`` while a mission runs: the decision must not
+    depend on it (before, DEAP drew from the global generator and the same mission gave other tours there), and
+    the global stream is left as it was."""
+    import random
+    import threading
+
+    c = scattered(14, seed=4)
+    policy = dict(seed=2, population=8, generations=3)       # a front far from converged: it shows every draw
+    alone = NSGA2Policy(**policy).pareto_front(c)
+    stop = threading.Event()
+
+    def draw() -> None:
+        while not stop.is_set():
+            random.random()
+
+    import sys
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)                             # the threads take turns often: the draws interleave
+    other = threading.Thread(target=draw, daemon=True)
+    other.start()
+    try:
+        busy = [NSGA2Policy(**policy).pareto_front(c) for _ in range(20)]
+    finally:
+        stop.set()
+        other.join()
+        sys.setswitchinterval(interval)
+    assert busy == [alone] * 20
+    random.seed(123)
+    NSGA2Policy(**policy).pareto_front(c)
+    after = random.random()
+    random.seed(123)
+    assert after == random.random()
