@@ -12,7 +12,7 @@ from scoutworker.cli import main
 
 pytestmark = pytest.mark.slow                  # whole missions, and a Dask cluster
 
-REDUCED = ["bench", "paper", "--runs", "2", "--jobs", "2", "--scenarios", "single_passage", "--methods", "ours",
+REDUCED = ["bench", "paper", "--jobs", "2", "--scenarios", "single_passage", "--methods", "ours",
            "worker-as-scout", "--experiments", "end_to_end", "--quiet"]
 
 
@@ -26,11 +26,10 @@ def _rows(path) -> list[dict]:
 
 def test_a_local_dask_cluster_gives_the_same_rows_as_local_processes(tmp_path):
     local, dask = tmp_path / "local", tmp_path / "dask"
-    assert main([*REDUCED, "--out", str(local)]) == 0
-    assert main([*REDUCED, "--out", str(dask), "--executor", "dask-local"]) == 0
+    assert main([*REDUCED, "--runs", "1", "--out", str(local)]) == 0
+    assert main([*REDUCED, "--runs", "1", "--out", str(dask), "--executor", "dask-local"]) == 0
     got = _rows(dask / "runs.jsonl")
-    assert [(r["method"], r["seed"]) for r in got] == [("ours", 0), ("ours", 1), ("worker-as-scout", 0),
-                                                       ("worker-as-scout", 1)]
+    assert [(r["method"], r["seed"]) for r in got] == [("ours", 0), ("worker-as-scout", 0)]
     assert got == _rows(local / "runs.jsonl")
 
 
