@@ -36,6 +36,9 @@ class PlannerConfig:
     detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal
                                           # components (scoutworker.recon.detour) before F(H); False: F(H) only (paper)
     detour_walls_first: bool = True       # the corridor's unknown cells next to observed walls first
+    detour_block_joins: bool = False      # coarse blocks wider than the sound size joined only where a fine step
+                                          # joins them (scoutworker.recon.detour); off: worker-as-scout travels
+                                          # more on urban_large and a held-out map (docs/maps.md)
     seen_corridor_attempts: bool = False  # while the corridor is seen whole and its ends not joined, components
                                           # growing off it are no progress (see _count_attempt); off: it loses
                                           # a validated route on the real-map suite (docs/maps.md)

@@ -18,11 +18,13 @@ disk.
 Distances run on a coarse copy of the possible cells, 8-connected, so a decision pays for a small graph. A coarse
 cell is passable when any of its fine cells is possible (optimistic), and coarse cells are no wider than keeps
 possible cells on the two sides of a one-cell wall in blocks that are not neighbours, unless the map is so large
-that the coarse graph would exceed its node cap. Wider blocks are joined only where a fine step (8-neighbours)
-joins a possible cell of one to a possible cell of the other, so every fine path still runs along coarse edges,
-and the coarse graph neither steps through a wall on a block's side nor cuts a corner the disk cannot pass. A
-wall thinner than a block that runs inside one is still crossed there: the band may point at an opening that is
-not there, until the cells on one side of the wall are no longer possible.
+that the coarse graph would exceed its node cap; then neighbouring blocks may hold possible cells on either side
+of a wall, and the coarse graph steps through it or cuts a corner the disk cannot pass. With ``block_joins`` (the
+planner setting ``detour_block_joins``; off, since it makes worker-as-scout travel more on urban_large and on a
+held-out map, docs/maps.md), wider blocks are joined only where a fine step (8-neighbours) joins a possible cell
+of one to a possible cell of the other, so every fine path still runs along coarse edges and neither happens on a
+block's side. A wall thinner than a block that runs inside one is crossed either way: the band may point at an
+opening that is not there, until the cells on one side of the wall are no longer possible.
 """
 
 from __future__ import annotations
@@ -76,12 +78,13 @@ class DetourBands:
     """
 
     def __init__(self, spec: GridSpec, radius_m: float, *, max_nodes: int = 65536,
-                 masks: FootprintMasks | None = None):
+                 masks: FootprintMasks | None = None, block_joins: bool = False):
         self.spec = spec
         self._fit = _FitTest(spec, masks) if masks is not None and masks.footprint.heading_dependent else None
         self.b = block_cells(spec, radius_m, max_nodes)
         # blocks wider than the sound size may hold possible cells on both sides of a wall: test their joins
-        self._test_joins = self.b > sound_block_cells(spec, radius_m)
+        # (``block_joins``, the planner setting ``detour_block_joins``; off by default, see the module text)
+        self._test_joins = block_joins and self.b > sound_block_cells(spec, radius_m)
         self.shape = (-(-spec.rows // self.b), -(-spec.cols // self.b))
         cr, cc = self.shape
         idx = np.arange(cr * cc).reshape(cr, cc)

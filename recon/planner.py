@@ -152,7 +152,8 @@ class ScoutPlanner:
         # infeasible_proven: the worker disk's possible regions, kept as occupied cells appear
         self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m) \
             if config.prove_infeasibility or config.detour_bands else None
-        self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m, masks=worker_masks) \
+        self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m, masks=worker_masks,
+                                    block_joins=config.detour_block_joins) \
             if config.detour_bands else None
         self._detour_width_m = worker_footprint.circumscribed_radius_m
         self._corridor_cells: np.ndarray | None = None    # the last detour corridor's cells (flat)

@@ -85,6 +85,7 @@ class PlannerParams:
     fine_bridge_headings: bool = _CORE.fine_bridge_headings
     detour_bands: bool = _CORE.detour_bands
     detour_walls_first: bool = _CORE.detour_walls_first
+    detour_block_joins: bool = _CORE.detour_block_joins
     seen_corridor_attempts: bool = _CORE.seen_corridor_attempts
     variant: str = "default"
 

@@ -94,7 +94,7 @@ def _capped_wall(cells: np.ndarray, radius: float = 0.6, max_nodes: int = 400):
     grid[cells] = OCCUPIED
     regions = PossibleRegions(SPEC, radius)
     regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
-    bands = DetourBands(SPEC, radius, max_nodes=max_nodes)
+    bands = DetourBands(SPEC, radius, max_nodes=max_nodes, block_joins=True)
     assert bands.b == 5 and block_cells(SPEC, radius, 10**9) == 1
     return bands, bands.band(regions, LEFT, RIGHT, 0.0, grid)
 
@@ -105,6 +105,11 @@ def test_capped_blocks_do_not_step_through_a_wall_on_their_side():
     closed = (slice(None), 50)                                        # x = 10 m, the first column of a block
     _, (cells, length) = _capped_wall(closed)
     assert length == math.inf and cells.size == 0
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)                   # the default (the setting off) steps across
+    grid[closed] = OCCUPIED
+    regions = PossibleRegions(SPEC, 0.6)
+    regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
+    assert np.isfinite(DetourBands(SPEC, 0.6, max_nodes=400).band(regions, LEFT, RIGHT, 0.0, grid)[1])
     opened = np.ones(SPEC.shape, dtype=bool)
     opened[:, 50] = False
     opened[80:95, 50] = True                                          # a 3 m gap in the same wall
@@ -141,7 +146,7 @@ def test_every_coarse_edge_joins_open_cells_by_a_fine_step():
                 grid[max(0, r0 - 20):r0 + 20, c0] = OCCUPIED
         regions = PossibleRegions(SPEC, radius)
         regions.close(np.flatnonzero(grid.reshape(-1) == OCCUPIED))
-        bands = DetourBands(SPEC, radius, max_nodes=400)
+        bands = DetourBands(SPEC, radius, max_nodes=400, block_joins=True)
         bands.band(regions, LEFT, RIGHT, 0.0, grid)
         b, cc = bands.b, bands.shape[1]
         open_ = regions.possible
@@ -210,7 +215,7 @@ def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(r
     for trial in range(4):
         grid = np.full(SPEC.shape, FREE, dtype=np.int8)
         regions = PossibleRegions(SPEC, radius)
-        kept = DetourBands(SPEC, radius, masks=masks, max_nodes=max_nodes)
+        kept = DetourBands(SPEC, radius, masks=masks, max_nodes=max_nodes, block_joins=True)
         a, b = rng.uniform(1, 19, size=(2, 2)), rng.uniform(1, 19, size=(2, 2))
         for step in range(10):
             r0, c0 = rng.integers(0, 100, size=2)
@@ -224,7 +229,8 @@ def test_a_band_kept_up_to_date_with_the_worker_fit_equals_one_computed_afresh(r
             regions.close(cells)
             kept.occupied_from_free(was_free)
             got = kept.band(regions, a, b, radius, grid)
-            fresh = DetourBands(SPEC, radius, masks=masks, max_nodes=max_nodes).band(regions, a, b, radius, grid)
+            fresh = DetourBands(SPEC, radius, masks=masks, max_nodes=max_nodes, block_joins=True).band(
+                regions, a, b, radius, grid)
             assert got[1] == pytest.approx(fresh[1]) or got[1] == fresh[1] == math.inf, (trial, step)
             assert np.array_equal(np.sort(got[0]), np.sort(fresh[0])), (trial, step)
         misfits += int(kept._fit.misfit.sum())
@@ -246,7 +252,7 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius, max_nodes):
     for trial in range(10):
         grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
         regions = PossibleRegions(SPEC, radius)
-        kept = DetourBands(SPEC, radius, max_nodes=max_nodes)
+        kept = DetourBands(SPEC, radius, max_nodes=max_nodes, block_joins=True)
         real_reuse = kept._reuse
         kept._reuse = lambda *args, real=real_reuse: reused.append(real(*args)) or reused[-1]
         a, b = rng.uniform(1, 19, size=(3, 2)), rng.uniform(1, 19, size=(2, 2))
@@ -273,7 +279,7 @@ def test_a_band_kept_up_to_date_equals_one_computed_afresh(radius, max_nodes):
             if rng.random() < 0.3:                                     # versions skipped between calls
                 continue
             got = kept.band(regions, a, b, radius, grid)
-            afresh = DetourBands(SPEC, radius, max_nodes=max_nodes)
+            afresh = DetourBands(SPEC, radius, max_nodes=max_nodes, block_joins=True)
             fresh = afresh.band(regions, a, b, radius, grid)
             no_path += fresh[1] == math.inf
             assert np.array_equal(kept._graph.data, afresh._graph.data)      # the weights, edge for edge
