@@ -102,9 +102,9 @@ class DetourBands:
         pairs = self._pair_start[-1]
         order = np.lexsort((dst, src))                             # CSR order, so weights can be set in place
         self._src, self._dst, self._w = src[order], dst[order], w[order]
-        self._pair = (np.arange(2 * pairs) % pairs)[order]          # each edge's pair
-        self._edges_of_pair = np.argsort(self._pair, kind="stable").reshape(pairs, 2)
-        self._pair_open = np.ones(pairs, dtype=bool)               # blocks joined by a fine step, once weighted
+        if self._test_joins:                                       # each pair's two edges, and which are open
+            self._edges_of_pair = np.argsort((np.arange(2 * pairs) % pairs)[order], kind="stable").reshape(pairs, 2)
+            self._pair_open = np.ones(pairs, dtype=bool)
         n = cr * cc
         self._graph = csr_matrix((self._w.copy(), self._dst, np.searchsorted(self._src, np.arange(n + 1))),
                                  shape=(n, n))
