@@ -62,8 +62,11 @@ def encode(msg: Message) -> bytes:
     """
     tag = type_tag(msg)
     payload: dict[str, Any] = {"_type": tag}
+    extensions = type(msg).EXTENSIONS
     for spec in message_fields(type(msg)):
         value = getattr(msg, spec.name)
+        if spec.name in extensions and value == extensions[spec.name]:
+            continue                                     # absent means this value (messages.py, EXTENSIONS)
         if spec.kind == "array":
             value = _encode_array(value)
         elif spec.kind == "tuple":
@@ -176,13 +179,13 @@ def decode_tagged(data: bytes, expected: type[M] | None = None) -> tuple[M | Mes
         specs = tuple(spec for spec in specs if spec.name != "run")      # version 1 had no run
     names = {spec.name for spec in specs}
     for spec in specs:
-        if spec.name not in obj:
+        if spec.name not in obj and spec.name not in cls.EXTENSIONS:
             raise DecodeError(tag, spec.name, "missing")
     for key in obj:
         if key != "_type" and key not in names:
             raise DecodeError(tag, str(key), "unexpected field")
     kwargs = {spec.name: _decode_array(tag, spec, obj[spec.name]) if spec.kind == "array"
-              else obj[spec.name] for spec in specs}
+              else obj[spec.name] for spec in specs if spec.name in obj}
     try:
         return cls(**kwargs), tag
     except FieldError as exc:  # the field normalisers also check scalar types

@@ -14,6 +14,12 @@ int -> float are allowed, float -> int never; an integer cast must not overflow)
 (``[]``) are reshaped to ``(0, columns)``. Stored arrays are read-only views; they are not copied,
 so do not mutate the array you passed in.
 
+A class's ``EXTENSIONS`` (``{name: value}``) are fields added to a version after it was first released: each
+takes ``value`` when absent, is sent only when it holds another value, and a payload without it decodes. A
+message that leaves them at those values is the same payload as before they existed, so a peer of the same
+version that predates them reads it; one that sets them (a streaming robot's scans) is refused by such a peer
+as carrying an unexpected field, and dropped there.
+
 Equality (``==``, :func:`messages_equal`) compares arrays by dtype, shape and value (NaN equals
 NaN). Messages are not hashable.
 """
@@ -54,6 +60,7 @@ class Message:
     TYPE: ClassVar[str] = ""
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {}
+    EXTENSIONS: ClassVar[Mapping[str, Any]] = {}
 
     mission: str
     stamp_ns: int
@@ -133,11 +140,18 @@ class MissionSpec(Message):
 
 @_message
 class ScoutScan(Message):
-    """One lidar scan of iteration ``seq`` taken at ``pose``; ``inf`` range = no return."""
+    """One lidar scan of iteration ``seq`` taken at ``pose``; ``inf`` range = no return.
+
+    In lock-step (the default) every scan is taken where the scout ended the motion toward goal ``seq - 1`` (or
+    at its start, ``seq`` 0). A streaming robot scans at its own rate while it drives: ``frame`` counts its scans
+    (0, 1, 2, ... in the run; -1 in lock-step) and ``arrived`` is false for a scan taken on the way, or while it
+    waits for its next goal, and true for the one scan of iteration ``seq`` the planner decides on.
+    """
 
     TYPE: ClassVar[str] = f"sw.ScoutScan/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "angles_rad": ("float32", 1), "ranges_m": ("float32", 1)}
+    EXTENSIONS: ClassVar[Mapping[str, Any]] = {"frame": -1, "arrived": True}
 
     seq: int
     pose: tuple[float, float, float]
@@ -147,9 +161,17 @@ class ScoutScan(Message):
     scout_distance_m: float
     motion_ok: bool
     error: str
+    frame: int = -1
+    arrived: bool = True
+
+    @property
+    def mark(self) -> int:
+        """The scan's place in the robot's sequence: ``frame`` when streaming, else ``seq``."""
+        return self.frame if self.frame >= 0 else self.seq
 
     def _validate(self) -> None:
         self._non_negative("seq", "scout_distance_m")
+        self._require("frame", self.frame >= -1, f"must be >= -1, got {self.frame}")
         self._finite("angles_rad", "scout_distance_m")
         self._positive("range_max_m")
         self._same_length("angles_rad", "ranges_m")
@@ -158,10 +180,12 @@ class ScoutScan(Message):
 
 @_message
 class MapPatch(Message):
-    """The window ``[row0:row0+h, col0:col0+w]`` of the ternary grid that scan ``seq`` changed."""
+    """The window ``[row0:row0+h, col0:col0+w]`` of the ternary grid that scan ``seq`` changed (scan ``frame`` of a
+    streaming robot; -1 in lock-step)."""
 
     TYPE: ClassVar[str] = f"sw.MapPatch/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {"cells": ("int8", 2)}
+    EXTENSIONS: ClassVar[Mapping[str, Any]] = {"frame": -1}
 
     seq: int
     version: int
@@ -172,9 +196,16 @@ class MapPatch(Message):
     cols: int
     resolution_m: float
     origin_xy_m: tuple[float, float]
+    frame: int = -1
+
+    @property
+    def mark(self) -> int:
+        """The place in the robot's sequence of the scan this patch integrates (:attr:`ScoutScan.mark`)."""
+        return self.frame if self.frame >= 0 else self.seq
 
     def _validate(self) -> None:
         self._non_negative("seq", "version", "row0", "col0")
+        self._require("frame", self.frame >= -1, f"must be >= -1, got {self.frame}")
         self._positive("rows", "cols", "resolution_m")
         h, w = self.cells.shape
         self._require("cells", self.row0 + h <= self.rows and self.col0 + w <= self.cols,

@@ -75,11 +75,13 @@ def json_schema(tag: str) -> dict[str, Any]:
         raise KeyError(f"unknown message type {tag!r}")
     specs = [s for s in message_fields(cls) if tag in MESSAGE_TYPES or s.name != "run"]
     properties: dict[str, Any] = {"_type": {"const": tag}}
-    properties.update((s.name, _field(s)) for s in specs)
+    properties.update((s.name, _field(s) | ({"default": cls.EXTENSIONS[s.name]} if s.name in cls.EXTENSIONS else {}))
+                      for s in specs)
     doc = (cls.__doc__ or "").strip().split("\n\n")[0]
     return {"$schema": _DIALECT, "$id": f"urn:scoutworker:{tag}", "title": tag,
             "description": " ".join(doc.split()), "type": "object", "properties": properties,
-            "required": ["_type", *(s.name for s in specs)], "additionalProperties": False}
+            "required": ["_type", *(s.name for s in specs if s.name not in cls.EXTENSIONS)],
+            "additionalProperties": False}
 
 
 @cache

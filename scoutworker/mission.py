@@ -130,21 +130,50 @@ def mission_nodes() -> dict:
     return {"bridge": BridgeNode, "mapper": MapperNode, "planner": PlannerNode, "validator": ValidatorNode}
 
 
+class VirtualClock:
+    """Seconds of a simulated clock that moves only when told to (a streaming bridge in one process)."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
 def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, start_index: int = 0,
-                on_status=None, mission: str = "default", max_messages: int = 2_000_000, tap=None) -> MissionRun:
+                on_status=None, mission: str = "default", max_messages: int = 2_000_000, tap=None,
+                streaming: tuple[float, float] | None = None) -> MissionRun:
     """Run bridge, mapper, planner and validator nodes on the in-process bus until the mission ends. ``tap(bus,
     spec)``, if given, returns a callback subscribed to every key of the mission before it starts (a recorder, a
-    fault injector)."""
+    fault injector).
+
+    ``streaming`` = (scan rate [Hz], speed [m/s]) runs the bridge in its streaming mode on a virtual clock: the
+    clock moves to the next scan only once every service is done with the messages so far, so decisions take
+    no time on it, and the run is reproducible (over Zenoh the clock is the wall's)."""
     keys = MissionKeys(mission)
     bus = InProcessBus()
-    nodes = {name: cls(bus, keys) for name, cls in mission_nodes().items()}
+    classes = mission_nodes()
+    nodes = {name: cls(bus, keys) for name, cls in classes.items() if name != "bridge"}
+    clock = VirtualClock()
+    if streaming is None:
+        nodes["bridge"] = classes["bridge"](bus, keys)
+    else:
+        nodes["bridge"] = classes["bridge"](bus, keys, mode="streaming", scan_rate_hz=streaming[0],
+                                            speed_m_s=streaming[1], clock=clock)
     spec = mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index)
     collector = MissionCollector(bus, keys, on_status=on_status, run=spec.run)
     if tap is not None:
         bus.subscribe(keys.all, tap(bus, spec))
     t0 = time.perf_counter()
     bus.publish(keys.mission, spec)
-    bus.spin(max_messages)
+    handled = bus.spin(max_messages)
+    bridge = nodes["bridge"]
+    while streaming is not None and not collector.done and handled < max_messages and bridge.started:
+        if bridge.finished:
+            break
+        clock.now_s = max(clock.now_s, clock.now_s + bridge.next_tick_s())
+        bridge.tick()
+        handled += bus.spin(max_messages - handled)
     wall = time.perf_counter() - t0
     if collector.failed:
         raise MissionFailed(collector.failed)

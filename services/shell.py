@@ -189,10 +189,11 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     for line in protocol_mismatches(bus, keys, service):
         logger.error("%s", line)
     tick = getattr(node, "tick", None)             # periodic work of a node (timeouts), if it has any
+    due = getattr(node, "next_tick_s", None)       # how soon its next tick is due [s] (a streaming bridge's scan)
     asked = time.monotonic()
     try:
         while not stop.is_set():
-            bus.spin_once(SPIN_PERIOD_S)
+            bus.spin_once(SPIN_PERIOD_S if due is None else min(SPIN_PERIOD_S, max(0.0, due())))
             if tick is not None:
                 tick()
             if not getattr(node, "has_mission", True) and time.monotonic() - asked > MISSION_RETRY_S:
@@ -220,6 +221,9 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
     """Run one service until SIGINT/SIGTERM; returns the exit status (scoutworker.services.exit_codes: 0 clean, 2 bad
     flags or config, 4 the router cannot be reached)."""
     parser = build_parser(service, prog)
+    add_arguments = getattr(node_cls, "add_arguments", None)     # a node's own flags (the bridge's mode)
+    if add_arguments is not None:
+        add_arguments(parser)
     args = parser.parse_args(None if argv is None else list(argv))
     logging.basicConfig(level=args.log_level, format=LOG_FORMAT)
     logging.getLogger().setLevel(args.log_level)  # also when a CLI configured logging first
@@ -236,7 +240,8 @@ def run_node(node_cls: NodeFactory, service: str, argv: Sequence[str] | None = N
         with session:
             bus = ZenohBus(session)
             try:
-                serve(bus, keys, node_cls, service, stop, args.state_dir)
+                factory = getattr(node_cls, "from_args", None)
+                serve(bus, keys, factory(args) if factory is not None else node_cls, service, stop, args.state_dir)
             except JournalError as exc:
                 log.error("%s", exc)
                 return 1

@@ -77,6 +77,11 @@ class SimpleSim:
                               "collides with the world")
         raise MotionError(f"turning in place at {pts[k].round(3).tolist()} collides with the world")
 
+    def drive(self, path: np.ndarray) -> "Drive":
+        """Start driving ``path`` (n, 3) a little at a time (:class:`Drive`); raises MotionError, the scout
+        staying put, when any of it collides."""
+        return Drive(self, path)
+
     def move(self, path: np.ndarray) -> float:
         """Drive ``path`` (n, 3) from the current pose; returns the distance driven [m]."""
         path = np.asarray(path, dtype=float).reshape(-1, 3)
@@ -89,3 +94,46 @@ class SimpleSim:
         self.path_xy.extend(map(tuple, path[:, :2]))
         self.pose = (float(path[-1, 0]), float(path[-1, 1]), float(path[-1, 2]))
         return step
+
+
+class Drive:
+    """The scout on its way along a checked path, moved by :meth:`advance` a distance at a time (a streaming
+    robot's motion between scans).
+
+    The path is checked whole on the ground truth first, as :meth:`SimpleSim.move` does. On the way the pose lies
+    on the segment driven, its yaw along it; turns in place take no time. At the end the pose is the path's last,
+    and distance and ``path_xy`` are those :meth:`SimpleSim.move` gives.
+    """
+
+    def __init__(self, sim: SimpleSim, path: np.ndarray):
+        path = np.asarray(path, dtype=float).reshape(-1, 3)
+        if path.shape[0]:
+            sim.check_path(path)
+        self.sim, self.path = sim, path
+        self._pts = np.vstack([np.asarray(sim.pose[:2]), path[:, :2]])
+        self._seg = np.diff(self._pts, axis=0)
+        lengths = np.hypot(*self._seg.T) if path.shape[0] else np.zeros(0)
+        self._cum = np.r_[0.0, np.cumsum(lengths)]
+        self._start_m = sim.distance_m
+        self.total_m = float(self._cum[-1])
+        self.s_m = 0.0
+        self.done = path.shape[0] == 0
+
+    def advance(self, step_m: float) -> bool:
+        """Drive ``step_m`` further (to the end at most); True once the end is reached."""
+        if self.done:
+            return True
+        self.s_m = min(self.s_m + max(0.0, float(step_m)), self.total_m)
+        sim = self.sim
+        if self.s_m >= self.total_m:
+            self.done = True
+            sim.distance_m = self._start_m + float(np.hypot(*self._seg.T).sum())
+            sim.path_xy.extend(map(tuple, self.path[:, :2]))
+            sim.pose = tuple(float(v) for v in self.path[-1])
+            return True
+        i = int(np.searchsorted(self._cum, self.s_m, side="right")) - 1
+        length = self._cum[i + 1] - self._cum[i]
+        x, y = self._pts[i] + self._seg[i] * ((self.s_m - self._cum[i]) / length)
+        sim.distance_m = self._start_m + self.s_m
+        sim.pose = (float(x), float(y), float(math.atan2(self._seg[i, 1], self._seg[i, 0])))
+        return False

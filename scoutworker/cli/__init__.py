@@ -39,18 +39,24 @@ def _mission_parser(sub) -> None:
     p.add_argument("--result", help="write the result JSON here")
     p.add_argument("--figure", help="write the mission picture (PNG) here")
     p.add_argument("--quiet", action="store_true", help="no progress display")
+    p.add_argument("--streaming", nargs=2, type=float, metavar=("HZ", "M_S"),
+                   help="the bridge's streaming mode on a virtual clock: scans at HZ while the scout drives at M_S "
+                        "m/s (default: lock-step, one scan per goal)")
 
 
 def cmd_mission(args) -> int:
     from scoutworker.mission import MissionFailed, figure_record, run_mission
 
     scenario = scenario_from_args(args)
+    if args.streaming is not None and not all(0 < v < float("inf") for v in args.streaming):
+        raise UserError(f"--streaming: the scan rate and the speed must be finite and > 0, got "
+                        f"{' '.join(map(str, args.streaming))}")
     if args.figure:
         import matplotlib  # noqa: F401  (the plot extra: said before the mission runs, not after)
     show, stop = progress(args.quiet)
     try:
         run = run_mission(scenario, method=args.method, seed=args.seed, start_index=args.start_index,
-                          on_status=show)
+                          on_status=show, streaming=args.streaming)
     except MissionFailed as exc:
         stop()
         print(f"scoutworker: mission failed: {exc}", file=sys.stderr)

@@ -19,7 +19,7 @@ from scoutworker.launch.launcher import (
     resolve_endpoints,
     with_free_port,
 )
-from scoutworker.launch.manifest import ManifestError, check_edges, load_manifest, load_peers
+from scoutworker.launch.manifest import ManifestError, check_edges, load_manifest, load_peers, with_parameters
 from scoutworker.launch.security import SecurityError, identity
 from scoutworker.protocol.keys import DEFAULT_MISSION, unique_mission
 from scoutworker.protocol.session import ConfigError, certificate_files, make_config, validate_endpoint
@@ -36,6 +36,9 @@ def add_launch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--foxglove", metavar="[HOST:]PORT", type=foxglove_address,
                    help="start the live Foxglove server, bound to HOST (default 127.0.0.1; 0.0.0.0 for Foxglove on "
                         "another machine) and PORT (Foxglove's is 8765); the `foxglove` extra")
+    p.add_argument("--param", "-p", action="append", default=[], metavar="PROCESS.NAME=VALUE",
+                   help="set a parameter of a process of the manifest, as its parameters block would (repeatable; "
+                        "bridge.scan_mode=streaming, bridge.scan_rate_hz=10, bridge.speed_m_s=1.0)")
     p.add_argument("--hosts", nargs="+", choices=("robot", "base"), help="only start these host groups")
     p.add_argument("--endpoint", "--connect", dest="endpoint", metavar="ENDPOINT",
                    help="router endpoint to connect to (default: the manifest's, else " + DEFAULT_ENDPOINT + "); "
@@ -71,7 +74,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     from scoutworker.cli.base import UserError
 
     try:
-        manifest = load_manifest(args.manifest)
+        manifest = with_parameters(load_manifest(args.manifest), args.param)
         check_edges([manifest, *load_peers(manifest)])
         picked = False
         if args.listen is not None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
@@ -121,6 +121,30 @@ class Manifest:
     def hosts(self) -> set[str]:
         """The host groups of this manifest's processes."""
         return {p.host for p in self.processes.values()}
+
+
+def with_parameters(manifest: Manifest, overrides: list[str]) -> Manifest:
+    """The manifest with ``PROCESS.NAME=VALUE`` overrides of its parameter blocks (``scoutworker launch --param``,
+    as ``ros2 launch`` takes ``name:=value``): VALUE is read as YAML (``true``, ``10``, ``streaming``); each bad one
+    is one :class:`ManifestError` line."""
+    processes = dict(manifest.processes)
+    for text in overrides:
+        target, eq, value = text.partition("=")
+        process, dot, name = target.partition(".")
+        if not (eq and dot and process and name):
+            raise ManifestError(f"--param {text!r}: expected PROCESS.NAME=VALUE (bridge.scan_mode=streaming)")
+        if process not in processes:
+            raise ManifestError(f"--param {text!r}: {manifest.name} has no process {process!r} "
+                                f"(it has {', '.join(processes)})")
+        try:
+            parsed = yaml.safe_load(value) if value.strip() else ""
+        except yaml.YAMLError:
+            parsed = value
+        if not isinstance(parsed, (str, int, float, bool)):
+            parsed = value
+        spec = processes[process]
+        processes[process] = replace(spec, parameters={**spec.parameters, name: parsed})
+    return replace(manifest, processes=processes)
 
 
 #: The manifests that ship with the package (``scoutworker launch local`` from any folder).

@@ -54,7 +54,9 @@ class MapperNode:
         self.whole_cells = True
         self.free_range_m = float("inf")
         self.version = 0
-        self._last_seq = -1
+        self._last_seq = -1                # the mark of the last scan integrated
+        self.integrated = 0                # scans integrated in this mission
+        self.missed = 0                    # streaming: frames that never arrived
         self._last_patch: MapPatch | None = None
         self.gate = RunGate(bus, "mapper")
         self.lifecycle = Lifecycle(bus, keys, "mapper", gate=self.gate)
@@ -95,25 +97,32 @@ class MapperNode:
             encode(self._patch(scratch, win, 0))
 
     def _on_scan(self, key: str, scan: ScoutScan) -> None:
-        if self.grid is None or scan.seq < self._last_seq:
+        """Integrate every new scan (``mark``: its seq in lock-step, its frame when streaming), in order."""
+        if self.grid is None or scan.mark < self._last_seq:
             return
-        if scan.seq == self._last_seq:
+        if scan.mark == self._last_seq:
             # the bridge sends a scan again when its goal is overdue: the patch of it may have been lost
             if self._last_patch is not None:
                 self.bus.publish(self.keys.map_patch, self._last_patch)
             return
-        self._last_seq = scan.seq
+        if scan.frame >= 0 and self._last_seq >= 0 and scan.mark != self._last_seq + 1:
+            self.missed += scan.mark - self._last_seq - 1
+            log.warning("scans %d to %d never arrived (%d missed in this run)", self._last_seq + 1, scan.mark - 1,
+                        self.missed)
+        self._last_seq = scan.mark
+        self.integrated += 1
         win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
                              scan.ranges_m.astype(float), scan.range_max_m, whole_cells=self.whole_cells,
                              free_range_m=self.free_range_m)
         self.version += 1
-        self._last_patch = self._patch(self.grid, win, scan.seq)
+        self._last_patch = self._patch(self.grid, win, scan.seq, scan.frame)
         self.bus.publish(self.keys.map_patch, self._last_patch)
 
-    def _patch(self, grid: np.ndarray, win, seq: int) -> MapPatch:
+    def _patch(self, grid: np.ndarray, win, seq: int, frame: int = -1) -> MapPatch:
         return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=seq, version=self.version,
                         row0=win.row0, col0=win.col0, cells=grid[win.slices].copy(), rows=self.spec.rows,
-                        cols=self.spec.cols, resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m)
+                        cols=self.spec.cols, resolution_m=self.spec.resolution_m, origin_xy_m=self.spec.origin_xy_m,
+                        frame=frame)
 
     def snapshot(self) -> MapSnapshot | None:
         if self.grid is None:

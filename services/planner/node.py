@@ -1,4 +1,7 @@
-"""PlannerNode: scan k + map patch k in, scout goal k (and graph, status) out; asks the validator in Phase 2."""
+"""PlannerNode: scan k + map patch k in, scout goal k (and graph, status) out; asks the validator in Phase 2.
+
+A streaming robot's scans on the way are the mapper's: the planner applies every patch as it comes and decides
+on the scan where the scout arrived (``arrived``) once the map holds it, over everything mapped since."""
 
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from scoutworker.protocol.messages import (
 )
 from scoutworker.recon.baselines import make_policy, method_of
 from scoutworker.recon.errors import ReconError
+from scoutworker.recon.grid import Window
 from scoutworker.recon.planner import REASONS, Components, DecisionKind, ScoutPlanner
 from scoutworker.services.nodes import (
     Lifecycle,
@@ -52,7 +56,8 @@ class PlannerNode:
         self.planner: ScoutPlanner | None = None
         self.mirror: MapMirror | None = None
         self.scans: dict[int, ScoutScan] = {}
-        self.windows: dict[int, object] = {}
+        self._window: Window | None = None  # the map changed there since the planner last observed it
+        self._mapped = -1                   # the mark (ScoutScan.mark) of the latest scan the map holds
         self.seq = 0                       # the iteration being decided
         self.goal_node: int | None = None
         self.waiting_components = False
@@ -106,8 +111,8 @@ class PlannerNode:
         self.lifecycle.activate()
 
     def _on_scan(self, key: str, scan: ScoutScan) -> None:
-        if self.planner is None:
-            return
+        if self.planner is None or not scan.arrived:
+            return                                         # a streaming robot's scan on the way: the mapper's
         if self.done or scan.seq < self.seq or (scan.seq == self.seq and self.waiting_components):
             self._answer_again(scan.seq)
             return
@@ -129,14 +134,24 @@ class PlannerNode:
             return
         win = self.mirror.on_patch(patch)
         if win is not None:
-            self.windows[patch.seq] = win
+            w = self._window
+            self._window = win if w is None else Window(min(w.row0, win.row0), min(w.col0, win.col0),
+                                                       max(w.row1, win.row1), max(w.col1, win.col1))
+        self._mapped = max(self._mapped, patch.mark)
         self._step()
+
+    def _observe(self) -> None:
+        """Bring the planner's view up to the map: every patch applied since it last looked, as one window."""
+        if self._window is not None:
+            self.planner.observe(self._window)
+            self._window = None
 
     def _on_components(self, key: str, comp: WorkerComponents) -> None:
         if self.done or not self.waiting_components or comp.seq != self.seq:
             return
         self.waiting_components = False
         t0 = time.perf_counter()
+        self._observe()                                    # streaming: the scans mapped while the validator worked
         decision = self.planner.decide(Components(comp.node_ids, comp.labels, comp.goal_labels, comp.all_connected))
         self._decision_ms += (time.perf_counter() - t0) * 1e3
         self._act(decision)
@@ -161,9 +176,9 @@ class PlannerNode:
     # -- the step ------------------------------------------------------------------------------------------------
     def _step(self) -> None:
         k = self.seq
-        if self.waiting_components or k not in self.scans or k not in self.windows:
-            return
-        scan, win = self.scans.pop(k), self.windows.pop(k)
+        if self.waiting_components or k not in self.scans or self._mapped < self.scans[k].mark:
+            return                                         # the map does not hold scan k yet
+        scan = self.scans.pop(k)
         p = self.planner
         self.distance_m = scan.scout_distance_m
         self.path_xy.append((scan.pose[0], scan.pose[1]))
@@ -174,7 +189,7 @@ class PlannerNode:
                 p.refuse(self.goal_node)
             self.goal_node = None
         t0 = time.perf_counter()
-        p.observe(win)
+        self._observe()
         decision = p.decide()
         self._decision_ms = (time.perf_counter() - t0) * 1e3
         self._act(decision)

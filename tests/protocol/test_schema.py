@@ -8,7 +8,7 @@ import jsonschema
 import msgpack
 import pytest
 
-from scoutworker.protocol.codec import encode
+from scoutworker.protocol.codec import decode, encode
 from scoutworker.protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, message_fields
 from scoutworker.protocol.schema import json_schema, known_tag, schema_data
 
@@ -35,7 +35,10 @@ def test_every_schema_is_a_valid_draft_2020_12_schema_naming_every_field(tag):
     jsonschema.Draft202012Validator.check_schema(schema)
     cls = MESSAGE_TYPES.get(tag) or LEGACY_TYPES[tag]
     names = {s.name for s in message_fields(cls)} - ({"run"} if tag in LEGACY_TYPES else set())
-    assert set(schema["properties"]) == names | {"_type"} == set(schema["required"])
+    assert set(schema["properties"]) == names | {"_type"}
+    assert set(schema["required"]) == names - set(cls.EXTENSIONS) | {"_type"}
+    for name, absent in cls.EXTENSIONS.items():                     # added later: optional, with their default
+        assert schema["properties"][name]["default"] == absent
     assert schema["title"] == tag and schema["description"]
     assert json.loads(schema_data(tag)) == schema and schema_data(tag) == schema_data(tag)
 
@@ -69,6 +72,26 @@ def test_a_payload_that_breaks_the_definition_fails_its_schema():
     wide = dict(graph)
     wide[fixed[0]] = dict(graph[fixed[0]], shape=[graph[fixed[0]]["shape"][0], 99])
     assert not validator(json_schema(ScoutGraph.TYPE)).is_valid(wide)
+
+
+def test_a_streaming_scan_validates_and_a_lock_step_one_leaves_the_extensions_out():
+    """The fields added to version 2 (messages.py, EXTENSIONS) are sent only when they are not at their default:
+    a lock-step scan is the payload of before, a streaming one carries them, and both validate."""
+    import dataclasses
+
+    from scoutworker.protocol.messages import MapPatch, ScoutScan
+    validator = jsonschema.Draft202012Validator(json_schema(ScoutScan.TYPE))
+    scan = sample_messages()[ScoutScan]
+    assert not {"frame", "arrived"} & set(_payload(scan))
+    streamed = dataclasses.replace(scan, frame=17, arrived=False)
+    assert {"frame", "arrived"} <= set(_payload(streamed))
+    for message in (scan, streamed):
+        assert validator.is_valid(_payload(message))
+        assert decode(encode(message)) == message
+    assert not validator.is_valid(dict(_payload(streamed), frame="17"))
+    patch = dataclasses.replace(sample_messages()[MapPatch], frame=17)
+    assert _payload(patch)["frame"] == 17 and decode(encode(patch)).mark == 17
+    assert "frame" not in _payload(sample_messages()[MapPatch])
 
 
 def test_a_legacy_tag_has_no_run_and_unknown_tags_have_no_schema():

@@ -99,3 +99,30 @@ def test_a_rotated_map_origin_is_refused(write_map, tmp_path):
            "goals": [[0.8, 1.0]]}
     with pytest.raises(MotionError, match="rotated map origin"):
         SimpleSim(scenario_from_dict(doc, tmp_path, "rotated.yaml"))
+
+
+def test_a_drive_moves_the_scout_along_its_path_step_by_step_and_ends_as_a_move_does(room):
+    """The streaming bridge's motion: on the way the pose lies on the segment driven with its yaw along it and
+    the distance is the length driven; at the end pose, distance and driven path are those of one move."""
+    path = np.array([[2.0, 5.0, math.pi / 2], [4.0, 5.0, 0.0]])
+    sim, whole = SimpleSim(room()), SimpleSim(room())
+    whole.move(path)
+    drive = sim.drive(path)
+    poses, dist = [], []
+    while not drive.advance(0.3):
+        poses.append(sim.pose)
+        dist.append(sim.distance_m)
+    assert len(poses) == 13                                     # 0.3, 0.6, ..., 3.9 m of the 4 m
+    assert poses[0] == pytest.approx((2.0, 3.3, math.pi / 2))
+    assert poses[6] == pytest.approx((2.1, 5.0, 0.0))           # 2.1 m: 0.1 m along the second segment
+    assert dist == pytest.approx(np.arange(1, 14) * 0.3)
+    assert (sim.pose, sim.distance_m, sim.path_xy) == (whole.pose, whole.distance_m, whole.path_xy)
+    assert drive.done and drive.advance(1.0) and sim.distance_m == whole.distance_m
+    assert sim.drive(np.empty((0, 3))).done and sim.pose == whole.pose
+
+
+def test_a_drive_through_a_wall_is_refused_before_the_scout_moves(room):
+    sim = SimpleSim(room())
+    with pytest.raises(MotionError, match="collides with the world"):
+        sim.drive(np.array([[8.0, 3.0, 0.0]]))
+    assert sim.pose == (2.0, 3.0, 0.0) and sim.distance_m == 0.0
