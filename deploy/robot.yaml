@@ -21,6 +21,8 @@ processes:
 
   bridge:
     host: robot
+    # robot: ros2 for a ROS 2 robot over zenoh-bridge-ros2dds (README); scan_mode: streaming, scan_rate_hz: 10,
+    # speed_m_s: 1.0 for SimpleSim scanning as it drives (or `scoutworker launch --param bridge.scan_mode=streaming`)
     parameters: {log_level: INFO}
     respawn: true
     respawn_limit: 3

@@ -145,13 +145,15 @@ class ScoutScan(Message):
     In lock-step (the default) every scan is taken where the scout ended the motion toward goal ``seq - 1`` (or
     at its start, ``seq`` 0). A streaming robot scans at its own rate while it drives: ``frame`` counts its scans
     (0, 1, 2, ... in the run; -1 in lock-step) and ``arrived`` is false for a scan taken on the way, or while it
-    waits for its next goal, and true for the one scan of iteration ``seq`` the planner decides on.
+    waits for its next goal, and true for the one scan of iteration ``seq`` the planner decides on. A sensor
+    mounted off the scout's base has its pose there in ``sensor_offset`` (x, y, yaw in the base frame, where
+    ``pose`` is the base's): the beams start at ``pose`` composed with it.
     """
 
     TYPE: ClassVar[str] = f"sw.ScoutScan/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "angles_rad": ("float32", 1), "ranges_m": ("float32", 1)}
-    EXTENSIONS: ClassVar[Mapping[str, Any]] = {"frame": -1, "arrived": True}
+    EXTENSIONS: ClassVar[Mapping[str, Any]] = {"frame": -1, "arrived": True, "sensor_offset": (0.0, 0.0, 0.0)}
 
     seq: int
     pose: tuple[float, float, float]
@@ -163,15 +165,25 @@ class ScoutScan(Message):
     error: str
     frame: int = -1
     arrived: bool = True
+    sensor_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def mark(self) -> int:
         """The scan's place in the robot's sequence: ``frame`` when streaming, else ``seq``."""
         return self.frame if self.frame >= 0 else self.seq
 
+    @property
+    def sensor_pose(self) -> tuple[float, float, float]:
+        """Where the beams start: ``pose`` composed with ``sensor_offset``."""
+        x, y, yaw = self.pose
+        dx, dy, dyaw = self.sensor_offset
+        c, s = math.cos(yaw), math.sin(yaw)
+        return x + c * dx - s * dy, y + s * dx + c * dy, yaw + dyaw
+
     def _validate(self) -> None:
         self._non_negative("seq", "scout_distance_m")
         self._require("frame", self.frame >= -1, f"must be >= -1, got {self.frame}")
+        self._require("sensor_offset", all(math.isfinite(v) for v in self.sensor_offset), "must be finite")
         self._finite("angles_rad", "scout_distance_m")
         self._positive("range_max_m")
         self._same_length("angles_rad", "ranges_m")

@@ -56,6 +56,11 @@ def _field(spec: FieldSpec) -> dict[str, Any]:
     raise ValueError(f"no JSON Schema for field kind {spec.kind!r}")
 
 
+def _plain(value: Any) -> Any:
+    """A default as JSON has it (a tuple is a list)."""
+    return list(value) if isinstance(value, tuple) else value
+
+
 def known_tag(tag: str) -> bool:
     """True when ``tag`` names a message type this build reads (current or legacy)."""
     return tag in MESSAGE_TYPES or tag in LEGACY_TYPES
@@ -75,8 +80,8 @@ def json_schema(tag: str) -> dict[str, Any]:
         raise KeyError(f"unknown message type {tag!r}")
     specs = [s for s in message_fields(cls) if tag in MESSAGE_TYPES or s.name != "run"]
     properties: dict[str, Any] = {"_type": {"const": tag}}
-    properties.update((s.name, _field(s) | ({"default": cls.EXTENSIONS[s.name]} if s.name in cls.EXTENSIONS else {}))
-                      for s in specs)
+    properties.update((s.name, _field(s) | ({"default": _plain(cls.EXTENSIONS[s.name])} if s.name in cls.EXTENSIONS
+                                           else {})) for s in specs)
     doc = (cls.__doc__ or "").strip().split("\n\n")[0]
     return {"$schema": _DIALECT, "$id": f"urn:scoutworker:{tag}", "title": tag,
             "description": " ".join(doc.split()), "type": "object", "properties": properties,

@@ -211,6 +211,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.service == "recorder":
         from scoutworker.services.recorder.__main__ import main
         return main(argv, prog="scoutworker run recorder")
+    if args.service == "bridge":                            # its --robot chooses the node
+        from scoutworker.services.bridge.__main__ import main as bridge_main
+        return bridge_main(argv, prog="scoutworker run bridge")
     if args.service == "foxglove":
         from scoutworker.services.foxglove.__main__ import main as foxglove_main
         return foxglove_main(argv, prog="scoutworker run foxglove")

@@ -133,19 +133,29 @@ class _Bag:
         T = self.types
         x, y, yaw = (float(v) for v in msg.pose)
         pose = self._pose(x, y, yaw)
-        self._write("/tf", T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+        transforms = [T["geometry_msgs/msg/TransformStamped"](
             header=self._header(t_ns, "map"), child_frame_id="base_link",
             transform=T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=0.0), rotation=pose.orientation))]), t_ns)
+                translation=T["geometry_msgs/msg/Vector3"](x=x, y=y, z=0.0), rotation=pose.orientation))]
+        dx, dy, dyaw = (float(v) for v in msg.sensor_offset)
+        frame = "base_link"
+        if (dx, dy, dyaw) != (0.0, 0.0, 0.0):              # a laser off the base: its own frame, on base_link
+            frame = "laser"
+            transforms.append(T["geometry_msgs/msg/TransformStamped"](
+                header=self._header(t_ns, "base_link"), child_frame_id="laser",
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=dx, y=dy, z=0.0),
+                    rotation=self._pose(0.0, 0.0, dyaw).orientation)))
+        self._write("/tf", T["tf2_msgs/msg/TFMessage"](transforms=transforms), t_ns)
         self._write("/scout/pose", T["geometry_msgs/msg/PoseStamped"](header=self._header(t_ns, "map"), pose=pose),
                     t_ns)
-        angles = np.asarray(msg.angles_rad, dtype=float) - yaw                # the bridge gives them in map
+        angles = np.asarray(msg.angles_rad, dtype=float) - yaw - dyaw         # the bridge gives them in map
         ranges = np.asarray(msg.ranges_m, dtype=np.float32)
         for run in uniform_runs(angles) if angles.size else []:
             a = angles[run]
             step = float((a[-1] - a[0]) / (a.size - 1)) if a.size > 1 else 0.0
             self._write("/scan", T["sensor_msgs/msg/LaserScan"](
-                header=self._header(t_ns, "base_link"), angle_min=float(a[0]), angle_max=float(a[-1]),
+                header=self._header(t_ns, frame), angle_min=float(a[0]), angle_max=float(a[-1]),
                 angle_increment=step, time_increment=0.0, scan_time=0.0, range_min=0.0,
                 range_max=float(msg.range_max_m), ranges=ranges[run].copy(),
                 intensities=np.zeros(0, dtype=np.float32)), t_ns)

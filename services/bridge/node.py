@@ -14,6 +14,7 @@ import numpy as np
 from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
+from scoutworker.services.bridge.robots import add_robot_argument
 from scoutworker.services.nodes import MISSION_SERVICES, RunGate, explorer_footprint, now_ns, scenario_of
 from scoutworker.sim.errors import MotionError, SimError
 from scoutworker.sim.world import Drive, SimpleSim
@@ -93,7 +94,6 @@ class BridgeNode:
     def add_arguments(parser: argparse.ArgumentParser) -> None:
         """The bridge's flags on its command line (manifest parameters ``scan_mode``, ``scan_rate_hz``,
         ``speed_m_s``; ``--mode`` is Zenoh's)."""
-        from scoutworker.services.bridge.__main__ import add_robot_argument
         add_robot_argument(parser)
         parser.add_argument("--scan-mode", choices=MODES, default="lockstep",
                             help="lockstep: one scan per goal, after it is driven (deterministic, the benchmarks'); "

@@ -307,13 +307,15 @@ class FoxgloveScene:
                                            child_frame_id="base_link", translation=fm.Vector3(x=x, y=y, z=0.0),
                                            rotation=fm.Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2),
                                                                   w=math.cos(yaw / 2))), t_ns)
-        angles = np.asarray(msg.angles_rad, dtype=float) - yaw                # the bridge gives them in map
+        dx, dy, dyaw = (float(v) for v in msg.sensor_offset)                  # the laser's mount on the base
+        angles = np.asarray(msg.angles_rad, dtype=float) - yaw - dyaw         # the bridge gives them in map
         ranges = np.asarray(msg.ranges_m, dtype=float)
         for run in uniform_runs(angles) if angles.size else []:
             a = angles[run]
             self._log("/scan", fm.LaserScan(timestamp=self._stamp(t_ns), frame_id="base_link",
-                                            pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
-                                                         orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                                            pose=fm.Pose(position=fm.Vector3(x=dx, y=dy, z=0.0),
+                                                         orientation=fm.Quaternion(x=0.0, y=0.0, z=math.sin(dyaw / 2),
+                                                                                   w=math.cos(dyaw / 2))),
                                             start_angle=float(a[0]), end_angle=float(a[-1]),
                                             ranges=ranges[run].tolist()), t_ns)
 

@@ -11,10 +11,19 @@ from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.codec import encode
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
-from scoutworker.recon.grid import UNKNOWN
+from scoutworker.recon.grid import FREE, UNKNOWN
 from scoutworker.recon.mapping import integrate_scan
-from scoutworker.services.nodes import Lifecycle, RunGate, map_grid, now_ns, scenario_of, sensor_model
+from scoutworker.services.nodes import (
+    Lifecycle,
+    RunGate,
+    explorer_footprint,
+    map_grid,
+    now_ns,
+    scenario_of,
+    sensor_model,
+)
 from scoutworker.sim.errors import SimError
+from scoutworker.sim.world import footprint_of
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +90,7 @@ class MapperNode:
         self.gate.take(spec)
         self.grid = np.full(self.spec.shape, UNKNOWN, dtype=np.int8)
         self.whole_cells = whole_cells_mask(scenario.world.resolution_m, self.spec)
+        self.body_radius_m = footprint_of(explorer_footprint(scenario, spec.method)).inscribed_radius_m
         self.free_range_m = free_range_m(scenario.world.resolution_m, scenario.sensor)
         self._warm_up(sensor_model(scenario))
         self.lifecycle.activate()
@@ -111,12 +121,32 @@ class MapperNode:
                         self.missed)
         self._last_seq = scan.mark
         self.integrated += 1
-        win = integrate_scan(self.grid, self.spec, scan.pose, scan.angles_rad.astype(float),
+        win = integrate_scan(self.grid, self.spec, scan.sensor_pose, scan.angles_rad.astype(float),
                              scan.ranges_m.astype(float), scan.range_max_m, whole_cells=self.whole_cells,
                              free_range_m=self.free_range_m)
+        if scan.frame >= 0:
+            win = self._clear_body(scan.pose, win)
         self.version += 1
         self._last_patch = self._patch(self.grid, win, scan.seq, scan.frame)
         self.bus.publish(self.keys.map_patch, self._last_patch)
+
+    def _clear_body(self, pose, win):
+        """A streaming robot's own body is free: the unknown cells whose centres lie within the explorer's
+        inscribed radius of its base (a lidar never sees under the robot, and off the base it may never see
+        there at all; costmaps clear the footprint the same way). Returns the window grown to hold them."""
+        from scoutworker.recon.grid import Window
+        r = self.body_radius_m
+        spec = self.spec
+        r0, c0 = (int(v) for v in spec.cell_of(pose[0] - r, pose[1] - r))
+        r1, c1 = (int(v) for v in spec.cell_of(pose[0] + r, pose[1] + r))
+        r0, c0, r1, c1 = max(0, r0), max(0, c0), min(spec.rows, r1 + 1), min(spec.cols, c1 + 1)
+        if r0 >= r1 or c0 >= c1:
+            return win
+        rows, cols = np.mgrid[r0:r1, c0:c1]
+        x, y = spec.center_of(rows, cols)
+        block = self.grid[r0:r1, c0:c1]
+        block[((x - pose[0]) ** 2 + (y - pose[1]) ** 2 <= r * r) & (block == UNKNOWN)] = FREE
+        return Window(min(win.row0, r0), min(win.col0, c0), max(win.row1, r1), max(win.col1, c1))
 
     def _patch(self, grid: np.ndarray, win, seq: int, frame: int = -1) -> MapPatch:
         return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=seq, version=self.version,

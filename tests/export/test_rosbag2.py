@@ -112,3 +112,45 @@ def test_the_command_writes_a_bag_replaces_only_a_bag_and_refuses_in_one_line(re
     assert (other / "keep.txt").read_text() == "mine"
     assert main(["export", "--rosbag2", str(tmp_path / "nothing.mcap"), str(tmp_path / "b2")]) == 2
     assert not (tmp_path / "b2").exists()
+
+
+def test_a_laser_off_the_base_gets_its_own_frame_and_its_beams_end_where_they_did(tmp_path):
+    """A ROS 2 robot's scan (sensor_offset: the laser's mount on the base) is written in frame ``laser``, with the
+    mount as a transform on ``base_link``: composed, each beam ends where the recorded one did in the map."""
+    from scoutworker.mission import mission_spec
+    from scoutworker.protocol.bus import InProcessBus
+    from scoutworker.protocol.keys import MissionKeys
+    from scoutworker.protocol.messages import ScoutScan
+    from scoutworker.services.recorder import Recorder
+    from scoutworker.sim.scenario import load_scenario, scenario_path
+    keys, bus = MissionKeys("laser"), InProcessBus()
+    spec = mission_spec(load_scenario(scenario_path("single_passage")), keys, method="ours", seed=0, start_index=0)
+    angles = np.array([0.3, 0.8, 1.3], dtype=np.float32)                       # in map
+    scan = ScoutScan(mission=keys.name, stamp_ns=1, run=spec.run, seq=0, pose=(4.0, 12.0, 0.5),
+                     angles_rad=angles, ranges_m=np.array([1.0, 2.0, 3.0], dtype=np.float32), range_max_m=5.0,
+                     scout_distance_m=0.0, motion_ok=True, error="", frame=0, arrived=True,
+                     sensor_offset=(0.2, -0.1, 0.3))
+    path = tmp_path / "one.mcap"
+    with Recorder(bus, path, keys=(keys.all,)):
+        bus.publish(keys.mission, spec)
+        bus.publish(keys.scan, scan)
+        bus.spin()
+    export_rosbag2(path, tmp_path / "bag", map_period_s=0.0)
+    bag = _read(tmp_path / "bag")
+    (_, tf), = bag["/tf"]
+    (_, laser_scan), = bag["/scan"]
+    frames = {t.child_frame_id: t for t in tf.transforms}
+    assert set(frames) == {"base_link", "laser"} and frames["laser"].header.frame_id == "base_link"
+    assert laser_scan.header.frame_id == "laser"
+
+    def planar(t):
+        q = t.transform.rotation
+        return t.transform.translation.x, t.transform.translation.y, 2 * math.atan2(q.z, q.w)
+    bx, by, byaw = planar(frames["base_link"])
+    lx, ly, lyaw = planar(frames["laser"])
+    ox, oy = bx + math.cos(byaw) * lx - math.sin(byaw) * ly, by + math.sin(byaw) * lx + math.cos(byaw) * ly
+    beam = laser_scan.angle_min + laser_scan.angle_increment * np.arange(len(laser_scan.ranges)) + byaw + lyaw
+    ends = np.column_stack([ox + laser_scan.ranges * np.cos(beam), oy + laser_scan.ranges * np.sin(beam)])
+    sx, sy, _ = scan.sensor_pose
+    want = np.column_stack([sx + scan.ranges_m * np.cos(angles), sy + scan.ranges_m * np.sin(angles)])
+    np.testing.assert_allclose(ends, want, atol=1e-5)

@@ -48,7 +48,7 @@ def test_schema_of_scout_scan():
     specs = {spec.name: spec for spec in message_fields(ScoutScan)}
     assert [s.name for s in message_fields(ScoutScan)] == [
         "mission", "stamp_ns", "run", "seq", "pose", "angles_rad", "ranges_m", "range_max_m",
-        "scout_distance_m", "motion_ok", "error", "frame", "arrived"]
+        "scout_distance_m", "motion_ok", "error", "frame", "arrived", "sensor_offset"]
     assert specs["pose"].kind == "tuple" and specs["pose"].length == 3
     assert (specs["ranges_m"].kind, specs["ranges_m"].dtype, specs["ranges_m"].ndim) == (
         "array", "float32", 1)

@@ -38,7 +38,7 @@ def test_every_schema_is_a_valid_draft_2020_12_schema_naming_every_field(tag):
     assert set(schema["properties"]) == names | {"_type"}
     assert set(schema["required"]) == names - set(cls.EXTENSIONS) | {"_type"}
     for name, absent in cls.EXTENSIONS.items():                     # added later: optional, with their default
-        assert schema["properties"][name]["default"] == absent
+        assert schema["properties"][name]["default"] == (list(absent) if isinstance(absent, tuple) else absent)
     assert schema["title"] == tag and schema["description"]
     assert json.loads(schema_data(tag)) == schema and schema_data(tag) == schema_data(tag)
 

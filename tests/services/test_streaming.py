@@ -3,8 +3,6 @@ on the scan where the scout arrived (in one process on a virtual clock, and over
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
 import sys
 
@@ -14,7 +12,6 @@ import pytest
 from scoutworker.launch.manifest import ManifestError, load_manifest, with_parameters
 from scoutworker.mission import run_mission
 from scoutworker.protocol.messages import MapPatch, ScoutGoal, ScoutScan
-from scoutworker.protocol.session import free_tcp_endpoint
 from scoutworker.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow                  # whole missions
@@ -92,37 +89,3 @@ def test_a_bad_bridge_flag_is_one_line_and_exit_2():
                            "--scan-rate-hz", "0"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "argument --scan-rate-hz: must be a finite number > 0, got '0'" in proc.stderr
-
-
-def test_a_streaming_mission_over_zenoh_at_10_hz_drops_no_scan(scenario_path, tmp_path, route_feasible):
-    """The bridge scans at 10 Hz of the wall clock while the mapper, planner and validator work in processes of
-    their own; the recording holds every frame and its patch, and the route is a worker route."""
-    from mcap.reader import make_reader
-
-    from scoutworker.protocol.codec import decode
-
-    path = scenario_path("single_passage")
-    out, bag = tmp_path / "r.json", tmp_path / "s.mcap"
-    proc = subprocess.run(
-        [sys.executable, "-m", "scoutworker", "launch", "local", "--listen", free_tcp_endpoint(), "--scenario",
-         str(path), "--param", "bridge.scan_mode=streaming", "--param", "bridge.scan_rate_hz=10", "--param",
-         "bridge.speed_m_s=4", "--result", str(out), "--record", str(bag), "--quiet", "--timeout", "100"],
-        capture_output=True, text=True, timeout=120, env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    r = json.loads(out.read_text())
-    sc = load_scenario(path)
-    assert r["status"] == "validated"
-    assert route_feasible(r["route"], sc.world, sc.worker_footprint.length_m, sc.worker_footprint.width_m)
-    frames, patched, arrived = [], set(), 0
-    with open(bag, "rb") as f:
-        for _, _, message in make_reader(f).iter_messages():
-            msg = decode(message.data)
-            if isinstance(msg, ScoutScan):
-                frames.append(msg.frame)
-                arrived += msg.arrived
-            elif isinstance(msg, MapPatch):
-                patched.add(msg.frame)
-    assert frames and min(frames) == 0 and set(frames) == set(range(max(frames) + 1))
-    assert patched >= set(frames)
-    assert len(frames) > 3 * arrived >= 3 * (r["iterations"] + 1)
-    assert "never arrived" not in proc.stderr

@@ -1,0 +1,362 @@
+"""Ros2BridgeNode: a ROS 2 robot as the scout, over Zenoh (``zenoh-bridge-ros2dds``), CDR both ways.
+
+The robot publishes ``sensor_msgs/LaserScan`` and its frames (``/tf`` and ``/tf_static``, or ``nav_msgs/Odometry``)
+at its own rate; the bridge turns every scan into a streaming ``ScoutScan`` (scoutworker.protocol.messages) in the
+map frame and sends each goal of the planner to the robot as a ``nav_msgs/Path``. What the robot does tells how a
+motion ended: its base within ``goal_tolerance_m`` of the path's end is an arrival; a base that stops moving for
+``stall_s`` before that is a refusal (the robot did not take the path). Real sensors:
+
+- beams are read as REP-117 says: ``+inf`` is no return within range (free to the range), NaN, ``-inf`` and
+  values below ``range_min`` say nothing and are dropped, a finite value beyond ``range_max`` is no return;
+- the scan is placed where the laser was when it was taken: the base's pose in ``map`` at the scan's header stamp
+  (interpolated between the transforms around it) and the laser's mount on the base (``sensor_offset``, off the
+  base or not); a scan whose transforms have not arrived yet waits for them (up to ``TF_WAIT_S``);
+- the scout's distance is the base's odometric path, between scans.
+
+ROS inputs reach the node through :class:`ZenohRosLink`, whose subscribers queue the raw payloads; the node reads
+them on its own thread (:meth:`Ros2BridgeNode.tick`), so decoding and every state change happen where the
+mission's messages are handled. A payload that does not decode is logged and dropped. The robot's inputs are not
+journaled (they come from the robot, not from the mission's services), so a restarted ros2 bridge does not resume a
+mission: it waits for the next one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import queue
+import time
+from collections.abc import Iterable
+
+import numpy as np
+
+from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.keys import MissionKeys
+from scoutworker.protocol.messages import MissionSpec, MissionStatus, NodeState, ScoutGoal, ScoutScan
+from scoutworker.protocol.ros2 import (
+    LASER_SCAN,
+    ODOMETRY,
+    PATH,
+    TF_MESSAGE,
+    Pose2D,
+    RosCodec,
+    RosDecodeError,
+    TfBuffer,
+    ros2dds_key,
+    stamp_ns_of,
+)
+from scoutworker.services.bridge.node import READY_TIMEOUT_S, SCAN_RETRY_S, WAITS_FOR
+from scoutworker.services.bridge.robots import add_robot_argument
+from scoutworker.services.nodes import RunGate, now_ns, scenario_of
+from scoutworker.sim.errors import SimError
+from scoutworker.sim.limits import MAX_BEAMS
+
+log = logging.getLogger(__name__)
+
+#: How long a scan may wait for the transform at its stamp [s] before it is dropped.
+TF_WAIT_S = 1.0
+#: Raw ROS payloads queued between two ticks at most (the oldest are dropped beyond, and counted).
+MAX_QUEUED = 2000
+
+
+class ZenohRosLink:
+    """The ROS side of the bridge on a Zenoh session: topics on ``zenoh-bridge-ros2dds`` keys, CDR payloads."""
+
+    def __init__(self, session, namespace: str = "", codec: RosCodec | None = None):
+        self.session, self.namespace = session, namespace
+        self.codec = codec or RosCodec()
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._subs: list = []
+        self.dropped = 0
+
+    def key(self, topic: str) -> str:
+        return ros2dds_key(topic, self.namespace)
+
+    def subscribe(self, topic: str, typename: str) -> None:
+        def on_sample(sample) -> None:
+            if self._queue.qsize() >= MAX_QUEUED:
+                self.dropped += 1
+                return
+            self._queue.put((topic, typename, bytes(sample.payload)))
+        self._subs.append(self.session.declare_subscriber(self.key(topic), on_sample))
+
+    def publish(self, topic: str, typename: str, msg) -> None:
+        self.session.put(self.key(topic), self.codec.encode(msg, typename))
+
+    def poll(self) -> list[tuple[str, str, bytes]]:
+        """The payloads received since the last poll, in arrival order."""
+        out = []
+        while True:
+            try:
+                out.append(self._queue.get_nowait())
+            except queue.Empty:
+                return out
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        self._subs = []
+
+
+class Ros2BridgeNode:
+    """The scout is a ROS 2 robot: its scans in (streaming), the planner's goals out as paths (module text)."""
+
+    def __init__(self, bus: Bus, keys: MissionKeys, *, link, scan_topic: str = "/scan", tf_topic: str = "/tf",
+                 tf_static_topic: str = "/tf_static", odom_topic: str = "", plan_topic: str = "/plan",
+                 map_frame: str = "map", base_frame: str = "base_link", goal_tolerance_m: float = 0.15,
+                 stall_s: float = 3.0, wait_for: Iterable[str] = WAITS_FOR,
+                 ready_timeout_s: float = READY_TIMEOUT_S):
+        self.bus, self.keys, self.link = bus, keys, link
+        self.codec = link.codec
+        self.plan_topic, self.map_frame, self.base_frame = plan_topic, map_frame, base_frame
+        self.goal_tolerance_m, self.stall_s = float(goal_tolerance_m), float(stall_s)
+        self.tf = TfBuffer()
+        self.spec: MissionSpec | None = None
+        self.range_m = math.inf
+        self._look_around = False                        # a sensor short of a full circle turns once at the start
+        self._look_seen: np.ndarray | None = None        # the headings that turn has shown (72 bins)
+        self.seq = 0
+        self.frame = 0
+        self.started = self.finished = False
+        self.refused = 0
+        self.distance_m = 0.0
+        self._base: Pose2D | None = None                 # the base at the last scan placed
+        self._goal: ScoutGoal | None = None
+        self._moved_at = 0.0                             # when the base last moved (monotonic)
+        self._moved_from: Pose2D | None = None
+        self._pending: list = []                         # scans waiting for their transform: (LaserScan, since)
+        self._last_scan: ScoutScan | None = None
+        self._sent_at = 0.0
+        self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0}
+        self.wait_for = frozenset(wait_for)
+        self._active_in: dict[str, str] = {}
+        self.ready_timeout_s, self._waiting_since = float(ready_timeout_s), 0.0
+        self.gate = RunGate(bus, "bridge")
+        gated = self.gate.wrap
+        self._subs = [bus.subscribe(keys.mission, self._on_mission),
+                      bus.subscribe(keys.scout_goal, gated(self._on_goal)),
+                      bus.subscribe(keys.status, gated(self._on_status)),
+                      bus.subscribe(keys.node_state, gated(self._on_state))]
+        self._topics = {scan_topic: LASER_SCAN, tf_topic: TF_MESSAGE, tf_static_topic: TF_MESSAGE}
+        if odom_topic:
+            self._topics[odom_topic] = ODOMETRY
+        self._static_topic = tf_static_topic
+        for topic, typename in self._topics.items():
+            link.subscribe(topic, typename)
+
+    # -- the command line ----------------------------------------------------------------------------------------
+    @staticmethod
+    def add_arguments(parser: argparse.ArgumentParser) -> None:
+        add_robot_argument(parser)
+        g = parser.add_argument_group("ROS 2 robot (--robot ros2)")
+        g.add_argument("--ros-namespace", default="", help="zenoh-bridge-ros2dds's namespace (its keys' prefix)")
+        g.add_argument("--scan-topic", default="/scan")
+        g.add_argument("--tf-topic", default="/tf")
+        g.add_argument("--tf-static-topic", default="/tf_static")
+        g.add_argument("--odom-topic", default="", help="nav_msgs/Odometry, for a robot that sends no odom -> "
+                                                         "base_link on /tf")
+        g.add_argument("--plan-topic", default="/plan", help="where the scout's next path goes (nav_msgs/Path)")
+        g.add_argument("--map-frame", default="map")
+        g.add_argument("--base-frame", default="base_link")
+        g.add_argument("--goal-tolerance-m", type=float, default=0.15,
+                       help="the base this near the path's end has arrived")
+        g.add_argument("--stall-s", type=float, default=3.0,
+                       help="a base still this long before arriving refused the path")
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace):
+        def factory(bus, keys):
+            return cls(bus, keys, link=ZenohRosLink(bus.session, args.ros_namespace), scan_topic=args.scan_topic,
+                       tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic, odom_topic=args.odom_topic,
+                       plan_topic=args.plan_topic, map_frame=args.map_frame, base_frame=args.base_frame,
+                       goal_tolerance_m=args.goal_tolerance_m, stall_s=args.stall_s)
+        return factory
+
+    # -- the mission ---------------------------------------------------------------------------------------------
+    @property
+    def has_mission(self) -> bool:
+        return self.spec is not None
+
+    def _on_mission(self, key: str, spec: MissionSpec) -> None:
+        if self.spec is not None:
+            return
+        try:
+            scenario = scenario_of(spec)
+        except (SimError, ArithmeticError) as exc:
+            log.error("cannot read the mission: %s", exc)
+            return
+        self.spec, self.range_m = spec, float(scenario.sensor.range_m)
+        self._fov = float(scenario.sensor.fov_rad)
+        self._look_around = self._fov < 2 * math.pi - 1e-9
+        self.gate.take(spec)
+        self._waiting_since = time.monotonic()
+        if not self._start_if_ready():
+            self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
+                                                             run=self.gate.stamp, service="bridge", state="waiting"))
+
+    def _on_state(self, key: str, state: NodeState) -> None:
+        if state.state == "active":
+            self._active_in[state.service] = state.run
+            self._start_if_ready()
+
+    def _start_if_ready(self) -> bool:
+        active = {s for s, run in self._active_in.items() if run == self.gate.run}
+        if self.spec is not None and not self.started and self.wait_for <= active:
+            self.started = True
+        return self.started
+
+    def _on_goal(self, key: str, goal: ScoutGoal) -> None:
+        if self.spec is None or self.finished or goal.seq != self.seq or self._goal is not None:
+            return
+        self._goal, self._moved_at, self._moved_from = goal, time.monotonic(), self._base
+        self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, goal.path))
+
+    def _on_status(self, key: str, status: MissionStatus) -> None:
+        if self.spec is None or status.state == "running":
+            return
+        if status.state == "failed" and not self.started:
+            self.spec = None
+            self.gate.release()
+            return
+        if not self.finished:
+            self.finished = True
+            self._goal = None
+            self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, []))  # stop
+
+    def next_tick_s(self) -> float:
+        return 0.01                                       # the robot's payloads are read at 100 Hz
+
+    # -- the robot -----------------------------------------------------------------------------------------------
+    def tick(self) -> None:
+        for topic, typename, payload in self.link.poll():
+            try:
+                msg = self.codec.decode(payload, typename)
+            except RosDecodeError as exc:
+                self.skipped["undecodable"] += 1
+                log.warning("dropping a payload on %s: %s", topic, exc)
+                continue
+            try:
+                self._take(topic, typename, msg)
+            except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+                self.skipped["undecodable"] += 1
+                log.warning("dropping a %s on %s: %s", typename, topic, exc)
+        self._place_scans()
+        if self.spec is not None and not self.started and time.monotonic() - self._waiting_since > \
+                self.ready_timeout_s:
+            log.warning("starting without every service active after %.0f s", self.ready_timeout_s)
+            self.started = True
+        if (self.started and not self.finished and self._goal is None and self._last_scan is not None
+                and time.monotonic() - self._sent_at > SCAN_RETRY_S):
+            self._sent_at = time.monotonic()
+            self.bus.publish(self.keys.scan, self._last_scan)      # its goal is overdue: the scan again
+
+    def _take(self, topic: str, typename: str, msg) -> None:
+        if typename == TF_MESSAGE:
+            self.tf.add_message(msg, static=topic == self._static_topic)
+        elif typename == ODOMETRY:
+            self.tf.add_odometry(msg)
+        elif typename == LASER_SCAN:
+            if len(msg.ranges) > MAX_BEAMS:
+                self.skipped["too many beams"] += 1
+                log.warning("dropping a scan of %d beams (at most %d)", len(msg.ranges), MAX_BEAMS)
+                return
+            self._pending.append((msg, time.monotonic()))
+
+    def _place_scans(self) -> None:
+        """Each waiting scan whose transform has come, in order; one waiting too long is dropped. Before the
+        mission starts (and after it ends) the robot's scans are of no use and are let go."""
+        if not self.started or self.finished:
+            self._pending.clear()
+            return
+        while self._pending:
+            msg, since = self._pending[0]
+            stamp = stamp_ns_of(msg.header)
+            laser = self.tf.lookup(self.map_frame, msg.header.frame_id, stamp)
+            base = self.tf.lookup(self.map_frame, self.base_frame, stamp)
+            mount = self.tf.lookup(self.base_frame, msg.header.frame_id, stamp)
+            if laser is None or base is None or mount is None:
+                if time.monotonic() - since < TF_WAIT_S:
+                    return                                # the transform at its stamp may still come
+                self._pending.pop(0)
+                self.skipped["no transform"] += 1
+                log.warning("dropping a scan: no transform %s -> %s at its stamp after %.1f s", self.map_frame,
+                            msg.header.frame_id, TF_WAIT_S)
+                continue
+            self._pending.pop(0)
+            self._scan(msg, laser, base, mount)
+
+    def _scan(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
+        if self._base is not None:
+            self.distance_m += math.hypot(base.x - self._base.x, base.y - self._base.y)
+        self._base = base
+        now = time.monotonic()
+        if self._moved_from is None or math.hypot(base.x - self._moved_from.x, base.y - self._moved_from.y) > 0.02 \
+                or abs(math.remainder(base.yaw - self._moved_from.yaw, math.tau)) > 0.02:
+            self._moved_at, self._moved_from = now, base
+        ok, err, arrived = True, "", self._last_scan is None and self._looked_around(base, laser.yaw, now)
+        if self._goal is not None:
+            end = self._goal.path[-1] if len(self._goal.path) else (base.x, base.y)
+            gap = math.hypot(base.x - end[0], base.y - end[1])
+            if gap <= self.goal_tolerance_m:
+                arrived = True
+            elif now - self._moved_at > self.stall_s:
+                arrived, ok = True, False
+                err = f"the robot stopped {gap:.2f} m from the path's end for {self.stall_s:g} s"
+                self.refused += 1
+                log.warning("refused motion to node %d: %s", self._goal.node_id, err)
+            if arrived:
+                self._goal = None
+                self.seq += 1
+        angles, ranges, range_max = self.beams(msg, laser.yaw)
+        scan = ScoutScan(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq,
+                         pose=(base.x, base.y, base.yaw), angles_rad=angles, ranges_m=ranges,
+                         range_max_m=range_max, scout_distance_m=self.distance_m, motion_ok=ok, error=err,
+                         frame=self.frame, arrived=arrived, sensor_offset=(mount.x, mount.y, mount.yaw))
+        self.frame += 1
+        if arrived:
+            self._last_scan, self._sent_at = scan, now
+        self.bus.publish(self.keys.scan, scan)
+
+    def _looked_around(self, base: Pose2D, laser_yaw: float, now: float) -> bool:
+        """Before scan 0: whether the start's look-around is done. A sensor short of a full circle turns in place
+        once, as the simulated scout does, so that the planner knows the cells around the robot; the turn is a
+        path of poses at the start, and its scans map like any other."""
+        if not self._look_around:
+            return True
+        # headings seen so far, in 5 degree bins: the scans' fields of view, however the turn was sampled
+        bins = (np.arange(72) + 0.5) * (2 * math.pi / 72)
+        seen = np.abs(np.remainder(bins - laser_yaw + math.pi, 2 * math.pi) - math.pi) <= self._fov / 2
+        if self._look_seen is None:
+            # a full turn in steps under half a turn (each one's direction is then plain), back to the start's yaw
+            steps = max(3, int(math.ceil(2 * math.pi / self._fov - 1e-9)))
+            self._look_seen = seen
+            self._moved_at, self._moved_from = now, base
+            self.link.publish(self.plan_topic, PATH, self.codec.path(
+                time.time_ns(), self.map_frame,
+                [(base.x, base.y, math.remainder(base.yaw + 2 * math.pi * k / steps, math.tau))
+                 for k in range(1, steps + 1)]))
+            return False
+        self._look_seen |= seen
+        if self._look_seen.all():
+            return True
+        if now - self._moved_at > self.stall_s:
+            log.warning("the robot did not turn round at the start; going on with what it sees")
+            return True
+        return False
+
+    def beams(self, msg, laser_yaw: float) -> tuple[np.ndarray, np.ndarray, float]:
+        """The beams of a LaserScan as (angles in the map frame [rad], ranges [m], inf = no return, range max):
+        REP-117's reading (module text), cut to the mission's sensor range."""
+        r = np.asarray(msg.ranges, dtype=np.float64)
+        n = r.size
+        if not (math.isfinite(msg.angle_min) and math.isfinite(msg.angle_increment)):
+            raise ValueError("angle_min and angle_increment must be finite")
+        angles = laser_yaw + float(msg.angle_min) + float(msg.angle_increment) * np.arange(n)
+        range_max = min(float(msg.range_max), self.range_m) if math.isfinite(msg.range_max) and msg.range_max > 0 \
+            else self.range_m
+        range_min = float(msg.range_min) if math.isfinite(msg.range_min) else 0.0
+        keep = (r == np.inf) | (np.isfinite(r) & (r >= range_min))
+        r = np.where(r > range_max, np.inf, r)
+        angles = np.remainder(angles[keep] + np.pi, 2 * np.pi) - np.pi
+        return angles.astype(np.float32), r[keep].astype(np.float32), range_max

@@ -1,0 +1,208 @@
+"""The ros2 bridge: a ROS 2 robot on Zenoh (zenoh-bridge-ros2dds keys, CDR) as the scout. Unit checks of its
+conversions, then whole missions against a stand-in robot (SimpleSim behind LaserScan, tf and Path at 10 Hz)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from scoutworker.protocol.ros2 import (
+    LASER_SCAN,
+    PATH,
+    Pose2D,
+    RosCodec,
+    RosDecodeError,
+    TfBuffer,
+    compose,
+    rmw_zenoh_key,
+    ros2dds_key,
+)
+from scoutworker.protocol.session import free_tcp_endpoint
+from scoutworker.sim.scenario import load_scenario
+
+pytest.importorskip("rosbags")                 # the ros extra (installed by the test extra)
+
+
+def test_topic_keys_follow_zenoh_bridge_ros2dds_and_rmw_zenoh():
+    assert ros2dds_key("/scan") == "scan" and ros2dds_key("/scan", "robot1") == "robot1/scan"
+    assert ros2dds_key("/robot/tf_static", "/ns/") == "ns/robot/tf_static"
+    for bad in ("/sc an", "/1scan", "", "/a//b", "/a/*"):
+        with pytest.raises(ValueError, match="not a ROS 2 name"):
+            ros2dds_key(bad)
+    codec = RosCodec()
+    # the type hash rmw_zenoh puts in its keys, as ROS 2 Jazzy reports it for std_msgs/msg/String
+    assert codec.type_hash("std_msgs/msg/String") == \
+        "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
+    assert rmw_zenoh_key("/chatter", "std_msgs/msg/String", "*", 17) == "17/chatter/std_msgs::msg::dds_::String_/*"
+
+
+def test_cdr_messages_round_trip_and_garbage_is_one_line():
+    c = RosCodec()
+    path = c.path(1_500_000_000_123, "map", [(1.0, 2.0, 0.5), (3.0, 4.0, -1.0)])
+    back = c.decode(c.encode(path, PATH), PATH)
+    assert back.header.frame_id == "map" and len(back.poses) == 2
+    assert back.poses[1].pose.position.x == 3.0
+    assert c.encode(path, PATH)[:4] == b"\x00\x01\x00\x00"            # CDR little endian encapsulation
+    for garbage in (b"", b"\x00\x01\x00\x00\xff\xff\xff\x7f", os.urandom(64)):
+        with pytest.raises(RosDecodeError, match="sensor_msgs/msg/LaserScan: not valid CDR"):
+            c.decode(garbage, LASER_SCAN)
+
+
+def test_the_tf_buffer_chains_frames_and_interpolates_between_stamps():
+    tf = TfBuffer()
+    tf.set("map", "odom", 0, Pose2D(1.0, 0.0, 0.0), static=True)
+    tf.set("base_link", "laser", 0, Pose2D(0.2, 0.0, 0.0), static=True)
+    tf.set("odom", "base_link", 1_000, Pose2D(0.0, 0.0, 0.0))
+    tf.set("odom", "base_link", 2_000, Pose2D(2.0, 0.0, math.pi / 2))
+    mid = tf.lookup("map", "laser", 1_500)
+    assert (mid.x, mid.y, mid.yaw) == pytest.approx((1.0 + 1.0 + 0.2 * math.cos(math.pi / 4),
+                                                     0.2 * math.sin(math.pi / 4), math.pi / 4))
+    end = tf.lookup("map", "laser", 2_000)
+    assert (end.x, end.y, end.yaw) == pytest.approx((3.0, 0.2, math.pi / 2))
+    assert tf.lookup("map", "laser", 2_000 + 10**9) is None            # beyond the newest, past the tolerance
+    assert tf.lookup("map", "wheel", 1_500) is None                    # no such frame
+    assert tf.lookup("odom", "base_link", 1_000).x == 0.0
+    assert compose(Pose2D(1, 1, math.pi), Pose2D(1, 0, 0)).x == pytest.approx(0.0)
+
+
+def _bridge(sensor_range=5.0):
+    """A ros2 bridge node on a stub bus and link, for its conversions."""
+    from scoutworker.services.bridge.ros2 import Ros2BridgeNode
+
+    class Stub:
+        codec = RosCodec()
+
+        def subscribe(self, *a):
+            return None
+
+        def publish(self, *a):
+            return None
+
+    bus = SimpleNamespace(subscribe=lambda *a: None, publish=lambda *a: None, stats=None)
+    node = Ros2BridgeNode(bus, SimpleNamespace(mission="m", scout_goal="g", status="s", node_state="n",
+                                               scan="sc", name="m"), link=Stub())
+    node.range_m = sensor_range
+    return node
+
+
+def test_a_real_lidars_beams_are_read_as_rep_117_says():
+    """+inf: nothing within range (kept as inf); NaN, -inf and returns closer than range_min: no information
+    (dropped); finite returns beyond range_max, or beyond the mission's sensor range: no return there."""
+    node = _bridge(sensor_range=5.0)
+    c = RosCodec()
+    ranges = np.array([1.0, np.inf, np.nan, -np.inf, 0.01, 7.0, 4.5, 12.0], dtype=np.float32)
+    scan = c.msg(LASER_SCAN, header=c.header(0, "laser"), angle_min=-0.5, angle_max=0.2, angle_increment=0.1,
+                 time_increment=0.0, scan_time=0.1, range_min=0.05, range_max=10.0, ranges=ranges,
+                 intensities=np.zeros(0, dtype=np.float32))
+    angles, r, range_max = node.beams(scan, laser_yaw=1.0)
+    assert range_max == 5.0
+    assert r.tolist() == [1.0, np.inf, np.inf, 4.5, np.inf]
+    assert angles == pytest.approx(np.float32(1.0 + np.array([-0.5, -0.4, 0.0, 0.1, 0.2])))
+
+
+SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "..", "sim", "scenarios")
+
+
+class Streamed:
+    """One mission over Zenoh processes (``scoutworker launch local``, recorded), its bridge streaming: SimpleSim in
+    the bridge's streaming mode, or the ros2 bridge with a stand-in robot beside it on the same router."""
+
+    def __init__(self, tmp_path, name: str, robot: str, speed: float):
+        self.name, self.robot = name, robot
+        self.path = os.path.join(SCENARIOS, f"{name}.yaml")
+        self.out, self.bag = tmp_path / f"{name}-{robot}.json", tmp_path / f"{name}-{robot}.mcap"
+        endpoint = free_tcp_endpoint()
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        params = ["bridge.robot=ros2"] if robot == "ros2" else ["bridge.scan_mode=streaming",
+                                                               "bridge.scan_rate_hz=10", f"bridge.speed_m_s={speed}"]
+        self.launch = subprocess.Popen(
+            [sys.executable, "-m", "scoutworker", "launch", "local", "--listen", endpoint, "--scenario", self.path,
+             *[a for p in params for a in ("--param", p)], "--result", str(self.out), "--record", str(self.bag),
+             "--quiet", "--timeout", "200", "--stall", "60"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.robot_proc = None
+        if robot == "ros2":
+            self.robot_proc = subprocess.Popen(
+                [sys.executable, "-m", "scoutworker.ros2_robot", self.path, "--connect", endpoint, "--rate-hz", "10",
+                 "--speed-m-s", str(speed), "--turn-rate", "20"],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+    def wait(self) -> tuple[dict, str, str]:
+        try:
+            _, err = self.launch.communicate(timeout=240)
+        finally:
+            robot_err = ""
+            if self.robot_proc is not None:
+                self.robot_proc.terminate()
+                try:
+                    robot_err = self.robot_proc.communicate(timeout=15)[1]
+                except subprocess.TimeoutExpired:
+                    self.robot_proc.kill()
+                    robot_err = self.robot_proc.communicate()[1]
+        assert self.launch.returncode == 0, f"{self.name} {self.robot}: " + err[-3000:] + robot_err[-2000:]
+        return json.loads(self.out.read_text()), err, robot_err
+
+    def recorded(self):
+        """The scans and patches of the recording."""
+        from mcap.reader import make_reader
+
+        from scoutworker.protocol.codec import decode
+        from scoutworker.protocol.messages import MapPatch, ScoutScan
+        scans, patches = [], []
+        with open(self.bag, "rb") as f:
+            for _, _, message in make_reader(f).iter_messages():
+                msg = decode(message.data)
+                if isinstance(msg, ScoutScan):
+                    scans.append(msg)
+                elif isinstance(msg, MapPatch):
+                    patches.append(msg)
+        return scans, patches
+
+
+@pytest.mark.slow
+def test_a_ros2_robot_as_the_scout_validates_what_the_sim_bridge_does(tmp_path, route_feasible):
+    """Two missions at once, each over processes of its own: the ros2 bridge with the stand-in ROS 2 robot
+    (SimpleSim behind /scan at 10 Hz of the wall clock with its laser 0.1 m ahead of the base and 2 % NaN beams,
+    /tf, following /plan) on single_passage and indoor. Each validates a worker route, as the sim bridge does in
+    lock-step, single_passage round by the wide gap; no scan is dropped between bridge and mapper (the recording
+    holds every frame and a patch of it). The sim bridge's lock-step missions of both validate: test_mission.py
+    and test_respawn.py say so."""
+    from scoutworker.sim.generate import build
+
+    from .test_mission import _crosses, _dense
+
+    runs = [Streamed(tmp_path, "single_passage", "ros2", 6.0), Streamed(tmp_path, "indoor", "ros2", 18.0)]
+    results = [run.wait() for run in runs]
+    for run, (got, err, robot_err) in zip(runs, results):
+        sc = load_scenario(run.path)
+        label = f"{run.name} ({run.robot}): {got['status']}, {got['termination']}, {got['iterations']} iterations"
+        assert got["status"] == "validated", label
+        fp = sc.worker_footprint
+        assert route_feasible(got["route"], sc.world, fp.length_m, fp.width_m), label
+        assert got["iterations"] > 3 and got["scout_distance_m"] > 10, label
+        assert "never arrived" not in err and "dropping a scan" not in err, label
+        scans, patches = run.recorded()
+        frames = [s.frame for s in scans]
+        assert frames and set(frames) == set(range(max(frames) + 1)), label
+        assert {p.frame for p in patches} >= set(frames), label
+        assert len(scans) > 2 * sum(s.arrived for s in scans), label
+        if run.robot == "ros2":
+            assert "stand-in ROS 2 robot" in robot_err, label
+            assert all(s.sensor_offset == pytest.approx((0.1, 0.0, 0.0)) for s in scans), label
+        if run.name == "single_passage":
+            route = _dense(got["route"])
+            assert not any(_crosses(route, p) for p in build(run.name).features["narrow_passages"]), label
+            assert any(_crosses(route, g) for g in build(run.name).features["wide_gaps"]), label
+
+
+def test_a_bad_ros_flag_is_one_line_and_exit_2():
+    proc = subprocess.run([sys.executable, "-m", "scoutworker", "run", "bridge", "--robot", "ros3"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "invalid choice: 'ros3'" in proc.stderr
