@@ -56,13 +56,15 @@ def test_services_started_one_by_one_without_flags_run_a_mission(tmp_path):
 
 def test_no_router_is_one_line_and_exit_4_for_services_and_clients():
     env = _env(free_tcp_endpoint())                                          # nothing listens there
-    for argv in (["run", "mapper"], ["run", "foxglove"], ["mission", "start", str(SCENARIO), "--quiet"],
-                 ["echo", "--count", "1"],
-                 ["record", "-o", "/nonexistent/x.mcap"]):
-        proc = subprocess.run([*CLI, *argv], env=env, capture_output=True, text=True, timeout=60)
-        assert proc.returncode == EXIT_UNREACHABLE, (argv, proc.stderr)
-        errors = [line for line in proc.stderr.splitlines() if "cannot reach the Zenoh router" in line]
-        assert len(errors) == 1 and "Traceback" not in proc.stderr and "is a router running?" in errors[0], argv
+    commands = (["run", "mapper"], ["run", "foxglove"], ["mission", "start", str(SCENARIO), "--quiet"],
+                ["echo", "--count", "1"], ["record", "-o", "/nonexistent/x.mcap"])
+    procs = [subprocess.Popen([*CLI, *argv], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for argv in commands]                                            # all at once: each waits for Zenoh
+    for argv, proc in zip(commands, procs):
+        _, stderr = proc.communicate(timeout=60)
+        assert proc.returncode == EXIT_UNREACHABLE, (argv, stderr)
+        errors = [line for line in stderr.splitlines() if "cannot reach the Zenoh router" in line]
+        assert len(errors) == 1 and "Traceback" not in stderr and "is a router running?" in errors[0], argv
 
 
 def test_missing_services_are_one_line_and_exit_5():

@@ -76,7 +76,7 @@ def test_the_installed_package_is_the_wheel_not_the_checkout(installed):
 _MISSION_AND_MODULES = """
 import json, sys
 from scoutworker.cli import main
-code = main(["mission", "indoor", "--quiet", "--result", "indoor.json"])
+code = main(["mission", "double_passage", "--quiet", "--result", "mission.json"])
 print(json.dumps([code, sorted(m.__file__ for n, m in sys.modules.items()
                                if n.split(".")[0] == "scoutworker" and getattr(m, "__file__", None))]))
 """
@@ -88,7 +88,7 @@ def test_a_shipped_scenario_and_manifest_run_by_name_outside_the_checkout(instal
                              timeout=300)
     assert mission.returncode == 0, mission.stderr
     code, files = json.loads(mission.stdout.strip().splitlines()[-1])
-    assert code == 0 and json.loads((away / "indoor.json").read_text())["status"] == "validated"
+    assert code == 0 and json.loads((away / "mission.json").read_text())["status"] == "validated"
     venv = python.parent.parent
     assert len(files) > 20 and all(Path(f).is_relative_to(venv) for f in files), \
         [f for f in files if not Path(f).is_relative_to(venv)][:5]

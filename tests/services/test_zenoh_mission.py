@@ -55,19 +55,23 @@ def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, t
 
 
 
-@pytest.mark.parametrize("name, seed, start", [("infeasible", 0, 0), ("multi_start", 3, 2), ("double_passage", 1, 0)])
-def test_other_scenarios_over_zenoh_match_in_process(name, seed, start, scenario_path, tmp_path):
-    """Lock-step makes the Zenoh mission reproduce the in-process result, whatever the scenario and seed."""
-    path = scenario_path(name)
-    expected = run_mission(load_scenario(path), method="ours", seed=seed, start_index=start).result
-    result = tmp_path / "out.json"
-    proc = subprocess.run(
-        [sys.executable, "-m", "scoutworker", "launch", os.path.join(DEPLOY, "local.yaml"),
-         "--listen", free_endpoint(), "--scenario", str(path), "--seed", str(seed), "--start-index", str(start),
-         "--method", "ours", "--result", str(result), "--quiet", "--timeout", "150"],
-        capture_output=True, text=True, timeout=170, env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    got = json.loads(result.read_text())
-    got.pop("timing_ms")
-    expected.pop("timing_ms")
-    assert got == expected
+def test_other_scenarios_over_zenoh_match_in_process(scenario_path, tmp_path):
+    """Lock-step makes the Zenoh mission reproduce the in-process result, whatever the scenario and seed (three
+    launches at once, each on a router of its own)."""
+    cases = [("infeasible", 0, 0), ("multi_start", 3, 2), ("double_passage", 1, 0)]
+    procs = []
+    for name, seed, start in cases:
+        result = tmp_path / f"{name}.json"
+        procs.append((result, subprocess.Popen(
+            [sys.executable, "-m", "scoutworker", "launch", os.path.join(DEPLOY, "local.yaml"),
+             "--listen", free_endpoint(), "--scenario", str(scenario_path(name)), "--seed", str(seed),
+             "--start-index", str(start), "--method", "ours", "--result", str(result), "--quiet", "--timeout", "150"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ, PYTHONUNBUFFERED="1"))))
+    for (name, seed, start), (result, proc) in zip(cases, procs):
+        _, err = proc.communicate(timeout=170)
+        assert proc.returncode == 0, (name, err[-3000:])
+        expected = run_mission(load_scenario(scenario_path(name)), method="ours", seed=seed, start_index=start).result
+        got = json.loads(result.read_text())
+        got.pop("timing_ms")
+        expected.pop("timing_ms")
+        assert got == expected, name
