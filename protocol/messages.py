@@ -183,7 +183,6 @@ class ScoutScan(Message):
     def _validate(self) -> None:
         self._non_negative("seq", "scout_distance_m")
         self._require("frame", self.frame >= -1, f"must be >= -1, got {self.frame}")
-        self._require("sensor_offset", all(math.isfinite(v) for v in self.sensor_offset), "must be finite")
         self._finite("angles_rad", "scout_distance_m")
         self._positive("range_max_m")
         self._same_length("angles_rad", "ranges_m")

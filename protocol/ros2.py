@@ -165,20 +165,29 @@ class TfBuffer:
         self._static: dict[str, Pose2D] = {}
         self._moving: dict[str, deque[tuple[int, Pose2D]]] = {}
 
-    def set(self, parent: str, child: str, stamp_ns: int, pose: Pose2D, static: bool = False) -> None:
+    #: A transform this much older than the newest of its frame is a clock that jumped back [ns]: the frame's
+    #: history starts again (tf2 clears its buffer then); a little older is out of order and skipped.
+    JUMP_BACK_NS = 1_000_000_000
+
+    def set(self, parent: str, child: str, stamp_ns: int, pose: Pose2D, static: bool = False) -> bool:
+        """Keep a transform; False (and nothing kept) when it is not finite, names no frames or is out of
+        order."""
         parent, child = parent.strip("/"), child.strip("/")
-        if not parent or not child or parent == child:
-            return
+        if not parent or not child or parent == child or not all(map(math.isfinite, (pose.x, pose.y, pose.yaw))):
+            return False
         self._parent[child] = parent
         if static:
             self._static[child] = pose
             self._moving.pop(child, None)
-            return
+            return True
         self._static.pop(child, None)
         history = self._moving.setdefault(child, deque(maxlen=self.HISTORY))
-        if history and stamp_ns < history[-1][0]:
-            return                                        # older than the newest: out of order, skipped
+        if history and stamp_ns <= history[-1][0]:
+            if history[-1][0] - stamp_ns < self.JUMP_BACK_NS:
+                return False                              # out of order (or again): skipped
+            history.clear()                               # the clock jumped back
         history.append((int(stamp_ns), pose))
+        return True
 
     def add_message(self, msg: Any, static: bool = False) -> None:
         """Every transform of a ``tf2_msgs/TFMessage``."""
@@ -193,19 +202,6 @@ class TfBuffer:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         self.set(msg.header.frame_id, msg.child_frame_id, stamp_ns_of(msg.header),
                  Pose2D(float(p.x), float(p.y), yaw_of_quaternion(q.x, q.y, q.z, q.w)))
-
-    def newest_ns(self, frame: str) -> int | None:
-        """The newest stamp of the chain above ``frame`` that moves (None when a link is missing; a chain of
-        static links only: the largest int)."""
-        frame, newest = frame.strip("/"), None
-        for _ in range(64):
-            if frame not in self._parent:
-                return newest if newest is not None else (2**63 - 1)
-            if frame in self._moving:
-                stamp = self._moving[frame][-1][0]
-                newest = stamp if newest is None else min(newest, stamp)
-            frame = self._parent[frame]
-        return None
 
     def _link(self, child: str, stamp_ns: int, tolerance_ns: int) -> Pose2D | None:
         if child in self._static:

@@ -1,11 +1,13 @@
 """Streaming budget: a whole mission over Zenoh processes with the bridge scanning at its own rate.
 
-    python -m scoutworker.budgets.streaming [--scenario S.yaml] [--seed 0] [--method ours]
+    python -m scoutworker.budgets.streaming [--scenario S.yaml] [--seed 0] [--method ours] [--robot sim|ros2]
                                             [--scan-rate-hz 10] [--speed-m-s 1.0] [--json FILE] [--check]
 
 The router and the four mission services of ``deploy/local.yaml`` run as processes on a free loopback port, the
 bridge with ``scan_mode: streaming``: SimpleSim scans at ``--scan-rate-hz`` while the scout drives its path at
-``--speed-m-s`` and while it waits for a goal; the planner decides on the scan where the scout arrived. A probe
+``--speed-m-s`` and while it waits for a goal; the planner decides on the scan where the scout arrived. With
+``--robot ros2`` the bridge is the ros2 one and the scout the stand-in ROS 2 robot (``scoutworker.ros2_robot``,
+a process of its own on the same router, at the same rate and speed). A probe
 process subscribed to ``sw/<mission>/**`` keeps every payload with its receive time (scoutworker.budgets.wire).
 Every stamp is this machine's wall clock. What is printed:
 
@@ -55,6 +57,7 @@ class StreamingReport:
     """The figures of one run (see the module docstring)."""
 
     scenario: str
+    robot: str
     scan_rate_hz: float
     speed_m_s: float
     status: str
@@ -117,9 +120,10 @@ def streaming_figures(samples: Sequence[Sample]) -> dict:
 
 def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours", seed: int = 0,
             scan_rate_hz: float = 10.0, speed_m_s: float = 1.0, endpoint: str | None = None,
-            logs: io.StringIO | None = None) -> StreamingReport:
+            logs: io.StringIO | None = None, robot: str = "sim") -> StreamingReport:
     """Run the mission over Zenoh processes on ``endpoint`` (default: a free loopback port), streaming."""
     import multiprocessing as mp
+    import subprocess
 
     import zenoh
 
@@ -133,9 +137,10 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
     scenario = load_scenario(scenario_path)
     endpoint = endpoint or free_tcp_endpoint()
     keys = MissionKeys(MISSION)
-    manifest = with_parameters(load_manifest(LOCAL_MANIFEST), ["bridge.scan_mode=streaming",
-                                                              f"bridge.scan_rate_hz={scan_rate_hz}",
-                                                              f"bridge.speed_m_s={speed_m_s}"])
+    params = ["bridge.robot=ros2"] if robot == "ros2" else ["bridge.scan_mode=streaming",
+                                                           f"bridge.scan_rate_hz={scan_rate_hz}",
+                                                           f"bridge.speed_m_s={speed_m_s}"]
+    manifest = with_parameters(load_manifest(LOCAL_MANIFEST), params)
     ctx = mp.get_context("spawn")
     ready, stop, out = ctx.Event(), ctx.Event(), ctx.Queue()
     launcher = Launcher(manifest, endpoint=endpoint, mission=MISSION,
@@ -144,6 +149,11 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
         probe = ctx.Process(target=_probe, args=(endpoint, keys.all, ready, stop, out), daemon=True)
         probe.start()
         bus = ZenohBus(session)
+        stand_in = None
+        if robot == "ros2":
+            stand_in = subprocess.Popen([sys.executable, "-m", "scoutworker.ros2_robot", str(scenario_path),
+                                         "--connect", endpoint, "--rate-hz", str(scan_rate_hz), "--speed-m-s",
+                                         str(speed_m_s)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             if not ready.wait(30):
                 raise RuntimeError("the probe process did not start")
@@ -154,8 +164,14 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
             got = out.get(timeout=30)
             probe.join(10)
             bus.close()
+            if stand_in is not None:
+                stand_in.terminate()
+                try:
+                    stand_in.wait(15)
+                except subprocess.TimeoutExpired:
+                    stand_in.kill()
     figures = streaming_figures([Sample(key, len(data), rx, data) for key, data, rx in got])
-    return StreamingReport(scenario=scenario.name, scan_rate_hz=scan_rate_hz, speed_m_s=speed_m_s,
+    return StreamingReport(scenario=scenario.name, robot=robot, scan_rate_hz=scan_rate_hz, speed_m_s=speed_m_s,
                            status=result["status"], scout_distance_m=result["scout_distance_m"],
                            iterations=int(result["iterations"]), wall_s=result["timing_ms"]["total_wall"] / 1e3,
                            cpus=os.cpu_count() or 0, load_1min=os.getloadavg()[0], **figures)
@@ -167,7 +183,7 @@ def format_report(r: StreamingReport) -> str:
         return f"  {name:<18} n {s['n']:>4}  p50 {s['p50']:8.1f}  p95 {s['p95']:8.1f}  max {s['max']:8.1f} ms"
 
     lines = [f"{r.scenario}: {r.status}, scout {r.scout_distance_m:.1f} m, {r.iterations} iterations, "
-             f"wall {r.wall_s:.1f} s; streaming at {r.scan_rate_hz:g} Hz, {r.speed_m_s:g} m/s "
+             f"wall {r.wall_s:.1f} s; {r.robot} robot streaming at {r.scan_rate_hz:g} Hz, {r.speed_m_s:g} m/s "
              f"({r.cpus} CPUs, load {r.load_1min:.2f})",
              f"  scans {r.scans}, integrated {r.patches}, dropped {len(r.dropped)}: "
              f"{'ok' if not r.dropped else 'OVER BUDGET'}",
@@ -181,6 +197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--scenario", default=str(DEFAULT_SCENARIO))
     p.add_argument("--method", default="ours")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--robot", choices=("sim", "ros2"), default="sim",
+                   help="sim: the bridge's streaming SimpleSim; ros2: the ros2 bridge and the stand-in ROS 2 robot")
     p.add_argument("--scan-rate-hz", type=float, default=10.0)
     p.add_argument("--speed-m-s", type=float, default=1.0)
     p.add_argument("--json", help="also write the figures here")
@@ -188,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     r = measure(args.scenario, method=args.method, seed=args.seed, scan_rate_hz=args.scan_rate_hz,
-                speed_m_s=args.speed_m_s)
+                speed_m_s=args.speed_m_s, robot=args.robot)
     print(format_report(r))
     if args.json:
         Path(args.json).write_text(json.dumps(asdict(r), indent=1) + "\n")

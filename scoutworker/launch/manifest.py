@@ -140,8 +140,9 @@ def with_parameters(manifest: Manifest, overrides: list[str]) -> Manifest:
             parsed = yaml.safe_load(value) if value.strip() else ""
         except yaml.YAMLError:
             parsed = value
-        if not isinstance(parsed, (str, int, float, bool)):
-            parsed = value
+        if not isinstance(parsed, (str, int, float, bool)) or (isinstance(parsed, bool)
+                                                              and value.strip().lower() not in ("true", "false")):
+            parsed = value                               # a list, a map, or yes/on/no/off: the text as given
         spec = processes[process]
         processes[process] = replace(spec, parameters={**spec.parameters, name: parsed})
     return replace(manifest, processes=processes)

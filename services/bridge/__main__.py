@@ -10,7 +10,7 @@ from scoutworker.services.shell import run_node
 
 
 def main(argv=None, prog=None) -> int:
-    pre = argparse.ArgumentParser(add_help=False)
+    pre = argparse.ArgumentParser(prog=prog, add_help=False)
     add_robot_argument(pre)
     known, _ = pre.parse_known_args(argv)
     if known.robot == "ros2":

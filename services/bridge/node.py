@@ -152,7 +152,7 @@ class BridgeNode:
                 if now - self._next_scan_at >= self.period_s:
                     self.late += 1                           # the process fell behind: scan now, keep the rate
                 self._next_scan_at = max(self._next_scan_at + self.period_s, now)
-                self.bus.run_event("scan", self.stream_scan)  # an input, for a bridge rebuilt from them
+                self.bus.run_event("stream_scan", self.stream_scan)   # an input: replayed by name
         if self.started:
             if self._drive is not None:
                 return                                       # driving: the planner has nothing to answer yet

@@ -3,11 +3,13 @@
 The robot publishes ``sensor_msgs/LaserScan`` and its frames (``/tf`` and ``/tf_static``, or ``nav_msgs/Odometry``)
 at its own rate; the bridge turns every scan into a streaming ``ScoutScan`` (scoutworker.protocol.messages) in the
 map frame and sends each goal of the planner to the robot as a ``nav_msgs/Path``. What the robot does tells how a
-motion ended: its base within ``goal_tolerance_m`` of the path's end is an arrival; a base that stops moving for
-``stall_s`` before that is a refusal (the robot did not take the path). Real sensors:
+motion ended: its base within ``goal_tolerance_m`` and ``yaw_tolerance_rad`` of the path's last pose (Nav2's
+defaults, 0.25 m and 0.25 rad) is an arrival; a base that stops moving for ``stall_s`` before that is a refusal
+(the robot did not take the path; it is sent an empty path, which stops it). Real sensors:
 
-- beams are read as REP-117 says: ``+inf`` is no return within range (free to the range), NaN, ``-inf`` and
-  values below ``range_min`` say nothing and are dropped, a finite value beyond ``range_max`` is no return;
+- beams are read as REP-117 and ``sensor_msgs/LaserScan`` say: ``+inf`` is no return within range (free to the
+  range); NaN, ``-inf`` and values outside ``range_min``..``range_max`` say nothing and are dropped; a return
+  beyond the mission's sensor range is no return within it;
 - the scan is placed where the laser was when it was taken: the base's pose in ``map`` at the scan's header stamp
   (interpolated between the transforms around it) and the laser's mount on the base (``sensor_offset``, off the
   base or not); a scan whose transforms have not arrived yet waits for them (up to ``TF_WAIT_S``);
@@ -15,9 +17,11 @@ motion ended: its base within ``goal_tolerance_m`` of the path's end is an arriv
 
 ROS inputs reach the node through :class:`ZenohRosLink`, whose subscribers queue the raw payloads; the node reads
 them on its own thread (:meth:`Ros2BridgeNode.tick`), so decoding and every state change happen where the
-mission's messages are handled. A payload that does not decode is logged and dropped. The robot's inputs are not
-journaled (they come from the robot, not from the mission's services), so a restarted ros2 bridge does not resume a
-mission: it waits for the next one.
+mission's messages are handled. A payload that does not decode, or a scan or transform whose values make no sense
+(not finite, angles of no lidar), is logged and dropped. Nothing is journaled: the robot's inputs come from the
+robot, and replaying the mission's goals would send it old paths. A restarted ros2 bridge therefore does not
+rejoin a mission under way (it starts from the first scan again, which the planner takes as stale): the mission
+stalls and ends on ``--stall``; start it again.
 """
 
 from __future__ import annotations
@@ -56,7 +60,7 @@ log = logging.getLogger(__name__)
 
 #: How long a scan may wait for the transform at its stamp [s] before it is dropped.
 TF_WAIT_S = 1.0
-#: Raw ROS payloads queued between two ticks at most (the oldest are dropped beyond, and counted).
+#: Raw ROS payloads queued between two ticks at most (newer ones are dropped beyond, and counted).
 MAX_QUEUED = 2000
 
 
@@ -104,13 +108,14 @@ class Ros2BridgeNode:
 
     def __init__(self, bus: Bus, keys: MissionKeys, *, link, scan_topic: str = "/scan", tf_topic: str = "/tf",
                  tf_static_topic: str = "/tf_static", odom_topic: str = "", plan_topic: str = "/plan",
-                 map_frame: str = "map", base_frame: str = "base_link", goal_tolerance_m: float = 0.15,
-                 stall_s: float = 3.0, wait_for: Iterable[str] = WAITS_FOR,
+                 map_frame: str = "map", base_frame: str = "base_link", goal_tolerance_m: float = 0.25,
+                 yaw_tolerance_rad: float = 0.25, stall_s: float = 3.0, wait_for: Iterable[str] = WAITS_FOR,
                  ready_timeout_s: float = READY_TIMEOUT_S):
         self.bus, self.keys, self.link = bus, keys, link
         self.codec = link.codec
         self.plan_topic, self.map_frame, self.base_frame = plan_topic, map_frame, base_frame
         self.goal_tolerance_m, self.stall_s = float(goal_tolerance_m), float(stall_s)
+        self.yaw_tolerance_rad = float(yaw_tolerance_rad)
         self.tf = TfBuffer()
         self.spec: MissionSpec | None = None
         self.range_m = math.inf
@@ -159,8 +164,10 @@ class Ros2BridgeNode:
         g.add_argument("--plan-topic", default="/plan", help="where the scout's next path goes (nav_msgs/Path)")
         g.add_argument("--map-frame", default="map")
         g.add_argument("--base-frame", default="base_link")
-        g.add_argument("--goal-tolerance-m", type=float, default=0.15,
-                       help="the base this near the path's end has arrived")
+        g.add_argument("--goal-tolerance-m", type=float, default=0.25,
+                       help="the base this near the path's end (Nav2's xy_goal_tolerance) ...")
+        g.add_argument("--yaw-tolerance-rad", type=float, default=0.25,
+                       help="... and this near its last heading (Nav2's yaw_goal_tolerance) has arrived")
         g.add_argument("--stall-s", type=float, default=3.0,
                        help="a base still this long before arriving refused the path")
 
@@ -170,7 +177,9 @@ class Ros2BridgeNode:
             return cls(bus, keys, link=ZenohRosLink(bus.session, args.ros_namespace), scan_topic=args.scan_topic,
                        tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic, odom_topic=args.odom_topic,
                        plan_topic=args.plan_topic, map_frame=args.map_frame, base_frame=args.base_frame,
-                       goal_tolerance_m=args.goal_tolerance_m, stall_s=args.stall_s)
+                       goal_tolerance_m=args.goal_tolerance_m, yaw_tolerance_rad=args.yaw_tolerance_rad,
+                       stall_s=args.stall_s)
+        factory.journaled = False          # replaying goals would send a real robot old paths (module text)
         return factory
 
     # -- the mission ---------------------------------------------------------------------------------------------
@@ -284,35 +293,45 @@ class Ros2BridgeNode:
                             msg.header.frame_id, TF_WAIT_S)
                 continue
             self._pending.pop(0)
-            self._scan(msg, laser, base, mount)
+            try:
+                self._scan(msg, laser, base, mount)
+            except (ValueError, TypeError, OverflowError) as exc:   # a scan whose values make no ScoutScan
+                self.skipped["undecodable"] += 1
+                log.warning("dropping a scan: %s", exc)
 
     def _scan(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
-        if self._base is not None:
-            self.distance_m += math.hypot(base.x - self._base.x, base.y - self._base.y)
-        self._base = base
+        """One placed scan: whether the motion under way ended (arrived, or refused), then the ScoutScan, built
+        before any state changes (a scan that makes none is dropped whole)."""
         now = time.monotonic()
+        step = math.hypot(base.x - self._base.x, base.y - self._base.y) if self._base is not None else 0.0
+        ok, err, arrived, stop = True, "", self._last_scan is None and self._looked_around(base, laser.yaw, now), False
+        if self._goal is not None:
+            end = self._goal.path[-1] if len(self._goal.path) else (base.x, base.y, base.yaw)
+            gap = math.hypot(base.x - end[0], base.y - end[1])
+            if gap <= self.goal_tolerance_m and abs(math.remainder(base.yaw - end[2], math.tau)) <= \
+                    self.yaw_tolerance_rad:
+                arrived = True
+            elif now - self._moved_at > self.stall_s:
+                arrived, ok, stop = True, False, True
+                err = f"the robot stopped {gap:.2f} m from the path's end for {self.stall_s:g} s"
+        angles, ranges, range_max = self.beams(msg, laser.yaw)
+        scan = ScoutScan(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp,
+                         seq=self.seq + (self._goal is not None and arrived), pose=(base.x, base.y, base.yaw),
+                         angles_rad=angles, ranges_m=ranges, range_max_m=range_max,
+                         scout_distance_m=self.distance_m + step, motion_ok=ok, error=err, frame=self.frame,
+                         arrived=arrived, sensor_offset=(mount.x, mount.y, mount.yaw))
+        self.distance_m += step
+        self._base = base
         if self._moved_from is None or math.hypot(base.x - self._moved_from.x, base.y - self._moved_from.y) > 0.02 \
                 or abs(math.remainder(base.yaw - self._moved_from.yaw, math.tau)) > 0.02:
             self._moved_at, self._moved_from = now, base
-        ok, err, arrived = True, "", self._last_scan is None and self._looked_around(base, laser.yaw, now)
-        if self._goal is not None:
-            end = self._goal.path[-1] if len(self._goal.path) else (base.x, base.y)
-            gap = math.hypot(base.x - end[0], base.y - end[1])
-            if gap <= self.goal_tolerance_m:
-                arrived = True
-            elif now - self._moved_at > self.stall_s:
-                arrived, ok = True, False
-                err = f"the robot stopped {gap:.2f} m from the path's end for {self.stall_s:g} s"
-                self.refused += 1
-                log.warning("refused motion to node %d: %s", self._goal.node_id, err)
-            if arrived:
-                self._goal = None
-                self.seq += 1
-        angles, ranges, range_max = self.beams(msg, laser.yaw)
-        scan = ScoutScan(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq,
-                         pose=(base.x, base.y, base.yaw), angles_rad=angles, ranges_m=ranges,
-                         range_max_m=range_max, scout_distance_m=self.distance_m, motion_ok=ok, error=err,
-                         frame=self.frame, arrived=arrived, sensor_offset=(mount.x, mount.y, mount.yaw))
+        if stop:
+            self.refused += 1
+            log.warning("refused motion to node %d: %s", self._goal.node_id, err)
+            self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, []))
+        if self._goal is not None and arrived:
+            self._goal = None
+            self.seq += 1
         self.frame += 1
         if arrived:
             self._last_scan, self._sent_at = scan, now
@@ -349,14 +368,15 @@ class Ros2BridgeNode:
         """The beams of a LaserScan as (angles in the map frame [rad], ranges [m], inf = no return, range max):
         REP-117's reading (module text), cut to the mission's sensor range."""
         r = np.asarray(msg.ranges, dtype=np.float64)
-        n = r.size
-        if not (math.isfinite(msg.angle_min) and math.isfinite(msg.angle_increment)):
-            raise ValueError("angle_min and angle_increment must be finite")
-        angles = laser_yaw + float(msg.angle_min) + float(msg.angle_increment) * np.arange(n)
-        range_max = min(float(msg.range_max), self.range_m) if math.isfinite(msg.range_max) and msg.range_max > 0 \
-            else self.range_m
-        range_min = float(msg.range_min) if math.isfinite(msg.range_min) else 0.0
-        keep = (r == np.inf) | (np.isfinite(r) & (r >= range_min))
-        r = np.where(r > range_max, np.inf, r)
-        angles = np.remainder(angles[keep] + np.pi, 2 * np.pi) - np.pi
-        return angles.astype(np.float32), r[keep].astype(np.float32), range_max
+        with np.errstate(over="ignore", invalid="ignore"):
+            angles = laser_yaw + float(msg.angle_min) + float(msg.angle_increment) * np.arange(r.size)
+        if not np.isfinite(angles).all() or (r.size > 1 and abs(float(msg.angle_increment)) * r.size > 4 * math.pi):
+            raise ValueError(f"beam angles from angle_min {msg.angle_min} and angle_increment "
+                             f"{msg.angle_increment} are not those of a lidar")
+        sensor_max = float(msg.range_max) if math.isfinite(msg.range_max) and msg.range_max > 0 else math.inf
+        range_max = min(sensor_max, self.range_m)
+        range_min = max(0.0, float(msg.range_min)) if math.isfinite(msg.range_min) else 0.0
+        # +inf: no return; a return the sensor vouches for (range_min..range_max) is kept; the rest says nothing
+        keep = (r == np.inf) | (np.isfinite(r) & (r >= range_min) & (r <= sensor_max))
+        r = np.where(r > range_max, np.inf, r)                       # beyond the mission's range: no return there
+        return angles[keep].astype(np.float32), r[keep].astype(np.float32), range_max

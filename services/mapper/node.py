@@ -11,7 +11,7 @@ from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.codec import encode
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import MapPatch, MapSnapshot, MissionSpec, ScoutScan
-from scoutworker.recon.grid import FREE, UNKNOWN
+from scoutworker.recon.grid import FREE, UNKNOWN, Window
 from scoutworker.recon.mapping import integrate_scan
 from scoutworker.services.nodes import (
     Lifecycle,
@@ -131,10 +131,9 @@ class MapperNode:
         self.bus.publish(self.keys.map_patch, self._last_patch)
 
     def _clear_body(self, pose, win):
-        """A streaming robot's own body is free: the unknown cells whose centres lie within the explorer's
-        inscribed radius of its base (a lidar never sees under the robot, and off the base it may never see
-        there at all; costmaps clear the footprint the same way). Returns the window grown to hold them."""
-        from scoutworker.recon.grid import Window
+        """A streaming robot's own body is free: the unknown cells wholly within the explorer's inscribed radius
+        of its base (a lidar never sees under the robot, and off the base it may never see there at all;
+        costmaps clear the footprint the same way). Returns the window grown to hold them."""
         r = self.body_radius_m
         spec = self.spec
         r0, c0 = (int(v) for v in spec.cell_of(pose[0] - r, pose[1] - r))
@@ -145,8 +144,9 @@ class MapperNode:
         rows, cols = np.mgrid[r0:r1, c0:c1]
         x, y = spec.center_of(rows, cols)
         block = self.grid[r0:r1, c0:c1]
-        block[((x - pose[0]) ** 2 + (y - pose[1]) ** 2 <= r * r) & (block == UNKNOWN)] = FREE
-        return Window(min(win.row0, r0), min(win.col0, c0), max(win.row1, r1), max(win.col1, c1))
+        inside = np.hypot(x - pose[0], y - pose[1]) + spec.resolution_m / math.sqrt(2) <= r   # the whole cell
+        block[inside & (block == UNKNOWN)] = FREE
+        return win.union(Window(r0, c0, r1, c1))
 
     def _patch(self, grid: np.ndarray, win, seq: int, frame: int = -1) -> MapPatch:
         return MapPatch(mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=seq, version=self.version,

@@ -134,9 +134,7 @@ class PlannerNode:
             return
         win = self.mirror.on_patch(patch)
         if win is not None:
-            w = self._window
-            self._window = win if w is None else Window(min(w.row0, win.row0), min(w.col0, win.col0),
-                                                       max(w.row1, win.row1), max(w.col1, win.col1))
+            self._window = win if self._window is None else self._window.union(win)
         self._mapped = max(self._mapped, patch.mark)
         self._step()
 

@@ -70,6 +70,13 @@ def test_the_tf_buffer_chains_frames_and_interpolates_between_stamps():
     assert tf.lookup("map", "wheel", 1_500) is None                    # no such frame
     assert tf.lookup("odom", "base_link", 1_000).x == 0.0
     assert compose(Pose2D(1, 1, math.pi), Pose2D(1, 0, 0)).x == pytest.approx(0.0)
+    # what a robot may send that is no transform: not kept
+    assert not tf.set("odom", "base_link", 3_000, Pose2D(float("nan"), 0.0, 0.0))
+    assert not tf.set("odom", "base_link", 1_900, Pose2D(9.0, 9.0, 0.0))          # out of order
+    assert tf.lookup("map", "base_link", 2_000).x == pytest.approx(3.0)
+    # a clock that jumps back a second or more starts the frame's history again, as tf2 does
+    assert tf.set("odom", "base_link", 2_000 - 10**9, Pose2D(5.0, 0.0, 0.0))
+    assert tf.lookup("map", "base_link", 2_000 - 10**9).x == pytest.approx(6.0)
 
 
 def _bridge(sensor_range=5.0):
@@ -93,8 +100,9 @@ def _bridge(sensor_range=5.0):
 
 
 def test_a_real_lidars_beams_are_read_as_rep_117_says():
-    """+inf: nothing within range (kept as inf); NaN, -inf and returns closer than range_min: no information
-    (dropped); finite returns beyond range_max, or beyond the mission's sensor range: no return there."""
+    """+inf: nothing within range (kept as inf); NaN, -inf and values outside range_min..range_max: no
+    information (dropped); a return beyond the mission's sensor range: no return within it. Angles of no lidar
+    are refused."""
     node = _bridge(sensor_range=5.0)
     c = RosCodec()
     ranges = np.array([1.0, np.inf, np.nan, -np.inf, 0.01, 7.0, 4.5, 12.0], dtype=np.float32)
@@ -103,8 +111,14 @@ def test_a_real_lidars_beams_are_read_as_rep_117_says():
                  intensities=np.zeros(0, dtype=np.float32))
     angles, r, range_max = node.beams(scan, laser_yaw=1.0)
     assert range_max == 5.0
-    assert r.tolist() == [1.0, np.inf, np.inf, 4.5, np.inf]
-    assert angles == pytest.approx(np.float32(1.0 + np.array([-0.5, -0.4, 0.0, 0.1, 0.2])))
+    assert r.tolist() == [1.0, np.inf, np.inf, 4.5]
+    assert angles == pytest.approx(np.float32(1.0 + np.array([-0.5, -0.4, 0.0, 0.1])))
+    for bad in (dict(angle_min=float("nan")), dict(angle_increment=1e308), dict(angle_increment=3.0)):
+        fields = dict(angle_min=-0.5, angle_increment=0.1) | bad
+        with pytest.raises(ValueError, match="not those of a lidar"):
+            node.beams(c.msg(LASER_SCAN, header=c.header(0, "laser"), angle_max=0.2, time_increment=0.0,
+                             scan_time=0.1, range_min=-1.0, range_max=10.0, ranges=ranges,
+                             intensities=np.zeros(0, dtype=np.float32), **fields), laser_yaw=0.0)
 
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "..", "sim", "scenarios")
@@ -168,17 +182,18 @@ class Streamed:
 
 @pytest.mark.slow
 def test_a_ros2_robot_as_the_scout_validates_what_the_sim_bridge_does(tmp_path, route_feasible):
-    """Two missions at once, each over processes of its own: the ros2 bridge with the stand-in ROS 2 robot
-    (SimpleSim behind /scan at 10 Hz of the wall clock with its laser 0.1 m ahead of the base and 2 % NaN beams,
-    /tf, following /plan) on single_passage and indoor. Each validates a worker route, as the sim bridge does in
-    lock-step, single_passage round by the wide gap; no scan is dropped between bridge and mapper (the recording
-    holds every frame and a patch of it). The sim bridge's lock-step missions of both validate: test_mission.py
+    """Three missions at once, each over processes of its own, scans at 10 Hz of the wall clock: the ros2 bridge
+    with the stand-in ROS 2 robot (SimpleSim behind /scan with its laser 0.1 m ahead of the base and 2 % NaN beams,
+    /tf, following /plan) on single_passage and indoor, and the sim bridge's own streaming mode on single_passage.
+    Each validates a worker route, as the sim bridge does in lock-step, single_passage round by the wide gap; no
+    scan is dropped between bridge and mapper (the recording holds every frame and a patch of it). The sim bridge's lock-step missions of both validate: test_mission.py
     and test_respawn.py say so."""
     from scoutworker.sim.generate import build
 
     from .test_mission import _crosses, _dense
 
-    runs = [Streamed(tmp_path, "single_passage", "ros2", 6.0), Streamed(tmp_path, "indoor", "ros2", 18.0)]
+    runs = [Streamed(tmp_path, "single_passage", "ros2", 6.0), Streamed(tmp_path, "indoor", "ros2", 18.0),
+            Streamed(tmp_path, "single_passage", "sim", 8.0)]
     results = [run.wait() for run in runs]
     for run, (got, err, robot_err) in zip(runs, results):
         sc = load_scenario(run.path)

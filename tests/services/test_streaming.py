@@ -1,5 +1,6 @@
 """The bridge's streaming mode: scans at a fixed rate while the scout drives, every one mapped, the planner deciding
-on the scan where the scout arrived (in one process on a virtual clock, and over Zenoh processes at 10 Hz)."""
+on the scan where the scout arrived (in one process on a virtual clock; over Zenoh processes at 10 Hz of the wall
+clock in test_ros2_bridge.py)."""
 
 from __future__ import annotations
 
@@ -61,12 +62,16 @@ def test_a_streaming_mission_maps_every_scan_and_decides_where_the_scout_arrived
 
 
 def test_lock_step_scans_carry_no_streaming_fields(scenario_path):
-    """The default bridge is the lock-step one of before: its scans and patches leave frame and arrived at the
-    values that mean lock-step, so they are the payloads an earlier build of this version reads."""
+    """The default bridge is the lock-step one of before: on the wire its scans and patches leave out the fields
+    added for streaming, so they are the payloads an earlier build of this version reads."""
+    import msgpack
+
+    from scoutworker.protocol.codec import encode
     run, seen = _tapped(load_scenario(scenario_path("single_passage")))
-    scans = [m for m in seen if isinstance(m, ScoutScan)]
-    assert scans and all(s.frame == -1 and s.arrived for s in scans)
-    assert all(m.frame == -1 for m in seen if isinstance(m, MapPatch))
+    sent = [m for m in seen if isinstance(m, (ScoutScan, MapPatch))]
+    assert sent
+    for m in sent:
+        assert not set(msgpack.unpackb(encode(m), raw=False)) & set(type(m).EXTENSIONS), m
 
 
 def test_launch_parameters_are_set_from_the_command_line():
@@ -89,3 +94,35 @@ def test_a_bad_bridge_flag_is_one_line_and_exit_2():
                            "--scan-rate-hz", "0"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "argument --scan-rate-hz: must be a finite number > 0, got '0'" in proc.stderr
+
+
+def test_a_streaming_bridge_rebuilt_from_its_journal_is_where_the_one_that_died_was(scenario_path, tmp_path):
+    """Its timer's scans are journaled inputs too (by the handler's name): a bridge handed the journal again has
+    driven as far, taken as many frames and stands at the same pose."""
+    from scoutworker.mission import VirtualClock, mission_spec
+    from scoutworker.protocol.bus import InProcessBus
+    from scoutworker.protocol.journal import Journal, JournalBus
+    from scoutworker.protocol.keys import MissionKeys
+    from scoutworker.services.bridge.node import BridgeNode
+
+    keys, clock = MissionKeys("journaled"), VirtualClock()
+    sc = load_scenario(scenario_path("single_passage"))
+    live = InProcessBus()
+    bridge = BridgeNode(JournalBus(live, Journal(tmp_path / "bridge.journal")), keys, wait_for=(),
+                        mode="streaming", scan_rate_hz=10.0, speed_m_s=1.0, clock=clock)
+    spec = mission_spec(sc, keys, method="ours", seed=0, start_index=0)
+    live.publish(keys.mission, spec)
+    live.spin()
+    x, y, yaw = sc.scout_start(0)
+    live.publish(keys.scout_goal, ScoutGoal(mission=keys.name, stamp_ns=1, run=spec.run, seq=0, node_id=1,
+                                            path=np.array([[x + 2.0, y, 0.0], [x + 2.0, y + 1.0, 1.5]])))
+    live.spin()
+    for _ in range(12):                                           # 1.2 s: 1.2 m of the 3 m path
+        clock.now_s += 0.1
+        bridge.tick()
+    assert bridge.frame == 13 and bridge.seq == 0 and bridge.sim.distance_m == pytest.approx(1.2)
+    again = BridgeNode(JournalBus(InProcessBus(), Journal(tmp_path / "bridge.journal")), keys, wait_for=(),
+                       mode="streaming", scan_rate_hz=10.0, speed_m_s=1.0, clock=VirtualClock())
+    again.bus.replay(again)
+    assert (again.frame, again.seq, again.sim.pose, again.sim.distance_m) == \
+        (bridge.frame, bridge.seq, bridge.sim.pose, bridge.sim.distance_m)
