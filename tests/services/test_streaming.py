@@ -82,6 +82,9 @@ def test_launch_parameters_are_set_from_the_command_line():
     assert m.processes["bridge"].arguments() == ["--log-level", "INFO", "--scan-mode", "streaming",
                                                  "--scan-rate-hz", "10", "--speed-m-s", "1.5"]
     assert m.processes["planner"].parameters["log_level"] == "DEBUG"
+    words = with_parameters(load_manifest("local"), ["bridge.flag=true", "bridge.word=yes", "bridge.list=[1, 2]"])
+    assert {k: words.processes["bridge"].parameters[k] for k in ("flag", "word", "list")} == \
+        {"flag": True, "word": "yes", "list": "[1, 2]"}                 # YAML 1.1's yes/on stay words
     assert load_manifest("local").processes["bridge"].parameters == {"log_level": "INFO"}
     for bad, why in [("bridge.scan_mode", "expected PROCESS.NAME=VALUE"), ("scan_mode=streaming", "expected"),
                      ("wheels.speed=1", "no process 'wheels'")]:
