@@ -37,7 +37,7 @@ def test_every_process_killed_once_mid_mission_and_the_result_is_the_in_process_
     scenario = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner,
                                                                           phase1_ends_at_refutation=False))
     ref = run_mission(scenario, seed=0).result
-    assert ref["status"] == "validated"            # (the ros2 bridge's test expects the same class of indoor)
+    assert ref["status"] == "validated"            # lock-step indoor validates (README: streamed, not every time)
     endpoint = free_tcp_endpoint()
     out = io.StringIO()
     recording = tmp_path / "session.mcap"
