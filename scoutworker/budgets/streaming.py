@@ -41,8 +41,7 @@ from typing import Sequence
 
 import numpy as np
 
-from scoutworker.budgets.wire import DEFAULT_SCENARIO, LOCAL_MANIFEST, Sample, _probe
-from scoutworker.protocol.keys import MissionKeys
+from scoutworker.budgets.wire import DEFAULT_SCENARIO, LOCAL_MANIFEST, Sample, zenoh_mission
 from scoutworker.protocol.session import free_tcp_endpoint
 
 __all__ = ["StreamingReport", "format_report", "main", "measure", "streaming_figures"]
@@ -122,55 +121,21 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
             scan_rate_hz: float = 10.0, speed_m_s: float = 1.0, endpoint: str | None = None,
             logs: io.StringIO | None = None, robot: str = "sim") -> StreamingReport:
     """Run the mission over Zenoh processes on ``endpoint`` (default: a free loopback port), streaming."""
-    import multiprocessing as mp
-    import subprocess
-
-    import zenoh
-
-    from scoutworker.cli.services import run_zenoh_mission
-    from scoutworker.launch.launcher import Launcher
     from scoutworker.launch.manifest import load_manifest, with_parameters
-    from scoutworker.protocol.session import make_config
-    from scoutworker.protocol.zenoh_bus import ZenohBus
     from scoutworker.sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
     endpoint = endpoint or free_tcp_endpoint()
-    keys = MissionKeys(MISSION)
     params = ["bridge.robot=ros2"] if robot == "ros2" else ["bridge.scan_mode=streaming",
                                                            f"bridge.scan_rate_hz={scan_rate_hz}",
                                                            f"bridge.speed_m_s={speed_m_s}"]
-    manifest = with_parameters(load_manifest(LOCAL_MANIFEST), params)
-    ctx = mp.get_context("spawn")
-    ready, stop, out = ctx.Event(), ctx.Event(), ctx.Queue()
-    launcher = Launcher(manifest, endpoint=endpoint, mission=MISSION,
-                        output=logs if logs is not None else io.StringIO())
-    with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
-        probe = ctx.Process(target=_probe, args=(endpoint, keys.all, ready, stop, out), daemon=True)
-        probe.start()
-        bus = ZenohBus(session)
-        stand_in = None
-        if robot == "ros2":
-            stand_in = subprocess.Popen([sys.executable, "-m", "scoutworker.ros2_robot", str(scenario_path),
-                                         "--connect", endpoint, "--rate-hz", str(scan_rate_hz), "--speed-m-s",
-                                         str(speed_m_s)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        try:
-            if not ready.wait(30):
-                raise RuntimeError("the probe process did not start")
-            result = run_zenoh_mission(bus, scenario, method=method, seed=seed, mission=MISSION, wait_s=30.0,
-                                       timeout_s=900.0)
-        finally:
-            stop.set()
-            got = out.get(timeout=30)
-            probe.join(10)
-            bus.close()
-            if stand_in is not None:
-                stand_in.terminate()
-                try:
-                    stand_in.wait(15)
-                except subprocess.TimeoutExpired:
-                    stand_in.kill()
-    figures = streaming_figures([Sample(key, len(data), rx, data) for key, data, rx in got])
+    stand_in = [sys.executable, "-m", "scoutworker.ros2_robot", str(scenario_path), "--connect", endpoint,
+                "--rate-hz", str(scan_rate_hz), "--speed-m-s", str(speed_m_s)] if robot == "ros2" else []
+    result, samples = zenoh_mission(scenario, method=method, seed=seed, endpoint=endpoint,
+                                    logs=logs if logs is not None else io.StringIO(),
+                                    manifest=with_parameters(load_manifest(LOCAL_MANIFEST), params),
+                                    mission=MISSION, timeout_s=900.0, beside=stand_in)
+    figures = streaming_figures(samples)
     return StreamingReport(scenario=scenario.name, robot=robot, scan_rate_hz=scan_rate_hz, speed_m_s=speed_m_s,
                            status=result["status"], scout_distance_m=result["scout_distance_m"],
                            iterations=int(result["iterations"]), wall_s=result["timing_ms"]["total_wall"] / 1e3,

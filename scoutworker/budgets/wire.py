@@ -59,7 +59,7 @@ from scoutworker.protocol.session import free_tcp_endpoint
 from scoutworker.sim.scenario import SHIPPED_SCENARIOS
 
 __all__ = ["BUDGET_LATENCY", "LATENCY_BUDGET_P99_MS", "WARM_ITERATIONS", "WALL_BUDGET_RATIO", "Sample",
-           "WireReport", "format_report", "latencies", "main", "measure", "traffic"]
+           "WireReport", "format_report", "latencies", "main", "measure", "traffic", "zenoh_mission"]
 
 log = logging.getLogger(__name__)
 
@@ -189,9 +189,14 @@ def _probe(endpoint: str, key_expr: str, ready, stop, out) -> None:
     out.put(got)
 
 
-def _zenoh_mission(scenario, *, method: str, seed: int, endpoint: str,
-                   logs: io.StringIO) -> tuple[dict, list[Sample]]:
+def zenoh_mission(scenario, *, method: str, seed: int, endpoint: str, logs: io.StringIO, manifest=None,
+                  mission: str = MISSION, timeout_s: float = 300.0,
+                  beside: Sequence[str] = ()) -> tuple[dict, list[Sample]]:
+    """Run the mission over the processes of ``manifest`` (default ``deploy/local.yaml``) on ``endpoint``, with
+    the probe process subscribed to everything of it, and ``beside`` (a command line: another process on the same
+    router, a stand-in robot) running meanwhile; the result and the probe's samples."""
     import multiprocessing as mp
+    import subprocess
 
     import zenoh
 
@@ -201,24 +206,33 @@ def _zenoh_mission(scenario, *, method: str, seed: int, endpoint: str,
     from scoutworker.protocol.session import make_config
     from scoutworker.protocol.zenoh_bus import ZenohBus
 
-    keys = MissionKeys(MISSION)
+    keys = MissionKeys(mission)
     ctx = mp.get_context("spawn")
     ready, stop, out = ctx.Event(), ctx.Event(), ctx.Queue()
-    launcher = Launcher(load_manifest(LOCAL_MANIFEST), endpoint=endpoint, mission=MISSION, output=logs)
+    launcher = Launcher(manifest if manifest is not None else load_manifest(LOCAL_MANIFEST), endpoint=endpoint,
+                        mission=mission, output=logs)
     with launcher, zenoh.open(make_config(mode="client", connect=[endpoint])) as session:
         probe = ctx.Process(target=_probe, args=(endpoint, keys.all, ready, stop, out), daemon=True)
         probe.start()
         bus = ZenohBus(session)
+        other = subprocess.Popen(list(beside), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) if beside \
+            else None
         try:
             if not ready.wait(30):
                 raise RuntimeError("the probe process did not start")
-            result = run_zenoh_mission(bus, scenario, method=method, seed=seed, mission=MISSION, wait_s=30.0,
-                                       timeout_s=300.0)
+            result = run_zenoh_mission(bus, scenario, method=method, seed=seed, mission=mission, wait_s=30.0,
+                                       timeout_s=timeout_s)
         finally:
             stop.set()
             got = out.get(timeout=30)
             probe.join(10)
             bus.close()
+            if other is not None:
+                other.terminate()
+                try:
+                    other.wait(15)
+                except subprocess.TimeoutExpired:
+                    other.kill()
     return result, [Sample(key, len(data), rx_ns, data) for key, data, rx_ns in got]
 
 
@@ -233,7 +247,7 @@ def measure(scenario_path: str | Path = DEFAULT_SCENARIO, *, method: str = "ours
     expected = run_mission(scenario, method=method, seed=seed, mission=MISSION).result
     log.info("in process: %.2f s (%.2f s with setup)", expected["timing_ms"]["total_wall"] / 1e3,
              time.perf_counter() - t0)
-    result, samples = _zenoh_mission(scenario, method=method, seed=seed, endpoint=endpoint or free_tcp_endpoint(),
+    result, samples = zenoh_mission(scenario, method=method, seed=seed, endpoint=endpoint or free_tcp_endpoint(),
                                      logs=logs if logs is not None else io.StringIO())
     same = {k: v for k, v in result.items() if k != "timing_ms"} == \
         {k: v for k, v in expected.items() if k != "timing_ms"}
