@@ -30,7 +30,7 @@ from typing import Any
 from scoutworker.protocol import limits
 
 __all__ = ["LASER_SCAN", "ODOMETRY", "PATH", "TF_MESSAGE", "Pose2D", "RosCodec", "RosDecodeError", "TfBuffer",
-           "compose", "quaternion_of_yaw", "ros2dds_key", "rmw_zenoh_key", "yaw_of_quaternion"]
+           "compose", "quaternion_of_yaw", "ros2dds_key", "rmw_zenoh_key", "stamp_ns_of", "yaw_of_quaternion"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"

@@ -152,14 +152,10 @@ def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, star
     no time on it, and the run is reproducible (over Zenoh the clock is the wall's)."""
     keys = MissionKeys(mission)
     bus = InProcessBus()
-    classes = mission_nodes()
-    nodes = {name: cls(bus, keys) for name, cls in classes.items() if name != "bridge"}
     clock = VirtualClock()
-    if streaming is None:
-        nodes["bridge"] = classes["bridge"](bus, keys)
-    else:
-        nodes["bridge"] = classes["bridge"](bus, keys, mode="streaming", scan_rate_hz=streaming[0],
-                                            speed_m_s=streaming[1], clock=clock)
+    mode = {} if streaming is None else dict(mode="streaming", scan_rate_hz=streaming[0], speed_m_s=streaming[1],
+                                             clock=clock)
+    nodes = {name: cls(bus, keys, **(mode if name == "bridge" else {})) for name, cls in mission_nodes().items()}
     spec = mission_spec(scenario, keys, method=method, seed=seed, start_index=start_index)
     collector = MissionCollector(bus, keys, on_status=on_status, run=spec.run)
     if tap is not None:
@@ -168,10 +164,9 @@ def run_mission(scenario: Scenario, *, method: str = "ours", seed: int = 0, star
     bus.publish(keys.mission, spec)
     handled = bus.spin(max_messages)
     bridge = nodes["bridge"]
-    while streaming is not None and not collector.done and handled < max_messages and bridge.started:
-        if bridge.finished:
-            break
-        clock.now_s = max(clock.now_s, clock.now_s + bridge.next_tick_s())
+    while streaming is not None and bridge.started and not (bridge.finished or collector.done) \
+            and handled < max_messages:
+        clock.now_s += max(0.0, bridge.next_tick_s())     # to the next scan: every service is idle
         bridge.tick()
         handled += bus.spin(max_messages - handled)
     wall = time.perf_counter() - t0

@@ -176,8 +176,9 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
           stop: threading.Event, state_dir: str | Path | None = None) -> object:
     """Attach ``node_cls`` to ``bus``, catch up (or resume from the journal under ``state_dir``), declare the
     liveliness tokens (the protocol version, then alive), spin until ``stop`` is set."""
-    if state_dir is not None and getattr(node_cls, "journaled", True):   # (a node whose inputs come from elsewhere
-        bus = JournalBus(bus, Journal(journal_path(state_dir, keys, service)))   # says journaled = False)
+    # a node whose inputs come from outside the mission (a robot) says journaled = False: nothing to replay
+    if state_dir is not None and getattr(node_cls, "journaled", True):
+        bus = JournalBus(bus, Journal(journal_path(state_dir, keys, service)))
     node = node_cls(bus, keys)
     bus.declare_publishers(k for k in keys.typed() if k != keys.map_snapshot)   # the snapshot is a queryable
     if not (isinstance(bus, JournalBus) and resume(bus, node, service, keys)):

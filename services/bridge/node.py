@@ -45,6 +45,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def bridge_subscriptions(node, bus: Bus, keys: MissionKeys) -> list:
+    """What every bridge hears: the mission, goals, status and the services' states (the last three of its run)."""
+    gated = node.gate.wrap
+    return [bus.subscribe(keys.mission, node._on_mission), bus.subscribe(keys.scout_goal, gated(node._on_goal)),
+            bus.subscribe(keys.status, gated(node._on_status)), bus.subscribe(keys.node_state, gated(node._on_state))]
+
+
 class BridgeNode:
     """Publishes ``ScoutScan`` k after executing ``ScoutGoal`` k-1; a refused motion is reported in the scan
     (``motion_ok`` false, ``error``) and the scout stays put.
@@ -84,11 +91,7 @@ class BridgeNode:
         self._sent_at = 0.0                                # when the last scan was last sent
         self._sent = 0                                     # how many times
         self.gate = RunGate(bus, "bridge")
-        gated = self.gate.wrap
-        self._subs = [bus.subscribe(keys.mission, self._on_mission),
-                      bus.subscribe(keys.scout_goal, gated(self._on_goal)),
-                      bus.subscribe(keys.status, gated(self._on_status)),
-                      bus.subscribe(keys.node_state, gated(self._on_state))]
+        self._subs = bridge_subscriptions(self, bus, keys)
 
     @staticmethod
     def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -236,6 +239,8 @@ class BridgeNode:
             self.gate.release()
             return
         self.finished = True
+        if self.late:
+            log.warning("%d scans of this mission were taken a scan period or more late", self.late)
 
     def _publish_scan(self, ok: bool, err: str) -> None:
         """The scan of iteration ``seq``, the one the planner decides on (sent again while its goal is overdue)."""

@@ -50,7 +50,7 @@ from scoutworker.protocol.ros2 import (
     ros2dds_key,
     stamp_ns_of,
 )
-from scoutworker.services.bridge.node import READY_TIMEOUT_S, SCAN_RETRY_S, WAITS_FOR
+from scoutworker.services.bridge.node import READY_TIMEOUT_S, SCAN_RETRY_S, WAITS_FOR, BridgeNode, bridge_subscriptions
 from scoutworker.services.bridge.robots import add_robot_argument
 from scoutworker.services.nodes import RunGate, now_ns, scenario_of
 from scoutworker.sim.errors import SimError
@@ -138,16 +138,12 @@ class Ros2BridgeNode:
         self._active_in: dict[str, str] = {}
         self.ready_timeout_s, self._waiting_since = float(ready_timeout_s), 0.0
         self.gate = RunGate(bus, "bridge")
-        gated = self.gate.wrap
-        self._subs = [bus.subscribe(keys.mission, self._on_mission),
-                      bus.subscribe(keys.scout_goal, gated(self._on_goal)),
-                      bus.subscribe(keys.status, gated(self._on_status)),
-                      bus.subscribe(keys.node_state, gated(self._on_state))]
-        self._topics = {scan_topic: LASER_SCAN, tf_topic: TF_MESSAGE, tf_static_topic: TF_MESSAGE}
+        self._subs = bridge_subscriptions(self, bus, keys)
+        topics = {scan_topic: LASER_SCAN, tf_topic: TF_MESSAGE, tf_static_topic: TF_MESSAGE}
         if odom_topic:
-            self._topics[odom_topic] = ODOMETRY
+            topics[odom_topic] = ODOMETRY
         self._static_topic = tf_static_topic
-        for topic, typename in self._topics.items():
+        for topic, typename in topics.items():
             link.subscribe(topic, typename)
 
     # -- the command line ----------------------------------------------------------------------------------------
@@ -204,14 +200,11 @@ class Ros2BridgeNode:
             self.bus.publish(self.keys.node_state, NodeState(mission=self.keys.name, stamp_ns=now_ns(),
                                                              run=self.gate.stamp, service="bridge", state="waiting"))
 
-    def _on_state(self, key: str, state: NodeState) -> None:
-        if state.state == "active":
-            self._active_in[state.service] = state.run
-            self._start_if_ready()
+    active = BridgeNode.active                            # which services are active, heard as the sim bridge does
+    _on_state = BridgeNode._on_state
 
     def _start_if_ready(self) -> bool:
-        active = {s for s, run in self._active_in.items() if run == self.gate.run}
-        if self.spec is not None and not self.started and self.wait_for <= active:
+        if self.spec is not None and not self.started and self.wait_for <= self.active:
             self.started = True
         return self.started
 
@@ -231,6 +224,11 @@ class Ros2BridgeNode:
         if not self.finished:
             self.finished = True
             self._goal = None
+            lost = [f"{n} scans ({what})" for what, n in self.skipped.items() if n]
+            if self.link.dropped:
+                lost.append(f"{self.link.dropped} payloads (the queue was full)")
+            if lost:
+                log.warning("dropped in this mission: %s", ", ".join(lost))
             self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, []))  # stop
 
     def next_tick_s(self) -> float:

@@ -85,6 +85,7 @@ def _bridge(sensor_range=5.0):
 
     class Stub:
         codec = RosCodec()
+        dropped = 0
 
         def subscribe(self, *a):
             return None
