@@ -31,6 +31,9 @@ class PlannerConfig:
                                           # take over); off: it makes some runs travel more (docs/maps.md)
     fine_bridge_headings: bool = False    # the validator's bridges also at 16 headings where 8 find no path;
                                           # off: it makes some runs travel more (docs/maps.md)
+    geodesic_way: bool = False            # the Euclidean tier's d_min round the obstacles observed (the scout's
+                                          # disk, unknown open); off: no clearer gain on held-out maps, urban_large
+                                          # longer (docs/maps.md)
     geodesic_homes: bool = True           # H(v) nearest through G_S (the observed map); False: straight line
     prove_infeasibility: bool = True      # end with infeasible_proven once observed obstacles separate the goals
     detour_bands: bool = True             # Phase 2 observes the shortest open disk paths between the goal

@@ -358,6 +358,30 @@ class DetourBands:
         if self._fit is not None and cells.size:
             self._fit.forget(cells)
 
+    # -- distances ---------------------------------------------------------------------------------------------
+    def distance_to(self, regions: PossibleRegions, targets_flat: np.ndarray, points_xy: np.ndarray,
+                    limit_m: float = np.inf) -> np.ndarray:
+        """The optimistic disk distance [m] from each point of ``points_xy`` to the nearest of the fine cells
+        ``targets_flat``, along the coarse graph (inf where no disk path joins them, or where it is longer than
+        ``limit_m``, the search's reach): how far a robot of this disk must go round the obstacles observed so far,
+        unknown cells counting as open. Blocks are whole coarse cells, so a distance is short of the fine one by
+        up to a block diagonal at each end."""
+        self._refresh(regions)
+        r, c = np.divmod(np.asarray(targets_flat, dtype=np.int64), self.spec.cols)
+        cells = np.unique(r // self.b * self.shape[1] + c // self.b)
+        step_m = self.b * self.spec.resolution_m
+        d = self._distance_from(cells[self._passable[cells]], limit_m / step_m)
+        pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+        pr, pc = self.spec.cell_of(pts[:, 0], pts[:, 1])
+        inside = self.spec.in_bounds(pr, pc)
+        out = np.full(pts.shape[0], np.inf)
+        out[inside] = d[pr[inside] // self.b * self.shape[1] + pc[inside] // self.b]
+        return out * step_m
+
+    def longest_m(self) -> float:
+        """No disk path on the coarse graph is longer [m] (a bound for :meth:`distance_to`'s reach)."""
+        return math.sqrt(2) * float(max(1, self._passable.sum())) * self.b * self.spec.resolution_m
+
     # -- bands -------------------------------------------------------------------------------------------------
     def band(self, regions: PossibleRegions, a_xy: np.ndarray, b_xy: np.ndarray, width_m: float,
              grid: np.ndarray) -> tuple[np.ndarray, float]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 from scipy import ndimage
@@ -98,6 +99,17 @@ class Decision:
             raise ValueError("a goal decision needs a node and a path")
 
 
+class Scored(NamedTuple):
+    """Every node's gain psi, tier (3 coverage, 2 frontier, 1 Euclidean, 0 none) and straight distance d_min [m]
+    to its targets, and the targets each group of nodes was scored for (rows, flat cells): what the Euclidean
+    tier's way (:meth:`ScoutPlanner._select`) is measured to."""
+
+    psi: np.ndarray
+    tier: np.ndarray
+    d_min_m: np.ndarray
+    targets: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+
+
 @dataclass
 class _Phase2State:
     failed_attempts: int = 0
@@ -156,6 +168,10 @@ class ScoutPlanner:
                                     block_joins=config.detour_block_joins) \
             if config.detour_bands else None
         self._detour_width_m = worker_footprint.circumscribed_radius_m
+        # the Euclidean tier's way through the space the scout's disk may use (``geodesic_way``)
+        scout_r = scout_footprint.inscribed_radius_m
+        self._scout_regions = PossibleRegions(spec, scout_r) if config.geodesic_way else None
+        self._scout_ways = DetourBands(spec, scout_r, block_joins=True) if config.geodesic_way else None
         self._corridor_cells: np.ndarray | None = None    # the last detour corridor's cells (flat)
         self._proof_checked = -1                           # the regions' version the goals were last checked at
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
@@ -191,6 +207,8 @@ class ScoutPlanner:
         self._new_occupied, self._occupied_from_free = [], []
         if self._regions is not None:
             self._regions.close(new_occupied)
+        if self._scout_regions is not None:
+            self._scout_regions.close(new_occupied)
         if self._detours is not None:
             self._detours.occupied_from_free(from_free)
         self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free,
@@ -251,8 +269,8 @@ class ScoutPlanner:
         fallback = None
         for targets in target_sets:
             gains = self._covering_gains(targets)
-            choice = self._select(*gains)
-            if choice is not None and gains[1][choice.node_id] == 3:
+            choice = self._select(gains)
+            if choice is not None and gains.tier[choice.node_id] == 3:
                 return choice
             fallback = choice or fallback
         choice = self._select_with_resampling(lambda: self._phase2_gains(components)) or fallback
@@ -285,12 +303,12 @@ class ScoutPlanner:
         self.graph.mark_visited(node_id)
         self.iterations += 1
 
-    def _exploration_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _exploration_gains(self) -> Scored:
         """Full exploration (APN-style): psi_v = |Vis(v) ∩ unknown|, all in one tier, no distance to targets."""
         from .baselines import exploration_gains
         cells, owner = self.graph.vis_index()
         g = exploration_gains(self.grid, cells, owner, len(self.graph))
-        return g, 3 * (g > 0).astype(np.int64), np.full(g.shape, np.inf)
+        return Scored(g, 3 * (g > 0).astype(np.int64), np.full(g.shape, np.inf))
 
     def _select_with_resampling(self, gains_fn) -> Decision | None:
         """Select; when no candidate is left, first sample viewpoints near every frontier cell and try again.
@@ -299,15 +317,15 @@ class ScoutPlanner:
         refused or never reachable when it appeared would otherwise be orphaned, and the phase would end while
         there is still something to observe. Returns None only when even the resampled graph has no candidate.
         """
-        choice = self._select(*gains_fn())
+        choice = self._select(gains_fn())
         if choice is None:
             frontier = self.frontier_flat
             if frontier.size and self.graph.resample_near(self.grid, self.clearance, frontier, self.frontier,
                                                           informative=self.informative):
-                choice = self._select(*gains_fn())
+                choice = self._select(gains_fn())
         return choice
 
-    def _select(self, gains: np.ndarray, tiers: np.ndarray, d_min_m: np.ndarray) -> Decision | None:
+    def _select(self, scored: Scored) -> Decision | None:
         """The policy's pick among the reachable unvisited candidates of the highest gain tier present.
 
         The three gain attributes are prioritised (paper, eq. gain): we read that as a lexicographic priority,
@@ -319,8 +337,11 @@ class ScoutPlanner:
         gamma / (1 + d_min)^2 is tiny for all of them and J = d* / (1 + eta psi) degenerates to d*: nearest-first
         exploration that never heads for distant targets (it explored a whole park on urban_large). For that tier
         the pick is the candidate with the least d*(v) + d_min(v), the estimated way to the targets through v,
-        for every method alike.
+        for every method alike. With ``geodesic_way`` d_min is measured round the obstacles observed so far
+        (:meth:`_way_m`), not through them: in a maze the corridor nearest the targets in a straight line often
+        leads away from them.
         """
+        gains, tiers, d_min_m = scored.psi, scored.tier, scored.d_min_m
         self.last_gains = gains
         d, pred = self.graph.distances_from(self.current)
         cand = np.flatnonzero(~self.graph.visited & (gains > 0) & np.isfinite(d))
@@ -329,7 +350,8 @@ class ScoutPlanner:
         if self.config.strict_tiers:
             cand = cand[tiers[cand] == tiers[cand].max()]
         if self.config.euclidean_way and (tiers[cand] == 1).all():
-            nid = int(cand[np.lexsort((cand, d[cand] + d_min_m[cand]))[0]])
+            way = self._way_m(cand, scored, d[cand]) if self.config.geodesic_way else d_min_m[cand]
+            nid = int(cand[np.lexsort((cand, d[cand] + way))[0]])
             return Decision(DecisionKind.GOAL, node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
         c = Candidates(cand, gains[cand], d[cand], self.graph.poses[cand],
                        pairwise_m=lambda: self._pairwise(cand))
@@ -339,11 +361,39 @@ class ScoutPlanner:
         nid = int(cand[pick])
         return Decision(DecisionKind.GOAL, node_id=nid, path=self.graph.path_poses(self.graph.path_to(pred, nid)))
 
-    def _covering_gains(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _way_m(self, cand: np.ndarray, scored: Scored, d_star: np.ndarray) -> np.ndarray:
+        """The candidates' distance [m] to their targets through the cells the scout's disk may stand in (unknown
+        ones open; scoutworker.recon.detour on the scout's disk), never below the straight one; the straight one
+        where no target is reached that way from any candidate (the disk test is coarse, the straight one
+        always defined).
+
+        Only the pick, the least d* + way, must be exact, so the search from the targets runs out to a reach,
+        doubled until a candidate within it has d* + way no more than the least d* plus the reach: every
+        candidate beyond the reach has more. Candidates beyond the reach get inf."""
+        ways, regions = self._scout_ways, self._scout_regions
+        assert ways is not None and regions is not None          # kept with geodesic_way
+        straight = scored.d_min_m[cand]
+        nearest = float(d_star.min())
+        reach = 1.5 * max(2.0, float((d_star + straight).min()) - nearest)
+        while True:
+            reach = reach if reach < ways.longest_m() else np.inf
+            way = np.full(cand.size, np.inf)
+            for rows, targets in scored.targets:
+                on = np.isin(cand, rows)
+                if on.any() and targets.size:
+                    way[on] = ways.distance_to(regions, targets, self.graph.poses[cand[on], :2], limit_m=reach)
+            found = np.isfinite(way)
+            if found.any() and float((d_star + np.maximum(way, straight))[found].min()) <= nearest + reach:
+                return np.maximum(way, straight)
+            if not np.isfinite(reach):
+                return straight
+            reach *= 2.0
+
+    def _covering_gains(self, targets: np.ndarray) -> Scored:
         """Gains for targets that must be observed (U_1, or the cells around a goal): when no unvisited viewpoint
         observes any of them, viewpoints are first sampled near the targets themselves."""
         scored = self._gains_for(targets, coverage_tier=True)
-        if targets.size and not ((scored[1] == 3) & ~self.graph.visited).any():
+        if targets.size and not ((scored.tier == 3) & ~self.graph.visited).any():
             # only targets within sensor range of where the scout has been: far ones get candidates from the
             # frontiers the scout exposes on its way
             visited = self.graph.poses[self.graph.visited, :2]
@@ -361,9 +411,8 @@ class ScoutPlanner:
         nodes = np.r_[self.current, cand]
         return dijkstra(self.graph.adjacency(), directed=False, indices=nodes)[:, nodes]
 
-    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool,
-                   rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(psi, tier, d_min [m]) of every node for targets U.
+    def _gains_for(self, targets: np.ndarray, *, coverage_tier: bool, rows: np.ndarray | None = None) -> Scored:
+        """(psi, tier, d_min [m]) of every node for targets U, with the targets (:class:`Scored`).
 
         Only ``rows`` (default: the unvisited nodes, the only ones a policy may pick) are scored; the others get
         psi 0, tier 0 and d_min inf, which is what the selection and the published graph read for them.
@@ -372,12 +421,12 @@ class ScoutPlanner:
         psi, tier, d_min = np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
         rows = np.flatnonzero(~self.graph.visited) if rows is None else rows
         if targets.size == 0 or rows.size == 0:
-            return psi, tier, d_min
+            return Scored(psi, tier, d_min)
         psi[rows], tier[rows], d_min[rows] = viewpoint_gains(
             self.grid, self.spec, self.graph.vis_matrix(), rows.size, self.graph.poses[rows, :2], self.frontier_flat,
             targets, beta=self.config.beta, gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True,
             facing_range_m=self.sensor.range_m, rows=rows, informative=self._informative_nodes())
-        return psi, tier, d_min
+        return Scored(psi, tier, d_min, ((rows, targets),))
 
     # -- Phase 2 -----------------------------------------------------------------------------------------------
     def active_pair(self, components: Components) -> tuple[int, int] | None:
@@ -388,7 +437,7 @@ class ScoutPlanner:
                 return i, i + 1
         return None
 
-    def _phase2_gains(self, components: Components) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _phase2_gains(self, components: Components) -> Scored:
         """psi(v; U_2(v)): targets are frontier cells adjacent to or visible from the active goal components
         other than v's home component H(v); candidates homed on a component outside the active connection
         search get 0. While a goal of the active pair is not yet a worker vertex (its surroundings are unobserved),
@@ -396,7 +445,7 @@ class ScoutPlanner:
         n = len(self.graph)
         pair = self.active_pair(components)
         if pair is None:
-            return np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
+            return Scored(np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf))
         missing = [gi for gi in pair if components.goal_labels[gi] < 0]
         if missing:
             # a goal that is not yet a worker vertex: observe the cells its worker footprint needs to turn in place
@@ -408,14 +457,16 @@ class ScoutPlanner:
         front_of = {key: self._component_frontier(*groups[key], frontier_flat, frontier_xy) for key in active}
         home = self._homes(components, groups)
         gains, tiers, d_min = np.zeros(n), np.zeros(n, dtype=np.int64), np.full(n, np.inf)
+        scored_for: list[tuple[np.ndarray, np.ndarray]] = []
         for key in active:
             others = [front_of[k] for k in active if k != key]
             targets = unique_int(np.concatenate(others)) if others else np.empty(0, dtype=np.int64)
             mine = np.flatnonzero((home == key) & ~self.graph.visited)
             if targets.size and mine.size:
-                g, t, dm = self._gains_for(targets, coverage_tier=False, rows=mine)
+                g, t, dm, of = self._gains_for(targets, coverage_tier=False, rows=mine)
                 gains[mine], tiers[mine], d_min[mine] = g[mine], t[mine], dm[mine]
-        return gains, tiers, d_min
+                scored_for.extend(of)
+        return Scored(gains, tiers, d_min, tuple(scored_for))
 
     def _detour_targets(self, components: Components) -> tuple[list[np.ndarray], tuple[float, int] | None]:
         """U_2 with ``detour_bands``: the unknown cells the worker would sweep (within its circumscribed radius) on

@@ -79,6 +79,7 @@ class PlannerParams:
     strict_tiers: bool = _CORE.strict_tiers
     geodesic_homes: bool = _CORE.geodesic_homes
     euclidean_way: bool = _CORE.euclidean_way
+    geodesic_way: bool = _CORE.geodesic_way
     progress_attempts: bool = _CORE.progress_attempts
     refute_segments: bool = _CORE.refute_segments
     phase1_ends_at_refutation: bool = _CORE.phase1_ends_at_refutation

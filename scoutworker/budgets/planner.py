@@ -17,6 +17,7 @@ import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from scoutworker.sim.scenario import SHIPPED_SCENARIOS
 
@@ -93,7 +94,7 @@ def _one(name: str, seed: int, parts: bool = False) -> dict:
 
     mapper_node.integrate_scan = timed
     timers = _PartTimers() if parts else None
-    sc = load_scenario(SCENARIOS / f"{name}.yaml")
+    sc = load_scenario(Path(name) if name.endswith((".yaml", ".yml")) else SCENARIOS / f"{name}.yaml")
     t0 = time.perf_counter()
     run = run_mission(sc, seed=seed)
     wall = time.perf_counter() - t0
@@ -102,7 +103,7 @@ def _one(name: str, seed: int, parts: bool = False) -> dict:
     n = min(len(dec), len(mp))
     both = dec[:n] + mp[:n]
     r = run.result
-    return {"scenario": name, "status": r["status"], "iterations": r["iterations"],
+    return {"scenario": sc.name, "status": r["status"], "iterations": r["iterations"],
             "scout_distance_m": r["scout_distance_m"], "decision_p50_ms": float(np.percentile(dec, 50)),
             "decision_p95_ms": float(np.percentile(dec, 95)), "mapper_p50_ms": float(np.percentile(mp, 50)),
             "mapper_p95_ms": float(np.percentile(mp, 95)), "iteration_p95_ms": float(np.percentile(both, 95)),
@@ -114,7 +115,8 @@ def _one(name: str, seed: int, parts: bool = False) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenarios", nargs="+", default=["single_passage", "indoor", "urban_large"])
+    ap.add_argument("--scenarios", nargs="+", default=["single_passage", "indoor", "urban_large"],
+                    help="shipped scenario names or scenario YAML paths")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--parts", action="store_true", help="also time the parts of the planner's decisions")
     ap.add_argument("--child", help=argparse.SUPPRESS)

@@ -370,3 +370,19 @@ def test_the_band_equals_every_shortest_path_searched_from_every_source():
         r, c = np.divmod(cells, SPEC.cols)
         got = np.unique(r // bands.b * bands.shape[1] + c // bands.b)
         assert np.array_equal(got, coarse), trial
+
+
+def test_distance_to_goes_round_a_wall_and_never_through_it():
+    """The disk distance to target cells: round the wall through its opening (unknown counts as open), inf where
+    a closed wall cuts the targets off, equal to the straight line in the open."""
+    grid = _wall_with_gap(slice(80, 95))                          # gap at y = 16..19 m
+    regions = _regions(grid, 0.3)
+    ways = DetourBands(SPEC, 0.3, block_joins=True)
+    target = np.array([SPEC.flat(*SPEC.cell_of(16.0, 10.0))])
+    far, near = ways.distance_to(regions, target, np.array([[4.0, 10.0], [14.0, 10.0]]))
+    # round the gap: up to y = 16 m at the wall and back down (2 x 8.5 m), against 12 m straight
+    assert 16.0 < far < 18.0
+    assert near == pytest.approx(2.0, abs=2 * math.sqrt(2) * ways.b * SPEC.resolution_m)
+    closed = _wall_with_gap(None)
+    fresh = DetourBands(SPEC, 0.3, block_joins=True)
+    assert fresh.distance_to(_regions(closed, 0.3), target, np.array([[4.0, 10.0]]))[0] == math.inf

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from scoutworker.recon.footprint import Disk, Rectangle
 from scoutworker.recon.gains import viewpoint_gains
@@ -16,9 +17,9 @@ from scoutworker.recon.scout_graph import SensorModel
 SPEC = GridSpec(60, 80, 0.2)
 
 
-def _planner(seed: int = 0) -> ScoutPlanner:
+def _planner(seed: int = 0, **settings) -> ScoutPlanner:
     return ScoutPlanner(SPEC, Disk(0.3), SensorModel(3.0, 2 * math.pi, 90), Rectangle(1.0, 0.6),
-                        (2.0, 2.0), [(14.0, 10.0)], (2.0, 2.0, 0.0), PlannerConfig(planning_beams=90),
+                        (2.0, 2.0), [(14.0, 10.0)], (2.0, 2.0, 0.0), PlannerConfig(planning_beams=90, **settings),
                         CostWeightedPolicy(), seed=seed)
 
 
@@ -246,3 +247,34 @@ def test_worker_vertices_on_the_seen_corridor_are_progress():
     assert p._vertices_on_corridor(comps([0, 1]), {0}) == 1 and p._vertices_on_corridor(comps([0]), {0}) == 0
     calls = [p._count_attempt(comps(ids), seen) for ids in ([0], [0], [0], [0, 1], [0, 1])]
     assert calls == [False, False, False, False, False] and p._p2.failed_attempts == 1
+
+
+def test_the_euclidean_tiers_way_goes_round_the_observed_wall():
+    """Targets behind a wall whose only door is at the far end: the viewpoint nearest them in a straight line is
+    a dead end, and with ``geodesic_way`` its way to them is the way round through the door."""
+    from scoutworker.recon.planner import Scored
+    p = _planner(geodesic_way=True)
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    grid[:, :40] = FREE                                            # known free left of x = 8 m
+    grid[:, 40] = OCCUPIED
+    grid[50:58, 40] = UNKNOWN                                      # the door, y = 10..11.6 m
+    p.observe(p.apply_patch(0, 0, grid))
+    a = p.graph.add_node((7.5, 1.0, 0.0))                          # beside the wall, 4.5 m from the targets
+    b = p.graph.add_node((7.5, 10.8, 0.0))                         # at the door
+    targets = np.flatnonzero((np.abs(np.arange(SPEC.rows)[:, None] * 0.2 + 0.1 - 1.0) < 0.5)
+                             & (np.abs(np.arange(SPEC.cols)[None, :] * 0.2 + 0.1 - 12.0) < 0.5))
+    cand = np.array([a, b])
+    straight = np.hypot(p.graph.poses[cand, 0] - 12.0, p.graph.poses[cand, 1] - 1.0)
+    scored = Scored(np.ones(len(p.graph)), np.ones(len(p.graph), dtype=np.int64),
+                    np.zeros(len(p.graph)) + np.inf, ((cand, targets),))
+    scored.d_min_m[cand] = straight
+    # the whole search: a goes up to the door (9.8 m) and down to the targets (10.6 m); b about its straight line
+    whole = p._scout_ways.distance_to(p._scout_regions, targets, p.graph.poses[cand, :2])
+    assert straight[0] < straight[1] and 19.0 < whole[0] < 21.5 and whole[1] == pytest.approx(straight[1], abs=0.8)
+    for d_star in ([0.0, 0.0], [6.1, 5.9], [0.0, 9.0]):            # the pick equals the whole search's
+        d_star = np.array(d_star)
+        way = p._way_m(cand, scored, d_star)
+        expected = np.argmin(d_star + np.maximum(whole, straight))
+        assert np.argmin(d_star + way) == expected
+        assert way[expected] == pytest.approx(max(whole[expected], straight[expected]))
+    assert np.argmin(np.array([6.1, 5.9]) + straight) == 0             # the straight line picks the dead end

@@ -172,7 +172,8 @@ def _set(*keys_and_value):
 _PLANNER_KNOWN = (
     "eta, beta, gamma, coverage_threshold, max_reconnect_attempts, max_iterations, heading_bins, "
     "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility, "
-    "strict_tiers, geodesic_homes, euclidean_way, progress_attempts, refute_segments, phase1_ends_at_refutation, "
+    "strict_tiers, geodesic_homes, euclidean_way, geodesic_way, progress_attempts, refute_segments, "
+    "phase1_ends_at_refutation, "
     "fine_bridge_headings, detour_bands, detour_walls_first, detour_block_joins, seen_corridor_attempts, variant"
 )
 
