@@ -25,7 +25,7 @@ def route_corridor(spec: GridSpec, masks: FootprintMasks, route_xy: np.ndarray) 
 def turning_cells(spec: GridSpec, masks: FootprintMasks, points_xy: np.ndarray) -> np.ndarray:
     """Flat indices (sorted, in-map) the worker covers when turning in place at the given points."""
     pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
-    rows, cols = masks.turning.cells(pts[:, 0], pts[:, 1], np.zeros(pts.shape[0]), spec.origin_xy_m)
+    rows, cols = masks.rotation.cells(pts[:, 0], pts[:, 1], np.zeros(pts.shape[0]), spec.origin_xy_m)
     ok = spec.in_bounds(rows, cols)
     return unique_int(spec.flat(rows[ok], cols[ok]))
 

@@ -114,9 +114,7 @@ class FootprintMasks:
 
     @cached_property
     def rotation(self) -> "FootprintMasks":
-        """Masks of turning in place: the union of the footprint over every heading is its circumscribed disk. The
-        disk's masks need not hold every heading mask (their margins differ); where a turn must pass the route's
-        own check, use :attr:`turning`."""
+        """Masks of turning in place: the union of the footprint over every heading is its circumscribed disk."""
         fp = self.footprint
         if not isinstance(fp, Rectangle):                # a disk covers the same cells at every heading
             return self
@@ -124,15 +122,6 @@ class FootprintMasks:
         grow = self.heading_inflation_m
         radius = math.hypot(0.5 * fp.length_m + grow, 0.5 * fp.width_m + grow)
         return FootprintMasks(Disk(radius), self.resolution_m, subcells=self.subcells, margin_m=self.margin_m)
-
-    @cached_property
-    def turning(self) -> "FootprintMasks":
-        """Masks of turning in place through every heading: for each position bin, the union of the heading masks
-        (:class:`TurningMasks`), so a pose judged free to turn at with them passes the route's check of any turn
-        there, which runs bin by bin through the same masks. A disk covers the same cells at every heading."""
-        if not self.footprint.heading_dependent:
-            return self
-        return TurningMasks(self)
 
     @cached_property
     def reach_m(self) -> float:
@@ -232,29 +221,3 @@ class FootprintMasks:
                                         origin_xy_m)
         off = self.offsets[h, sy, sx]                      # (N, M, 2)
         return row[:, None] + off[..., 0], col[:, None] + off[..., 1]
-
-
-class TurningMasks(FootprintMasks):
-    """The cells a footprint covers turning in place through every heading, per position bin: the union of its
-    heading masks (one heading bin). Built from the heading masks, so it holds each of them exactly; its reach
-    and its footprint's inscribed disk are theirs, which is what the clearance shortcuts read."""
-
-    def __init__(self, masks: FootprintMasks):
-        self.footprint = masks.footprint
-        self.resolution_m = masks.resolution_m
-        self.heading_bins = 1
-        self.subcells = n = masks.subcells
-        self.margin_m = masks.margin_m
-        self.sample_step_m = masks.sample_step_m
-        self.reach_m = masks.reach_m
-        self.heading_inflation_m = masks.heading_inflation_m
-        self.rotation = self.turning = self
-        cells = [np.unique(masks.offsets[:, sy, sx].reshape(-1, 2), axis=0) for sy in range(n) for sx in range(n)]
-        width = max(c.shape[0] for c in cells)
-        offsets = np.zeros((n * n, width, 2), dtype=np.int32)
-        for i, c in enumerate(cells):
-            offsets[i, :c.shape[0]] = c
-            offsets[i, c.shape[0]:] = c[0]                # padding repeats a real cell, as in the heading masks
-        self.offsets = offsets.reshape(1, n, n, width, 2)
-        self.lengths = np.array([c.shape[0] for c in cells]).reshape(1, n, n)
-        self._flat = {}

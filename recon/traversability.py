@@ -128,15 +128,11 @@ def _worst(high: np.ndarray, low: np.ndarray) -> np.ndarray:
     return np.where(high == OCCUPIED, T_OBSTRUCTED, np.where(low == FREE, T_FREE, T_UNKNOWN)).astype(np.uint8)
 
 
-def classify_rotations(grid, spec, masks: FootprintMasks, x_m, y_m, clearance=None, *,
-                       exact: bool = False) -> np.ndarray:
+def classify_rotations(grid, spec, masks: FootprintMasks, x_m, y_m, clearance=None) -> np.ndarray:
     """T of turning in place through every heading at N positions: the footprint swept over all headings is its
-    circumscribed disk, checked with the disk's own masks (free only if the whole disk is free); ``exact``: with
-    the union of the heading masks instead (:attr:`FootprintMasks.turning`), which every turn the route's check
-    makes there passes."""
+    circumscribed disk, checked with the disk's own masks (free only if the whole disk is free)."""
     x = np.atleast_1d(np.asarray(x_m, dtype=float))
-    return classify_poses(grid, spec, masks.turning if exact else masks.rotation, x, y_m, np.zeros(x.shape[0]),
-                          clearance)
+    return classify_poses(grid, spec, masks.rotation, x, y_m, np.zeros(x.shape[0]), clearance)
 
 
 def segment_samples(starts: np.ndarray, ends: np.ndarray, step_m: float):

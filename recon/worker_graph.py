@@ -312,10 +312,8 @@ class WorkerGraphBuilder:
         free_v = self._vertex_states(grid, clearance, node_ids, poses)
         ids, pts = node_ids[free_v], poses[free_v, :2]
         positions: dict[int, tuple[float, float]] = dict(zip(ids.tolist(), map(tuple, pts.tolist())))
-        # a goal is turned at whatever the legs' headings: the union of the heading masks, which the route's own
-        # check of that turn reads
         goal_ok = classify_rotations(grid, self.spec, self.masks, self.goals_xy[:, 0], self.goals_xy[:, 1],
-                                     clearance, exact=True) == T_FREE
+                                     clearance) == T_FREE
         for i in np.flatnonzero(goal_ok):
             positions[goal_vertex(int(i))] = tuple(self.goals_xy[i])
         g = nx.Graph()

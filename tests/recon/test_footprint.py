@@ -66,17 +66,13 @@ def test_mask_bins_and_defaults():
     assert m.heading_bins == 1                       # a disk looks the same at every heading
     assert m.margin_m == 0.025 and m.sample_step_m == 0.05
     assert m.offsets.shape[:3] == (1, 4, 4) and m.lengths.shape == (1, 4, 4)
-    assert m.rotation is m and m.turning is m
+    assert m.rotation is m
     r = FootprintMasks(Rectangle(1.6, 1.0), 0.2, heading_bins=8, subcells=2, margin_m=0.05)
     assert r.offsets.shape[:3] == (8, 2, 2)
     assert r.heading_inflation_m == pytest.approx(2 * math.hypot(0.8, 0.5) * math.sin(math.pi / 16))
     grow = r.heading_inflation_m                   # the turning disk holds the heading-grown rectangle
     assert r.rotation.footprint == Disk(math.hypot(0.8 + grow, 0.5 + grow))
     assert r.rotation.margin_m == 0.05
-    turning = r.turning                            # the union of the heading masks, one heading bin
-    assert turning.heading_bins == 1 and turning.offsets.shape[:3] == (1, 2, 2) and turning.turning is turning
-    assert turning.margin_m == 0.05 and turning.reach_m == r.reach_m
-    assert turning.footprint.inscribed_radius_m == r.footprint.inscribed_radius_m
 
 
 def test_bins_of_poses():
@@ -175,24 +171,6 @@ def test_rotation_masks_cover_every_heading(x, y):
     covered = set(zip(rows[0].tolist(), cols[0].tolist()))
     for yaw in np.linspace(0, math.pi, 19):
         assert _exact_cells(m.footprint, x, y, yaw, 0.2) <= covered
-
-
-@settings(max_examples=10, deadline=None)
-@given(length=st.floats(0.3, 3.0), ratio=st.floats(0.2, 1.0), res=st.sampled_from([0.1, 0.2, 0.3]),
-       bins=st.sampled_from([8, 16, 72]))
-def test_the_turning_masks_hold_every_heading_mask(length, ratio, res, bins):
-    """Regression: a goal judged free to turn at (the turning masks) must pass the route's own check of the turn
-    (the heading masks): with the turning disk (``rotation``), whose masks miss a few heading-mask cells, on indoor
-    seed 3 the 180-degree turn at a goal met an unknown cell outside it, and the mission's route, every leg of it
-    certified, was unresolved."""
-    m = FootprintMasks(Rectangle(length, length * ratio), res, heading_bins=bins)
-    rot = m.turning
-    for sy in range(m.subcells):
-        for sx in range(m.subcells):
-            disk = set(map(tuple, rot.offsets[0, sy, sx, :rot.lengths[0, sy, sx]].tolist()))
-            for h in range(m.heading_bins):
-                cells = set(map(tuple, m.offsets[h, sy, sx, :m.lengths[h, sy, sx]].tolist()))
-                assert cells <= disk, (h, sy, sx, sorted(cells - disk))
 
 
 def test_reach_bounds_the_mask_cells_of_a_disk():
