@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import networkx as nx
 import numpy as np
@@ -16,13 +16,17 @@ from .worker_graph import WorkerGraph, goal_vertex
 @dataclass(frozen=True)
 class RouteResult:
     """``status`` "validated" with ``route`` (n, 2) [m] from the worker start through every goal in order, or
-    "unresolved" with ``route`` None and the goal pairs (i, i+1) that could not be validated (0 = worker start)."""
+    "unresolved" with ``route`` None and the goal pairs (i, i+1) that could not be validated (0 = worker start).
+    ``blocked_turns``: the goals where every leg certified but the worker's turn in place from its arriving to its
+    leaving heading did not (G_W tests a goal with the turning disk's masks, which hold the heading masks only to
+    within a cell at the grown corners)."""
 
     status: str
     route: np.ndarray | None
     route_length_m: float
     goal_indices_on_route: list[int]
     unresolved: list[tuple[int, int]]
+    blocked_turns: list[int] = field(default_factory=list)
 
 
 def certify(grid: np.ndarray, spec: GridSpec, masks: FootprintMasks, route_xy: np.ndarray,
@@ -33,25 +37,25 @@ def certify(grid: np.ndarray, spec: GridSpec, masks: FootprintMasks, route_xy: n
 
 
 def extract_route(wg: WorkerGraph, grid: np.ndarray, spec: GridSpec, masks: FootprintMasks,
-                  clearance: ClearanceField | None = None) -> RouteResult:
+                  clearance: ClearanceField | None = None, *, max_retries: int = 16) -> RouteResult:
     """tau* = shortest G_W path g0 -> g1 -> ... -> gm (the order is fixed, so it is the concatenation of the
     shortest paths between consecutive goals), expanded through bridge waypoints and certified. Never returns an
-    uncertified route: a leg that fails certification is reported unresolved."""
+    uncertified route.
+
+    G_W tests its vertices (goals included) for turning in place with the turning disk's masks, which hold the
+    heading masks only to within a cell at the grown footprint's corners, so a leg can fail the exact check at a
+    turn G_W took as free. Then the G_W edge that fails (or, at a turn between two edges, the one that leaves it)
+    is set aside and the leg searched again, at most ``max_retries`` times; a leg that still fails is reported
+    unresolved, and a goal where the legs meet with a turn that fails is reported in ``blocked_turns``."""
     m = len(wg.goal_ok)
     legs: list[np.ndarray] = []
     unresolved: list[tuple[int, int]] = []
     for i in range(m - 1):
-        a, b = goal_vertex(i), goal_vertex(i + 1)
         if not (wg.goal_ok[i] and wg.goal_ok[i + 1]):
             unresolved.append((i, i + 1))
             continue
-        try:
-            nodes = nx.dijkstra_path(wg.graph, a, b, weight="weight")
-        except nx.NetworkXNoPath:
-            unresolved.append((i, i + 1))
-            continue
-        leg = _expand(wg, nodes)
-        if not certify(grid, spec, masks, leg, clearance):
+        leg = _certified_leg(wg, goal_vertex(i), goal_vertex(i + 1), grid, spec, masks, clearance, max_retries)
+        if leg is None:
             unresolved.append((i, i + 1))
             continue
         legs.append(leg)
@@ -63,18 +67,52 @@ def extract_route(wg: WorkerGraph, grid: np.ndarray, spec: GridSpec, masks: Foot
         pts.append(leg[1:])
         indices.append(indices[-1] + leg.shape[0] - 1)
     route = np.vstack(pts)
-    if not certify(grid, spec, masks, route, clearance):       # the turns at the goals themselves
-        return RouteResult("unresolved", None, 0.0, [], [(i, i + 1) for i in range(m - 1)])
+    segs, turns = path_sweep_state(grid, spec, masks, route, clearance)   # the turns at the goals themselves
+    if not ((segs == T_FREE).all() and (turns == T_FREE).all()):
+        # the turn at route point j is turns[j - 1]; every other point and segment is a certified leg's
+        blocked = [g for g in range(1, m - 1) if turns[indices[g] - 1] != T_FREE]
+        pairs = sorted({p for g in blocked for p in ((g - 1, g), (g, g + 1))}) or [(i, i + 1) for i in range(m - 1)]
+        return RouteResult("unresolved", None, 0.0, [], pairs, blocked)
     length = float(np.hypot(*np.diff(route, axis=0).T).sum())
     return RouteResult("validated", route, length, indices, [])
 
 
-def _expand(wg: WorkerGraph, nodes: list[int]) -> np.ndarray:
+def _certified_leg(wg: WorkerGraph, a: int, b: int, grid, spec, masks, clearance, max_retries: int):
+    """The shortest G_W path a -> b whose expansion passes the exact swept check, setting aside the edge that
+    fails it after each try; None when there is none within ``max_retries`` retries."""
+    aside: set[tuple[int, int]] = set()
+
+    def weight(u, v, data):
+        return None if (u, v) in aside or (v, u) in aside else data["weight"]
+
+    for _ in range(max_retries + 1):
+        try:
+            nodes = nx.dijkstra_path(wg.graph, a, b, weight=weight if aside else "weight")
+        except nx.NetworkXNoPath:
+            return None
+        leg, edge_of = _expand(wg, nodes)
+        segs, turns = path_sweep_state(grid, spec, masks, leg, clearance)
+        bad_seg = np.flatnonzero(segs != T_FREE)
+        bad_turn = np.flatnonzero(turns != T_FREE)
+        if bad_seg.size == 0 and bad_turn.size == 0:
+            return leg
+        # segment s comes from edge edge_of[s]; the turn at point j joins segments j - 1 and j
+        k = int(edge_of[bad_seg[0]]) if bad_seg.size else int(edge_of[bad_turn[0] + 1])
+        aside.add((nodes[k], nodes[k + 1]))
+    return None
+
+
+def _expand(wg: WorkerGraph, nodes: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The path's waypoints (n, 2) [m] through each edge's own waypoints, and for each of its n - 1 segments the
+    index of the edge (nodes[k], nodes[k + 1]) it belongs to."""
     pts = [np.array(wg.positions[nodes[0]], dtype=float).reshape(1, 2)]
-    for u, v in zip(nodes[:-1], nodes[1:]):
+    edge_of = []
+    for k, (u, v) in enumerate(zip(nodes[:-1], nodes[1:])):
         path = wg.edge_path(u, v)
         pts.append(path[1:])
+        edge_of.append(np.full(path.shape[0] - 1, k, dtype=np.int64))
     out = np.vstack(pts)
+    seg_edge = np.concatenate(edge_of) if edge_of else np.empty(0, dtype=np.int64)
     keep = np.ones(out.shape[0], dtype=bool)
-    keep[1:] = np.hypot(*np.diff(out, axis=0).T) > 1e-9               # drop repeated points
-    return out[keep]
+    keep[1:] = np.hypot(*np.diff(out, axis=0).T) > 1e-9               # drop repeated points (and their segments)
+    return out[keep], seg_edge[keep[1:]]

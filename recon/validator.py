@@ -25,11 +25,13 @@ class WorkerValidator:
         self.builder = WorkerGraphBuilder(spec, self.masks, goals, attach_radius_m, bridge_radius_m,
                                           fine_headings=fine_headings)
         self.last: WorkerGraph | None = None
+        self._routed: tuple[WorkerGraph, RouteResult] | None = None
 
     def apply_patch(self, row0: int, col0: int, cells: np.ndarray) -> Window:
         win = Window(row0, col0, row0 + cells.shape[0], col0 + cells.shape[1])
         r, c = np.nonzero((cells == OCCUPIED) & (self.grid[win.slices] == FREE))
         self.grid[win.slices] = cells
+        self._routed = None
         self.builder.forget_free(r + row0, c + col0)
         self.clearance.update(self.grid, win)
         return win
@@ -38,8 +40,21 @@ class WorkerValidator:
         """G_W for the scout graph (ids, poses (n, 3), edges (e, 2) of ids) on the current worker map."""
         order = np.argsort(node_ids)
         ids, poses = node_ids[order], poses[order]
-        self.last = self.builder.build(self.grid, self.clearance, ids, poses, edges)
-        return self.last
+        wg = self.builder.build(self.grid, self.clearance, ids, poses, edges)
+        if wg.all_goals_connected():
+            blocked = self.route(wg).blocked_turns
+            if blocked:
+                # G_W joins every goal, but the worker cannot turn at these from the heading its route arrives
+                # with to the one it leaves with: to the planner they are not worker vertices yet
+                wg.goal_ok[blocked] = False
+        self.last = wg
+        return wg
+
+    def connected(self, wg: WorkerGraph | None = None) -> bool:
+        """Every goal joined in order by a route that passes the exact swept check (G_W joining them all is not
+        enough: see :func:`scoutworker.recon.route.extract_route`)."""
+        wg = wg if wg is not None else self.last
+        return wg is not None and wg.all_goals_connected() and self.route(wg).status == "validated"
 
     def final_check(self, node_ids: np.ndarray, poses: np.ndarray, edges: np.ndarray,
                     max_builds: int = 10) -> WorkerGraph | None:
@@ -54,7 +69,7 @@ class WorkerValidator:
         wg = self.evaluate(node_ids, poses, edges)
         for _ in range(max_builds - 1):
             spent = wg.bridge_attempts >= self.builder.max_bridges_per_build
-            if wg.all_goals_connected() or not (wg.bridges or spent):
+            if self.connected(wg) or not (wg.bridges or spent):
                 break
             wg = self.evaluate(node_ids, poses, edges)
         return wg
@@ -64,4 +79,9 @@ class WorkerValidator:
         if wg is None:
             m = len(self.builder.goals_xy)
             return RouteResult("unresolved", None, 0.0, [], [(i, i + 1) for i in range(m - 1)])
-        return extract_route(wg, self.grid, self.spec, self.masks, self.clearance)
+        held = self._routed
+        if held is not None and held[0] is wg:          # the same build on the same map
+            return held[1]
+        result = extract_route(wg, self.grid, self.spec, self.masks, self.clearance)
+        self._routed = (wg, result)
+        return result

@@ -97,7 +97,7 @@ class ValidatorNode:
         self._pending = None
         v = self.validator
         wg = v.evaluate(graph.node_ids, graph.poses, graph.edges)
-        if graph.request == "final" and not wg.all_goals_connected():
+        if graph.request == "final" and not v.connected(wg):
             wg = v.final_check(graph.node_ids, graph.poses, graph.edges) or wg
         labels = wg._labels()
         nodes = np.fromiter(wg.graph.nodes, dtype=np.int64, count=wg.graph.number_of_nodes())
@@ -109,11 +109,11 @@ class ValidatorNode:
             mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=graph.seq,
             map_version=graph.map_version, node_ids=ids,
             labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,
-            bridges=wg.bridges, all_connected=wg.all_goals_connected())
+            bridges=wg.bridges, all_connected=v.connected(wg))
         self.bus.publish(self.keys.worker_components, components)
         answer = [(self.keys.worker_components, components)]
         final = graph.request == "final"
-        if final or wg.all_goals_connected():
+        if final or components.all_connected:
             r = v.route(wg)
             route = r.route if r.route is not None else np.empty((0, 2))
             status = RouteStatus(

@@ -10,7 +10,8 @@ import pytest
 from scoutworker.recon.footprint import FootprintMasks, Rectangle
 from scoutworker.recon.grid import FREE, OCCUPIED, GridSpec
 from scoutworker.recon.route import RouteResult, certify, extract_route
-from scoutworker.recon.traversability import ClearanceField, clearance_cap_m
+from scoutworker.recon.traversability import T_FREE, ClearanceField, classify_rotations, clearance_cap_m
+from scoutworker.recon.validator import WorkerValidator
 from scoutworker.recon.worker_graph import WorkerGraphBuilder
 
 RES = 0.2
@@ -170,3 +171,62 @@ def test_certify_rejects_a_route_through_the_wall_and_a_blocked_turn():
     assert certify(grid, SPEC, WORKER, np.array([[4.88, 3.2], [4.88, 1.2]]))
     assert not certify(grid, SPEC, WORKER, np.array([[3.0, 3.2], [4.88, 3.2], [4.88, 1.2]]))
     assert certify(grid, SPEC, WORKER, np.array([[3.0, 3.2], [3.0, 1.2], [4.88, 1.2]]))   # turn far from walls
+
+
+# The turning disk's masks hold the heading masks only to within a cell at the grown corners: with the worker at
+# (4.01, 4.01) (cell (20, 20), subcell bin (0, 0)), cell (17, 25) is in the masks of headings 10 and 190 deg and not
+# in the disk's. So G_W takes a turn in place there as free, while the turn from heading 0 to 90 deg is not.
+CORNER_AT = (4.01, 4.01)
+CORNER_CELL = (17, 25)
+
+
+def _corner_grid() -> np.ndarray:
+    grid = np.full(SPEC.shape, FREE, dtype=np.int8)
+    grid[CORNER_CELL] = OCCUPIED
+    return grid
+
+
+def test_the_corner_cell_is_outside_the_turning_disk_and_inside_the_turn():
+    grid = _corner_grid()
+    x, y = CORNER_AT
+    assert classify_rotations(grid, SPEC, WORKER, np.array([x]), np.array([y]))[0] == T_FREE
+    assert certify(grid, SPEC, WORKER, np.array([[2.0, y], [x, y]]))
+    assert certify(grid, SPEC, WORKER, np.array([[x, y], [x, 7.0]]))
+    assert not certify(grid, SPEC, WORKER, np.array([[2.0, y], [x, y], [x, 7.0]]))
+
+
+def _validator(goals) -> WorkerValidator:
+    # attachments and bridges too short to join anything but the hand-placed edges
+    return WorkerValidator(SPEC, FOOTPRINT, goals[0], goals[1:], attach_radius_m=0.5, bridge_radius_m=0.1)
+
+
+def test_a_goal_whose_turn_fails_is_not_a_worker_vertex_to_the_planner():
+    grid = _corner_grid()
+    x, y = CORNER_AT
+    v = _validator([[2.0, y], [x, y], [x, 7.0]])
+    v.apply_patch(0, 0, grid)
+    wg = v.evaluate(np.array([0, 1, 2]), np.array([[2.0, y, 0.0], [x, y, 0.0], [x, 7.0, 0.0]]),
+                    np.array([[0, 1], [1, 2]]))
+    # both legs certify alone; where they meet, the turn does not: the mission must not end "validated" on it
+    assert not v.connected(wg)
+    assert wg.goal_labels()[1] == -1 and wg.goal_labels()[0] >= 0 and wg.goal_labels()[2] >= 0
+    result = v.route(wg)
+    assert result.status == "unresolved" and result.route is None
+    assert result.blocked_turns == [1] and result.unresolved == [(0, 1), (1, 2)]
+
+
+def test_a_leg_whose_turn_at_a_vertex_fails_goes_the_other_way():
+    grid = _corner_grid()
+    x, y = CORNER_AT
+    grid[27, 15] = OCCUPIED                       # on the straight line from the start to the goal
+    v = _validator([[2.0, y], [x, 7.0]])
+    v.apply_patch(0, 0, grid)
+    # 0 -> 1 -> 2 turns at the corner (5.0 m); 0 -> 3 -> 2 turns in the open (5.1 m)
+    poses = np.array([[2.0, y, 0.0], [x, y, 0.0], [x, 7.0, 0.0], [1.9, 7.0, 0.0]])
+    wg = v.evaluate(np.array([0, 1, 2, 3]), poses, np.array([[0, 1], [1, 2], [0, 3], [3, 2]]))
+    assert v.connected(wg)
+    result = v.route(wg)
+    assert result.status == "validated"
+    np.testing.assert_allclose(result.route, [[2.0, y], [1.9, 7.0], [x, 7.0]])
+    assert certify(grid, SPEC, WORKER, result.route)
+    assert independent_sweep_ok(grid, result.route)
