@@ -4,47 +4,17 @@ from __future__ import annotations
 
 import logging
 import random
-from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import ReconError
 from .grid import UNKNOWN
+from .methods import METHOD_TABLE, METHODS, Method  # noqa: F401  (re-exported: the one list of methods)
 from .policies import Candidates, CostWeightedPolicy, GreedyPolicy, ViewpointPolicy
 
 logger = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class Method:
-    """What a method of the benchmarks is, in one place: its viewpoint policy (:func:`make_policy`), whether the
-    explorer is the worker itself (worker-as-scout: the planner plans and the simulator drives the worker's
-    footprint), whether it follows the paper's words literally (the planner's ``PAPER_VARIANT``), and whether it
-    explores everything instead of validating the route (``full``)."""
-
-    name: str
-    policy: str                         # "ours" (J = d* / (1 + eta psi)), "greedy", "nsga2" or "full"
-    worker_explores: bool = False
-    paper_variant: bool = False
-
-    @property
-    def explore_all(self) -> bool:
-        """Full exploration: the planner supplies the exploration gains and skips the route phases."""
-        return self.policy == "full"
-
-
-#: Every method, by name (the ``method`` field of a result).
-METHOD_TABLE: dict[str, Method] = {m.name: m for m in (
-    Method("ours", "ours"),
-    Method("greedy", "greedy"),
-    Method("nsga2", "nsga2"),
-    Method("worker-as-scout", "ours", worker_explores=True),
-    Method("worker-as-scout-paper", "ours", worker_explores=True, paper_variant=True),
-    Method("full", "full"),
-)}
-
-#: Method names accepted by :func:`make_policy` (the ``method`` field of a result).
-METHODS = tuple(METHOD_TABLE)
 
 #: Probability that a pair of offspring undergoes ordered crossover (Deb et al. 2002 use 0.9).
 CROSSOVER_PROB = 0.9

@@ -15,12 +15,10 @@ from scoutworker.recon.config import PAPER_VARIANT, PlannerConfig
 from scoutworker.recon.grid import GridSpec
 from scoutworker.recon.planner import bridging_reach_m
 from scoutworker.recon.scout_graph import SensorModel
+from scoutworker.services import MISSION_SERVICES  # noqa: F401  (re-exported: the services of a mission)
 from scoutworker.sim.errors import ScenarioError
 from scoutworker.sim.scenario import Scenario, scenario_from_dict
 from scoutworker.sim.world import footprint_of
-
-#: The processes of a mission (besides the router and the recorder).
-MISSION_SERVICES = ("bridge", "mapper", "planner", "validator")
 
 
 def now_ns() -> int:

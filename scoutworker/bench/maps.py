@@ -14,13 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from scoutworker.bench.paper import add_executor_arguments, draw_picture, error_record, execute
-from scoutworker.mission import run_mission
-from scoutworker.services.nodes import METHODS as ALL
-from scoutworker.sim.clairvoyant import clairvoyant
-from scoutworker.sim.collision import CellGrid
-from scoutworker.sim.oracle import certify_route
+from scoutworker.recon.methods import METHODS as ALL
 from scoutworker.sim.scenario import SHIPPED_SCENARIOS, load_scenario
-from scoutworker.sim.suite import lattice_factor
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +52,10 @@ def run_map_task(task: MapTask) -> dict:
     ``driven_distance_m`` and ``certified``: for a returned route, whether the ground-truth sweep of the
     worker footprint along it is free (:func:`scoutworker.sim.oracle.certify_route`), else None.
     """
+    from scoutworker.mission import run_mission
+    from scoutworker.sim.collision import CellGrid
+    from scoutworker.sim.oracle import certify_route
+
     if task.method == REFERENCE:
         return _reference_record(task)
     try:
@@ -83,6 +82,11 @@ def run_map_task(task: MapTask) -> dict:
 
 def _reference_record(task: MapTask) -> dict:
     """The clairvoyant reference of a case, as a record: D_term is its tour, the route its shortest one."""
+    from scoutworker.sim.clairvoyant import clairvoyant
+    from scoutworker.sim.collision import CellGrid
+    from scoutworker.sim.oracle import certify_route
+    from scoutworker.sim.suite import lattice_factor
+
     t0 = time.perf_counter()
     try:
         scenario = load_scenario(task.scenario_path)

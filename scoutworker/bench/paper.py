@@ -13,7 +13,6 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
-from scoutworker.mission import figure_record, run_mission
 from scoutworker.sim.scenario import SHIPPED_SCENARIOS, load_scenario
 
 log = logging.getLogger(__name__)
@@ -68,6 +67,8 @@ def run_task(task: BenchTask) -> dict:
     ``figure_error`` and keeps the result.
     """
     try:
+        from scoutworker.mission import run_mission
+
         scenario = load_scenario(task.scenario_path)
         run = run_mission(scenario, method=task.method, seed=task.seed, start_index=task.start_index)
     except Exception as exc:                                        # reported per run, never stops the others
@@ -89,6 +90,7 @@ def draw_picture(record: dict, run, scenario, path: str | None) -> None:
         return
     try:
         from scoutworker.figures.mission import draw_mission
+        from scoutworker.mission import figure_record
         draw_mission(figure_record(run, scenario), path)
     except Exception as exc:
         record["figure_error"] = f"{type(exc).__name__}: {exc}"
@@ -269,8 +271,8 @@ def cmd_bench(args) -> int:
     """``scoutworker bench paper``: run, write runs.jsonl / summary.csv / summary.md / figures, print the table."""
     from scoutworker.bench.report import draw_distance_chart, summarize, write_csv, write_markdown
     from scoutworker.cli.base import UserError
+    from scoutworker.recon.methods import METHODS
     from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_OK
-    from scoutworker.services.nodes import METHODS
 
     if args.bench_command != "paper":
         return args.bench_run(args)                     # another bench's own command (bench maps)

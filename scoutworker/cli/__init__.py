@@ -16,6 +16,7 @@ from scoutworker.cli import launch as cli_launch
 from scoutworker.cli import recording as cli_recording
 from scoutworker.cli import services as cli_services
 from scoutworker.cli.base import DEFAULT_SCENARIO, UserError, progress, scenario_from_args, summary_line, version
+from scoutworker.recon.methods import METHODS
 from scoutworker.services.exit_codes import (
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -24,7 +25,6 @@ from scoutworker.services.exit_codes import (
     EXIT_USAGE,
     UNREACHABLE_HINT,
 )
-from scoutworker.services.nodes import METHODS
 
 __all__ = ["EXIT_INTERNAL", "EXIT_OK", "EXIT_USAGE", "UserError", "build_parser", "main", "version"]
 

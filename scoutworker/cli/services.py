@@ -24,6 +24,7 @@ from scoutworker.protocol.messages import (
     ScoutScan,
 )
 from scoutworker.protocol.session import ConfigError, add_zenoh_arguments, config_from_args
+from scoutworker.services import MISSION_SERVICES
 from scoutworker.services.exit_codes import (
     EXIT_MISSION_FAILED,
     EXIT_OK,
@@ -31,7 +32,6 @@ from scoutworker.services.exit_codes import (
     EXIT_SERVICES_MISSING,
     EXIT_STALLED,
 )
-from scoutworker.services.nodes import MISSION_SERVICES
 from scoutworker.services.shell import release
 
 __all__ = ["MISSION_SERVICES", "SERVICES", "MissionTimeout", "ProtocolMismatch", "check_protocol", "register",
@@ -323,7 +323,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
 
 def add_mission_arguments(p: argparse.ArgumentParser, *, scenario_required: bool = True) -> None:
     """Flags of a mission over Zenoh (shared by ``start`` and ``launch``)."""
-    from scoutworker.services.nodes import METHODS
+    from scoutworker.recon.methods import METHODS
     p.add_argument("--method", default="ours", choices=METHODS, help="the planner (default: ours)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the planner (default: 0)")
     p.add_argument("--start-index", type=int, default=0, help="which of scout.starts to use")

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -123,3 +125,14 @@ def test_the_package_root_imports_nothing_of_ours():
             for n in ([a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""])
             if n.split(".")[0] == "scoutworker" or (isinstance(node, ast.ImportFrom) and node.level)]
     assert ours == []
+
+
+def test_the_command_line_starts_without_the_planner_or_scipy():
+    """``scoutworker --help``, ``run``, ``launch`` and the like parse their flags before any mission: the command
+    line's modules import the planner, the simulator's oracle and SciPy (a second of start-up) only in the
+    commands that run them."""
+    heavy = ("scipy", "networkx", "matplotlib", "scoutworker.recon.planner", "scoutworker.mission",
+             "scoutworker.services.nodes", "scoutworker.sim.oracle")
+    probe = f"import sys, scoutworker.cli; print(' '.join(m for m in {heavy!r} if m in sys.modules))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60, check=True)
+    assert done.stdout.split() == []
