@@ -60,14 +60,17 @@ def test_reduced_benchmark_writes_every_contract_field_and_the_summaries(tmp_pat
 
 
 def test_a_failing_run_is_recorded_with_its_error_and_the_others_complete(tmp_path, monkeypatch):
-    real = bench.run_mission
+    import scoutworker.mission
+
+    real = scoutworker.mission.run_mission
 
     def flaky(scenario, *, method, **kw):
         if method == "greedy":
             raise RuntimeError("planner exploded")
         return real(scenario, method=method, **kw)
 
-    monkeypatch.setattr(bench, "run_mission", flaky)                   # the worker processes are forked after this
+    # the bench imports it where a run starts, in worker processes forked after this
+    monkeypatch.setattr(scoutworker.mission, "run_mission", flaky)
     out = tmp_path / "bench"
     assert main([*REDUCED, "--out", str(out)]) == 1
     ours, greedy = _lines(out / "runs.jsonl")
