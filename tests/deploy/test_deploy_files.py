@@ -56,6 +56,13 @@ def test_zenoh_configs_parse(name, mode, connect, listen):
     assert get("connect/endpoints") == connect
     assert get("listen/endpoints") == listen
     assert get("scouting/multicast/enabled") is False
+    # a link is compressed only where both of its ends ask: every config of the robot and of the base does
+    assert get("transport/unicast/compression/enabled") is (name != "local")
+
+
+def test_the_secure_robot_compresses_its_link_as_the_plain_one_does():
+    conf = zenoh.Config.from_file(str(DEPLOY / "zenoh-secure-robot.json5"))
+    assert json.loads(conf.get_json("transport/unicast/compression/enabled")) is True
 
 
 def test_manifests_name_their_zenoh_configs():
