@@ -46,41 +46,73 @@ def extract_route(wg: WorkerGraph, grid: np.ndarray, spec: GridSpec, masks: Foot
     heading masks only to within a cell at the grown footprint's corners, so a leg can fail the exact check at a
     turn G_W took as free. Then the G_W edge that fails (or, at a turn between two edges, the one that leaves it)
     is set aside and the leg searched again, at most ``max_retries`` times; a leg that still fails is reported
-    unresolved, and a goal where the legs meet with a turn that fails is reported in ``blocked_turns``."""
+    unresolved. Where two certified legs meet at a goal with a turn that fails, the leg leaving the goal is
+    searched again without its first edge, else the one arriving without its last, at most ``max_retries`` times
+    in all; a goal whose turn still fails is reported in ``blocked_turns``."""
     m = len(wg.goal_ok)
-    legs: list[np.ndarray] = []
+    legs: list[tuple[np.ndarray, list[int], np.ndarray]] = []
     unresolved: list[tuple[int, int]] = []
+    aside: list[set[tuple[int, int]]] = [set() for _ in range(m - 1)]
     for i in range(m - 1):
         if not (wg.goal_ok[i] and wg.goal_ok[i + 1]):
             unresolved.append((i, i + 1))
             continue
-        leg = _certified_leg(wg, goal_vertex(i), goal_vertex(i + 1), grid, spec, masks, clearance, max_retries)
+        leg = _certified_leg(wg, goal_vertex(i), goal_vertex(i + 1), grid, spec, masks, clearance, max_retries,
+                             aside[i])
         if leg is None:
             unresolved.append((i, i + 1))
             continue
         legs.append(leg)
     if unresolved:
         return RouteResult("unresolved", None, 0.0, [], unresolved)
-    pts = [legs[0][:1]]
-    indices = [0]
-    for leg in legs:
-        pts.append(leg[1:])
-        indices.append(indices[-1] + leg.shape[0] - 1)
-    route = np.vstack(pts)
-    segs, turns = path_sweep_state(grid, spec, masks, route, clearance)   # the turns at the goals themselves
-    if not ((segs == T_FREE).all() and (turns == T_FREE).all()):
+    for _ in range(max_retries + 1):
+        pts = [legs[0][0][:1]]
+        indices = [0]
+        for leg, _nodes, _edges in legs:
+            pts.append(leg[1:])
+            indices.append(indices[-1] + leg.shape[0] - 1)
+        route = np.vstack(pts)
+        segs, turns = path_sweep_state(grid, spec, masks, route, clearance)   # the turns at the goals themselves
+        if (segs == T_FREE).all() and (turns == T_FREE).all():
+            length = float(np.hypot(*np.diff(route, axis=0).T).sum())
+            return RouteResult("validated", route, length, indices, [])
         # the turn at route point j is turns[j - 1]; every other point and segment is a certified leg's
-        blocked = [g for g in range(1, m - 1) if turns[indices[g] - 1] != T_FREE]
-        pairs = sorted({p for g in blocked for p in ((g - 1, g), (g, g + 1))}) or [(i, i + 1) for i in range(m - 1)]
-        return RouteResult("unresolved", None, 0.0, [], pairs, blocked)
-    length = float(np.hypot(*np.diff(route, axis=0).T).sum())
-    return RouteResult("validated", route, length, indices, [])
+        blocked = _blocked_goals(indices, route.shape[0], turns)
+        if not blocked:
+            break
+        g = blocked[0]
+        # another way out of the goal (without the edge of the leg's first segment), else another way in
+        for k, end in ((g, 0), (g - 1, -1)):
+            _, nodes, edge_of = legs[k]
+            if edge_of.size == 0:
+                continue
+            e = int(edge_of[end])
+            aside[k].add((nodes[e], nodes[e + 1]))
+            again = _certified_leg(wg, goal_vertex(k), goal_vertex(k + 1), grid, spec, masks, clearance,
+                                   max_retries, aside[k])
+            if again is not None:
+                legs[k] = again
+                break
+        else:
+            pairs = sorted({p for b in blocked for p in ((b - 1, b), (b, b + 1))})
+            return RouteResult("unresolved", None, 0.0, [], pairs, blocked)
+    blocked = _blocked_goals(indices, route.shape[0], turns)
+    pairs = sorted({p for b in blocked for p in ((b - 1, b), (b, b + 1))}) or [(i, i + 1) for i in range(m - 1)]
+    return RouteResult("unresolved", None, 0.0, [], pairs, blocked)
 
 
-def _certified_leg(wg: WorkerGraph, a: int, b: int, grid, spec, masks, clearance, max_retries: int):
-    """The shortest G_W path a -> b whose expansion passes the exact swept check, setting aside the edge that
-    fails it after each try; None when there is none within ``max_retries`` retries."""
-    aside: set[tuple[int, int]] = set()
+def _blocked_goals(indices: list[int], n_points: int, turns: np.ndarray) -> list[int]:
+    """The goals (route points ``indices``) strictly inside the route whose turn in place is not free: the turn at
+    route point j is ``turns[j - 1]`` (a goal on the previous one's point has no turn of its own)."""
+    return [g for g in range(1, len(indices) - 1)
+            if 0 < indices[g] < n_points - 1 and indices[g] != indices[g - 1] and turns[indices[g] - 1] != T_FREE]
+
+
+def _certified_leg(wg: WorkerGraph, a: int, b: int, grid, spec, masks, clearance, max_retries: int,
+                   aside: set[tuple[int, int]]) -> tuple[np.ndarray, list[int], np.ndarray] | None:
+    """The shortest G_W path a -> b, avoiding the edges in ``aside``, whose expansion passes the exact swept check,
+    adding to ``aside`` the edge that fails it after each try: its waypoints, G_W vertices and each segment's edge
+    (:func:`_expand`), or None when there is none within ``max_retries`` retries."""
 
     def weight(u, v, data):
         return None if (u, v) in aside or (v, u) in aside else data["weight"]
@@ -95,7 +127,7 @@ def _certified_leg(wg: WorkerGraph, a: int, b: int, grid, spec, masks, clearance
         bad_seg = np.flatnonzero(segs != T_FREE)
         bad_turn = np.flatnonzero(turns != T_FREE)
         if bad_seg.size == 0 and bad_turn.size == 0:
-            return leg
+            return leg, nodes, edge_of
         # segment s comes from edge edge_of[s]; the turn at point j joins segments j - 1 and j
         k = int(edge_of[bad_seg[0]]) if bad_seg.size else int(edge_of[bad_turn[0] + 1])
         aside.add((nodes[k], nodes[k + 1]))

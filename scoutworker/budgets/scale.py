@@ -34,6 +34,7 @@ import io
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -48,6 +49,8 @@ from scoutworker.sim.scenario import SHIPPED_SCENARIOS
 #: The mapper resolutions of the ``cells`` part [m]: 1.0, 6.4 and 25.0 M cells on brc202d at 1 m/cell (0.1 m
 #: would make 25.5 M, over the scenario limit of 25 M cells, scoutworker.sim.limits).
 RESOLUTIONS_M = (0.5, 0.2, 0.101)
+#: The shaping proxy's read size [bytes].
+_CHUNK = 16384
 CELLS_P95_MS, CELLS_RSS_MIB, CELLS_GROWTH = 50.0, 2048.0, 1.5
 WIRE_BYTES_PER_ITERATION = 10_000
 LINK_RATIO = 1.3
@@ -163,6 +166,7 @@ class ShapedLink:
         self.bytes = 0
         self._loop: asyncio.AbstractEventLoop | None = None
         self._ready = threading.Event()
+        self._writers: list[asyncio.StreamWriter] = []
         self._thread = threading.Thread(target=self._run, name="shaped-link", daemon=True)
 
     def __enter__(self) -> "ShapedLink":
@@ -178,12 +182,13 @@ class ShapedLink:
             loop.call_soon_threadsafe(loop.stop)
         self._thread.join(10)
 
-    @staticmethod
-    async def _shutdown() -> None:
+    async def _shutdown(self) -> None:
         tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
+        for writer in self._writers:
+            writer.close()
 
     def _run(self) -> None:
         loop = self._loop = asyncio.new_event_loop()
@@ -197,15 +202,20 @@ class ShapedLink:
             loop.close()
 
     async def _connection(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self._writers.append(writer)
         try:
             up_reader, up_writer = await asyncio.open_connection("127.0.0.1", self.upstream_port)
         except OSError:
             writer.close()
             return
+        self._writers.append(up_writer)
         await asyncio.gather(self._pipe(reader, up_writer), self._pipe(up_reader, writer), return_exceptions=True)
 
     async def _pipe(self, src: asyncio.StreamReader, dst: asyncio.StreamWriter) -> None:
         loop = asyncio.get_running_loop()
+        # at most what the link holds in flight and a second more: beyond it the sender waits (TCP back-pressure),
+        # as on a radio link whose buffer is full
+        room = asyncio.Semaphore(max(4, math.ceil(self.rate_bps * (self.delay_s + 1.0) / 8 / _CHUNK)))
         queue: asyncio.Queue = asyncio.Queue()
 
         async def deliver() -> None:
@@ -218,13 +228,16 @@ class ShapedLink:
                     await asyncio.sleep(wait)
                 dst.write(data)
                 await dst.drain()
-            dst.close()
+                room.release()
+            if dst.can_write_eof():                          # half-close: the other way may still run
+                dst.write_eof()
 
         sender = asyncio.create_task(deliver())
         free_at = 0.0
         try:
-            while data := await src.read(16384):
+            while data := await src.read(_CHUNK):
                 self.bytes += len(data)
+                await room.acquire()                         # the link's buffer full: the sender waits
                 free_at = max(loop.time(), free_at) + 8 * len(data) / self.rate_bps
                 queue.put_nowait((free_at + self.delay_s, data))
         finally:
@@ -271,12 +284,15 @@ def split_mission(scenario_path: Path, *, delay_s: float | None, rate_bps: float
         link = stack.enter_context(ShapedLink(base_port, delay_s=delay_s, rate_bps=rate_bps)) \
             if delay_s is not None and rate_bps is not None else None
         via = link.port if link is not None else base_port
-        procs = [subprocess.Popen([*cli, str(DEPLOY / "base.yaml"), "--listen", f"tcp/127.0.0.1:{base_port}"],
-                                  env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)]
-        procs.append(subprocess.Popen([*cli, str(DEPLOY / "robot.yaml"), "--listen", f"tcp/127.0.0.1:{robot_port}",
-                                       "--connect", f"tcp/127.0.0.1:{via}"],
-                                      env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+        # the launchers' output (they relay their processes') goes to a file: a pipe read only at the end fills up
+        out = stack.enter_context(tempfile.TemporaryFile(mode="w+"))
+        procs: list[subprocess.Popen] = []
         try:
+            procs.append(subprocess.Popen([*cli, str(DEPLOY / "base.yaml"), "--listen", f"tcp/127.0.0.1:{base_port}"],
+                                          env=env, stdout=out, stderr=subprocess.STDOUT))
+            procs.append(subprocess.Popen([*cli, str(DEPLOY / "robot.yaml"), "--listen",
+                                           f"tcp/127.0.0.1:{robot_port}", "--connect", f"tcp/127.0.0.1:{via}"],
+                                          env=env, stdout=out, stderr=subprocess.STDOUT))
             deadline = time.monotonic() + 60
             while True:
                 if any(p.poll() is not None for p in procs):
@@ -296,15 +312,20 @@ def split_mission(scenario_path: Path, *, delay_s: float | None, rate_bps: float
                 bus.close()
                 session.close()
         finally:
+            # SIGINT: each launcher stops its processes (in sessions of their own) and exits; then harder
             for p in procs:
-                p.send_signal(2)
+                p.send_signal(signal.SIGINT)
             for p in procs:
-                try:
-                    out, _ = p.communicate(timeout=20)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    out, _ = p.communicate()
-                logs.write(out or "")
+                for sig, wait_s in ((None, 20), (signal.SIGTERM, 10), (signal.SIGKILL, 10)):
+                    if sig is not None:
+                        p.send_signal(sig)
+                    try:
+                        p.wait(timeout=wait_s)
+                        break
+                    except subprocess.TimeoutExpired:
+                        continue
+            out.seek(0)
+            logs.write(out.read())
     same = {k: v for k, v in result.items() if k != "timing_ms"} == \
         {k: v for k, v in expected.items() if k != "timing_ms"}
     return LinkRun(result["timing_ms"]["total_wall"] / 1e3, same, result["status"],

@@ -41,7 +41,9 @@ def _round_trip(port: int, payload: bytes) -> tuple[bytes, float]:
         s.sendall(payload)
         got = b""
         while len(got) < len(payload):
-            got += s.recv(65536)
+            part = s.recv(65536)
+            assert part, "the link closed before the echo came back"
+            got += part
         return got, time.perf_counter() - t0
 
 
@@ -65,7 +67,8 @@ def test_the_brc202d_scenario_is_valid_with_its_goals_on_free_cells(tmp_path, re
     assert scenario.map_resolution_m == resolution_m and scenario.planner.max_iterations == 40
     world = scenario.world
     for x, y in [scenario.worker_start[:2], *scenario.goals]:
-        col, row = int(x // world.resolution_m), int(y // world.resolution_m)
+        col = int((x - world.origin_xy_m[0]) // world.resolution_m)
+        row = int((y - world.origin_xy_m[1]) // world.resolution_m)
         assert world.data[row, col] == 0                           # FREE on the ground truth
     assert len({tuple(g) for g in scenario.goals}) == 2
 

@@ -230,3 +230,19 @@ def test_a_leg_whose_turn_at_a_vertex_fails_goes_the_other_way():
     np.testing.assert_allclose(result.route, [[2.0, y], [1.9, 7.0], [x, 7.0]])
     assert certify(grid, SPEC, WORKER, result.route)
     assert independent_sweep_ok(grid, result.route)
+
+
+def test_a_goal_whose_turn_fails_is_left_another_way_when_there_is_one():
+    grid = _corner_grid()
+    x, y = CORNER_AT
+    v = _validator([[2.0, y], [x, y], [x, 7.0]])
+    v.apply_patch(0, 0, grid)
+    # leaving the goal north turns through 10 deg into the corner cell; leaving it south (to node 3) and coming
+    # back up turns the other way round, and the half turn at node 3 is in the open
+    poses = np.array([[2.0, y, 0.0], [x, y, 0.0], [x, 7.0, 0.0], [x, 1.51, 0.0]])
+    wg = v.evaluate(np.array([0, 1, 2, 3]), poses, np.array([[0, 1], [1, 2], [1, 3], [3, 2]]))
+    assert v.connected(wg) and wg.goal_labels()[1] >= 0
+    result = v.route(wg)
+    np.testing.assert_allclose(result.route, [[2.0, y], [x, y], [x, 1.51], [x, 7.0]])
+    assert result.goal_indices_on_route == [0, 1, 3]
+    assert independent_sweep_ok(grid, result.route)
