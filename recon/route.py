@@ -68,9 +68,9 @@ def extract_route(wg: WorkerGraph, grid: np.ndarray, spec: GridSpec, masks: Foot
     for _ in range(max_retries + 1):
         pts = [legs[0][0][:1]]
         indices = [0]
-        for leg, _nodes, _edges in legs:
-            pts.append(leg[1:])
-            indices.append(indices[-1] + leg.shape[0] - 1)
+        for points, _nodes, _edges in legs:
+            pts.append(points[1:])
+            indices.append(indices[-1] + points.shape[0] - 1)
         route = np.vstack(pts)
         segs, turns = path_sweep_state(grid, spec, masks, route, clearance)   # the turns at the goals themselves
         if (segs == T_FREE).all() and (turns == T_FREE).all():
