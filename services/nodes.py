@@ -8,17 +8,19 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from scoutworker.protocol.messages import MissionSpec, NodeState
-from scoutworker.recon.baselines import METHODS, method_of  # METHODS re-exported: the one list of methods
 from scoutworker.recon.config import PAPER_VARIANT, PlannerConfig
 from scoutworker.recon.grid import GridSpec
-from scoutworker.recon.planner import bridging_reach_m
-from scoutworker.recon.scout_graph import SensorModel
+from scoutworker.recon.methods import METHODS  # re-exported: the one list of methods
 from scoutworker.services import MISSION_SERVICES  # noqa: F401  (re-exported: the services of a mission)
 from scoutworker.sim.errors import ScenarioError
 from scoutworker.sim.scenario import Scenario, scenario_from_dict
 from scoutworker.sim.world import footprint_of
+
+if TYPE_CHECKING:
+    from scoutworker.recon.scout_graph import SensorModel
 
 
 def now_ns() -> int:
@@ -49,6 +51,8 @@ def map_grid(scenario: Scenario) -> GridSpec:
 
 
 def sensor_model(scenario: Scenario) -> SensorModel:
+    from scoutworker.recon.scout_graph import SensorModel  # the planner's; the bridge and the mapper need none
+
     s = scenario.sensor
     return SensorModel(s.range_m, s.fov_rad, s.beams)
 
@@ -59,13 +63,21 @@ def planner_config(scenario: Scenario, method: str) -> PlannerConfig:
     shared = ({f.name for f in dataclasses.fields(PlannerConfig)}
               & {f.name for f in dataclasses.fields(scenario.planner)})
     config = PlannerConfig(**{name: getattr(scenario.planner, name) for name in sorted(shared)})
-    if scenario.planner.variant == "paper" or method_of(method).paper_variant:
+    if scenario.planner.variant == "paper" or _method(method).paper_variant:
         config = dataclasses.replace(config, **PAPER_VARIANT)
     return config
 
 
+def _method(name: str):
+    from scoutworker.recon.baselines import method_of  # its error for an unknown name
+
+    return method_of(name)
+
+
 def bridge_radius_m(scenario: Scenario) -> float:
     """How far apart two worker components may be for the validator to try a bridge [m] (0 = 2 x sensor range)."""
+    from scoutworker.recon.planner import bridging_reach_m  # the planner, imported only by who plans
+
     return bridging_reach_m(scenario.planner.bridge_radius_m, scenario.sensor.range_m)
 
 
@@ -79,7 +91,7 @@ class RobotModels:
 
 def explorer_footprint(scenario: Scenario, method: str):
     """The footprint block of the robot that explores: the worker's for worker-as-scout, else the scout's."""
-    return scenario.worker_footprint if method_of(method).worker_explores else scenario.scout_footprint
+    return scenario.worker_footprint if _method(method).worker_explores else scenario.scout_footprint
 
 
 def robot_models(scenario: Scenario, method: str) -> RobotModels:
