@@ -218,10 +218,14 @@ class DetourBands:
         self._version = regions.version
         self._distances = {}
 
+    def _block(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """The coarse cells (flat) holding fine cells (rows, cols)."""
+        return rows // self.b * self.shape[1] + cols // self.b
+
     def _sources(self, points_xy: np.ndarray) -> np.ndarray:
         r, c = self.spec.cell_of(points_xy[:, 0], points_xy[:, 1])
         inside = self.spec.in_bounds(r, c)
-        cells = np.unique(r[inside] // self.b * self.shape[1] + c[inside] // self.b)
+        cells = np.unique(self._block(r[inside], c[inside]))
         return cells[self._passable[cells]]
 
     def _distance_from(self, cells: np.ndarray, limit: float = np.inf) -> np.ndarray:
@@ -368,14 +372,14 @@ class DetourBands:
         up to a block diagonal at each end."""
         self._refresh(regions)
         r, c = np.divmod(np.asarray(targets_flat, dtype=np.int64), self.spec.cols)
-        cells = np.unique(r // self.b * self.shape[1] + c // self.b)
+        cells = np.unique(self._block(r, c))
         step_m = self.b * self.spec.resolution_m
         d = self._distance_from(cells[self._passable[cells]], limit_m / step_m)
         pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
         pr, pc = self.spec.cell_of(pts[:, 0], pts[:, 1])
         inside = self.spec.in_bounds(pr, pc)
         out = np.full(pts.shape[0], np.inf)
-        out[inside] = d[pr[inside] // self.b * self.shape[1] + pc[inside] // self.b]
+        out[inside] = d[self._block(pr[inside], pc[inside])]
         return out * step_m
 
     def longest_m(self) -> float:

@@ -259,7 +259,7 @@ def _free_port() -> int:
 
 
 def split_mission(scenario_path: Path, *, delay_s: float | None, rate_bps: float | None,
-                  logs: io.StringIO) -> LinkRun:
+                  logs: io.StringIO, expected: dict | None = None) -> LinkRun:
     """``scenario_path`` over deploy/base.yaml and deploy/robot.yaml on loopback, the robot's router linked to the
     base's directly (``delay_s`` None) or through a :class:`ShapedLink`; the operator is a client of the base's
     router."""
@@ -276,7 +276,8 @@ def split_mission(scenario_path: Path, *, delay_s: float | None, rate_bps: float
     from scoutworker.sim.scenario import load_scenario
 
     scenario = load_scenario(scenario_path)
-    expected = run_mission(scenario, seed=0).result
+    if expected is None:                                  # the in-process result, to compare with
+        expected = run_mission(scenario, seed=0).result
     base_port, robot_port = _free_port(), _free_port()
     cli = [sys.executable, "-m", "scoutworker", "launch"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -336,8 +337,12 @@ def link(delay_ms: float, rate_kbit: float) -> dict:
     logs = io.StringIO()
     path = SHIPPED_SCENARIOS / "single_passage.yaml"
     try:
-        direct = split_mission(path, delay_s=None, rate_bps=None, logs=logs)
-        shaped = split_mission(path, delay_s=delay_ms / 1e3, rate_bps=rate_kbit * 1e3, logs=logs)
+        from scoutworker.mission import run_mission
+        from scoutworker.sim.scenario import load_scenario
+
+        expected = run_mission(load_scenario(path), seed=0).result
+        direct = split_mission(path, delay_s=None, rate_bps=None, logs=logs, expected=expected)
+        shaped = split_mission(path, delay_s=delay_ms / 1e3, rate_bps=rate_kbit * 1e3, logs=logs, expected=expected)
     except Exception:
         sys.stderr.write(logs.getvalue()[-4000:])
         raise
