@@ -43,8 +43,13 @@ class ScoutGraph:
         self.masks = masks
         self.sensor = sensor
         self.spacing_m = float(spacing_m)
-        self.edge_radius_m = 3.0 * self.spacing_m
         self.sample_radius_m = 0.5 * sensor.range_m
+        # edges reach 3 spacings, and at least past the band candidates are sampled in (within half the range of a
+        # frontier): a first scan in the open has its frontier about one range away, and its candidates would
+        # otherwise all lie beyond the start's edges whenever the range is over 6 spacings (a 10 m sensor at the
+        # default 1 m spacing), which ends the mission at its first decision. The paper's settings (5 m at 1 m,
+        # 20 m at 4 m) have 3 spacings = 0.6 x range.
+        self.edge_radius_m = max(3.0 * self.spacing_m, 3.0 * sensor.range_m / 5.0)
         self.candidates_per_update = int(candidates_per_update)
         self.rng = rng
         self._n = 0                                        # nodes; the buffers below grow by doubling

@@ -87,8 +87,7 @@ def brc202d_scenario(resolution_m: float, decisions: int, out_dir: Path) -> Path
                      "sensor": {"range": 10.0, "fov_deg": 360, "beams": 360}},
            "worker": {"start": [*s, 0.0], "footprint": {"type": "rectangle", "length": 2.4, "width": 1.6}},
            "goals": [centre(rows[g1[0]], cols[g1[0]]), centre(rows[g1[1]], cols[g1[1]])],
-           # candidates a fifth of the sensor range apart, as the real-map suite sets them (sim/suite.py); at the
-           # default spacing (1 m, edges within 3 m) a 10 m scan's candidates lie out of the start's reach
+           # candidates a fifth of the sensor range apart, as in the paper's settings (5 m at 1 m, 20 m at 4 m)
            "planner": {"max_iterations": decisions, "candidate_spacing_m": 2.0}}
     path = out_dir / f"brc202d_{resolution_m:g}.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))

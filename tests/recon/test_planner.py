@@ -142,6 +142,32 @@ def test_the_default_decision_budget_scales_with_the_map():
     assert _planner().cap == 300
 
 
+def _first_scan_in_the_open(range_m: float) -> ScoutPlanner:
+    """A planner (default settings: 1 m candidate spacing) after its first 360-degree scan of ``range_m`` in an
+    open 40 m square, everything else unknown."""
+    spec = GridSpec(200, 200, 0.2)
+    start = (20.0, 20.0, 0.0)
+    p = ScoutPlanner(spec, Disk(0.3), SensorModel(range_m, 2 * math.pi, 120), Rectangle(1.0, 0.6), start[:2],
+                     [(38.0, 38.0)], start, PlannerConfig(), CostWeightedPolicy())
+    x, y = spec.center_of(*np.indices(spec.shape))
+    seen = np.hypot(x - start[0], y - start[1]) <= range_m
+    p.observe(p.apply_patch(0, 0, np.where(seen, FREE, UNKNOWN).astype(np.int8)))
+    return p
+
+
+@pytest.mark.parametrize("range_m", [5.0, 10.0, 20.0])
+def test_the_start_reaches_its_first_candidates_whatever_the_sensor_range(range_m):
+    """Candidates are sampled within half the range of a frontier; edges reach 3 spacings and at least 0.6 x the
+    range. A 10 or 20 m scan in the open puts every first candidate beyond 3 spacings (3 m) of the start, which
+    edges of 3 spacings alone leave with no way out."""
+    p = _first_scan_in_the_open(range_m)
+    others = np.hypot(*(p.graph.poses[1:, :2] - p.graph.poses[p.current, :2]).T)
+    assert others.size > 0                                           # the scan gave candidates
+    assert (others.min() > 3 * p.config.candidate_spacing_m) == (range_m > 5.0)
+    reached = np.isfinite(p.graph.distances_from(p.current)[0])
+    assert reached.sum() > 1
+
+
 def _walled_planner(gap: bool) -> ScoutPlanner:
     """The start (2, 2) and goal (14, 10) either side of a wall along x = 8 m, seen from the left: the wall is
     observed except its top 2.4 m (unknown) when ``gap``; the right half of the map is unknown."""
