@@ -292,11 +292,35 @@ class ScoutPlanner:
                 self.proof_labels, self.proven_pairs = labels, pairs
         return bool(self.proven_pairs)
 
-    def arrive(self, node_id: int) -> None:
-        """The scout reached viewpoint ``node_id``: it becomes the current node and is marked visited."""
+    def arrive(self, node_id: int, pose=None) -> None:
+        """The scout reached viewpoint ``node_id``: it becomes the current node and is marked visited.
+
+        ``pose`` is where the scout reports itself. Farther than :attr:`RELOCATE_M` from the viewpoint (a recorded
+        drive, which follows no goal), the scout did not reach it: ``node_id`` stays a candidate, the current node
+        stays, and :meth:`locate` (once the map holds the scan) puts the scout where it is."""
+        self.iterations += 1
+        if pose is not None and self._off(pose, node_id):
+            return
         self.current = node_id
         self.graph.mark_visited(node_id)
-        self.iterations += 1
+
+    #: How far [m] the scout may report itself from the viewpoint it is taken to be at (:meth:`arrive`,
+    #: :meth:`locate`): a robot that stops within Nav2's goal tolerance (0.25 m) of it is there.
+    RELOCATE_M = 0.5
+
+    def _off(self, pose, node_id: int) -> bool:
+        at = self.graph.poses[node_id]
+        return math.hypot(float(pose[0]) - at[0], float(pose[1]) - at[1]) > self.RELOCATE_M
+
+    def locate(self, pose) -> bool:
+        """Put the scout at ``pose`` (x [m], y [m], yaw [rad]) if it lies farther than :attr:`RELOCATE_M` from the
+        current node: a visited node there, joined to G_S by the edges of a new node, becomes the current node.
+        Call it after :meth:`observe` of the scan taken there. Returns whether it moved the scout."""
+        if not self._off(pose, self.current):
+            return False
+        self.current = self.graph.add_visited(self.grid, self.clearance, self.frontier,
+                                              tuple(float(v) for v in pose), informative=self.informative)
+        return True
 
     def refuse(self, node_id: int) -> None:
         """The robot could not reach ``node_id``: never choose it again (it stays in G_S for reachability)."""

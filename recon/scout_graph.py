@@ -157,6 +157,17 @@ class ScoutGraph:
         self._vis.refresh(grid, frontier, self.poses, window, new_ids, np.empty(0, dtype=np.int64), None, informative)
         return new_ids
 
+    def add_visited(self, grid: np.ndarray, clearance: ClearanceField, frontier: np.ndarray, pose, *,
+                    informative: np.ndarray | None = None) -> int:
+        """Add a visited viewpoint at ``pose`` where the scout is (not one of ours: a recorded drive's), with the
+        edges and the Vis(v) of a new node; returns its id."""
+        nid = self.add_node(pose, visited=True)
+        row, col = self.spec.cell_of(float(pose[0]), float(pose[1]))
+        window = Window.bounding(np.array([row]), np.array([col]))
+        self._connect(grid, clearance, window, [nid])
+        self._vis.refresh(grid, frontier, self.poses, window, [nid], np.empty(0, dtype=np.int64), None, informative)
+        return nid
+
     def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
         spec = self.spec
         reach = int(math.ceil(self.sample_radius_m / spec.resolution_m))

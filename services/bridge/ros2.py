@@ -15,6 +15,14 @@ defaults, 0.25 m and 0.25 rad) is an arrival; a base that stops moving for ``sta
   base or not); a scan whose transforms have not arrived yet waits for them (up to ``TF_WAIT_S``);
 - the scout's distance is the base's odometric path, between scans.
 
+``--drive recorded`` takes a drive recorded before (a ROS 2 bag played by ``scoutworker replay BAG_DIR``, or a
+robot driven by hand): nobody follows the planner's paths, so none is sent (a robot on the same Zenoh would take
+them) and the start's look-around is left out. A scan counts as the arrival of the goal under way once the base has
+moved ``drive_step_m`` since the last arrival (the planner decides again on the map it has, and
+:meth:`scoutworker.recon.planner.ScoutPlanner.locate` puts the scout where the drive is); scans that come before the
+mission starts wait for it (the bag may be played first). Once no scan has come for ``drive_end_s``, the drive is
+over: every goal is answered as refused ("the recorded drive has ended"), so the planner ends on what it saw.
+
 ROS inputs reach the node through :class:`ZenohRosLink`, whose subscribers queue the raw payloads; the node reads
 them on its own thread (:meth:`Ros2BridgeNode.tick`), so decoding and every state change happen where the
 mission's messages are handled. A payload that does not decode, or a scan or transform whose values make no sense
@@ -27,6 +35,7 @@ stalls and ends on ``--stall``; start it again.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import queue
@@ -62,6 +71,10 @@ log = logging.getLogger(__name__)
 TF_WAIT_S = 1.0
 #: Raw ROS payloads queued between two ticks at most (newer ones are dropped beyond, and counted).
 MAX_QUEUED = 2000
+#: ``--drive``: ``robot``, a robot that follows the planner's paths; ``recorded``, a drive recorded before.
+DRIVES = ("robot", "recorded")
+#: Scans a recorded drive may hold before the mission starts (older ones are dropped beyond, and counted).
+MAX_WAITING_SCANS = 20000
 
 
 class ZenohRosLink:
@@ -110,12 +123,20 @@ class Ros2BridgeNode:
                  tf_static_topic: str = "/tf_static", odom_topic: str = "", plan_topic: str = "/plan",
                  map_frame: str = "map", base_frame: str = "base_link", goal_tolerance_m: float = 0.25,
                  yaw_tolerance_rad: float = 0.25, stall_s: float = 3.0, wait_for: Iterable[str] = WAITS_FOR,
-                 ready_timeout_s: float = READY_TIMEOUT_S):
+                 ready_timeout_s: float = READY_TIMEOUT_S, drive: str = "robot", drive_step_m: float = 1.0,
+                 drive_end_s: float = 5.0):
+        if drive not in DRIVES:
+            raise ValueError(f"drive must be one of {', '.join(DRIVES)}, got {drive!r}")
         self.bus, self.keys, self.link = bus, keys, link
         self.codec = link.codec
         self.plan_topic, self.map_frame, self.base_frame = plan_topic, map_frame, base_frame
         self.goal_tolerance_m, self.stall_s = float(goal_tolerance_m), float(stall_s)
         self.yaw_tolerance_rad = float(yaw_tolerance_rad)
+        self.recorded = drive == "recorded"
+        self.drive_step_m, self.drive_end_s = float(drive_step_m), float(drive_end_s)
+        self._arrived_at: Pose2D | None = None           # recorded drive: the base at the last arrival
+        self._scan_at = 0.0                              # when the last scan was placed (monotonic)
+        self.drive_over = False
         self.tf = TfBuffer()
         self.spec: MissionSpec | None = None
         self.range_m = math.inf
@@ -124,6 +145,7 @@ class Ros2BridgeNode:
         self.seq = 0
         self.frame = 0
         self.started = self.finished = False
+        self._started_at = 0.0
         self.refused = 0
         self.distance_m = 0.0
         self._base: Pose2D | None = None                 # the base at the last scan placed
@@ -133,7 +155,7 @@ class Ros2BridgeNode:
         self._pending: list = []                         # scans waiting for their transform: (LaserScan, since)
         self._last_scan: ScoutScan | None = None
         self._sent_at = 0.0
-        self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0}
+        self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0, "before the mission": 0}
         self.wait_for = frozenset(wait_for)
         self._active_in: dict[str, str] = {}
         self.ready_timeout_s, self._waiting_since = float(ready_timeout_s), 0.0
@@ -166,6 +188,13 @@ class Ros2BridgeNode:
                        help="... and this near its last heading (Nav2's yaw_goal_tolerance) has arrived")
         g.add_argument("--stall-s", type=float, default=3.0,
                        help="a base still this long before arriving refused the path")
+        g.add_argument("--drive", choices=DRIVES, default="robot",
+                       help="robot: it follows the planner's paths; recorded: a drive recorded before (a ROS 2 bag "
+                            "played by `scoutworker replay BAG_DIR`), which nobody steers")
+        g.add_argument("--drive-step-m", type=float, default=1.0,
+                       help="recorded drive: the base this far from the last arrival is the next one")
+        g.add_argument("--drive-end-s", type=float, default=5.0,
+                       help="recorded drive: no scan for this long ends the drive")
 
     @classmethod
     def from_args(cls, args: argparse.Namespace):
@@ -174,7 +203,8 @@ class Ros2BridgeNode:
                        tf_topic=args.tf_topic, tf_static_topic=args.tf_static_topic, odom_topic=args.odom_topic,
                        plan_topic=args.plan_topic, map_frame=args.map_frame, base_frame=args.base_frame,
                        goal_tolerance_m=args.goal_tolerance_m, yaw_tolerance_rad=args.yaw_tolerance_rad,
-                       stall_s=args.stall_s)
+                       stall_s=args.stall_s, drive=args.drive, drive_step_m=args.drive_step_m,
+                       drive_end_s=args.drive_end_s)
         factory.journaled = False          # replaying goals would send a real robot old paths (module text)
         return factory
 
@@ -193,7 +223,7 @@ class Ros2BridgeNode:
             return
         self.spec, self.range_m = spec, float(scenario.sensor.range_m)
         self._fov = float(scenario.sensor.fov_rad)
-        self._look_around = self._fov < 2 * math.pi - 1e-9
+        self._look_around = self._fov < 2 * math.pi - 1e-9 and not self.recorded   # a recorded drive turns as it did
         self.gate.take(spec)
         self._waiting_since = time.monotonic()
         if not self._start_if_ready():
@@ -205,13 +235,20 @@ class Ros2BridgeNode:
 
     def _start_if_ready(self) -> bool:
         if self.spec is not None and not self.started and self.wait_for <= self.active:
-            self.started = True
+            self._start()
         return self.started
+
+    def _start(self) -> None:
+        self.started, self._started_at = True, time.monotonic()
 
     def _on_goal(self, key: str, goal: ScoutGoal) -> None:
         if self.spec is None or self.finished or goal.seq != self.seq or self._goal is not None:
             return
         self._goal, self._moved_at, self._moved_from = goal, time.monotonic(), self._base
+        if self.recorded:
+            if self.drive_over:
+                self._end_of_drive()
+            return                                        # nobody follows it: not sent
         self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, goal.path))
 
     def _on_status(self, key: str, status: MissionStatus) -> None:
@@ -229,7 +266,8 @@ class Ros2BridgeNode:
                 lost.append(f"{self.link.dropped} payloads (the queue was full)")
             if lost:
                 log.warning("dropped in this mission: %s", ", ".join(lost))
-            self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, []))  # stop
+            if not self.recorded:
+                self.link.publish(self.plan_topic, PATH, self.codec.path(time.time_ns(), self.map_frame, []))  # stop
 
     def next_tick_s(self) -> float:
         return 0.01                                       # the robot's payloads are read at 100 Hz
@@ -252,7 +290,15 @@ class Ros2BridgeNode:
         if self.spec is not None and not self.started and time.monotonic() - self._waiting_since > \
                 self.ready_timeout_s:
             log.warning("starting without every service active after %.0f s", self.ready_timeout_s)
-            self.started = True
+            self._start()
+        if (self.recorded and self.started and not self.finished and not self.drive_over
+                and self._last_scan is not None and not self._pending
+                and time.monotonic() - self._scan_at > self.drive_end_s):
+            self.drive_over = True
+            log.info("the recorded drive has ended (no scan for %.0f s): the planner ends on what it saw",
+                     self.drive_end_s)
+            if self._goal is not None:
+                self._end_of_drive()
         if (self.started and not self.finished and self._goal is None and self._last_scan is not None
                 and time.monotonic() - self._sent_at > SCAN_RETRY_S):
             self._sent_at = time.monotonic()
@@ -272,12 +318,19 @@ class Ros2BridgeNode:
 
     def _place_scans(self) -> None:
         """Each waiting scan whose transform has come, in order; one waiting too long is dropped. Before the
-        mission starts (and after it ends) the robot's scans are of no use and are let go."""
+        mission starts (and after it ends) the robot's scans are of no use and are let go; a recorded drive's wait for
+        the start."""
         if not self.started or self.finished:
+            if self.recorded and not self.finished:       # a drive played before the mission began: kept for it
+                if len(self._pending) > MAX_WAITING_SCANS:
+                    self.skipped["before the mission"] += len(self._pending) - MAX_WAITING_SCANS
+                    del self._pending[:-MAX_WAITING_SCANS]
+                return
             self._pending.clear()
             return
         while self._pending:
             msg, since = self._pending[0]
+            since = max(since, self._started_at)          # a scan kept for the mission waits from its start
             stamp = stamp_ns_of(msg.header)
             laser = self.tf.lookup(self.map_frame, msg.header.frame_id, stamp)
             base = self.tf.lookup(self.map_frame, self.base_frame, stamp)
@@ -303,7 +356,11 @@ class Ros2BridgeNode:
         now = time.monotonic()
         step = math.hypot(base.x - self._base.x, base.y - self._base.y) if self._base is not None else 0.0
         ok, err, arrived, stop = True, "", self._last_scan is None and self._looked_around(base, laser.yaw, now), False
-        if self._goal is not None:
+        if self.recorded:
+            # nobody follows the goal: the drive's next stretch answers it (module text)
+            arrived = arrived or (self._goal is not None and self._arrived_at is not None and math.hypot(
+                base.x - self._arrived_at.x, base.y - self._arrived_at.y) >= self.drive_step_m)
+        elif self._goal is not None:
             end = self._goal.path[-1] if len(self._goal.path) else (base.x, base.y, base.yaw)
             gap = math.hypot(base.x - end[0], base.y - end[1])
             if gap <= self.goal_tolerance_m and abs(math.remainder(base.yaw - end[2], math.tau)) <= \
@@ -331,8 +388,21 @@ class Ros2BridgeNode:
             self._goal = None
             self.seq += 1
         self.frame += 1
+        self._scan_at = now
         if arrived:
-            self._last_scan, self._sent_at = scan, now
+            self._last_scan, self._sent_at, self._arrived_at = scan, now, base
+        self.bus.publish(self.keys.scan, scan)
+
+    def _end_of_drive(self) -> None:
+        """The recorded drive is over: the goal under way is answered as refused, with the scan of the last
+        arrival again (mapped already) and the whole drive's distance."""
+        last = self._last_scan
+        assert last is not None and self._goal is not None
+        self._goal = None
+        self.seq += 1
+        scan = dataclasses.replace(last, stamp_ns=now_ns(), seq=self.seq, motion_ok=False, arrived=True,
+                                   scout_distance_m=self.distance_m, error="the recorded drive has ended")
+        self._last_scan, self._sent_at = scan, time.monotonic()
         self.bus.publish(self.keys.scan, scan)
 
     def _looked_around(self, base: Pose2D, laser_yaw: float, now: float) -> bool:

@@ -182,12 +182,16 @@ class PlannerNode:
         self.path_xy.append((scan.pose[0], scan.pose[1]))
         if self.goal_node is not None:
             if scan.motion_ok:
-                p.arrive(self.goal_node)
+                p.arrive(self.goal_node, scan.pose)
             else:
                 p.refuse(self.goal_node)
             self.goal_node = None
         t0 = time.perf_counter()
         self._observe()
+        if scan.motion_ok:
+            # where the scout is, if not at its viewpoint: a robot that starts off the scenario's pose, a drive
+            # recorded before (it follows no goal)
+            p.locate(scan.pose)
         decision = p.decide()
         self._decision_ms = (time.perf_counter() - t0) * 1e3
         self._act(decision)

@@ -109,8 +109,24 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_replay(args: argparse.Namespace) -> int:
     """Replay a recording on a Zenoh session; SIGINT/SIGTERM end it early."""
+    from scoutworker.services.recorder.rosbag2_play import (
+        ROBOT_TOPICS,
+        BagPlayError,
+        check_bag,
+        is_rosbag2,
+        play_rosbag2,
+    )
+
     conf = config_from_args(args)
-    recording_files(args.path)  # fail before connecting if there is nothing to replay
+    bag = is_rosbag2(args.path)
+    if bag:
+        if args.keys or args.loop:
+            raise BagPlayError("--keys and --loop are for MCAP recordings; a ROS 2 bag takes --topics")
+        check_bag(args.path, args.topics or ROBOT_TOPICS, args.ros_namespace)   # before connecting
+    elif args.topics or args.ros_namespace:
+        raise BagPlayError("--topics and --ros-namespace are for ROS 2 bags (a directory with a metadata.yaml)")
+    else:
+        recording_files(args.path)  # fail before connecting if there is nothing to replay
     stop = _stop_on_signals()
     with zenoh.open(conf) as session:
         bus = ZenohBus(session)
@@ -118,8 +134,12 @@ def run_replay(args: argparse.Namespace) -> int:
             if args.delay > 0:
                 stop.wait(args.delay)
             started = time.monotonic()
-            count = replay(args.path, bus, rate=args.rate, keys=args.keys, loop=args.loop,
-                           start_offset_s=args.start_offset, stop=stop)
+            if bag:
+                count = play_rosbag2(args.path, bus, rate=args.rate, topics=args.topics or ROBOT_TOPICS,
+                                     namespace=args.ros_namespace, start_offset_s=args.start_offset, stop=stop)
+            else:
+                count = replay(args.path, bus, rate=args.rate, keys=args.keys, loop=args.loop,
+                               start_offset_s=args.start_offset, stop=stop)
             logger.info("replayed %d messages in %.3f s", count, time.monotonic() - started)
         finally:
             bus.close()

@@ -42,7 +42,9 @@ def add_record_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_replay_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("path", metavar="FILE.mcap", help="recording file or split stem")
+    p.add_argument("path", metavar="FILE.mcap|BAG_DIR",
+                   help="recording file or split stem; or a ROS 2 bag directory, played as a ROS 2 robot sends it "
+                        "(zenoh-bridge-ros2dds keys, CDR) for the ros2 bridge")
     p.add_argument("--rate", type=_non_negative, default=1.0, help="time scale (0: as fast as possible)")
     p.add_argument("--keys", nargs="+", metavar="EXPR", help="only replay keys matching these expressions")
     p.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C)")
@@ -50,6 +52,10 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
                    help="skip the first S seconds of the recording")
     p.add_argument("--delay", type=_non_negative, default=0.5, metavar="S",
                    help="wait S seconds after connecting so subscribers are discovered")
+    bag = p.add_argument_group("ROS 2 bag (BAG_DIR)")
+    bag.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
+                     help="the bag's topics to play (default: /scan /tf /tf_static /odom, what the ros2 bridge reads)")
+    bag.add_argument("--ros-namespace", default="", help="zenoh-bridge-ros2dds's namespace (its keys' prefix)")
     add_zenoh_arguments(p)
 
 

@@ -154,3 +154,63 @@ def test_a_laser_off_the_base_gets_its_own_frame_and_its_beams_end_where_they_di
     sx, sy, _ = scan.sensor_pose
     want = np.column_stack([sx + scan.ranges_m * np.cos(angles), sy + scan.ranges_m * np.sin(angles)])
     np.testing.assert_allclose(ends, want, atol=1e-5)
+
+
+class _Raw:
+    """A bus that keeps what is published raw."""
+
+    def __init__(self):
+        self.sent: list[tuple[str, bytes]] = []
+
+    def publish_raw(self, key: str, data: bytes) -> None:
+        self.sent.append((key, bytes(data)))
+
+
+def test_a_bag_plays_as_a_ros2_robot_sends_it(recorded, tmp_path):
+    """``replay BAG_DIR``: the robot's topics of the bag, CDR bytes unchanged, on zenoh-bridge-ros2dds keys, in bag
+    time order; the bag's other topics (its /map, /scout/plan) are not played."""
+    from scoutworker.protocol.ros2 import LASER_SCAN, TF_MESSAGE, RosCodec
+    from scoutworker.services.recorder.rosbag2_play import play_rosbag2
+
+    path, *_ = recorded
+    export_rosbag2(path, tmp_path / "bag")
+    read = _read(tmp_path / "bag")
+    bus = _Raw()
+    assert play_rosbag2(tmp_path / "bag", bus, rate=0, namespace="robot1") == len(read["/scan"]) + len(read["/tf"])
+    assert {key for key, _ in bus.sent} == {"robot1/scan", "robot1/tf"}
+    codec = RosCodec()
+    scans = [codec.decode(data, LASER_SCAN) for key, data in bus.sent if key == "robot1/scan"]
+    assert [list(s.ranges) for s in scans] == [list(m.ranges) for _, m in read["/scan"]]
+    stamps = [_stamp_ns(codec.decode(d, LASER_SCAN).header) if k.endswith("scan") else
+              _stamp_ns(codec.decode(d, TF_MESSAGE).transforms[0].header) for k, d in bus.sent]
+    assert stamps == sorted(stamps)
+    later = _Raw()
+    offset_s = (read["/scan"][-1][0] - read["/scan"][0][0]) / 1e9 / 2
+    assert 0 < play_rosbag2(tmp_path / "bag", later, rate=0, start_offset_s=offset_s) < len(bus.sent)
+
+
+def test_a_bag_that_cannot_be_played_is_one_line_and_exit_2(recorded, tmp_path, capsys):
+    from scoutworker.services.recorder.rosbag2_play import BagPlayError, check_bag
+
+    path, *_ = recorded
+    bag = tmp_path / "bag"
+    export_rosbag2(path, bag)
+    with pytest.raises(BagPlayError, match=r"none of /odom in the bag \(it has /goals, /map, /scan"):
+        check_bag(bag, ["/odom"])
+    with pytest.raises(BagPlayError, match="not a ROS 2 name"):
+        check_bag(bag, ["/sc an"])
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    with pytest.raises(BagPlayError, match="not a ROS 2 bag"):
+        check_bag(plain)
+    (plain / "metadata.yaml").write_text("rosbag2_bagfile_information: [")
+    with pytest.raises(BagPlayError, match="cannot read the bag: "):
+        check_bag(plain)
+    cases = [([str(bag), "--topics", "/odom"], "none of /odom in the bag"),
+             ([str(bag), "--loop"], "--keys and --loop are for MCAP recordings"),
+             ([str(path), "--topics", "/scan"], "--topics and --ros-namespace are for ROS 2 bags")]
+    for argv, said in cases:
+        # each fails before it connects: no router is needed
+        assert main(["replay", *argv, "--connect", "tcp/127.0.0.1:9"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("scoutworker: ") and said in err and "\n" not in err

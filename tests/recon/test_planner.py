@@ -168,6 +168,28 @@ def test_the_start_reaches_its_first_candidates_whatever_the_sensor_range(range_
     assert reached.sum() > 1
 
 
+def test_a_scout_reported_away_from_its_viewpoint_is_placed_where_it_is():
+    """A recorded drive follows no goal: an arrival reported far from the goal's viewpoint leaves that viewpoint a
+    candidate, and locate() makes a visited node at the reported pose, with edges, the current node. Within
+    RELOCATE_M of the viewpoint (a robot inside Nav2's goal tolerance) the scout is at the viewpoint."""
+    p = _first_scan_in_the_open(5.0)
+    start = p.current
+    d, _ = p.graph.distances_from(start)
+    goal = int(np.flatnonzero(np.isfinite(d) & ~p.graph.visited)[0])
+    gx, gy, _ = p.graph.poses[goal]
+    p.arrive(goal, (gx + 0.3, gy, 0.0))                          # inside the tolerance: at the viewpoint
+    assert p.current == goal and p.graph.visited[goal]
+    assert not p.locate((gx + 0.3, gy, 0.0))
+    other = int(np.flatnonzero(~p.graph.visited & (np.hypot(*(p.graph.poses[:, :2] - (gx, gy)).T) > 2.0))[0])
+    n = len(p.graph)
+    p.arrive(other, (20.0, 21.5, 1.0))                           # a drive elsewhere
+    assert p.current == goal and not p.graph.visited[other] and len(p.graph) == n
+    assert p.locate((20.0, 21.5, 1.0))
+    assert p.current == n and p.graph.visited[n] and tuple(p.graph.poses[n]) == (20.0, 21.5, 1.0)
+    assert np.isfinite(p.graph.distances_from(n)[0]).sum() > 1  # joined to G_S
+    assert p.iterations == 2
+
+
 def _walled_planner(gap: bool) -> ScoutPlanner:
     """The start (2, 2) and goal (14, 10) either side of a wall along x = 8 m, seen from the left: the wall is
     observed except its top 2.4 m (unknown) when ``gap``; the right half of the map is unknown."""
