@@ -45,6 +45,8 @@ class PlannerConfig:
     seen_corridor_attempts: bool = False  # while the corridor is seen whole and its ends not joined, components
                                           # growing off it are no progress (see _count_attempt); off: it loses
                                           # a validated route on the real-map suite (docs/maps.md)
+    turning_spots: bool = False           # G_W also on the worker's own turning spots in every build, not only in
+                                          # the final check (scoutworker.recon.validator)
     phase2: bool = True
 
 

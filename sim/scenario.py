@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import math
@@ -88,6 +89,7 @@ class PlannerParams:
     detour_walls_first: bool = _CORE.detour_walls_first
     detour_block_joins: bool = _CORE.detour_block_joins
     seen_corridor_attempts: bool = _CORE.seen_corridor_attempts
+    turning_spots: bool = _CORE.turning_spots
     variant: str = "default"
 
 
@@ -470,9 +472,45 @@ def scenario_path(name_or_path) -> Path:
                                                      f"{', '.join(shipped)})")
 
 
-def load_scenario(path) -> Scenario:
+def parse_override(text: str) -> tuple[str, Any]:
+    """``FIELD=VALUE`` (``planner.turning_spots=true``, ``scout.sensor.range=10``): the dotted field of the scenario
+    file and the value read as YAML. ValueError for text with no ``=`` or no field."""
+    field, sep, value = text.partition("=")
+    field = field.strip()
+    if not sep or not field or any(not key for key in field.split(".")):
+        raise ValueError(f"expected FIELD=VALUE with a dotted field (planner.eta=4), got {text!r}")
+    try:
+        return field, yaml.safe_load(value)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{field}: the value {value!r} is not YAML") from exc
+
+
+def with_overrides(doc: Any, overrides, label: str) -> Any:
+    """A copy of a scenario document with each ``(dotted field, value)`` of ``overrides`` set (blocks made where
+    missing); what the value means is checked as for the file itself. ScenarioError where a field's parent is
+    not a mapping."""
+    if not overrides:
+        return doc
+    if not isinstance(doc, dict):
+        raise ScenarioError(label, "<file>", f"must be a mapping to set {overrides[0][0]}, got {_kind(doc)}")
+    doc = copy.deepcopy(doc)
+    for field, value in overrides:
+        keys = field.split(".")
+        block = doc
+        for depth, key in enumerate(keys[:-1]):
+            inner = block.setdefault(key, {})
+            if not isinstance(inner, dict):
+                raise ScenarioError(label, ".".join(keys[:depth + 1]), f"must be a mapping to set {field}, got "
+                                                                        f"{_kind(inner)}")
+            block = inner
+        block[keys[-1]] = value
+    return doc
+
+
+def load_scenario(path, overrides=()) -> Scenario:
     """Load and validate a scenario YAML file, or a shipped scenario by name (:func:`scenario_path`); paths inside
-    it are relative to the file.
+    it are relative to the file. ``overrides``: ``(dotted field, value)`` pairs set on the file's document first
+    (:func:`with_overrides`; the benches' ``--set``).
 
     Errors name the file as given, e.g. ``single_passage.yaml: scout.footprint.radius: must be
     positive, got -0.3``. Raises ``ScenarioError``.
@@ -498,7 +536,7 @@ def load_scenario(path) -> Scenario:
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
         problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
         raise ScenarioError(label, "<file>", f"not valid YAML: {where}{problem}") from exc
-    scenario = _build(doc, path.parent, label, path.resolve())
+    scenario = _build(with_overrides(doc, tuple(overrides), label), path.parent, label, path.resolve())
     log.debug("loaded scenario %r from %s: %d goal(s), %d scout start(s)",
               scenario.name, path, len(scenario.goals), len(scenario.scout_starts))
     return scenario

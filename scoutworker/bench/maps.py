@@ -13,7 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from scoutworker.bench.paper import add_executor_arguments, draw_picture, error_record, execute
+from scoutworker.bench.paper import (
+    add_executor_arguments,
+    add_set_argument,
+    draw_picture,
+    error_record,
+    execute,
+    overrides_of,
+    set_words,
+)
 from scoutworker.recon.methods import METHODS as ALL
 from scoutworker.sim.scenario import SHIPPED_SCENARIOS, load_scenario
 
@@ -39,6 +47,7 @@ class MapTask:
     method: str
     seed: int
     figure_path: str | None = None
+    overrides: tuple = ()           # ``--set``: (dotted field, value) pairs set on the scenario file
 
     def identity(self) -> dict:
         return {"scenario": self.scenario, "map": self.map, "setting": self.setting, "kind": self.kind,
@@ -59,7 +68,7 @@ def run_map_task(task: MapTask) -> dict:
     if task.method == REFERENCE:
         return _reference_record(task)
     try:
-        scenario = load_scenario(task.scenario_path)
+        scenario = load_scenario(task.scenario_path, task.overrides)
         run = run_mission(scenario, method=task.method, seed=task.seed)
     except Exception as exc:
         return error_record(task, exc)
@@ -89,7 +98,7 @@ def _reference_record(task: MapTask) -> dict:
 
     t0 = time.perf_counter()
     try:
-        scenario = load_scenario(task.scenario_path)
+        scenario = load_scenario(task.scenario_path, task.overrides)
         world = scenario.world
         grid = CellGrid(world.obstacles, world.resolution_m, tuple(world.origin_xy_m))
         points = np.array([scenario.worker_start[:2], *scenario.goals])
@@ -119,17 +128,22 @@ def load_suite(suite_dir: Path) -> list[dict]:
 
 
 def plan_map_tasks(cases: list[dict], suite_dir: Path, *, methods, runs: int, only=None,
-                   figure_dir: Path | None = None) -> list[MapTask]:
+                   figure_dir: Path | None = None, overrides=()) -> list[MapTask]:
+    """Every mission of the suite's cases (``only``: these cases or maps); ``overrides`` (``--set``) are set on
+    every case's scenario, each checked here (ScenarioError)."""
     tasks = []
     for case in cases:
         if only and case["scenario"] not in only and case["map"] not in only:
             continue
+        if overrides:
+            load_scenario(str(Path(suite_dir) / case["file"]), overrides)
         for method in methods:
             for seed in range(1 if method == REFERENCE else runs):
                 draw = figure_dir is not None and seed == 0 and method != REFERENCE
                 figure = str(figure_dir / f"{case['scenario']}_{method}.png") if draw else None
                 tasks.append(MapTask(len(tasks), case["scenario"], str(Path(suite_dir) / case["file"]), case["map"],
-                                     case["setting"], case["kind"], case["truth"], method, seed, figure))
+                                     case["setting"], case["kind"], case["truth"], method, seed, figure,
+                                     tuple(overrides)))
     return tasks
 
 
@@ -227,6 +241,7 @@ def add_parser(sub) -> None:
     p.add_argument("--methods", nargs="+", default=list(METHODS), help=f"methods (default {' '.join(METHODS)})")
     p.add_argument("--no-figures", action="store_true", help="skip the mission pictures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_set_argument(p)
     add_executor_arguments(p)
     p.set_defaults(bench_run=cmd_bench_maps)
 
@@ -234,6 +249,7 @@ def add_parser(sub) -> None:
 def cmd_bench_maps(args) -> int:
     from scoutworker.cli.base import UserError
     from scoutworker.services.exit_codes import EXIT_INTERNAL, EXIT_OK
+    from scoutworker.sim.errors import ScenarioError
 
     if args.runs < 1 or args.jobs < 1:
         raise UserError("--runs and --jobs must be at least 1")
@@ -245,7 +261,11 @@ def cmd_bench_maps(args) -> int:
     out = Path(args.out)
     figures = None if args.no_figures else out / "figures"
     (figures or out).mkdir(parents=True, exist_ok=True)
-    tasks = plan_map_tasks(cases, suite, methods=args.methods, runs=args.runs, only=args.cases, figure_dir=figures)
+    try:
+        tasks = plan_map_tasks(cases, suite, methods=args.methods, runs=args.runs, only=args.cases,
+                               figure_dir=figures, overrides=overrides_of(args))
+    except ScenarioError as exc:
+        raise UserError(str(exc)) from None
     if not tasks:
         raise UserError("--cases: no case of the suite matches")
     t0 = time.perf_counter()
@@ -261,6 +281,7 @@ def cmd_bench_maps(args) -> int:
         words += ["--cases", *args.cases]
     if list(args.methods) != list(METHODS):
         words += ["--methods", *args.methods]
+    words += set_words(args)
     pictures = sorted(Path(t.figure_path).relative_to(out) for t in tasks
                       if t.figure_path and Path(t.figure_path).is_file())
     print(write_maps_markdown(records, pooled, args.methods, out / "summary.md",

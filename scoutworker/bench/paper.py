@@ -50,6 +50,7 @@ class BenchTask:
     seed: int
     start_index: int
     figure_path: str | None = None
+    overrides: tuple = ()           # ``--set``: (dotted field, value) pairs set on the scenario file
 
     def identity(self) -> dict:
         out = {"experiment": self.experiment, "scenario": self.scenario, "method": self.method, "seed": self.seed}
@@ -69,7 +70,7 @@ def run_task(task: BenchTask) -> dict:
     try:
         from scoutworker.mission import run_mission
 
-        scenario = load_scenario(task.scenario_path)
+        scenario = load_scenario(task.scenario_path, task.overrides)
         run = run_mission(scenario, method=task.method, seed=task.seed, start_index=task.start_index)
     except Exception as exc:                                        # reported per run, never stops the others
         return error_record(task, exc)
@@ -111,11 +112,12 @@ def _scenario_path(name: str) -> Path:
 
 
 def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
-               figure_dir: Path | None = None) -> list[BenchTask]:
+               figure_dir: Path | None = None, overrides=()) -> list[BenchTask]:
     """Every mission of the selected experiments: scenarios × methods × (starts) × seeds 0..runs-1.
 
-    ``scenarios`` / ``methods`` replace each experiment's defaults when given. One mission picture
-    per (scenario, method) is asked of its first run (seed 0, start 0).
+    ``scenarios`` / ``methods`` replace each experiment's defaults when given; ``overrides`` (``--set``) are set on
+    every scenario, each checked here. One mission picture per (scenario, method) is asked of its first run (seed
+    0, start 0).
     """
     from scoutworker.cli.base import UserError
     from scoutworker.sim.errors import ScenarioError
@@ -129,7 +131,7 @@ def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
             path = str(_scenario_path(sc_arg))
             if path not in loaded:
                 try:
-                    sc = load_scenario(path)
+                    sc = load_scenario(path, overrides)
                 except ScenarioError as exc:
                     raise UserError(str(exc)) from None
                 loaded[path] = (sc.name, len(sc.scout_starts))
@@ -141,7 +143,8 @@ def plan_tasks(experiments, *, runs: int, scenarios=None, methods=None,
                         if figure_dir is not None and (name, method) not in drawn:
                             drawn.add((name, method))
                             figure = str(figure_dir / f"mission_{name}_{method}.png")
-                        tasks.append(BenchTask(len(tasks), exp_name, name, path, method, seed, start, figure))
+                        tasks.append(BenchTask(len(tasks), exp_name, name, path, method, seed, start, figure,
+                                               tuple(overrides)))
     return tasks
 
 
@@ -264,7 +267,12 @@ def _command_line(args) -> str:
                          ("--experiments", args.experiments)):
         if values:
             words += [flag, *values]
-    return " ".join(shlex.quote(w) for w in words)
+    return " ".join(shlex.quote(w) for w in words + set_words(args))
+
+
+def set_words(args) -> list[str]:
+    """``--set FIELD=VALUE`` words of the parsed arguments, for the command line a summary gives."""
+    return [w for text in getattr(args, "set_texts", None) or () for w in ("--set", text)]
 
 
 def cmd_bench(args) -> int:
@@ -292,7 +300,7 @@ def cmd_bench(args) -> int:
     figures.mkdir(parents=True, exist_ok=True)
     experiments = list(dict.fromkeys(args.experiments))
     tasks = plan_tasks(experiments, runs=args.runs, scenarios=args.scenarios, methods=args.methods,
-                       figure_dir=figures)
+                       figure_dir=figures, overrides=overrides_of(args))
     log.info("bench paper: %d missions on %d processes into %s", len(tasks), args.jobs, out)
     t0 = time.perf_counter()
     records = execute(tasks, jobs=args.jobs, runs_path=out / "runs.jsonl", progress=not args.quiet,
@@ -314,6 +322,23 @@ def cmd_bench(args) -> int:
         print(f"scoutworker: {failed} run(s) failed; see 'error' in {out / 'runs.jsonl'}", file=sys.stderr)
         return EXIT_INTERNAL
     return EXIT_OK
+
+
+def add_set_argument(p) -> None:
+    """``--set FIELD=VALUE``, shared by the benches: a scenario field set on every scenario of the sweep."""
+    p.add_argument("--set", action="append", dest="set_texts", default=[], metavar="FIELD=VALUE",
+                   help="set a field of every scenario, as its file would (repeatable; planner.turning_spots=true, "
+                        "scout.sensor.range=10): a setting measured on the same runs without editing a file")
+
+
+def overrides_of(args) -> tuple:
+    """The parsed ``--set`` pairs; UserError (one line) for text that is no FIELD=VALUE."""
+    from scoutworker.cli.base import UserError
+    from scoutworker.sim.scenario import parse_override
+    try:
+        return tuple(parse_override(text) for text in args.set_texts)
+    except ValueError as exc:
+        raise UserError(f"--set: {exc}") from None
 
 
 def add_executor_arguments(p) -> None:
@@ -339,6 +364,7 @@ def register(subparsers, commands: dict):
     p.add_argument("--methods", nargs="+", help="methods (replaces each experiment's list)")
     p.add_argument("--experiments", nargs="+", choices=tuple(EXPERIMENTS), default=list(EXPERIMENTS))
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_set_argument(p)
     add_executor_arguments(p)
     commands["bench"] = cmd_bench
     return sub

@@ -53,6 +53,7 @@ class ValidatorNode:
             self.validator = WorkerValidator(map_grid(sc), models.worker, sc.worker_start[:2], sc.goals,
                                              heading_bins=sc.planner.heading_bins,
                                              fine_headings=sc.planner.fine_bridge_headings,
+                                             turning_spots=sc.planner.turning_spots,
                                              attach_radius_m=3.0 * sc.planner.candidate_spacing_m,
                                              bridge_radius_m=bridge_radius_m(sc))
         except (SimError, ReconError, ValueError, ArithmeticError) as exc:
@@ -101,8 +102,9 @@ class ValidatorNode:
             wg = v.final_check(graph.node_ids, graph.poses, graph.edges) or wg
         labels = wg._labels()
         nodes = np.fromiter(wg.graph.nodes, dtype=np.int64, count=wg.graph.number_of_nodes())
-        ids = np.sort(nodes[nodes >= 0])
+        ids = np.sort(nodes[(nodes >= 0) & (nodes < v.SPOT_IDS)])    # G_S nodes: not goals, not turning spots
         edges = np.array(list(wg.graph.edges), dtype=np.int64).reshape(-1, 2)
+        edges = edges[(edges < v.SPOT_IDS).all(axis=1)]
         edges.sort(axis=1)                                  # (u < v), rows in (u, v) order
         edges = edges[np.lexsort((edges[:, 1], edges[:, 0]))]
         components = WorkerComponents(

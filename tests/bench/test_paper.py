@@ -90,6 +90,9 @@ def test_a_failing_run_is_recorded_with_its_error_and_the_others_complete(tmp_pa
     (["--scenarios", "missing.yaml"], "no such scenario file"),
     (["--runs", "0"], "--runs must be at least 1"),
     (["--jobs", "0"], "--jobs must be at least 1"),
+    (["--set", "planner.eta"], "--set: expected FIELD=VALUE"),
+    (["--set", "planner.alpha=1"], "planner.alpha: unknown key"),
+    (["--set", "scout.sensor.range=-1"], "scout.sensor.range: must be positive, got -1"),
 ])
 def test_bad_input_is_a_user_error(argv, message, tmp_path, capsys):
     assert main(["bench", "paper", "--quiet", "--out", str(tmp_path), *argv]) == 2
@@ -151,3 +154,27 @@ def test_the_table_shows_the_papers_numbers_on_pooled_rows_only():
     assert "| 1157.8 ± 457.9 | -58% |" in pooled
     assert per_start.startswith("| phase1 | multi_start | 3 | greedy |") and per_start.endswith("| – | – |  |")
     assert PAPER["end_to_end", "infeasible", "ours"].note.startswith("unresolved")
+
+
+def test_a_set_field_reaches_every_mission_and_the_summary_command(tmp_path):
+    """``--set FIELD=VALUE`` measures a setting on the same runs without editing a scenario: each task loads its
+    scenario with it, and the summary's command line gives it again."""
+    from scoutworker.sim.scenario import load_scenario, parse_override
+    tasks = bench.plan_tasks(["end_to_end"], runs=1, scenarios=["single_passage"], methods=["ours"],
+                             overrides=(parse_override("scout.sensor.range=10"),
+                                        parse_override("planner.turning_spots=true")))
+    sc = load_scenario(tasks[0].scenario_path, tasks[0].overrides)
+    assert sc.sensor.range_m == 10.0 and sc.planner.turning_spots is True
+    assert load_scenario(tasks[0].scenario_path).sensor.range_m == 5.0           # the file is as it was
+    record = bench.run_task(tasks[0])
+    assert record["status"] == "validated"
+    out = tmp_path / "b"
+    assert main(["bench", "paper", "--quiet", "--runs", "1", "--jobs", "1", "--out", str(out), "--scenarios",
+                 "single_passage", "--methods", "ours", "--experiments", "end_to_end", "--set",
+                 "scout.sensor.range=10", "--set", "planner.turning_spots=true"]) == 0
+    row = json.loads((out / "runs.jsonl").read_text())
+    assert (row["scout_distance_m"], row["route"]) == (record["scout_distance_m"], record["route"])
+    plain = bench.run_task(bench.plan_tasks(["end_to_end"], runs=1, scenarios=["single_passage"],
+                                            methods=["ours"])[0])
+    assert plain["scout_distance_m"] != row["scout_distance_m"]                    # the setting made a difference
+    assert "--set scout.sensor.range=10 --set planner.turning_spots=true" in (out / "summary.md").read_text()

@@ -461,3 +461,74 @@ def test_the_final_check_retries_a_bridge_that_failed_on_an_earlier_map():
     assert not v.evaluate(none, no_poses, no_edges).all_goals_connected()   # the failed bridge is not retried
     final = v.final_check(none, no_poses, no_edges)
     assert final is not None and final.all_goals_connected()
+
+
+def _corridor_site(door_m: float | None = None) -> np.ndarray:
+    """Two 6 x 6 m rooms joined by a 2.4 m wide, 14 m long corridor seen whole (walls observed, the rest of the
+    world unknown); ``door_m``: a door that narrow in the corridor's middle. 0.1 m cells, 30 x 8 m."""
+    spec = GridSpec(80, 300, 0.1)
+    grid = np.full(spec.shape, UNKNOWN, dtype=np.int8)
+    grid[5:75, 0:65] = OCCUPIED
+    grid[10:70, 5:60] = FREE                                    # room A: x 0.5..6, y 1..7
+    grid[5:75, 235:300] = OCCUPIED
+    grid[10:70, 240:295] = FREE                                 # room B: x 24..29.5
+    grid[27:53, 55:245] = OCCUPIED
+    grid[28:52, 55:245] = FREE                                  # the corridor: y 2.8..5.2, x 5.5..24.5
+    if door_m is not None:
+        half = int(round(door_m / 0.2))
+        grid[28:52, 148:152] = OCCUPIED
+        grid[40 - half:40 + half, 148:152] = FREE
+    return grid
+
+
+def _corridor_validator(grid: np.ndarray, **kw):
+    from scoutworker.recon.validator import WorkerValidator
+
+    spec = GridSpec(*grid.shape, 0.1)
+    # the worker start and the goal in opposite corners of the rooms: the straight segment between them is walled
+    v = WorkerValidator(spec, Rectangle(1.5, 0.95), (2.0, 2.2), [(28.0, 5.8)], attach_radius_m=3.0,
+                        bridge_radius_m=10.0, **kw)
+    v.apply_patch(0, 0, grid)
+    return v
+
+
+# the scout's viewpoints: the middle of each room, and along the corridor close to its wall (where the scout's
+# frontier-side samples fall), where the worker cannot turn in place
+CORRIDOR_IDS = np.arange(8)
+CORRIDOR_POSES = np.array([[3.0, 4.0, 0], [27.0, 4.0, 0], [7.0, 3.2, 0], [10.0, 4.8, 0], [13.0, 3.2, 0],
+                           [16.0, 4.8, 0], [19.0, 3.2, 0], [22.0, 4.8, 0]], dtype=float)
+CORRIDOR_EDGES = np.array([[0, 2], [2, 3], [3, 4], [4, 5], [5, 6], [6, 7], [1, 7]])
+
+
+def test_turning_spots_join_a_corridor_whose_viewpoints_the_worker_cannot_turn_at():
+    """A corridor seen whole holds no frontier, so no new viewpoint: where the ones it has lie too near a wall for
+    the worker to turn, G_W has no vertex there, and the rooms' vertices lie 19 m apart, beyond the bridging reach.
+    The worker's own turning spots (the corridor's medial axis) join them in the final check, or in every build
+    with ``turning_spots``; the route is certified by the exact check and runs along the corridor."""
+    grid = _corridor_site()
+    plain = _corridor_validator(grid)
+    wg = plain.evaluate(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES)
+    assert set(np.flatnonzero([u in wg.positions for u in range(8)])) == {0, 1}   # the premise
+    assert not plain.connected(wg)
+    wg = plain.final_check(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES)
+    assert plain.connected(wg)
+    route = plain.route(wg)
+    assert route.status == "validated"
+    pts = np.asarray(route.route)
+    inside = (pts[:, 0] < 6.0) | (pts[:, 0] > 24.0) | ((pts[:, 1] > 2.8) & (pts[:, 1] < 5.2))
+    assert inside.all()
+    spots = [u for u in wg.positions if u >= plain.SPOT_IDS]
+    assert spots and all(abs(wg.positions[u][1] - 4.0) < 0.3 for u in spots if 7.0 < wg.positions[u][0] < 23.0)
+    always = _corridor_validator(grid, turning_spots=True)
+    assert always.connected(always.evaluate(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES))
+
+
+def test_turning_spots_do_not_pass_a_door_the_worker_does_not_fit():
+    """The same corridor with a 0.8 m door in it (the worker is 0.95 m wide): spots on both sides, no route."""
+    v = _corridor_validator(_corridor_site(door_m=0.8), turning_spots=True)
+    wg = v.evaluate(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES)
+    assert not v.connected(wg)
+    v.final_check(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES)
+    assert not v.connected()
+    spots = [u for u in v.last.positions if u >= v.SPOT_IDS]
+    assert any(v.last.positions[u][0] < 14.5 for u in spots) and any(v.last.positions[u][0] > 15.5 for u in spots)

@@ -174,7 +174,8 @@ _PLANNER_KNOWN = (
     "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility, "
     "strict_tiers, geodesic_homes, euclidean_way, geodesic_way, progress_attempts, refute_segments, "
     "phase1_ends_at_refutation, "
-    "fine_bridge_headings, detour_bands, detour_walls_first, detour_block_joins, seen_corridor_attempts, variant"
+    "fine_bridge_headings, detour_bands, detour_walls_first, detour_block_joins, seen_corridor_attempts, "
+    "turning_spots, variant"
 )
 
 INVALID = [
@@ -358,3 +359,23 @@ def test_shipped_scenarios_load_by_name_from_any_folder(tmp_path, monkeypatch):
         load_scenario("nosuch")
     with pytest.raises(ScenarioError, match="no such file$"):
         load_scenario("nosuch.yaml")                                      # a file name is a file name
+
+
+def test_overrides_set_dotted_fields_and_are_checked_as_the_file_is():
+    from scoutworker.sim.scenario import SHIPPED_SCENARIOS, load_scenario, parse_override, with_overrides
+    assert parse_override("planner.eta=4") == ("planner.eta", 4)
+    assert parse_override(" scout.sensor.range = 10.5") == ("scout.sensor.range", 10.5)
+    assert parse_override("planner.variant=paper") == ("planner.variant", "paper")
+    for bad in ("planner.eta", "=4", "planner..eta=4", "planner.eta=[1"):
+        with pytest.raises(ValueError):
+            parse_override(bad)
+    doc = {"name": "x", "scout": {"sensor": {"range": 5.0}}}
+    got = with_overrides(doc, (("scout.sensor.range", 10), ("planner.eta", 2.0)), "x.yaml")
+    assert got["scout"]["sensor"]["range"] == 10 and got["planner"] == {"eta": 2.0}
+    assert doc["scout"]["sensor"]["range"] == 5.0 and "planner" not in doc           # the document is copied
+    with pytest.raises(ScenarioError, match=r"x.yaml: name: must be a mapping to set name.first, got str"):
+        with_overrides(doc, (("name.first", 1),), "x.yaml")
+    path = SHIPPED_SCENARIOS / "single_passage.yaml"
+    assert load_scenario(path, (("planner.turning_spots", True),)).planner.turning_spots is True
+    with pytest.raises(ScenarioError, match="planner.turning_spots: must be"):
+        load_scenario(path, (("planner.turning_spots", 3),))
