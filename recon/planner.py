@@ -314,12 +314,22 @@ class ScoutPlanner:
 
     def locate(self, pose) -> bool:
         """Put the scout at ``pose`` (x [m], y [m], yaw [rad]) if it lies farther than :attr:`RELOCATE_M` from the
-        current node: a visited node there, joined to G_S by the edges of a new node, becomes the current node.
+        current node: a visited node there, joined to G_S by the edges of a new node, becomes the current node
+        (while it has no edge, the node stays in G_S and the current node stays; a pose off the map is ignored).
         Call it after :meth:`observe` of the scan taken there. Returns whether it moved the scout."""
-        if not self._off(pose, self.current):
+        x, y, yaw = (float(v) for v in pose)
+        if not all(map(math.isfinite, (x, y, yaw))):
+            return False                                   # not a pose: the scout stays put
+        row, col = self.spec.cell_of(x, y)
+        if not (0 <= row < self.spec.rows and 0 <= col < self.spec.cols):
+            return False                                   # off the map: the scout stays put
+        if not self._off((x, y), self.current):
             return False
-        self.current = self.graph.add_visited(self.grid, self.clearance, self.frontier,
-                                              tuple(float(v) for v in pose), informative=self.informative)
+        nid = self.graph.add_visited(self.grid, self.clearance, self.frontier, (x, y, yaw),
+                                     informative=self.informative)
+        if self.graph.adjacency()[nid].nnz + self.graph.adjacency()[:, nid].nnz == 0:
+            return False                                   # no edge from there yet: plan from the last node
+        self.current = nid
         return True
 
     def refuse(self, node_id: int) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -117,9 +119,13 @@ class WorkerValidator:
         free_m2 = rows.size * spec.resolution_m ** 2
         side_m = max(side_m, float(np.sqrt(free_m2 / self.MAX_SPOTS)))
         k = max(1, int(round(side_m / spec.resolution_m)))
-        square = (rows // k) * (spec.cols // k + 1) + cols // k
-        order = np.lexsort((-clear[rows, cols], square))      # per square, the clearest cell first
-        first = order[np.r_[True, square[order][1:] != square[order][:-1]]]
+        while True:                                           # squares over long thin bands: grow until few enough
+            square = (rows // k) * (spec.cols // k + 1) + cols // k
+            order = np.lexsort((-clear[rows, cols], square))  # per square, the clearest cell first
+            first = order[np.r_[True, square[order][1:] != square[order][:-1]]]
+            if first.size <= self.MAX_SPOTS:
+                break
+            k = int(math.ceil(k * math.sqrt(first.size / self.MAX_SPOTS)))
         x, y = spec.center_of(rows[first], cols[first])
         ok = classify_rotations(self.grid, spec, self.masks, x, y, self.clearance) == T_FREE
         x, y = x[ok], y[ok]

@@ -498,7 +498,9 @@ def with_overrides(doc: Any, overrides, label: str) -> Any:
         keys = field.split(".")
         block = doc
         for depth, key in enumerate(keys[:-1]):
-            inner = block.setdefault(key, {})
+            inner = block.get(key)
+            if inner is None:                                 # absent, or written empty (``planner:``)
+                inner = block[key] = {}
             if not isinstance(inner, dict):
                 raise ScenarioError(label, ".".join(keys[:depth + 1]), f"must be a mapping to set {field}, got "
                                                                         f"{_kind(inner)}")

@@ -20,6 +20,7 @@ from scoutworker.bench.paper import (
     error_record,
     execute,
     overrides_of,
+    set_text,
     set_words,
 )
 from scoutworker.recon.methods import METHODS as ALL
@@ -50,8 +51,11 @@ class MapTask:
     overrides: tuple = ()           # ``--set``: (dotted field, value) pairs set on the scenario file
 
     def identity(self) -> dict:
-        return {"scenario": self.scenario, "map": self.map, "setting": self.setting, "kind": self.kind,
-                "truth": self.truth, "method": self.method, "seed": self.seed}
+        out = {"scenario": self.scenario, "map": self.map, "setting": self.setting, "kind": self.kind,
+               "truth": self.truth, "method": self.method, "seed": self.seed}
+        if self.overrides:                    # a sweep with --set: its rows are not those of another setting
+            out["set"] = set_text(self.overrides)
+        return out
 
 
 def run_map_task(task: MapTask) -> dict:

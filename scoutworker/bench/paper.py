@@ -56,6 +56,8 @@ class BenchTask:
         out = {"experiment": self.experiment, "scenario": self.scenario, "method": self.method, "seed": self.seed}
         if EXPERIMENTS.get(self.experiment, EXPERIMENTS["end_to_end"]).all_starts:
             out["start_index"] = self.start_index
+        if self.overrides:                    # a sweep with --set: its rows are not those of another setting
+            out["set"] = set_text(self.overrides)
         return out
 
 
@@ -199,6 +201,7 @@ def _done_records(runs_path: Path, tasks: list) -> dict[int, dict]:
     """The records of ``runs_path`` (an interrupted sweep's) that answer tasks, by task index: runs that ended
     with an error, and a last line cut short by the interruption, are run again."""
     wanted: dict[tuple, int] = {}
+    by_index = {t.index: t for t in tasks}
     for t in tasks:
         wanted[tuple(sorted(t.identity().items()))] = t.index
     keysets = {tuple(sorted(t.identity())) for t in tasks}
@@ -213,8 +216,8 @@ def _done_records(runs_path: Path, tasks: list) -> dict[int, dict]:
         for keys in keysets:
             if all(k in record for k in keys):
                 index = wanted.get(tuple((k, record[k]) for k in keys))
-                if index is not None:
-                    done[index] = record
+                if index is not None and record.get("set") == by_index[index].identity().get("set"):
+                    done[index] = record                # (a row of another --set is not this run)
     return done
 
 
@@ -268,6 +271,11 @@ def _command_line(args) -> str:
         if values:
             words += [flag, *values]
     return " ".join(shlex.quote(w) for w in words + set_words(args))
+
+
+def set_text(overrides) -> str:
+    """``--set`` pairs as one text for a runs.jsonl row (``scout.sensor.range=10 planner.turning_spots=true``)."""
+    return " ".join(f"{field}={json.dumps(value)}" for field, value in overrides)
 
 
 def set_words(args) -> list[str]:

@@ -77,6 +77,13 @@ DRIVES = ("robot", "recorded")
 MAX_WAITING_SCANS = 20000
 
 
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
 class ZenohRosLink:
     """The ROS side of the bridge on a Zenoh session: topics on ``zenoh-bridge-ros2dds`` keys, CDR payloads."""
 
@@ -133,6 +140,10 @@ class Ros2BridgeNode:
         self.goal_tolerance_m, self.stall_s = float(goal_tolerance_m), float(stall_s)
         self.yaw_tolerance_rad = float(yaw_tolerance_rad)
         self.recorded = drive == "recorded"
+        if not self.recorded and self.goal_tolerance_m >= 0.5:
+            log.warning("a goal tolerance of %.2f m: the planner takes a robot more than 0.5 m from its viewpoint to "
+                        "be elsewhere (ScoutPlanner.RELOCATE_M), and may send it the same goal again",
+                        self.goal_tolerance_m)
         self.drive_step_m, self.drive_end_s = float(drive_step_m), float(drive_end_s)
         self._arrived_at: Pose2D | None = None           # recorded drive: the base at the last arrival
         self._scan_at = 0.0                              # when the last scan was placed (monotonic)
@@ -153,6 +164,8 @@ class Ros2BridgeNode:
         self._moved_at = 0.0                             # when the base last moved (monotonic)
         self._moved_from: Pose2D | None = None
         self._pending: list = []                         # scans waiting for their transform: (LaserScan, since)
+        self._early: list = []                           # recorded drive, before the start: (LaserScan, laser,
+                                                         # base, mount), placed once it starts
         self._last_scan: ScoutScan | None = None
         self._sent_at = 0.0
         self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0, "before the mission": 0}
@@ -191,9 +204,9 @@ class Ros2BridgeNode:
         g.add_argument("--drive", choices=DRIVES, default="robot",
                        help="robot: it follows the planner's paths; recorded: a drive recorded before (a ROS 2 bag "
                             "played by `scoutworker replay BAG_DIR`), which nobody steers")
-        g.add_argument("--drive-step-m", type=float, default=1.0,
+        g.add_argument("--drive-step-m", type=_positive, default=1.0,
                        help="recorded drive: the base this far from the last arrival is the next one")
-        g.add_argument("--drive-end-s", type=float, default=5.0,
+        g.add_argument("--drive-end-s", type=_positive, default=5.0,
                        help="recorded drive: no scan for this long ends the drive")
 
     @classmethod
@@ -321,13 +334,14 @@ class Ros2BridgeNode:
         mission starts (and after it ends) the robot's scans are of no use and are let go; a recorded drive's wait for
         the start."""
         if not self.started or self.finished:
-            if self.recorded and not self.finished:       # a drive played before the mission began: kept for it
-                if len(self._pending) > MAX_WAITING_SCANS:
-                    self.skipped["before the mission"] += len(self._pending) - MAX_WAITING_SCANS
-                    del self._pending[:-MAX_WAITING_SCANS]
+            if self.recorded and not self.finished:       # a drive played before the mission began: kept for it,
+                self._resolve_early()                     # placed while the transforms at its stamps are held
                 return
             self._pending.clear()
             return
+        while self._early:                                # placed before the start, in order
+            msg, laser, base, mount = self._early.pop(0)
+            self._scan_or_drop(msg, laser, base, mount)
         while self._pending:
             msg, since = self._pending[0]
             since = max(since, self._started_at)          # a scan kept for the mission waits from its start
@@ -344,11 +358,36 @@ class Ros2BridgeNode:
                             msg.header.frame_id, TF_WAIT_S)
                 continue
             self._pending.pop(0)
-            try:
-                self._scan(msg, laser, base, mount)
-            except (ValueError, TypeError, OverflowError) as exc:   # a scan whose values make no ScoutScan
-                self.skipped["undecodable"] += 1
-                log.warning("dropping a scan: %s", exc)
+            self._scan_or_drop(msg, laser, base, mount)
+
+    def _scan_or_drop(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
+        try:
+            self._scan(msg, laser, base, mount)
+        except (ValueError, TypeError, OverflowError) as exc:   # a scan whose values make no ScoutScan
+            self.skipped["undecodable"] += 1
+            log.warning("dropping a scan: %s", exc)
+
+    def _resolve_early(self) -> None:
+        """A recorded drive before the mission starts: each waiting scan whose transforms have come is kept with
+        them (the transform history holds seconds, a bag played early may be minutes), at most
+        MAX_WAITING_SCANS (the oldest go beyond, counted); one whose transforms do not come is dropped."""
+        while self._pending:
+            msg, since = self._pending[0]
+            stamp = stamp_ns_of(msg.header)
+            found = (self.tf.lookup(self.map_frame, msg.header.frame_id, stamp),
+                     self.tf.lookup(self.map_frame, self.base_frame, stamp),
+                     self.tf.lookup(self.base_frame, msg.header.frame_id, stamp))
+            if None in found:
+                if time.monotonic() - since < TF_WAIT_S:
+                    return
+                self._pending.pop(0)
+                self.skipped["no transform"] += 1
+                continue
+            self._pending.pop(0)
+            self._early.append((msg, *found))
+        if len(self._early) > MAX_WAITING_SCANS:
+            self.skipped["before the mission"] += len(self._early) - MAX_WAITING_SCANS
+            del self._early[:-MAX_WAITING_SCANS]
 
     def _scan(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
         """One placed scan: whether the motion under way ended (arrived, or refused), then the ScoutScan, built
@@ -389,6 +428,7 @@ class Ros2BridgeNode:
             self.seq += 1
         self.frame += 1
         self._scan_at = now
+        self.drive_over = False                           # a drive that goes on after a pause is not over
         if arrived:
             self._last_scan, self._sent_at, self._arrived_at = scan, now, base
         self.bus.publish(self.keys.scan, scan)

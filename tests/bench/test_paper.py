@@ -178,3 +178,17 @@ def test_a_set_field_reaches_every_mission_and_the_summary_command(tmp_path):
                                             methods=["ours"])[0])
     assert plain["scout_distance_m"] != row["scout_distance_m"]                    # the setting made a difference
     assert "--set scout.sensor.range=10 --set planner.turning_spots=true" in (out / "summary.md").read_text()
+
+
+def test_a_resumed_sweep_reuses_only_rows_of_its_own_set(tmp_path):
+    """Rows carry their --set: resuming a sweep with another setting (or none) into the same folder runs again."""
+    from scoutworker.sim.scenario import parse_override
+    plain = bench.plan_tasks(["end_to_end"], runs=1, scenarios=["single_passage"], methods=["ours"])
+    tuned = bench.plan_tasks(["end_to_end"], runs=1, scenarios=["single_passage"], methods=["ours"],
+                             overrides=(parse_override("planner.eta=4"),))
+    assert "set" not in plain[0].identity() and tuned[0].identity()["set"] == "planner.eta=4"
+    runs = tmp_path / "runs.jsonl"
+    runs.write_text(json.dumps({**plain[0].identity(), "status": "validated"}) + "\n")
+    assert set(bench._done_records(runs, plain)) == {0} and bench._done_records(runs, tuned) == {}
+    runs.write_text(json.dumps({**tuned[0].identity(), "status": "validated"}) + "\n")
+    assert set(bench._done_records(runs, tuned)) == {0} and bench._done_records(runs, plain) == {}

@@ -188,6 +188,10 @@ def test_a_scout_reported_away_from_its_viewpoint_is_placed_where_it_is():
     assert p.current == n and p.graph.visited[n] and tuple(p.graph.poses[n]) == (20.0, 21.5, 1.0)
     assert np.isfinite(p.graph.distances_from(n)[0]).sum() > 1  # joined to G_S
     assert p.iterations == 2
+    for off in ((1e6, 1e6, 0.0), (float("nan"), 20.0, 0.0), (20.0, 20.0, float("inf"))):
+        assert not p.locate(off) and p.current == n and len(p.graph) == n + 1   # not a pose on the map: ignored
+    walled = (39.9, 39.9, 0.0)                                   # unknown all round: no edge can be free
+    assert not p.locate(walled) and p.current == n and len(p.graph) == n + 2
 
 
 def _walled_planner(gap: bool) -> ScoutPlanner:

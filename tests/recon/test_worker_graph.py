@@ -521,6 +521,10 @@ def test_turning_spots_join_a_corridor_whose_viewpoints_the_worker_cannot_turn_a
     assert spots and all(abs(wg.positions[u][1] - 4.0) < 0.3 for u in spots if 7.0 < wg.positions[u][0] < 23.0)
     always = _corridor_validator(grid, turning_spots=True)
     assert always.connected(always.evaluate(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES))
+    few = _corridor_validator(grid)
+    few.MAX_SPOTS = 12                                          # squares grow until the spots are this few
+    ids, _, _ = few.turning_spots(CORRIDOR_IDS, CORRIDOR_POSES, CORRIDOR_EDGES)
+    assert 0 < (ids >= few.SPOT_IDS).sum() <= 12
 
 
 def test_turning_spots_do_not_pass_a_door_the_worker_does_not_fit():

@@ -80,7 +80,7 @@ def test_the_tf_buffer_chains_frames_and_interpolates_between_stamps():
     assert tf.lookup("map", "base_link", 2_000 - 10**9).x == pytest.approx(6.0)
 
 
-def _bridge(sensor_range=5.0):
+def _bridge(sensor_range=5.0, **settings):
     """A ros2 bridge node on a stub bus and link, for its conversions."""
     from scoutworker.services.bridge.ros2 import Ros2BridgeNode
 
@@ -96,7 +96,7 @@ def _bridge(sensor_range=5.0):
 
     bus = SimpleNamespace(subscribe=lambda *a: None, publish=lambda *a: None, stats=None)
     node = Ros2BridgeNode(bus, SimpleNamespace(mission="m", scout_goal="g", status="s", node_state="n",
-                                               scan="sc", name="m"), link=Stub())
+                                               scan="sc", name="m"), link=Stub(), **settings)
     node.range_m = sensor_range
     return node
 
@@ -121,6 +121,42 @@ def test_a_real_lidars_beams_are_read_as_rep_117_says():
             node.beams(c.msg(LASER_SCAN, header=c.header(0, "laser"), angle_max=0.2, time_increment=0.0,
                              scan_time=0.1, range_min=-1.0, range_max=10.0, ranges=ranges,
                              intensities=np.zeros(0, dtype=np.float32), **fields), laser_yaw=0.0)
+
+
+def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
+    """A bag played before the mission starts: its transforms run far past what the tf history holds (200 per
+    frame), so each scan is placed as it comes, with the transforms at its stamp, and published once the mission
+    starts: every scan, in order."""
+    from scoutworker.protocol.ros2 import TF_MESSAGE
+
+    node = _bridge(drive="recorded")
+    sent: list = []
+    node.bus = SimpleNamespace(publish=lambda key, msg: sent.append(msg), subscribe=lambda *a: None, stats=None)
+    c = RosCodec()
+
+    def tf(stamp_ns: int, x: float):
+        return c.msg(TF_MESSAGE, transforms=[c.msg(
+            "geometry_msgs/msg/TransformStamped", header=c.header(stamp_ns, "map"), child_frame_id="base_link",
+            transform=c.msg("geometry_msgs/msg/Transform",
+                            translation=c.msg("geometry_msgs/msg/Vector3", x=x, y=0.0, z=0.0),
+                            rotation=c.msg("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0)))])
+
+    ranges = np.full(8, 2.0, dtype=np.float32)
+    for i in range(800):                                              # 40 s at 20 Hz, a scan every 4th
+        stamp = 10**9 + i * 50_000_000
+        node._take("/tf", TF_MESSAGE, tf(stamp, 0.05 * i))
+        if i % 4 == 0:
+            node._take("/scan", LASER_SCAN, c.msg(
+                LASER_SCAN, header=c.header(stamp, "base_link"), angle_min=-0.4, angle_max=0.3,
+                angle_increment=0.1, time_increment=0.0, scan_time=0.1, range_min=0.05, range_max=10.0,
+                ranges=ranges, intensities=np.zeros(0, dtype=np.float32)))
+        node._place_scans()
+    assert node.tf.lookup("map", "base_link", 10**9) is None          # the premise: the first stamps are gone
+    assert sent == []
+    node._start()
+    node._place_scans()
+    assert [s.frame for s in sent] == list(range(200)) and node.skipped["no transform"] == 0
+    assert [s.pose[0] for s in sent] == pytest.approx([0.2 * k for k in range(200)])
 
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "..", "sim", "scenarios")
