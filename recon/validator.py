@@ -84,7 +84,8 @@ class WorkerValidator:
         spots = None if self.spots else self.turning_spots(node_ids, poses, edges)
         if spots is None:
             return wg
-        return self._builds(*spots, max_builds)
+        spot_ids, spot_poses, spot_edges = spots
+        return self._builds(spot_ids, spot_poses, spot_edges, max_builds)
 
     def _builds(self, node_ids, poses, edges, max_builds: int) -> WorkerGraph:
         """G_W built again while a build finds a bridge or spends its whole bridge budget, at most ``max_builds``."""
@@ -102,7 +103,8 @@ class WorkerValidator:
     #: At most this many turning spots (their spacing grows to keep within it).
     MAX_SPOTS = 4000
 
-    def turning_spots(self, node_ids: np.ndarray, poses: np.ndarray, edges: np.ndarray):
+    def turning_spots(self, node_ids: np.ndarray, poses: np.ndarray,
+                      edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The scout graph with the worker's own turning spots added: (ids, poses, edges), or None when the map has
         none. A spot is the observed free cell farthest from any cell not known free in each square of the worker's
         width (the medial axis of a corridor, the middle of a room) where the exact check lets the worker turn in
