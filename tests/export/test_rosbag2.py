@@ -3,7 +3,12 @@ and CDR deserialiser, and compared with the mission itself."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -214,3 +219,69 @@ def test_a_bag_that_cannot_be_played_is_one_line_and_exit_2(recorded, tmp_path, 
         assert main(["replay", *argv, "--connect", "tcp/127.0.0.1:9"]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("scoutworker: ") and said in err and "\n" not in err
+
+
+def _launch(args: list[str], env: dict) -> tuple[subprocess.Popen, list[str], threading.Event]:
+    """``scoutworker launch ARGS`` with its stderr read on a thread: (process, lines so far, set once the bridge
+    is ready)."""
+    proc = subprocess.Popen([sys.executable, "-m", "scoutworker", "launch", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def read() -> None:
+        for line in proc.stderr:
+            lines.append(line)
+            if "bridge ready on mission" in line:
+                ready.set()
+    threading.Thread(target=read, daemon=True).start()
+    return proc, lines, ready
+
+
+@pytest.mark.slow
+def test_a_ros2_bag_of_a_drive_played_into_the_live_services_gives_its_route(recorded, tmp_path):
+    """A drive recorded before, as a ROS 2 bag: the recorded single_passage mission exported with ``export
+    --rosbag2``; the bag (/scan, /tf) is played by ``scoutworker replay BAG`` into live services whose ros2 bridge
+    takes a recorded drive (``--drive recorded``: nobody follows the planner's paths, the drive's scans answer
+    them). The mission validates a worker route round by the wide gap, certified on the ground truth, as the
+    recorded mission did, from exactly the bag's scans."""
+    from scoutworker.protocol.session import free_tcp_endpoint
+    from scoutworker.sim.generate import build
+    from scoutworker.sim.scenario import load_scenario, scenario_path
+
+    from ..services.conftest import route_feasible_on_truth
+    from ..services.test_mission import _crosses, _dense
+
+    path, _, collector, scans = recorded
+    export_rosbag2(path, tmp_path / "bag")
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    endpoint = free_tcp_endpoint()
+    scenario = str(scenario_path("single_passage"))
+    proc, lines, ready = _launch(["local", "--listen", endpoint, "--scenario", scenario, "--param",
+                                  "bridge.robot=ros2", "--param", "bridge.drive=recorded", "--param",
+                                  "bridge.drive_end_s=2", "--result", str(tmp_path / "replayed.json"), "--quiet",
+                                  "--timeout", "120", "--stall", "60"], env)
+    try:
+        assert ready.wait(60), "".join(lines)[-3000:]
+        played = subprocess.run([sys.executable, "-m", "scoutworker", "replay", str(tmp_path / "bag"), "--connect",
+                                 endpoint, "--delay", "1"], capture_output=True, text=True, env=env, timeout=60)
+        assert played.returncode == 0, played.stderr[-2000:]
+        proc.wait(timeout=150)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = "".join(lines)
+    assert proc.returncode == 0, log[-3000:]
+    got = json.loads((tmp_path / "replayed.json").read_text())
+    sc = load_scenario(scenario)
+    label = f"{got['status']}, {got['termination']}, {got['iterations']} iterations, {got['scout_distance_m']:.1f} m"
+    assert (collector.route.status, got["status"]) == ("validated", "validated"), label
+    fp = sc.worker_footprint
+    assert route_feasible_on_truth(got["route"], sc.world, fp.length_m, fp.width_m), label
+    route = _dense(got["route"])
+    assert not any(_crosses(route, p) for p in build("single_passage").features["narrow_passages"]), label
+    assert any(_crosses(route, g) for g in build("single_passage").features["wide_gaps"]), label
+    # the scout was where the drive was: every pose the replayed mission passed is one of the recording's
+    drove = {tuple(np.round(s.pose[:2], 3)) for s in scans}
+    assert {tuple(np.round(p, 3)) for p in got["scout_path"]} <= drove, label
+    assert "dropping a scan" not in log, label

@@ -8,7 +8,6 @@ import math
 import os
 import subprocess
 import sys
-import threading
 from types import SimpleNamespace
 
 import numpy as np
@@ -259,71 +258,3 @@ def test_a_bad_ros_flag_is_one_line_and_exit_2():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "invalid choice: 'ros3'" in proc.stderr
 
-
-def _launch(args: list[str], env: dict) -> tuple[subprocess.Popen, list[str], threading.Event]:
-    """``scoutworker launch ARGS`` with its stderr read on a thread: (process, lines so far, set once the bridge
-    is ready)."""
-    proc = subprocess.Popen([sys.executable, "-m", "scoutworker", "launch", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
-    lines: list[str] = []
-    ready = threading.Event()
-
-    def read() -> None:
-        for line in proc.stderr:
-            lines.append(line)
-            if "bridge ready on mission" in line:
-                ready.set()
-    threading.Thread(target=read, daemon=True).start()
-    return proc, lines, ready
-
-
-@pytest.mark.slow
-def test_a_ros2_bag_of_a_drive_played_into_the_live_services_gives_its_route(tmp_path, route_feasible):
-    """A drive recorded before, as a ROS 2 bag: a mission on single_passage over processes (the sim bridge) is
-    recorded and exported with ``export --rosbag2``; the bag (/scan, /tf) is played by ``scoutworker replay BAG``
-    into live services whose ros2 bridge takes a recorded drive (``--drive recorded``: nobody follows the
-    planner's paths, the drive's scans answer them). The mission validates a worker route round by the wide gap,
-    certified on the ground truth, as the recorded mission did, from exactly the bag's scans."""
-    from scoutworker.cli import main
-    from scoutworker.sim.generate import build
-
-    from .test_mission import _crosses, _dense
-
-    path = os.path.join(SCENARIOS, "single_passage.yaml")
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    drive = tmp_path / "drive.mcap"
-    first = subprocess.run([sys.executable, "-m", "scoutworker", "launch", "local", "--listen", free_tcp_endpoint(),
-                            "--scenario", path, "--result", str(tmp_path / "drive.json"), "--record", str(drive),
-                            "--quiet", "--timeout", "120"], capture_output=True, text=True, env=env, timeout=180)
-    assert first.returncode == 0, first.stderr[-3000:]
-    recorded = json.loads((tmp_path / "drive.json").read_text())
-    assert main(["export", "--rosbag2", str(drive), str(tmp_path / "bag")]) == 0
-
-    endpoint = free_tcp_endpoint()
-    proc, lines, ready = _launch(["local", "--listen", endpoint, "--scenario", path, "--param", "bridge.robot=ros2",
-                                  "--param", "bridge.drive=recorded", "--param", "bridge.drive_end_s=2",
-                                  "--result", str(tmp_path / "replayed.json"), "--record", str(tmp_path / "b.mcap"),
-                                  "--quiet", "--timeout", "120", "--stall", "60"], env)
-    try:
-        assert ready.wait(60), "".join(lines)[-3000:]
-        played = subprocess.run([sys.executable, "-m", "scoutworker", "replay", str(tmp_path / "bag"), "--connect",
-                                 endpoint, "--delay", "1"], capture_output=True, text=True, env=env, timeout=60)
-        assert played.returncode == 0, played.stderr[-2000:]
-        proc.wait(timeout=150)
-    finally:
-        proc.kill() if proc.poll() is None else None
-    log = "".join(lines)
-    assert proc.returncode == 0, log[-3000:]
-    got = json.loads((tmp_path / "replayed.json").read_text())
-    sc = load_scenario(path)
-    label = f"{got['status']}, {got['termination']}, {got['iterations']} iterations, {got['scout_distance_m']:.1f} m"
-    assert (recorded["status"], got["status"]) == ("validated", "validated"), label
-    fp = sc.worker_footprint
-    assert route_feasible(got["route"], sc.world, fp.length_m, fp.width_m), label
-    route = _dense(got["route"])
-    assert not any(_crosses(route, p) for p in build("single_passage").features["narrow_passages"]), label
-    assert any(_crosses(route, g) for g in build("single_passage").features["wide_gaps"]), label
-    # the scout was where the drive was: every pose the replayed mission passed is one of the recording's
-    drove = {tuple(np.round(p, 3)) for p in recorded["scout_path"]}
-    assert {tuple(np.round(p, 3)) for p in got["scout_path"]} <= drove, label
-    assert "dropping a scan" not in log, label
