@@ -327,7 +327,7 @@ class ScoutPlanner:
             return False
         nid = self.graph.add_visited(self.grid, self.clearance, self.frontier, (x, y, yaw),
                                      informative=self.informative)
-        if self.graph.adjacency()[nid].nnz + self.graph.adjacency()[:, nid].nnz == 0:
+        if not (self.graph.edges_array() == nid).any():
             return False                                   # no edge from there yet: plan from the last node
         self.current = nid
         return True

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 from .footprint import Footprint, FootprintMasks
 from .grid import FREE, OCCUPIED, UNKNOWN, GridSpec, Window
 from .route import RouteResult, extract_route
-from .traversability import T_FREE, ClearanceField, classify_rotations, clearance_cap_m
+from .traversability import ClearanceField, clearance_cap_m
 from .worker_graph import WorkerGraph, WorkerGraphBuilder
 
 
@@ -107,10 +107,10 @@ class WorkerValidator:
                       edges: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """The scout graph with the worker's own turning spots added: (ids, poses, edges), or None when the map has
         none. A spot is the observed free cell farthest from any cell not known free in each square of the worker's
-        width (the medial axis of a corridor, the middle of a room) where the exact check lets the worker turn in
-        place; spots are joined to each other and to the scout's viewpoints within 2.5 squares, and G_W checks
-        every such edge with the swept footprint, as it checks the scout's. Spots lie on the observed map only, so
-        a route through them is as sound as any other."""
+        width (the medial axis of a corridor, the middle of a room), clear enough to turn on; G_W's exact check makes
+        a vertex of it where the worker turns in place there. Spots are joined to each other and to the scout's
+        viewpoints within 2.5 squares, and G_W checks every such edge with the swept footprint, as it checks the
+        scout's. Spots lie on the observed map only, so a route through them is as sound as any other."""
         spec = self.spec
         clear = self.clearance.nonfree_m
         turn_m = min(self.masks.rotation.footprint.circumscribed_radius_m, float(clear.max(initial=0.0)))
@@ -129,12 +129,9 @@ class WorkerValidator:
                 break
             k = int(math.ceil(k * math.sqrt(first.size / self.MAX_SPOTS)))
         x, y = spec.center_of(rows[first], cols[first])
-        ok = classify_rotations(self.grid, spec, self.masks, x, y, self.clearance) == T_FREE
-        x, y = x[ok], y[ok]
-        if x.size == 0:
-            return None
-        # an id per cell, the same in every build (G_W keeps what it found free by id)
-        ids = self.SPOT_IDS + (rows[first][ok] * spec.cols + cols[first][ok]).astype(np.int64)
+        # an id per cell, the same in every build: G_W's exact turning check makes vertices of those that pass, and
+        # keeps them by id
+        ids = self.SPOT_IDS + (rows[first] * spec.cols + cols[first]).astype(np.int64)
         spot_poses = np.column_stack([x, y, np.zeros(x.size)])
         tree = cKDTree(spot_poses[:, :2])
         reach = 2.5 * k * spec.resolution_m

@@ -156,7 +156,6 @@ class Ros2BridgeNode:
         self.seq = 0
         self.frame = 0
         self.started = self.finished = False
-        self._started_at = 0.0
         self.refused = 0
         self.distance_m = 0.0
         self._base: Pose2D | None = None                 # the base at the last scan placed
@@ -248,11 +247,9 @@ class Ros2BridgeNode:
 
     def _start_if_ready(self) -> bool:
         if self.spec is not None and not self.started and self.wait_for <= self.active:
-            self._start()
+            self.started = True
         return self.started
 
-    def _start(self) -> None:
-        self.started, self._started_at = True, time.monotonic()
 
     def _on_goal(self, key: str, goal: ScoutGoal) -> None:
         if self.spec is None or self.finished or goal.seq != self.seq or self._goal is not None:
@@ -303,7 +300,7 @@ class Ros2BridgeNode:
         if self.spec is not None and not self.started and time.monotonic() - self._waiting_since > \
                 self.ready_timeout_s:
             log.warning("starting without every service active after %.0f s", self.ready_timeout_s)
-            self._start()
+            self.started = True
         if (self.recorded and self.started and not self.finished and not self.drive_over
                 and self._last_scan is not None and not self._pending
                 and time.monotonic() - self._scan_at > self.drive_end_s):
@@ -339,17 +336,13 @@ class Ros2BridgeNode:
                 return
             self._pending.clear()
             return
-        while self._early:                                # placed before the start, in order
-            msg, laser, base, mount = self._early.pop(0)
+        early, self._early = self._early, []
+        for msg, laser, base, mount in early:             # placed before the start, in order
             self._scan_or_drop(msg, laser, base, mount)
         while self._pending:
             msg, since = self._pending[0]
-            since = max(since, self._started_at)          # a scan kept for the mission waits from its start
-            stamp = stamp_ns_of(msg.header)
-            laser = self.tf.lookup(self.map_frame, msg.header.frame_id, stamp)
-            base = self.tf.lookup(self.map_frame, self.base_frame, stamp)
-            mount = self.tf.lookup(self.base_frame, msg.header.frame_id, stamp)
-            if laser is None or base is None or mount is None:
+            found = self._transforms(msg)
+            if found is None:
                 if time.monotonic() - since < TF_WAIT_S:
                     return                                # the transform at its stamp may still come
                 self._pending.pop(0)
@@ -358,7 +351,16 @@ class Ros2BridgeNode:
                             msg.header.frame_id, TF_WAIT_S)
                 continue
             self._pending.pop(0)
-            self._scan_or_drop(msg, laser, base, mount)
+            self._scan_or_drop(msg, *found)
+
+    def _transforms(self, msg) -> tuple[Pose2D, Pose2D, Pose2D] | None:
+        """The laser and the base in the map, and the laser on the base, at a scan's stamp; None while one is
+        missing."""
+        stamp = stamp_ns_of(msg.header)
+        found = (self.tf.lookup(self.map_frame, msg.header.frame_id, stamp),
+                 self.tf.lookup(self.map_frame, self.base_frame, stamp),
+                 self.tf.lookup(self.base_frame, msg.header.frame_id, stamp))
+        return None if None in found else found
 
     def _scan_or_drop(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
         try:
@@ -373,11 +375,8 @@ class Ros2BridgeNode:
         MAX_WAITING_SCANS (the oldest go beyond, counted); one whose transforms do not come is dropped."""
         while self._pending:
             msg, since = self._pending[0]
-            stamp = stamp_ns_of(msg.header)
-            found = (self.tf.lookup(self.map_frame, msg.header.frame_id, stamp),
-                     self.tf.lookup(self.map_frame, self.base_frame, stamp),
-                     self.tf.lookup(self.base_frame, msg.header.frame_id, stamp))
-            if None in found:
+            found = self._transforms(msg)
+            if found is None:
                 if time.monotonic() - since < TF_WAIT_S:
                     return
                 self._pending.pop(0)

@@ -16,7 +16,7 @@ from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.keys import check_key, key_matches
 from scoutworker.services.recorder.record import READ_ERRORS, CorruptRecordingError, RecordStream, recording_files
 
-__all__ = ["iter_recorded", "replay"]
+__all__ = ["Pacer", "iter_recorded", "replay"]
 
 logger = logging.getLogger(__name__)
 
@@ -76,6 +76,26 @@ def _stream_messages(stream, file) -> Iterator[tuple[Channel, Message]]:
         logger.info("%s: stopped at a truncated record (%s)", file, records.reason)
 
 
+class Pacer:
+    """Holds messages to their recorded spacing of log time, scaled by ``rate`` (0: as fast as possible); the
+    first message sets the clock. Shared by the MCAP and the ROS 2 bag replays."""
+
+    def __init__(self, rate: float, stop: threading.Event):
+        self.rate, self.stop = rate, stop
+        self.first_ns: int | None = None
+        self.wall_start = 0.0
+
+    def wait(self, t_ns: int) -> bool:
+        """Wait until the message of log time ``t_ns`` is due; False when ``stop`` was set meanwhile."""
+        if self.first_ns is None:
+            self.first_ns, self.wall_start = t_ns, time.monotonic()
+        elif self.rate > 0:
+            delay = self.wall_start + (t_ns - self.first_ns) / 1e9 / self.rate - time.monotonic()
+            if delay > 0 and self.stop.wait(delay):
+                return False
+        return True
+
+
 def replay(
     path: str | Path,
     bus: Bus,
@@ -119,8 +139,7 @@ def replay(
     published = 0
     while True:
         recording_start_ns: int | None = None
-        first_ns: int | None = None
-        wall_start = 0.0
+        pacer = Pacer(rate, stop)
         for channel, message in iter_recorded(path):
             if stop.is_set():
                 return published
@@ -134,16 +153,11 @@ def replay(
                 continue
             if not wanted:
                 continue
-            if first_ns is None:
-                first_ns, wall_start = message.log_time, time.monotonic()
-            elif rate > 0:
-                due = wall_start + (message.log_time - first_ns) / 1e9 / rate
-                delay = due - time.monotonic()
-                if delay > 0 and stop.wait(delay):
-                    return published
+            if not pacer.wait(message.log_time):
+                return published
             bus.publish_raw(channel.topic, message.data)
             published += 1
-        if not loop or stop.is_set() or first_ns is None:
+        if not loop or stop.is_set() or pacer.first_ns is None:
             break
         logger.info("replay of %s: looping after %d messages", path, published)
     logger.info("replayed %d messages from %s", published, path)

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from pathlib import Path
 from typing import Sequence
 
 from scoutworker.protocol.bus import Bus
 from scoutworker.protocol.ros2 import ros2dds_key
 from scoutworker.services.recorder.record import RecorderError
+from scoutworker.services.recorder.replay import Pacer
 
 __all__ = ["ROBOT_TOPICS", "BagPlayError", "check_bag", "is_rosbag2", "play_rosbag2"]
 
@@ -95,16 +95,10 @@ def play_rosbag2(path: str | Path, bus: Bus, *, rate: float = 1.0, topics: Seque
         with Reader(Path(path)) as reader:
             connections = [c for c in reader.connections if c.topic in keys]
             start = reader.start_time + int(start_offset_s * 1e9)
-            first_ns, wall_start = None, 0.0
+            pacer = Pacer(rate, stop)
             for connection, t_ns, raw in reader.messages(connections=connections, start=start):
-                if stop.is_set():
+                if stop.is_set() or not pacer.wait(t_ns):
                     break
-                if first_ns is None:
-                    first_ns, wall_start = t_ns, time.monotonic()
-                elif rate > 0:
-                    delay = wall_start + (t_ns - first_ns) / 1e9 / rate - time.monotonic()
-                    if delay > 0 and stop.wait(delay):
-                        break
                 bus.publish_raw(keys[connection.topic], raw)
                 published += 1
     except (ReaderError, OSError, KeyError) as exc:        # a bag rosbags cannot read: its metadata or storage

@@ -152,7 +152,7 @@ def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
         node._place_scans()
     assert node.tf.lookup("map", "base_link", 10**9) is None          # the premise: the first stamps are gone
     assert sent == []
-    node._start()
+    node.started = True
     node._place_scans()
     assert [s.frame for s in sent] == list(range(200)) and node.skipped["no transform"] == 0
     assert [s.pose[0] for s in sent] == pytest.approx([0.2 * k for k in range(200)])
