@@ -17,6 +17,7 @@ operator:                              # scoutworker launch --scenario / scoutwo
     mission/status: sw.MissionStatus/2
     worker/route: sw.RouteStatus/2
     scout/graph: sw.ScoutGraph/2
+    scout/graph/snapshot: sw.ScoutGraph/2
     worker/components: sw.WorkerComponents/2
 
 processes:
@@ -40,6 +41,7 @@ processes:
       map/patch: sw.MapPatch/2
       map/snapshot: sw.MapSnapshot/2
       scout/graph: sw.ScoutGraph/2
+      scout/graph/snapshot: sw.ScoutGraph/2
       node/state: sw.NodeState/2        # waiting (bridge) / active
 
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
@@ -50,7 +52,7 @@ processes:
     respawn_limit: 3
 
   foxglove:                            # the mission live in Foxglove (the `foxglove` extra); started only with
-    host: base                         # `--foxglove [HOST:]PORT`; it reads sw/<mission>/** and asks for these two
+    host: base                         # `--foxglove [HOST:]PORT`; it reads sw/<mission>/** and asks for these three
     optional: true
     parameters: {log_level: INFO}
     respawn: true
@@ -58,3 +60,4 @@ processes:
     subscribes:
       mission: sw.MissionSpec/2
       map/snapshot: sw.MapSnapshot/2
+      scout/graph/snapshot: sw.ScoutGraph/2

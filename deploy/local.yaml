@@ -1,6 +1,7 @@
 # Everything on this machine: our own Zenoh router on loopback, the four mission services, the recorder.
 # Keys are suffixes after sw/<mission>/ with the protocol message type tag carried there (protocol/keys.py).
-# `queries` of a key (map/snapshot, mission) are listed under subscribes; the queryable side under publishes.
+# `queries` of a key (map/snapshot, scout/graph/snapshot, mission) are listed under subscribes; the
+# queryable side under publishes.
 name: local
 description: all services on one machine, simulated scout (SimpleSim bridge), loopback router
 zenoh:
@@ -13,6 +14,7 @@ operator:                              # scoutworker launch --scenario / scoutwo
     mission/status: sw.MissionStatus/2
     worker/route: sw.RouteStatus/2
     scout/graph: sw.ScoutGraph/2
+    scout/graph/snapshot: sw.ScoutGraph/2
     worker/components: sw.WorkerComponents/2
 
 processes:
@@ -59,7 +61,8 @@ processes:
     respawn_limit: 3
     publishes:
       scout/goal: sw.ScoutGoal/2
-      scout/graph: sw.ScoutGraph/2
+      scout/graph: sw.ScoutGraph/2      # whole graphs and deltas on them
+      scout/graph/snapshot: sw.ScoutGraph/2   # queryable: the whole graph (late joiners, a missed delta)
       mission/status: sw.MissionStatus/2
       node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:
@@ -84,6 +87,7 @@ processes:
       map/patch: sw.MapPatch/2
       map/snapshot: sw.MapSnapshot/2
       scout/graph: sw.ScoutGraph/2
+      scout/graph/snapshot: sw.ScoutGraph/2
       node/state: sw.NodeState/2        # waiting (bridge) / active
 
   recorder:                            # records sw/<mission>/**; started only with `--record FILE.mcap`
@@ -94,7 +98,7 @@ processes:
     respawn_limit: 3
 
   foxglove:                            # the mission live in Foxglove (the `foxglove` extra); started only with
-    host: base                         # `--foxglove [HOST:]PORT`; it reads sw/<mission>/** and asks for these two
+    host: base                         # `--foxglove [HOST:]PORT`; it reads sw/<mission>/** and asks for these three
     optional: true
     parameters: {log_level: INFO}
     respawn: true
@@ -102,3 +106,4 @@ processes:
     subscribes:
       mission: sw.MissionSpec/2
       map/snapshot: sw.MapSnapshot/2
+      scout/graph/snapshot: sw.ScoutGraph/2

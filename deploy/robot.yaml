@@ -56,7 +56,8 @@ processes:
     respawn_limit: 3
     publishes:
       scout/goal: sw.ScoutGoal/2
-      scout/graph: sw.ScoutGraph/2
+      scout/graph: sw.ScoutGraph/2      # whole graphs and deltas on them
+      scout/graph/snapshot: sw.ScoutGraph/2   # queryable: the whole graph (late joiners, a missed delta)
       mission/status: sw.MissionStatus/2
       node/state: sw.NodeState/2        # lifecycle: active once set up
     subscribes:

@@ -3,7 +3,12 @@
 Wire format of one message: a msgpack map with ``"_type"`` (the versioned tag, e.g.
 ``"sw.ScoutScan/2"``) and one entry per dataclass field. Tuples travel as lists; arrays as maps
 ``{"dtype": "float32", "shape": [360], "data": <bytes>}`` holding the little-endian, C-order
-buffer. Decoding accepts exactly that and nothing else: any deviation raises
+buffer, or, where Zstandard makes that buffer at least a fifth smaller (:data:`COMPRESS_MIN_BYTES` and more),
+``{"dtype", "shape", "zstd": <one Zstandard frame of it, its size in the frame header>}``: a patch of the
+ternary map, the worker components' ids, the graph's edges. The decoder checks the frame's stated size against the
+shape (and the payload's arrays together against :data:`~scoutworker.protocol.limits.MAX_PAYLOAD_BYTES`) before
+it allocates anything. A build before compressed arrays refuses such a payload as a map with unexpected keys.
+Decoding accepts exactly that and nothing else: any deviation raises
 :class:`~scoutworker.protocol.errors.DecodeError` naming the tag, the field and the reason. Payloads of version 1
 (``"sw.ScoutScan/1"``: the same fields but ``run``) still decode, with ``run=""``, so older recordings and
 journals can be read; encoding always writes the current version.
@@ -12,23 +17,43 @@ journals can be read; encoding always writes the current version.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any, TypeVar
 
 import msgpack
 import numpy as np
+import zstandard
 
 from scoutworker.protocol import limits
 from scoutworker.protocol.errors import DecodeError, FieldError
 from scoutworker.protocol.messages import LEGACY_TYPES, MESSAGE_TYPES, FieldSpec, Message, message_fields
 
-__all__ = ["ENCODING", "MCAP_ENCODING", "encode", "decode", "decode_tagged", "type_tag"]
+__all__ = ["COMPRESS_MIN_BYTES", "ENCODING", "MCAP_ENCODING", "encode", "decode", "decode_tagged", "type_tag"]
 
 #: Zenoh encoding string of every payload.
 ENCODING = "application/msgpack"
 #: MCAP channel ``message_encoding`` (foxglove's well-known ``MessageEncoding.MessagePack``).
 MCAP_ENCODING = "msgpack"
 
+#: Arrays of this many bytes or more are sent compressed when Zstandard saves a fifth of them.
+COMPRESS_MIN_BYTES = 256
+_ZSTD_LEVEL = 3
+
 _ARRAY_KEYS = frozenset(("dtype", "shape", "data"))
+_ZSTD_KEYS = frozenset(("dtype", "shape", "zstd"))
+_zstd = threading.local()            # a (de)compressor serves one operation at a time: one of each per thread
+
+
+def _compressor() -> zstandard.ZstdCompressor:
+    if not hasattr(_zstd, "c"):
+        _zstd.c = zstandard.ZstdCompressor(level=_ZSTD_LEVEL, write_content_size=True)
+    return _zstd.c
+
+
+def _decompressor() -> zstandard.ZstdDecompressor:
+    if not hasattr(_zstd, "d"):
+        _zstd.d = zstandard.ZstdDecompressor()
+    return _zstd.d
 M = TypeVar("M", bound=Message)
 
 # Unversioned name -> the tag this build reads, to tell "unsupported version" from "unknown".
@@ -49,7 +74,12 @@ def _kind_name(value: Any) -> str:
 
 def _encode_array(arr: np.ndarray) -> dict[str, Any]:
     little = arr.astype(arr.dtype.newbyteorder("<"), copy=False)
-    return {"dtype": arr.dtype.name, "shape": list(arr.shape), "data": little.tobytes(order="C")}
+    data = little.tobytes(order="C")
+    if len(data) >= COMPRESS_MIN_BYTES:
+        packed = _compressor().compress(data)
+        if len(packed) <= 0.8 * len(data):
+            return {"dtype": arr.dtype.name, "shape": list(arr.shape), "zstd": packed}
+    return {"dtype": arr.dtype.name, "shape": list(arr.shape), "data": data}
 
 
 def encode(msg: Message) -> bytes:
@@ -75,14 +105,16 @@ def encode(msg: Message) -> bytes:
     return msgpack.packb(payload, use_bin_type=True)
 
 
-def _decode_array(tag: str, spec: FieldSpec, value: Any) -> np.ndarray:
+def _decode_array(tag: str, spec: FieldSpec, value: Any, budget: list[int]) -> np.ndarray:
+    """The array of field ``spec``; ``budget[0]``: the bytes the payload's arrays may still take (decreased)."""
     want = f"expected ndarray {spec.dtype} {spec.ndim}-D"
     if not isinstance(value, dict):
         raise DecodeError(tag, spec.name, f"{want}, got {_kind_name(value)}")
-    if value.keys() != _ARRAY_KEYS:
+    packed = value.keys() == _ZSTD_KEYS
+    if value.keys() != _ARRAY_KEYS and not packed:
         keys = sorted(str(k) for k in value)
         raise DecodeError(tag, spec.name, f"{want}, got a map with keys {keys}")
-    dtype, shape, data = value["dtype"], value["shape"], value["data"]
+    dtype, shape, data = value["dtype"], value["shape"], value["zstd" if packed else "data"]
     if not (isinstance(dtype, str) and isinstance(shape, list) and isinstance(data, bytes)
             and all(type(d) is int and d >= 0 for d in shape)):
         raise DecodeError(tag, spec.name, "malformed array: dtype must be str, "
@@ -91,9 +123,25 @@ def _decode_array(tag: str, spec: FieldSpec, value: Any) -> np.ndarray:
         raise DecodeError(tag, spec.name, f"{want}, got {dtype} {len(shape)}-D")
     wire = np.dtype(spec.dtype).newbyteorder("<")
     need = math.prod(shape) * wire.itemsize
+    if packed:
+        if need > budget[0]:
+            raise DecodeError(tag, spec.name, f"shape {shape} of {dtype} would decompress to {need:,} bytes, more "
+                                              f"than the payload's arrays may take (scoutworker.protocol.limits)")
+        try:
+            stated = zstandard.frame_content_size(data)
+        except zstandard.ZstdError as exc:
+            raise DecodeError(tag, spec.name, f"not a Zstandard frame ({exc})") from None
+        if stated != need:
+            raise DecodeError(tag, spec.name, f"compressed data states {stated} bytes, but shape {shape} of "
+                                              f"{dtype} needs {need}")
+        try:
+            data = _decompressor().decompress(data, max_output_size=need)
+        except zstandard.ZstdError as exc:
+            raise DecodeError(tag, spec.name, f"compressed data does not decompress ({exc})") from None
     if len(data) != need:
         raise DecodeError(tag, spec.name, f"data is {len(data)} bytes, but shape {shape} of "
                                           f"{dtype} needs {need}")
+    budget[0] -= need
     if wire.kind == "b" and data and np.frombuffer(data, np.uint8).max() > 1:
         raise DecodeError(tag, spec.name, "bool data bytes must be 0 or 1")
     # Read-only view on the payload buffer; no copy on little-endian hosts.
@@ -184,7 +232,8 @@ def decode_tagged(data: bytes, expected: type[M] | None = None) -> tuple[M | Mes
     for key in obj:
         if key != "_type" and key not in names:
             raise DecodeError(tag, str(key), "unexpected field")
-    kwargs = {spec.name: _decode_array(tag, spec, obj[spec.name]) if spec.kind == "array"
+    arrays = [limits.MAX_PAYLOAD_BYTES]          # what the arrays may take once decompressed, together
+    kwargs = {spec.name: _decode_array(tag, spec, obj[spec.name], arrays) if spec.kind == "array"
               else obj[spec.name] for spec in specs if spec.name in obj}
     try:
         return cls(**kwargs), tag

@@ -59,6 +59,7 @@ KEY_TYPES: Mapping[str, type[Message]] = MappingProxyType({
     "map/snapshot": MapSnapshot,
     "scout/goal": ScoutGoal,
     "scout/graph": ScoutGraph,
+    "scout/graph/snapshot": ScoutGraph,
     "worker/components": WorkerComponents,
     "worker/route": RouteStatus,
     "mission/status": MissionStatus,
@@ -95,7 +96,7 @@ class MissionKeys:
     """
 
     __slots__ = ("name", "prefix", "all", "mission", "scan", "map_patch", "map_snapshot",
-                 "scout_goal", "scout_graph", "worker_components", "worker_route", "status",
+                 "scout_goal", "scout_graph", "scout_graph_snapshot", "worker_components", "worker_route", "status",
                  "node_state", "alive_all", "protocol_all")
 
     def __init__(self, mission: str) -> None:
@@ -110,7 +111,8 @@ class MissionKeys:
         self.map_patch = f"{p}/map/patch"
         self.map_snapshot = f"{p}/map/snapshot"  # queryable
         self.scout_goal = f"{p}/scout/goal"
-        self.scout_graph = f"{p}/scout/graph"
+        self.scout_graph = f"{p}/scout/graph"   # whole graphs and deltas (protocol/graphs.py)
+        self.scout_graph_snapshot = f"{p}/scout/graph/snapshot"  # queryable: the whole graph
         self.worker_components = f"{p}/worker/components"
         self.worker_route = f"{p}/worker/route"
         self.status = f"{p}/mission/status"

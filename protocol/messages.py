@@ -262,13 +262,27 @@ class ScoutGoal(Message):
 
 @_message
 class ScoutGraph(Message):
-    """The scout graph G_S after iteration ``seq``; ``request`` asks the validator for work."""
+    """The scout graph G_S after iteration ``seq``; ``request`` asks the validator for work.
+
+    G_S only grows: nodes get ids 0, 1, 2, ... in the order they are added, edges rows in the order they are
+    added, and a node's ``visited`` only turns true. So the planner sends it as **versioned deltas**: ``version``
+    counts the graph messages of one planner run (1, 2, ...) and ``base_version`` names the message a delta
+    applies on. A **whole graph** (``base_version`` 0) carries every node (ids ``0..n-1``) and every edge. A
+    **delta** carries the nodes added since ``base_version`` (ids ``base_nodes..``), the older nodes whose
+    ``visited`` changed, and the edges added since (rows ``base_edges..``); its edges may name any node up to its
+    last. ``gains`` are those of the nodes a message carries, at iteration ``seq`` (so a receiver's gain of an
+    older node is the one it had when last carried: the gains are for viewers; no service reads them). A receiver keeps
+    the graph with :class:`~scoutworker.protocol.graphs.ScoutGraphMirror`; one that misses a delta (a late joiner,
+    a restart, a lost message) asks the planner's queryable ``scout/graph/snapshot`` for the whole graph. A
+    message without the four fields (``version`` 0, as before they existed) is a whole graph.
+    """
 
     TYPE: ClassVar[str] = f"sw.ScoutGraph/{PROTOCOL_VERSION}"
     ARRAYS: ClassVar[Mapping[str, tuple[str, int]]] = {
         "node_ids": ("int64", 1), "poses": ("float64", 2), "visited": ("bool", 1),
         "gains": ("float64", 1), "edges": ("int64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"poses": 3, "edges": 2}
+    EXTENSIONS: ClassVar[Mapping[str, Any]] = {"version": 0, "base_version": 0, "base_nodes": 0, "base_edges": 0}
     REQUESTS: ClassVar[tuple[str, ...]] = ("", "components", "final")
 
     seq: int
@@ -281,17 +295,50 @@ class ScoutGraph(Message):
     edges: np.ndarray
     request: str
     scout_pose: tuple[float, float, float]
+    version: int = 0
+    base_version: int = 0
+    base_nodes: int = 0
+    base_edges: int = 0
+
+    @property
+    def whole(self) -> bool:
+        """Whether this message is the whole graph (not a delta on an earlier one)."""
+        return self.base_version == 0
+
+    @property
+    def node_count(self) -> int:
+        """|V_S| of the graph this message brings its receiver to."""
+        if self.whole:
+            return len(self.node_ids)
+        return max(self.base_nodes, int(self.node_ids[-1]) + 1 if len(self.node_ids) else 0)
 
     def _validate(self) -> None:
-        self._non_negative("seq", "map_version")
+        self._non_negative("seq", "map_version", "version", "base_version", "base_nodes", "base_edges")
         self._one_of("phase", (1, 2))
         self._one_of("request", self.REQUESTS)
         self._same_length("node_ids", "poses", "visited", "gains")
         self._finite("poses")
-        self._require("node_ids", len(np.unique(self.node_ids)) == len(self.node_ids),
-                      "ids must be unique")
-        unknown = np.setdiff1d(self.edges, self.node_ids)
-        self._require("edges", unknown.size == 0, f"refer to unknown node ids {unknown[:5]}")
+        ids = self.node_ids
+        if self.whole:
+            self._require("base_nodes", self.base_nodes == 0 and self.base_edges == 0,
+                          "a whole graph (base_version 0) has base_nodes and base_edges 0")
+            self._require("node_ids", len(np.unique(ids)) == len(ids), "ids must be unique")
+            if self.version > 0:
+                self._require("node_ids", bool((ids == np.arange(len(ids))).all()),
+                              "a versioned whole graph has ids 0..n-1 in order")
+            unknown = np.setdiff1d(self.edges, ids)
+            self._require("edges", unknown.size == 0, f"refer to unknown node ids {unknown[:5]}")
+            return
+        self._require("version", self.version > self.base_version,
+                      f"a delta's version must exceed its base_version {self.base_version}, got {self.version}")
+        self._require("node_ids", bool((ids >= 0).all() and (np.diff(ids) > 0).all()),
+                      "a delta's ids must be >= 0 and increasing")
+        added = ids[ids >= self.base_nodes]
+        self._require("node_ids", bool((added == np.arange(self.base_nodes, self.base_nodes + len(added))).all()),
+                      f"a delta's new ids must run on from base_nodes {self.base_nodes} without a gap")
+        n = self.node_count
+        bad = self.edges[(self.edges < 0) | (self.edges >= n)]
+        self._require("edges", bad.size == 0, f"refer to node ids outside [0, {n}): {bad[:5]}")
 
 
 @_message

@@ -5,7 +5,8 @@ message encoding, so generic tools (``mcap doctor``, ``mcap info``, Foxglove's r
 field's name and type. The schema describes the payload as :mod:`scoutworker.protocol.codec` writes it: a map
 with ``_type`` and one entry per field, tuples as lists, arrays as ``{dtype, shape, data}`` maps whose ``data``
 is the little-endian C-order buffer (a msgpack ``bin``; JSON has no bytes type, so the schema names it and
-leaves its type open). Floats may be NaN, which msgpack carries and JSON cannot write.
+leaves its type open), or ``{dtype, shape, zstd}`` with that buffer as one Zstandard frame. Floats may be NaN,
+which msgpack carries and JSON cannot write.
 
 The schema of a legacy tag (``sw.ScoutScan/1``) is the current one without ``run``, which version 1 lacked.
 """
@@ -51,8 +52,11 @@ def _field(spec: FieldSpec) -> dict[str, Any]:
                 "description": f"a {spec.ndim}-D {spec.dtype} array",
                 "properties": {"dtype": {"const": spec.dtype}, "shape": shape,
                                "data": {"description": "the little-endian C-order buffer (msgpack bin) of "
-                                                       "prod(shape) elements"}},
-                "required": ["dtype", "shape", "data"], "additionalProperties": False}
+                                                       "prod(shape) elements"},
+                               "zstd": {"description": "that buffer as one Zstandard frame stating its size "
+                                                       "(msgpack bin)"}},
+                "required": ["dtype", "shape"], "oneOf": [{"required": ["data"]}, {"required": ["zstd"]}],
+                "additionalProperties": False}
     raise ValueError(f"no JSON Schema for field kind {spec.kind!r}")
 
 

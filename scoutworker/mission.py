@@ -19,7 +19,7 @@ from scoutworker.protocol.messages import (
     WorkerComponents,
     new_run_id,
 )
-from scoutworker.services.nodes import RunGate, now_ns
+from scoutworker.services.nodes import GraphFollower, RunGate, now_ns
 from scoutworker.sim.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -46,6 +46,7 @@ class MissionCollector:
         self.gate = RunGate(self.bus, "operator")
         self.gate.run = self.run
         gated = self.gate.wrap
+        self._graphs = GraphFollower(self.bus, self.keys, self.gate)
         self._subs = [self.bus.subscribe(self.keys.status, gated(self._on_status)),
                       self.bus.subscribe(self.keys.worker_route, gated(self._on_route)),
                       self.bus.subscribe(self.keys.scout_graph, gated(self._on_graph)),
@@ -65,7 +66,9 @@ class MissionCollector:
             self.route = msg
 
     def _on_graph(self, key, msg: ScoutGraph) -> None:
-        self.graph = msg
+        graph = self._graphs.on_graph(msg)
+        if graph is not None:
+            self.graph = graph
 
     def _on_components(self, key, msg: WorkerComponents) -> None:
         self.components = msg

@@ -183,6 +183,31 @@ class MapMirror:
         return Window(0, 0, snap.cells.shape[0], snap.cells.shape[1])
 
 
+class GraphFollower:
+    """A service's copy of the planner's scout graph, kept from its whole graphs and deltas
+    (:class:`~scoutworker.protocol.graphs.ScoutGraphMirror`); a delta on a message it never got (a late join, a
+    restart, a lost message) is repaired by asking the planner for a snapshot."""
+
+    def __init__(self, bus, keys, gate: RunGate | None = None):
+        from scoutworker.protocol.graphs import ScoutGraphMirror
+        self.bus, self.keys, self._gate = bus, keys, gate
+        self.mirror = ScoutGraphMirror()
+
+    def on_graph(self, msg):
+        """The whole graph after ``msg``, or None: a stale delta, or a gap no snapshot as recent repaired."""
+        graph = self.mirror.apply(msg)
+        if graph is not None or self.mirror.stale(msg):
+            return graph
+        snap = self.bus.get(self.keys.scout_graph_snapshot)
+        if snap is None or not snap.whole or snap.version < msg.version or (
+                self._gate is not None and not self._gate.admit(self.keys.scout_graph_snapshot, snap)):
+            logging.getLogger(__name__).warning(
+                "scout graph %d is a delta on %d, which this service has not got, and no snapshot as recent "
+                "answered: waiting for the next", msg.version, msg.base_version)
+            return None
+        return self.mirror.apply(snap)
+
+
 class Lifecycle:
     """A service's :class:`NodeState` for the mission, as ROS 2 lifecycle nodes report theirs.
 

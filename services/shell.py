@@ -180,7 +180,8 @@ def serve(bus: ZenohBus, keys: MissionKeys, node_cls: NodeFactory, service: str,
     if state_dir is not None and getattr(node_cls, "journaled", True):
         bus = JournalBus(bus, Journal(journal_path(state_dir, keys, service)))
     node = node_cls(bus, keys)
-    bus.declare_publishers(k for k in keys.typed() if k != keys.map_snapshot)   # the snapshot is a queryable
+    bus.declare_publishers(k for k in keys.typed()                      # the snapshots are queryables
+                           if k not in (keys.map_snapshot, keys.scout_graph_snapshot))
     if not (isinstance(bus, JournalBus) and resume(bus, node, service, keys)):
         catch_up(bus, keys, node)
     bus.declare_token(keys.protocol(service))       # the protocol version, announced before alive

@@ -31,6 +31,7 @@ import numpy as np
 from scoutworker.figures.record import record_from_messages
 from scoutworker.protocol.codec import decode, type_tag
 from scoutworker.protocol.errors import DecodeError
+from scoutworker.protocol.graphs import ScoutGraphMirror
 from scoutworker.protocol.messages import (
     LEGACY_TYPES,
     MapPatch,
@@ -67,10 +68,11 @@ class _MissionTraffic:
 
     spec: MissionSpec | None = None
     patches: list[MapPatch] = field(default_factory=list)
-    graph: ScoutGraph | None = None
+    graph: ScoutGraph | None = None            # the whole graph, from the whole graphs and deltas recorded
     components: WorkerComponents | None = None
     route: RouteStatus | None = None           # the final one once seen, else the last
     status: MissionStatus | None = None
+    graphs: ScoutGraphMirror = field(default_factory=ScoutGraphMirror)
 
     def add(self, msg: Any) -> None:
         if isinstance(msg, MapPatch):
@@ -79,7 +81,8 @@ class _MissionTraffic:
             if self.spec is None:               # services ignore a repeated spec: so do we
                 self.spec = msg
         elif isinstance(msg, ScoutGraph):
-            self.graph = msg
+            # a delta on one the recording lacks (recorded from mid-mission) waits for the next whole graph
+            self.graph = self.graphs.apply(msg) or self.graph
         elif isinstance(msg, WorkerComponents):
             self.components = msg
         elif isinstance(msg, RouteStatus):

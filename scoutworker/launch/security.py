@@ -37,7 +37,7 @@ ROLES = ("router-base", "router-robot", "bridge", "mapper", "planner", "validato
          "operator")
 #: Keys that are also served as queryables: publishing one means answering queries on it, subscribing to one
 #: means asking it (manifest convention, deploy/local.yaml).
-QUERYABLE = frozenset({"mission", "map/snapshot"})
+QUERYABLE = frozenset({"mission", "map/snapshot", "scout/graph/snapshot"})
 _VALID_DAYS = 365
 
 

@@ -45,9 +45,10 @@ def parser(prog: str | None = None):
 
 
 def catch_up(bus: ZenohBus, keys: MissionKeys, scene: FoxgloveScene) -> None:
-    """Started mid-mission: the ``MissionSpec`` (goals, run) and the mapper's whole map, asked for as the other
-    services ask (nothing answers before a mission: then the scene starts with the first message)."""
-    for key in (keys.mission, keys.map_snapshot):
+    """Started mid-mission: the ``MissionSpec`` (goals, run), the mapper's whole map and the planner's whole scout
+    graph, asked for as the other services ask (nothing answers before a mission: then the scene starts with the
+    first message)."""
+    for key in (keys.mission, keys.map_snapshot, keys.scout_graph_snapshot):
         answer = bus.get(key, timeout_s=CATCH_UP_TIMEOUT_S)        # None, or a reply decoded as its key's type
         if isinstance(answer, DRAWN) and answer.mission == keys.name:
             scene.add(time.time_ns(), answer)

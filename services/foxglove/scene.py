@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from scoutworker.protocol.graphs import ScoutGraphMirror
 from scoutworker.protocol.messages import (
     MapPatch,
     MapSnapshot,
@@ -183,6 +184,7 @@ class FoxgloveScene:
         self.written = {topic: 0 for topic in TOPICS}
         self.map = WholeMap(map_period_s)
         self._pose_of: dict[int, np.ndarray] = {}
+        self._graphs = ScoutGraphMirror()              # G_S from the planner's whole graphs and deltas
         self._goals: np.ndarray | None = None
         self._run: str | None = None
         lut = np.zeros((256, 4), dtype=np.uint8)
@@ -196,6 +198,7 @@ class FoxgloveScene:
             self._latest = {}
         self.map.reset()
         self._pose_of = {}
+        self._graphs = ScoutGraphMirror()
 
     # -- output --------------------------------------------------------------------------------------------------
     def _log(self, topic: str, msg: Any, t_ns: int) -> None:
@@ -319,7 +322,10 @@ class FoxgloveScene:
                                             start_angle=float(a[0]), end_angle=float(a[-1]),
                                             ranges=ranges[run].tolist()), t_ns)
 
-    def _on_graph(self, t_ns: int, msg: ScoutGraph) -> None:
+    def _on_graph(self, t_ns: int, delta: ScoutGraph) -> None:
+        msg = self._graphs.apply(delta)
+        if msg is None:
+            return                                     # a delta on a graph not seen: drawn from the next whole one
         fm = self.fm
         poses = np.asarray(msg.poses, dtype=float)[:, :2]
         ids = np.asarray(msg.node_ids, dtype=np.int64)

@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from scoutworker.protocol.bus import Bus
+from scoutworker.protocol.graphs import ScoutGraphDeltas
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.limits import MAX_STRING_CHARS
 from scoutworker.protocol.messages import (
@@ -70,12 +71,14 @@ class PlannerNode:
         self.path_xy: list[tuple[float, float]] = []
         self._decision_ms = 0.0
         self._last_goal: ScoutGoal | None = None
+        self._graphs = ScoutGraphDeltas()  # G_S on the wire: deltas, and the whole graph a snapshot query gets
         self.gate = RunGate(bus, "planner")
         self.lifecycle = Lifecycle(bus, keys, "planner", on_state=self._on_node_state, gate=self.gate)
         gated = self.gate.wrap
         self._subs = [bus.subscribe(keys.mission, self._on_mission), bus.subscribe(keys.scan, gated(self._on_scan)),
                       bus.subscribe(keys.map_patch, gated(self._on_patch)),
-                      bus.subscribe(keys.worker_components, gated(self._on_components))]
+                      bus.subscribe(keys.worker_components, gated(self._on_components)),
+                      bus.declare_queryable(keys.scout_graph_snapshot, self._graphs.snapshot)]
 
     # -- inputs ------------------------------------------------------------------------------------------------
     @property
@@ -124,7 +127,7 @@ class PlannerNode:
         (the goal; when the mission is over, the final graph and status). Waiting for the validator, nothing: the
         components are asked for again by :meth:`tick`."""
         if self.done and seq == self.seq:
-            self._publish_graph("final")
+            self._send_graph_again()
             self._publish_status("finished", self._reason, REASONS[self._reason], "")
         elif self._last_goal is not None and seq == self._last_goal.seq and seq == self.seq - 1:
             self.bus.publish(self.keys.scout_goal, self._last_goal)
@@ -163,13 +166,13 @@ class PlannerNode:
             log.warning("no components from the validator for iteration %d after %.0f s; asking again",
                         self.seq, (self._asked - 1) * COMPONENTS_RETRY_S)
         self._asked_at = time.monotonic()
-        self._publish_graph("components")
+        self._send_graph_again()
 
     def _on_node_state(self, state: NodeState) -> None:
         """A validator that goes active while we wait for components has (re)started and missed our request."""
         if state.service == "validator" and state.state == "active" and self.waiting_components and not self.done:
             log.info("the validator is active again: asking for the components of iteration %d again", self.seq)
-            self._publish_graph("components")
+            self._send_graph_again()
 
     # -- the step ------------------------------------------------------------------------------------------------
     def _step(self) -> None:
@@ -224,12 +227,16 @@ class PlannerNode:
         n = len(g)
         gains = np.zeros(n)
         gains[: len(self.planner.last_gains)] = self.planner.last_gains[:n]
-        self.bus.publish(self.keys.scout_graph, ScoutGraph(
+        self.bus.publish(self.keys.scout_graph, self._graphs.message(ScoutGraph(
             mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=self.seq,
             map_version=self.mirror.version,
             phase=self.planner.phase, node_ids=np.arange(n, dtype=np.int64), poses=g.poses.copy(),
             visited=g.visited.copy(), gains=gains, edges=g.edges_array(), request=request,
-            scout_pose=tuple(float(v) for v in g.poses[self.planner.current])))
+            scout_pose=tuple(float(v) for v in g.poses[self.planner.current]))))
+
+    def _send_graph_again(self) -> None:
+        """The last graph message (a request) once more, unchanged: it or the answer to it may have been lost."""
+        self.bus.publish(self.keys.scout_graph, self._graphs.sent)
 
     def _publish_status(self, state: str, reason: str, code: int, msg: str) -> None:
         p = self.planner

@@ -12,6 +12,7 @@ from scoutworker.protocol.messages import MapPatch, MissionSpec, RouteStatus, Sc
 from scoutworker.recon.errors import ReconError
 from scoutworker.recon.validator import WorkerValidator
 from scoutworker.services.nodes import (
+    GraphFollower,
     Lifecycle,
     MapMirror,
     RunGate,
@@ -32,6 +33,7 @@ class ValidatorNode:
         self.validator: WorkerValidator | None = None
         self.mirror: MapMirror | None = None
         self._pending: ScoutGraph | None = None
+        self.graphs: GraphFollower | None = None
         self._answered: tuple[tuple, list] | None = None   # last request (seq, map version, kind), (key, answer)s
         self.gate = RunGate(bus, "validator")
         self.lifecycle = Lifecycle(bus, keys, "validator", gate=self.gate)
@@ -61,6 +63,7 @@ class ValidatorNode:
             return
         self.gate.take(spec)
         self.mirror = MapMirror(self.bus, self.keys, self.validator.apply_patch, self.gate)
+        self.graphs = GraphFollower(self.bus, self.keys, self.gate)
         self.lifecycle.activate()
 
     def _on_patch(self, key: str, patch: MapPatch) -> None:
@@ -68,8 +71,11 @@ class ValidatorNode:
             self.mirror.on_patch(patch)
             self._serve()
 
-    def _on_graph(self, key: str, graph: ScoutGraph) -> None:
-        if self.validator is None or not graph.request:
+    def _on_graph(self, key: str, msg: ScoutGraph) -> None:
+        if self.validator is None:
+            return
+        graph = self.graphs.on_graph(msg)
+        if graph is None or not graph.request:
             return
         last = self._answered
         if last is not None and last[0] == (graph.seq, graph.map_version, graph.request):

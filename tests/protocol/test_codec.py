@@ -8,11 +8,13 @@ import re
 import msgpack
 import numpy as np
 import pytest
+import zstandard
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from scoutworker.protocol.codec import ENCODING, MCAP_ENCODING, decode, encode, type_tag
+from scoutworker.protocol import limits
+from scoutworker.protocol.codec import COMPRESS_MIN_BYTES, ENCODING, MCAP_ENCODING, decode, encode, type_tag
 from scoutworker.protocol.errors import DecodeError
 from scoutworker.protocol.messages import (
     MESSAGE_TYPES,
@@ -441,3 +443,81 @@ def test_decode_tagged_gives_the_payloads_own_tag(samples):
     legacy = {k: v for k, v in wire(msg).items() if k != "run"} | {"_type": "sw.ScoutScan/1"}
     old, tag = decode_tagged(msgpack.packb(legacy, use_bin_type=True))
     assert tag == "sw.ScoutScan/1" and type(old) is ScoutScan and old.run == ""
+
+
+# ---------------------------------------------------------------- compressed arrays
+
+
+def _patch(cells: np.ndarray) -> MapPatch:
+    return MapPatch(mission="m", stamp_ns=0, seq=0, version=1, row0=0, col0=0, cells=cells, rows=cells.shape[0],
+                    cols=cells.shape[1], resolution_m=0.2, origin_xy_m=(0.0, 0.0))
+
+
+def test_an_array_that_compresses_travels_as_zstd_and_decodes_the_same():
+    cells = np.zeros((60, 80), np.int8)
+    cells[10:50, 10:70] = 100
+    cells[30, :] = -1
+    patch = _patch(cells)
+    obj = wire(patch)
+    assert set(obj["cells"]) == {"dtype", "shape", "zstd"}
+    assert len(encode(patch)) < cells.nbytes / 10
+    assert decode(encode(patch)) == patch
+
+
+def test_an_array_that_does_not_compress_or_is_small_travels_raw():
+    goal = ScoutGoal(mission="m", stamp_ns=0, seq=0, node_id=1, path=np.random.default_rng(0).uniform(0, 9, (40, 3)))
+    assert wire(goal)["path"].keys() == {"dtype", "shape", "data"}             # random floats: no fifth saved
+    assert decode(encode(goal)) == goal
+    small = _patch(np.zeros((4, 4), np.int8))
+    assert small.cells.nbytes < COMPRESS_MIN_BYTES and wire(small)["cells"].keys() == {"dtype", "shape", "data"}
+
+
+def _with_zstd(shape: list[int], data: bytes) -> bytes:
+    obj = wire(_patch(np.zeros((2, 2), np.int8)))
+    obj["rows"], obj["cols"] = 2**20, 2**20
+    obj["cells"] = {"dtype": "int8", "shape": shape, "zstd": data}
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def test_a_compressed_array_is_checked_before_it_is_decompressed():
+    zc = zstandard.ZstdCompressor()
+    with expect("sw.MapPatch/2: field 'cells': compressed data states 16 bytes, but shape [3, 3] of int8 needs 9"):
+        decode(_with_zstd([3, 3], zc.compress(bytes(16))))
+    with pytest.raises(DecodeError, match="field 'cells': not a Zstandard frame"):
+        decode(_with_zstd([3, 3], b"not zstd at all"))
+    stream = zstandard.ZstdCompressor(write_content_size=False).compress(bytes(9))
+    with pytest.raises(DecodeError, match="field 'cells': compressed data states -1 bytes"):
+        decode(_with_zstd([3, 3], stream))                    # a frame that does not say its size
+    broken = bytearray(zc.compress(bytes(range(200)) * 2))
+    broken[-6:] = b"\x00" * 6
+    with pytest.raises(DecodeError, match="field 'cells'"):
+        decode(_with_zstd([20, 20], bytes(broken)))
+
+
+def _zeros_frame(nbytes: int) -> bytes:
+    """One Zstandard frame of ``nbytes`` zeros stating its size, made a MiB at a time."""
+    chunk = bytes(2**20)
+    z = zstandard.ZstdCompressor().compressobj(size=nbytes)
+    parts = [z.compress(chunk) for _ in range(nbytes // len(chunk))]
+    return b"".join(parts) + z.flush()
+
+
+def test_a_decompression_bomb_is_refused_before_any_allocation():
+    nbytes = limits.MAX_PAYLOAD_BYTES + 2**20                  # more than a payload's arrays may take
+    bomb = _zeros_frame(nbytes)
+    assert len(bomb) < 16_000                                  # a few kB on the wire
+    with expect(f"sw.MapPatch/2: field 'cells': shape [{nbytes}, 1] of int8 would decompress to {nbytes:,} bytes, "
+                "more than the payload's arrays may take (scoutworker.protocol.limits)"):
+        decode(_with_zstd([nbytes, 1], bomb))
+
+
+def test_the_arrays_of_a_payload_share_one_decompression_budget():
+    half = limits.MAX_PAYLOAD_BYTES // 2 + 2**20                # each alone fits; the two together do not
+    frame = _zeros_frame(half)
+    n = half // 8
+    obj = wire(WorkerComponents(mission="m", stamp_ns=0, seq=0, map_version=0, node_ids=[], labels=[],
+                                goal_labels=[], edges=np.zeros((0, 2)), bridges=0, all_connected=False))
+    obj["node_ids"] = {"dtype": "int64", "shape": [n], "zstd": frame}
+    obj["labels"] = {"dtype": "int64", "shape": [n], "zstd": frame}
+    with pytest.raises(DecodeError, match="field 'labels': shape .* more than the payload's arrays may take"):
+        decode(msgpack.packb(obj, use_bin_type=True))

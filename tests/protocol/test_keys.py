@@ -77,10 +77,12 @@ def test_invalid_service_and_type_errors():
     assert issubclass(KeyExprError, ValueError)
 
 
-def test_every_message_type_has_exactly_one_key():
+def test_every_message_type_has_a_key_and_only_the_scout_graph_two():
     typed = MissionKeys("m").typed()
-    assert sorted(typed.values(), key=lambda c: c.TYPE) == sorted(MESSAGE_TYPES.values(),
-                                                                  key=lambda c: c.TYPE)
+    assert set(typed.values()) == set(MESSAGE_TYPES.values())
+    # the scout graph's deltas on one key, the whole graph a snapshot query answers on the other
+    assert sorted(k for k, cls in typed.items() if list(typed.values()).count(cls) > 1) == [
+        "sw/m/scout/graph", "sw/m/scout/graph/snapshot"]
     assert typed == {f"sw/m/{suffix}": cls for suffix, cls in KEY_TYPES.items()}
 
 
@@ -88,8 +90,8 @@ def test_message_type_for_each_key():
     keys = MissionKeys("m")
     assert [message_type_for(k) for k in (
         keys.mission, keys.scan, keys.map_patch, keys.map_snapshot, keys.scout_goal,
-        keys.scout_graph, keys.worker_components, keys.worker_route, keys.status)] == [
-        MissionSpec, ScoutScan, MapPatch, MapSnapshot, ScoutGoal, ScoutGraph, WorkerComponents,
+        keys.scout_graph, keys.scout_graph_snapshot, keys.worker_components, keys.worker_route, keys.status)] == [
+        MissionSpec, ScoutScan, MapPatch, MapSnapshot, ScoutGoal, ScoutGraph, ScoutGraph, WorkerComponents,
         RouteStatus, MissionStatus]
     assert message_type_for(keys.alive("mapper")) is None
     assert message_type_for("other/m/scout/scan") is None

@@ -100,3 +100,17 @@ def test_a_legacy_tag_has_no_run_and_unknown_tags_have_no_schema():
     assert not known_tag("sw.Nothing/2")
     with pytest.raises(KeyError, match="unknown message type"):
         json_schema("sw.Nothing/2")
+
+
+def test_a_compressed_array_validates_and_one_with_both_buffers_does_not():
+    import numpy as np
+
+    from scoutworker.protocol.messages import MapPatch
+    cells = np.zeros((40, 40), np.int8)
+    patch = _payload(MapPatch(mission="m", stamp_ns=STAMP_NS, seq=0, version=1, row0=0, col0=0, cells=cells,
+                              rows=40, cols=40, resolution_m=0.2, origin_xy_m=(0.0, 0.0)))
+    assert set(patch["cells"]) == {"dtype", "shape", "zstd"}
+    validator = jsonschema.Draft202012Validator(json_schema(MapPatch.TYPE))
+    assert validator.is_valid(patch)
+    assert not validator.is_valid(dict(patch, cells=dict(patch["cells"], data=cells.tobytes())))
+    assert not validator.is_valid(dict(patch, cells={"dtype": "int8", "shape": [40, 40]}))

@@ -48,9 +48,13 @@ GARBAGE = {
 KINDS = list(GARBAGE)
 #: Key -> the garbage kind sent first on it. A bus logs one decode warning per key per
 #: DECODE_WARNING_PERIOD_S (and counts the rest), so rotating the order shows every reason in the logs.
-FIRST_KIND = {key: KINDS[i % len(KINDS)] for i, key in enumerate(KEYS.typed())}
-#: What each mission service subscribes to: its manifest block, less map/snapshot (only ever queried).
-SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes if suffix != "map/snapshot"]
+#: The keys in their order, the graph snapshot (a queryable no service subscribes to) last, so the window garbage
+#: (dropped with a patch's reason) still comes first only on keys no mission service hears.
+FIRST_KIND = {key: KINDS[i % len(KINDS)] for i, key in enumerate(
+    [k for k in KEYS.typed() if k != KEYS.scout_graph_snapshot] + [KEYS.scout_graph_snapshot])}
+#: What each mission service subscribes to: its manifest block, less the snapshots (only ever queried).
+SUBSCRIBED = {service: [f"{KEYS.prefix}/{suffix}" for suffix in spec.subscribes
+                        if suffix not in ("map/snapshot", "scout/graph/snapshot")]
               for service, spec in load_manifest(DEPLOY_LOCAL).processes.items()
               if spec.subscribes and not spec.optional}      # the optional Foxglove server is not launched here
 _STOPPED = re.compile(r"^\[(\w+)\] .* (\w+) stopped: (\d+) messages published, (\d+) dropped, "

@@ -48,8 +48,7 @@ def free_port() -> int:
 
 
 def goal(seq: int, points: int = 2) -> ScoutGoal:
-    path = np.zeros((points, 3))
-    path[:, 0] = np.arange(points)
+    path = np.random.default_rng(seq).uniform(0, 50, (points, 3))   # random floats: the codec sends them raw
     return ScoutGoal(mission="rt", stamp_ns=STAMP_NS + seq, seq=seq, node_id=seq, path=path)
 
 
