@@ -15,6 +15,24 @@ def target_tree(spec: GridSpec, targets_flat: np.ndarray) -> cKDTree:
     return cKDTree(np.column_stack([tr, tc]).astype(float), balanced_tree=False, compact_nodes=False)
 
 
+class TargetTrees:
+    """:func:`target_tree` of the last few target sets, built again only for a set not among them: during a mission
+    U changes only where the scout observed it, and a decision evaluates the same U more than once."""
+
+    def __init__(self, keep: int = 2):
+        self._keep = keep
+        self._held: list[tuple[np.ndarray, cKDTree]] = []
+
+    def get(self, spec: GridSpec, targets_flat: np.ndarray) -> cKDTree:
+        for i, (key, tree) in enumerate(self._held):
+            if key.shape == targets_flat.shape and np.array_equal(key, targets_flat):
+                self._held.insert(0, self._held.pop(i))
+                return tree
+        tree = target_tree(spec, targets_flat)
+        self._held = [(targets_flat.copy(), tree), *self._held][: self._keep]
+        return tree
+
+
 def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.ndarray,
                             targets_flat: np.ndarray, *, max_distance_m: float = np.inf,
                             tree: cKDTree | None = None) -> np.ndarray:
@@ -38,11 +56,10 @@ def frontier_facing_weights(grid: np.ndarray, spec: GridSpec, frontier_flat: np.
     d_cells, nearest = tree.query(np.column_stack([fr, fc]), distance_upper_bound=bound)   # inf beyond range
     near = np.flatnonzero(np.isfinite(d_cells))
     fr, fc, d_cells, nearest = fr[near], fc[near], d_cells[near], nearest[near]
-    unknown = grid == UNKNOWN
 
     def unknown_at(r, c):                                        # beyond the grid edge counts as known
         inside = (r >= 0) & (r < spec.rows) & (c >= 0) & (c < spec.cols)
-        return inside & unknown[np.clip(r, 0, spec.rows - 1), np.clip(c, 0, spec.cols - 1)]
+        return inside & (grid[np.clip(r, 0, spec.rows - 1), np.clip(c, 0, spec.cols - 1)] == UNKNOWN)
 
     nr = unknown_at(fr + 1, fc).astype(float) - unknown_at(fr - 1, fc)   # +row neighbour unknown minus -row one
     nc = unknown_at(fr, fc + 1).astype(float) - unknown_at(fr, fc - 1)
@@ -63,7 +80,8 @@ def tiered_gain(coverage: np.ndarray, frontier: np.ndarray, d_min_m: np.ndarray,
 def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy: np.ndarray,
                     frontier_flat: np.ndarray, targets_flat: np.ndarray, *, beta: float, gamma: float,
                     coverage_tier: bool = True, with_tier: bool = False, facing_range_m: float = np.inf,
-                    rows: np.ndarray | None = None, informative: np.ndarray | None = None):
+                    rows: np.ndarray | None = None, informative: np.ndarray | None = None,
+                    tree: cKDTree | None = None, scratch: tuple[np.ndarray, np.ndarray] | None = None):
     """psi(v; U) for every node at once.
 
     ``vis`` is the sparse (nodes x cells) matrix of the Vis(v) sets (:meth:`ScoutGraph.vis_matrix`), so every sum
@@ -77,22 +95,30 @@ def viewpoint_gains(grid: np.ndarray, spec: GridSpec, vis, n_nodes: int, node_xy
     ``rows`` scores only those rows of ``vis`` (``n_nodes`` of them, at ``node_xy``): the products still run over
     the whole matrix, which is cheaper than copying a row subset out of it. ``informative`` is the node test
     precomputed for every row of ``vis`` (:func:`informative_nodes`), shared by the gain evaluations of one decision.
+    ``tree`` is :func:`target_tree` of ``targets_flat`` if the caller holds it (:class:`TargetTrees`). ``scratch``:
+    two float32 vectors of one entry per cell, all zero, that the products use and leave zero again (the caller's,
+    kept between decisions: on a large map a fresh pair costs more than the products).
     """
     if targets_flat.size == 0 or n_nodes == 0:
         zero = np.zeros(n_nodes)
         return (zero, np.zeros(n_nodes, dtype=np.int64), np.full(n_nodes, np.inf)) if with_tier else zero
     pick = slice(None) if rows is None else rows
     size = spec.rows * spec.cols
-    is_target = np.zeros(size, dtype=np.float32)
-    is_target[targets_flat] = 1.0                                           # U
-    tree = target_tree(spec, targets_flat)
-    weight = np.zeros(size, dtype=np.float32)
-    weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat,
-                                                    max_distance_m=facing_range_m, tree=tree)
+    tree = target_tree(spec, targets_flat) if tree is None else tree
+    is_target, weight = (np.zeros(size, dtype=np.float32), np.zeros(size, dtype=np.float32)) if scratch is None \
+        else scratch
+    try:
+        is_target[targets_flat] = 1.0                                       # U
+        weight[frontier_flat] = frontier_facing_weights(grid, spec, frontier_flat, targets_flat,
+                                                        max_distance_m=facing_range_m, tree=tree)
+        cov = (vis @ is_target)[pick] if coverage_tier else np.zeros(n_nodes)
+        front = (vis @ weight)[pick]
+    finally:
+        is_target[targets_flat] = 0.0
+        weight[frontier_flat] = 0.0
     if informative is None:
         informative = informative_nodes(vis, informative_cells(grid, frontier_flat))
-    cov = (vis @ is_target)[pick] if coverage_tier else np.zeros(n_nodes)
-    front, informative = (vis @ weight)[pick], informative[pick]
+    informative = informative[pick]
     # d_min [m] from each node to its nearest target: the tree is in cell units with cell centres at integers
     ox, oy = spec.origin_xy_m
     node_rc = np.column_stack([(node_xy[:, 1] - oy) / spec.resolution_m - 0.5,

@@ -16,7 +16,7 @@ from .config import PlannerConfig
 from .corridor import CorridorTargets, preferred_route, segment_corridors, turning_cells
 from .detour import DetourBands
 from .footprint import Footprint, FootprintMasks
-from .gains import informative_nodes, viewpoint_gains
+from .gains import TargetTrees, informative_nodes, viewpoint_gains
 from .grid import (
     FREE,
     OCCUPIED,
@@ -156,6 +156,9 @@ class ScoutPlanner:
         self.informative = informative_cells(self.grid, self.frontier_flat)   # 1: unknown or frontier cell
         self._map_version = 0                               # bumped by every observe
         self._informative_rows: tuple[object, int, np.ndarray] | None = None
+        self._target_trees = TargetTrees()                 # k-d trees of the recent target sets U
+        self._gain_scratch: tuple[np.ndarray, np.ndarray] | None = None   # two zero float32 vectors, one per cell
+        self._near_targets: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # U, nodes visited, U near them
         self.last_gains = np.zeros(0)
         self._p2 = _Phase2State()
         self._awaiting_components = False
@@ -200,7 +203,7 @@ class ScoutPlanner:
         # unknown cells change only inside the window, frontier cells only inside the grown one
         self.informative.reshape(self.spec.shape)[grown.slices] = \
             (self.grid[grown.slices] == UNKNOWN) | self.frontier[grown.slices]
-        self.frontier_flat = np.flatnonzero(self.frontier.reshape(-1))
+        self.frontier_flat = self._frontier_flat_after(grown)
         self._map_version += 1
         new_occupied = np.concatenate(self._new_occupied) if self._new_occupied else np.empty(0, dtype=np.int64)
         from_free = np.concatenate(self._occupied_from_free) if self._occupied_from_free else np.empty(0, np.int64)
@@ -213,6 +216,16 @@ class ScoutPlanner:
             self._detours.occupied_from_free(from_free)
         self.graph.update(self.grid, self.clearance, window, self.frontier, new_occupied, from_free,
                           informative=self.informative)
+
+    def _frontier_flat_after(self, win: Window) -> np.ndarray:
+        """``np.flatnonzero(frontier)`` after a change of the frontier inside ``win`` alone: the old cells outside
+        it and the window's own, so the cost follows the frontier and the window, not the grid."""
+        cols = self.spec.cols
+        old = self.frontier_flat
+        r, c = np.divmod(old, cols)
+        outside = (r < win.row0) | (r >= win.row1) | (c < win.col0) | (c >= win.col1)
+        wr, wc = np.nonzero(self.frontier[win.slices])
+        return np.sort(np.concatenate([old[outside], (wr + win.row0) * cols + (wc + win.col0)]))
 
     def _informative_nodes(self) -> np.ndarray:
         """Which nodes observe an informative cell now: one product per map version and graph, however many gain
@@ -431,14 +444,38 @@ class ScoutPlanner:
             # only targets within sensor range of where the scout has been: far ones get candidates from the
             # frontiers the scout exposes on its way
             visited = self.graph.poses[self.graph.visited, :2]
-            tr, tc = np.divmod(targets, self.spec.cols)
+            near = np.flatnonzero(self._targets_near_visited(targets))
+            tr, tc = np.divmod(targets[near], self.spec.cols)
             d, _ = cKDTree(visited).query(np.column_stack(self.spec.center_of(tr, tc)),
                                           distance_upper_bound=self.sensor.range_m)
-            seeds = targets[np.isfinite(d)]
+            seeds = targets[near[np.isfinite(d)]]
             if seeds.size and self.graph.resample_near(self.grid, self.clearance, seeds, self.frontier,
                                                        informative=self.informative):
                 scored = self._gains_for(targets, coverage_tier=True)
         return scored
+
+    def _targets_near_visited(self, targets: np.ndarray) -> np.ndarray:
+        """A mask of ``targets`` holding every target within sensor range of a visited viewpoint (and perhaps a few
+        a hair farther): the balls round the viewpoints visited since the last call with these targets, added to
+        the mask of that call, so the cost follows the new viewpoints, not the targets."""
+        visited = self.graph.visited
+        held = self._near_targets
+        if held is not None and held[0].shape == targets.shape and np.array_equal(held[0], targets):
+            key, done, mask = held
+            new = visited.copy()
+            new[: len(done)] &= ~done
+        else:
+            key, mask, new = targets.copy(), np.zeros(targets.size, dtype=bool), visited
+        xy = self.graph.poses[new, :2]
+        if len(xy):
+            tree = self._target_trees.get(self.spec, targets)          # cell units, cell centres at integers
+            ox, oy = self.spec.origin_xy_m
+            res = self.spec.resolution_m
+            rc = np.column_stack([(xy[:, 1] - oy) / res - 0.5, (xy[:, 0] - ox) / res - 0.5])
+            for ball in tree.query_ball_point(rc, r=self.sensor.range_m / res * (1 + 1e-6) + 1e-6):
+                mask[ball] = True
+        self._near_targets = (key, visited.copy(), mask)
+        return mask
 
     def _pairwise(self, cand: np.ndarray) -> np.ndarray:
         """G_S shortest distances [m] among the scout's node (index 0) and the candidates, for tour planners."""
@@ -456,10 +493,14 @@ class ScoutPlanner:
         rows = np.flatnonzero(~self.graph.visited) if rows is None else rows
         if targets.size == 0 or rows.size == 0:
             return Scored(psi, tier, d_min)
+        if self._gain_scratch is None:
+            self._gain_scratch = (np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32),
+                                  np.zeros(self.spec.rows * self.spec.cols, dtype=np.float32))
         psi[rows], tier[rows], d_min[rows] = viewpoint_gains(
             self.grid, self.spec, self.graph.vis_matrix(), rows.size, self.graph.poses[rows, :2], self.frontier_flat,
             targets, beta=self.config.beta, gamma=self.config.gamma, coverage_tier=coverage_tier, with_tier=True,
-            facing_range_m=self.sensor.range_m, rows=rows, informative=self._informative_nodes())
+            facing_range_m=self.sensor.range_m, rows=rows, informative=self._informative_nodes(),
+            tree=self._target_trees.get(self.spec, targets), scratch=self._gain_scratch)
         return Scored(psi, tier, d_min, ((rows, targets),))
 
     # -- Phase 2 -----------------------------------------------------------------------------------------------

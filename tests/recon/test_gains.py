@@ -140,3 +140,28 @@ def test_viewpoint_gains_with_tier_reports_tiers_and_target_distance():
     np.testing.assert_array_equal(tier, [3, 2, 0, 1])            # coverage, frontier, uninformative, Euclidean
     assert d_min[3] == pytest.approx(1.0) and d_min[0] == pytest.approx(1.0)
     assert psi[3] == pytest.approx(0.7 / (1 + d_min[3]) ** 2)
+
+
+def test_gains_with_a_held_tree_and_scratch_vectors_equal_fresh_ones_and_leave_the_scratch_zero():
+    from scoutworker.recon.gains import TargetTrees
+    size = SPEC.rows * SPEC.cols
+    scratch = (np.zeros(size, np.float32), np.zeros(size, np.float32))
+    trees = TargetTrees()
+    fresh = _gains(with_tier=True)
+    for _ in range(2):                                     # the second time from the held tree
+        held = _gains(with_tier=True, tree=trees.get(SPEC, TARGETS), scratch=scratch)
+        for a, b in zip(fresh, held):
+            np.testing.assert_array_equal(a, b)
+        assert not scratch[0].any() and not scratch[1].any()
+
+
+def test_target_trees_are_built_once_per_set_and_the_last_two_kept():
+    from scoutworker.recon.gains import TargetTrees
+    trees = TargetTrees()
+    a, b, c = TARGETS, TARGETS[:2], TARGETS[1:]
+    ta = trees.get(SPEC, a)
+    assert trees.get(SPEC, a.copy()) is ta                 # the same set, another array
+    tb = trees.get(SPEC, b)
+    assert tb is not ta and trees.get(SPEC, a) is ta       # two kept
+    trees.get(SPEC, c)                                     # a third pushes out the least recent (b)
+    assert trees.get(SPEC, a) is ta and trees.get(SPEC, b) is not tb

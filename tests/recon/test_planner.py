@@ -330,3 +330,24 @@ def test_the_euclidean_tiers_way_goes_round_the_observed_wall():
         assert np.argmin(d_star + way) == expected
         assert way[expected] == pytest.approx(max(whole[expected], straight[expected]))
     assert np.argmin(np.array([6.1, 5.9]) + straight) == 0             # the straight line picks the dead end
+
+
+def test_targets_near_visited_viewpoints_hold_every_target_in_sensor_range_as_viewpoints_are_visited():
+    """The mask kept viewpoint by viewpoint holds the targets within range of some visited viewpoint (the check
+    after it is exact) and none much farther, as a fresh one would."""
+    p, world, rng = _planner(), _world(3), np.random.default_rng(4)
+    targets = np.flatnonzero(rng.random(SPEC.rows * SPEC.cols) < 0.3)
+    r, c = np.divmod(targets, SPEC.cols)
+    centres = np.column_stack(SPEC.center_of(r, c))
+    for step in range(12):
+        _reveal(p, world, rng)
+        for node in rng.choice(len(p.graph), size=min(2, len(p.graph)), replace=False):
+            p.graph.mark_visited(int(node))
+        visited = p.graph.poses[p.graph.visited, :2]
+        d = np.min(np.linalg.norm(centres[:, None, :] - visited[None, :, :], axis=2), axis=1)
+        mask = p._targets_near_visited(targets)
+        assert mask[d <= p.sensor.range_m].all(), step
+        assert not mask[d > p.sensor.range_m * 1.001].any(), step
+    other = targets[::2]                                    # another target set starts afresh
+    d2 = np.min(np.linalg.norm(centres[::2, None, :] - visited[None, :, :], axis=2), axis=1)
+    np.testing.assert_array_equal(p._targets_near_visited(other), d2 <= p.sensor.range_m * (1 + 1e-6) + 1e-9)
