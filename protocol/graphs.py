@@ -16,16 +16,20 @@ import numpy as np
 
 from scoutworker.protocol.messages import ScoutGraph
 
-__all__ = ["ScoutGraphDeltas", "ScoutGraphMirror"]
+__all__ = ["WHOLE_EVERY", "ScoutGraphDeltas", "ScoutGraphMirror"]
+
+#: Every this many messages the planner sends the whole graph, whoever asked: a recorder or a viewer that missed
+#: a message (it started late, restarted, or a recording is played from its middle) never asks for a snapshot.
+WHOLE_EVERY = 32
 
 
 class ScoutGraphDeltas:
     """Turns the planner's whole graph at each publication into the message it sends.
 
-    The first message of a run is the whole graph, and so is the next one after :meth:`snapshot` has answered a
-    query (so recorders and viewers that joined late get a base too); every other one is a delta on the message
-    before. The planner's graph must only grow (ids in order of addition, edge rows in order, ``visited`` only
-    turning true); a graph that shrank is sent whole.
+    The first message of a run is the whole graph, and so are the next one after :meth:`snapshot` has answered a
+    query and every :data:`WHOLE_EVERY`-th (so recorders and viewers that joined late get a base too); every other
+    one is a delta on the message before. The planner's graph must only grow (ids in order of addition, edge rows
+    in order, ``visited`` only turning true); a graph that shrank is sent whole.
     """
 
     def __init__(self) -> None:
@@ -42,7 +46,8 @@ class ScoutGraphDeltas:
         self.version += 1
         whole = replace(whole, version=self.version)
         last, self._last = self._last, whole
-        if self._whole_next or last is None or not _grew_from(last, whole):
+        if self._whole_next or last is None or (self.version - 1) % WHOLE_EVERY == 0 \
+                or not _grew_from(last, whole):
             self._whole_next = False
             self.sent = whole
             return whole
@@ -86,13 +91,16 @@ class ScoutGraphMirror:
 
     def apply(self, msg: ScoutGraph) -> ScoutGraph | None:
         """The whole graph after ``msg``; ``None`` when ``msg`` is a delta this copy cannot take (it is left as it
-        was): one on a message it has not got (:meth:`stale` tells that from an old one arriving late). The message
-        this copy is at, sent again (a request repeated), gives the copy. A whole graph always replaces the copy:
-        it is what the sender holds now (a restarted planner's too)."""
+        was): one on a message it has not got, or one older than the copy (:meth:`stale` tells the two apart). The
+        message this copy is at, sent again (a request repeated), gives the copy. A whole graph replaces the copy
+        unless it is older (a lower version, made before it: one that waited in a queue while a snapshot came); a
+        restarted planner's, numbered from 1 again, is newer."""
+        g = self.graph
         if msg.whole:
+            if self.stale(msg):
+                return None
             self.graph = msg
             return msg
-        g = self.graph
         if g is not None and msg.version == g.version:
             return g
         if g is None or msg.base_version != g.version or msg.base_nodes != len(g.node_ids) \
@@ -112,5 +120,9 @@ class ScoutGraphMirror:
         return self.graph
 
     def stale(self, msg: ScoutGraph) -> bool:
-        """Whether ``msg`` is a delta older than the copy (one overtaken by a snapshot)."""
-        return not msg.whole and self.graph is not None and msg.version < self.graph.version
+        """Whether ``msg`` is older than the copy (one overtaken by a snapshot): a delta of a lower version, or a
+        whole graph of a lower version made no later than the copy's last message."""
+        g = self.graph
+        if g is None or msg.version >= g.version:
+            return False
+        return not msg.whole or (msg.version > 0 and msg.run == g.run and msg.stamp_ns <= g.stamp_ns)

@@ -20,6 +20,9 @@ from scoutworker.sim.scenario import Scenario, scenario_from_dict
 from scoutworker.sim.world import footprint_of
 
 if TYPE_CHECKING:
+    from scoutworker.protocol.bus import Bus
+    from scoutworker.protocol.keys import MissionKeys
+    from scoutworker.protocol.messages import ScoutGraph
     from scoutworker.recon.scout_graph import SensorModel
 
 
@@ -188,12 +191,12 @@ class GraphFollower:
     (:class:`~scoutworker.protocol.graphs.ScoutGraphMirror`); a delta on a message it never got (a late join, a
     restart, a lost message) is repaired by asking the planner for a snapshot."""
 
-    def __init__(self, bus, keys, gate: RunGate | None = None):
+    def __init__(self, bus: Bus, keys: MissionKeys, gate: RunGate | None = None):
         from scoutworker.protocol.graphs import ScoutGraphMirror
         self.bus, self.keys, self._gate = bus, keys, gate
         self.mirror = ScoutGraphMirror()
 
-    def on_graph(self, msg):
+    def on_graph(self, msg: ScoutGraph) -> ScoutGraph | None:
         """The whole graph after ``msg``, or None: a stale delta, or a gap no snapshot as recent repaired."""
         graph = self.mirror.apply(msg)
         if graph is not None or self.mirror.stale(msg):

@@ -6,7 +6,9 @@ and returns the record :func:`scoutworker.figures.mission.draw_mission` draws:
 
 - ``map``: every ``MapPatch`` of the mission applied in map-version order to an all-unknown grid
   of the patches' shape, resolution [m] and origin [m] (row 0 at the bottom);
-- ``scout_graph`` / ``worker_components``: the last ``ScoutGraph`` / ``WorkerComponents``;
+- ``scout_graph``: the whole scout graph rebuilt from the whole graphs and deltas recorded
+  (:class:`scoutworker.protocol.graphs.ScoutGraphMirror`), as of the last one that applied;
+- ``worker_components``: the last ``WorkerComponents``;
 - ``route``, ``unresolved``, ``status``: the final ``RouteStatus`` (else the last one; ``status``
   is ``"validated"`` only for a validated route, as in the result JSON);
 - ``scout_path``, ``scout_distance_m``: the last ``MissionStatus``;
@@ -15,8 +17,10 @@ and returns the record :func:`scoutworker.figures.mission.draw_mission` draws:
   from the robot draws without it).
 
 A recorder started after the mission was published has no ``MissionSpec``; the picture then has
-the map, graphs and route only. Node ids of the scout graph are the planner's indices into its
-poses (``PlannerNode`` publishes ``0..n-1``), as in :func:`scoutworker.mission.figure_record`.
+the map, graphs and route only, and the scout graph from the first whole graph it recorded (the planner sends one
+every :data:`~scoutworker.protocol.graphs.WHOLE_EVERY` messages, and after a snapshot query). Node ids of the
+scout graph are the planner's indices into its poses (``PlannerNode`` publishes ``0..n-1``), as in
+:func:`scoutworker.mission.figure_record`.
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ class _MissionTraffic:
     route: RouteStatus | None = None           # the final one once seen, else the last
     status: MissionStatus | None = None
     graphs: ScoutGraphMirror = field(default_factory=ScoutGraphMirror)
+    gaps: int = 0                              # scout graph deltas on a message the recording lacks
 
     def add(self, msg: Any) -> None:
         if isinstance(msg, MapPatch):
@@ -82,7 +87,10 @@ class _MissionTraffic:
                 self.spec = msg
         elif isinstance(msg, ScoutGraph):
             # a delta on one the recording lacks (recorded from mid-mission) waits for the next whole graph
-            self.graph = self.graphs.apply(msg) or self.graph
+            graph = self.graphs.apply(msg)
+            if graph is None and not self.graphs.stale(msg):
+                self.gaps += 1
+            self.graph = graph or self.graph
         elif isinstance(msg, WorkerComponents):
             self.components = msg
         elif isinstance(msg, RouteStatus):
@@ -235,6 +243,9 @@ def figure_record_from_mcap(path: str | Path, *, mission: str | None = None) -> 
     traffic = _MissionTraffic()
     for _, msg in missions[mission]:
         traffic.add(msg)
+    if traffic.gaps:
+        logger.warning("%s: %d scout graph deltas of mission %r follow a message the recording lacks; the graph "
+                       "drawn is the last one whole", path, traffic.gaps, mission)
     record: dict[str, Any] = {"scenario": mission}
     if traffic.spec is not None:
         record.update(_scenario_fields(traffic.spec))

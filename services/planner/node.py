@@ -236,7 +236,8 @@ class PlannerNode:
 
     def _send_graph_again(self) -> None:
         """The last graph message (a request) once more, unchanged: it or the answer to it may have been lost."""
-        self.bus.publish(self.keys.scout_graph, self._graphs.sent)
+        if self._graphs.sent is not None:                  # always, once the mission is taken
+            self.bus.publish(self.keys.scout_graph, self._graphs.sent)
 
     def _publish_status(self, state: str, reason: str, code: int, msg: str) -> None:
         p = self.planner

@@ -367,3 +367,30 @@ def test_the_picture_of_a_recording_is_the_picture_of_the_mission(mission_record
     # the recording's path is the visited viewpoints; the run's is the driven path through them
     viewpoints, driven = played["scout_path"], live["scout_path"]
     assert len(driven) >= len(viewpoints) and np.allclose(driven[0], viewpoints[0][:2])
+
+
+def test_a_recording_that_lacks_a_graph_delta_draws_the_graph_before_it_and_says_so(mission_recording, tmp_path,
+                                                                                   caplog):
+    """The scout graph is recorded as whole graphs and deltas: read back whole, it is the planner's; with one
+    delta left out, the graph drawn is the last one that applied (the planner's next whole graph would mend it)."""
+    from scoutworker.protocol.codec import decode
+    path, nodes, collector, _ = mission_recording
+    full = figure_record_from_mcap(path)["scout_graph"]
+    planner = nodes["planner"].planner.graph
+    assert np.array_equal(full["poses"], planner.poses) and np.array_equal(full["edges"], planner.edges_array())
+    cut = tmp_path / "cut.mcap"
+    recorder = Recorder(InProcessBus(), cut, keys=(K.all,))
+    graphs = 0
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.topic == K.scout_graph:
+                graphs += 1
+                if graphs == 6:
+                    lost = decode(message.data)
+                    continue
+            recorder.write(channel.topic, message.data, message.log_time)
+    recorder.close()
+    assert not lost.whole
+    record = figure_record_from_mcap(cut)
+    assert len(record["scout_graph"]["poses"]) == lost.base_nodes            # as of the message before the gap
+    assert "scout graph deltas of mission 'cli' follow a message the recording lacks" in caplog.text

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from scoutworker.protocol.bus import InProcessBus
 from scoutworker.protocol.codec import decode, encode
 from scoutworker.protocol.errors import FieldError
-from scoutworker.protocol.graphs import ScoutGraphDeltas, ScoutGraphMirror
+from scoutworker.protocol.graphs import WHOLE_EVERY, ScoutGraphDeltas, ScoutGraphMirror
 from scoutworker.protocol.keys import MissionKeys
 from scoutworker.protocol.messages import ScoutGraph
 from scoutworker.services.nodes import GraphFollower
@@ -44,7 +44,7 @@ class GrowingGraph:
 
     def whole(self, request: str = "") -> ScoutGraph:
         n = len(self.poses)
-        return ScoutGraph(mission="m", stamp_ns=1, seq=self.seq, map_version=self.seq, phase=1,
+        return ScoutGraph(mission="m", stamp_ns=1000 + self.seq, seq=self.seq, map_version=self.seq, phase=1,
                           node_ids=np.arange(n), poses=self.poses.copy(), visited=self.visited.copy(),
                           gains=self.rng.uniform(0, 1, n), edges=self.edges.copy(), request=request,
                           scout_pose=(0.0, 0.0, 0.0))
@@ -191,3 +191,33 @@ def test_the_follower_without_a_snapshot_waits_and_says_so(caplog):
     g.grow(5, 10, 0)
     assert follower.on_graph(deltas.message(g.whole())) is None
     assert "no snapshot as recent answered" in caplog.text
+
+
+def test_every_whole_every_th_message_is_whole_for_receivers_that_never_ask():
+    g, deltas, mirror = GrowingGraph(), ScoutGraphDeltas(), ScoutGraphMirror()
+    kinds = []
+    for _ in range(2 * WHOLE_EVERY + 1):
+        g.grow(2, 3, 1)
+        kinds.append(deltas.message(g.whole()).whole)
+    assert [i + 1 for i, whole in enumerate(kinds) if whole] == [1, WHOLE_EVERY + 1, 2 * WHOLE_EVERY + 1]
+    late = [deltas.message(g.whole())]                          # a recorder that joined late: deltas, then whole
+    for _ in range(WHOLE_EVERY):
+        g.grow(1, 1, 0)
+        late.append(deltas.message(g.whole()))
+    got = [mirror.apply(m) for m in late]
+    assert got[0] is None and got[-1] is not None and same_graph(got[-1], g.whole())
+
+
+def test_a_whole_graph_older_than_the_copy_is_ignored_and_a_restarted_planners_is_taken():
+    g, deltas, mirror = GrowingGraph(), ScoutGraphDeltas(), ScoutGraphMirror()
+    g.grow(5, 10, 0)
+    queued = deltas.message(g.whole())                          # whole (the first), still in a queue ...
+    g.grow(5, 10, 1)
+    deltas.message(g.whole())
+    snap = deltas.snapshot()                                    # ... when a snapshot of a later one is taken
+    assert same_graph(mirror.apply(snap), g.whole())
+    assert mirror.stale(queued) and mirror.apply(queued) is None and mirror.graph is snap
+    again = ScoutGraphDeltas()                                  # the planner starts again, from version 1
+    g.grow(1, 1, 0)
+    fresh = again.message(g.whole())
+    assert fresh.version == 1 and not mirror.stale(fresh) and mirror.apply(fresh) is fresh
