@@ -163,20 +163,26 @@ def scenario_doc(case: Case, entry: dict, map_ref: str) -> dict:
     }
 
 
-def build(suite_file: Path = SUITE_FILE, seed: int | None = None) -> tuple[list[Case], dict]:
-    """The cases of the suite file, drawn with its ``seed`` (or ``seed``, when given), and its map entries."""
+def build(suite_file: Path = SUITE_FILE, seed: int | None = None, jobs: int = 1) -> tuple[list[Case], dict]:
+    """The cases of the suite file, drawn with its ``seed`` (or ``seed``, when given), and its map entries. Each
+    map is drawn on its own seed, so ``jobs`` worker processes draw the same cases as one."""
     doc = yaml.safe_load(Path(suite_file).read_text())
     base = Path(suite_file).parent
     seed = int(doc.get("seed", 0)) if seed is None else int(seed)
-    cases, entries = [], {}
-    for i, entry in enumerate(doc["maps"]):
-        entries[entry["name"]] = entry
-        cases += sample_map(entry, base, seed * 1000 + i)
-    return cases, entries
+    entries = {entry["name"]: entry for entry in doc["maps"]}
+    draws = [(entry, base, seed * 1000 + i) for i, entry in enumerate(doc["maps"])]
+    if jobs > 1 and len(draws) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(min(jobs, len(draws))) as pool:
+            parts = list(pool.map(sample_map, *zip(*draws)))
+    else:
+        parts = [sample_map(*draw) for draw in draws]
+    return [case for part in parts for case in part], entries
 
 
-def write(out_dir: Path = OUT_DIR, suite_file: Path = SUITE_FILE, seed: int | None = None) -> list[Path]:
-    cases, entries = build(suite_file, seed)
+def write(out_dir: Path = OUT_DIR, suite_file: Path = SUITE_FILE, seed: int | None = None,
+          jobs: int = 1) -> list[Path]:
+    cases, entries = build(suite_file, seed, jobs)
     out_dir.mkdir(parents=True, exist_ok=True)
     for old in out_dir.glob("*.yaml"):                # only what an earlier draw wrote: never a suite file
         with open(old, encoding="utf-8", errors="replace") as f:
@@ -206,15 +212,19 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=OUT_DIR)
     parser.add_argument("--seed", type=int, default=None,
                         help="draw with this seed instead of the suite file's (a held-out draw; use another --out)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="worker processes, one map each at a time (default: one per CPU; the same cases)")
     args = parser.parse_args(argv)
     if args.seed is not None and args.seed < 0:
         parser.error("--seed must be 0 or more")
+    if args.jobs < 1:
+        parser.error("--jobs must be 1 or more")
     other = args.seed is not None or args.suite.resolve() != SUITE_FILE.resolve()
     if other and args.out.resolve() == OUT_DIR.resolve():
         parser.error("another draw (--seed or --suite) needs its own --out: the shipped suite stays as it is")
     if args.out.resolve() == args.suite.resolve().parent:
         parser.error("--out is the suite file's folder: give the draw a folder of its own")
-    for path in write(args.out, args.suite, args.seed):
+    for path in write(args.out, args.suite, args.seed, args.jobs):
         print(path)
     return 0
 

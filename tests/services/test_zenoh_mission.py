@@ -56,9 +56,10 @@ def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, t
 
 
 def test_other_scenarios_over_zenoh_match_in_process(scenario_path, tmp_path):
-    """Lock-step makes the Zenoh mission reproduce the in-process result, whatever the scenario and seed (three
-    launches at once, each on a router of its own)."""
-    cases = [("infeasible", 0, 0), ("multi_start", 3, 2), ("double_passage", 1, 0)]
+    """Lock-step makes the Zenoh mission reproduce the in-process result, whatever the scenario, seed and scout
+    start (launched on a router of its own; the other scenarios, two seeds each, run over Zenoh at once in
+    test_many_missions.py)."""
+    cases = [("multi_start", 3, 2)]
     procs = []
     for name, seed, start in cases:
         result = tmp_path / f"{name}.json"

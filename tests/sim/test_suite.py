@@ -18,7 +18,7 @@ from scoutworker.sim.suite import OUT_DIR, SUITE_FILE, build, main, write
 
 @pytest.mark.slow                                  # samples every map of the suite again
 def test_committed_suite_equals_a_fresh_sampling():
-    cases, _ = build()
+    cases, _ = build(jobs=2)                       # a map per worker: the same cases (each map has its own seed)
     committed = json.loads((OUT_DIR / "suite.json").read_text())["cases"]
     assert [(c.name, c.map_name, c.kind, c.truth) for c in cases] == \
         [(c["scenario"], c["map"], c["kind"], c["truth"]) for c in committed]
