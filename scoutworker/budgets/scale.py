@@ -94,14 +94,15 @@ def brc202d_scenario(resolution_m: float, decisions: int, out_dir: Path) -> Path
     return path
 
 
-def cells(decisions: int) -> list[dict]:
-    """Decision p50/p95 and peak RSS of the brc202d mission at each of :data:`RESOLUTIONS_M`."""
+def cells(decisions: int, parts: bool = False) -> list[dict]:
+    """Decision p50/p95 and peak RSS of the brc202d mission at each of :data:`RESOLUTIONS_M`; with ``parts``, also
+    where a decision's time goes (``python -m scoutworker.budgets.planner --parts``)."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="sw-scale-") as tmp:
         for res in RESOLUTIONS_M:
             path = brc202d_scenario(res, decisions, Path(tmp))
-            out = subprocess.run([sys.executable, "-m", "scoutworker.budgets.planner", "--child", str(path)],
-                                 capture_output=True, text=True)
+            out = subprocess.run([sys.executable, "-m", "scoutworker.budgets.planner", "--child", str(path),
+                                  *(["--parts"] if parts else [])], capture_output=True, text=True)
             if out.returncode != 0:
                 raise RuntimeError(f"{path.name}: {out.stderr.strip().splitlines()[-1] if out.stderr.strip() else ''}")
             r = json.loads(out.stdout.strip().splitlines()[-1])
@@ -127,6 +128,10 @@ def cells_report(rows: list[dict]) -> tuple[list[str], list[str]]:
         over.append(f"cells: p95 grows {growth:.2f} x from {small['cells'] / 1e6:.1f} M to "
                     f"{big['cells'] / 1e6:.1f} M cells (budget <= {CELLS_GROWTH} x)")
     lines.append(f"p95 at {big['cells'] / 1e6:.1f} M / at {small['cells'] / 1e6:.1f} M cells: {growth:.2f} x")
+    if any(r.get("parts") for r in rows):
+        lines.append(f"{'ms per decision':<18}" + "".join(f"{r['cells'] / 1e6:>8.1f}M" for r in rows))
+        for label in rows[0]["parts"]:
+            lines.append(f"{label:<18}" + "".join(f"{r['parts'][label][3]:>9.1f}" for r in rows))
     return lines, over
 
 
@@ -370,6 +375,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m scoutworker.budgets.scale", description=__doc__.splitlines()[0])
     ap.add_argument("--parts", nargs="+", choices=("cells", "wire", "link"), default=["cells", "wire", "link"])
     ap.add_argument("--decisions", type=int, default=40, help="decisions of each brc202d run (default 40)")
+    ap.add_argument("--cells-parts", action="store_true",
+                    help="cells: also where a decision's time goes, per part (the timers slow it a little)")
     ap.add_argument("--delay-ms", type=float, default=50.0, help="the shaped link's one-way delay (default 50)")
     ap.add_argument("--rate-kbit", type=float, default=1000.0, help="the shaped link's rate (default 1000)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -381,7 +388,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     over: list[str] = []
     for part in args.parts:
         if part == "cells":
-            figures["cells"] = cells(args.decisions)
+            figures["cells"] = cells(args.decisions, args.cells_parts)
             lines, bad = cells_report(figures["cells"])
         elif part == "wire":
             figures["wire"] = wire()

@@ -88,3 +88,17 @@ def test_the_link_report_names_a_slow_link_and_a_changed_result():
     assert lines[-1] == "shaped / direct: 2.00 x"
     assert over == ["link: mission wall 2.00 x over the shaped link (budget <= 1.3 x)",
                     "link (shaped): the result differs from the in-process one"]
+
+
+def test_the_cells_report_names_each_budget_over_and_lists_the_parts_when_timed():
+    from scoutworker.budgets.scale import cells_report
+    row = {"decision_p50_ms": 5.0, "iterations": 40, "peak_rss_mib": 200.0}
+    parts = {"Vis refresh": [40, 2.0, 3.0, 2.5], "gains": [40, 1.0, 1.5, 1.6]}
+    rows = [dict(row, resolution_m=0.5, cells=1.0e6, decision_p95_ms=10.0, parts=parts),
+            dict(row, resolution_m=0.101, cells=25.0e6, decision_p95_ms=110.0,
+                 parts={"Vis refresh": [40, 30.0, 50.0, 40.1], "gains": [40, 6.0, 9.0, 7.2]})]
+    lines, over = cells_report(rows)
+    assert [ln.split() for ln in lines[-2:]] == [["Vis", "refresh", "2.5", "40.1"], ["gains", "1.6", "7.2"]]
+    assert any("p95 110.0 ms at 25.0 M cells" in o for o in over) and any("grows 11.00 x" in o for o in over)
+    lines, _ = cells_report([dict(r, parts={}) for r in rows])
+    assert not any(ln.startswith("Vis refresh") for ln in lines)          # not timed: no part lines
