@@ -126,12 +126,20 @@ def visible_fans(grid: np.ndarray, spec: GridSpec, poses: np.ndarray, *, range_m
 
 def _fan_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: RayTable):
     n, pad = poses.shape[0], table.reach
-    # 0 free or unknown, 1 occupied, 2 beyond the map edge (blocks, and is not seen)
-    code = np.pad((grid == OCCUPIED).astype(np.uint8), pad, constant_values=2).reshape(-1)
     r0, c0 = spec.cell_of(poses[:, 0], poses[:, 1])
+    # the window the batch's rays can reach, coded 0 free or unknown, 1 occupied, 2 beyond the map edge (blocks,
+    # and is not seen): the batch's own neighbourhood, not the whole grid
+    lo_r, lo_c = int(r0.min()) - pad, int(c0.min()) - pad
+    hi_r, hi_c = int(r0.max()) + pad + 1, int(c0.max()) + pad + 1
+    width = hi_c - lo_c
+    code = np.full((hi_r - lo_r, width), 2, dtype=np.uint8)
+    gr0, gr1, gc0, gc1 = max(lo_r, 0), min(hi_r, spec.rows), max(lo_c, 0), min(hi_c, spec.cols)
+    if gr0 < gr1 and gc0 < gc1:
+        code[gr0 - lo_r:gr1 - lo_r, gc0 - lo_c:gc1 - lo_c] = grid[gr0:gr1, gc0:gc1] == OCCUPIED
+    code = code.reshape(-1)
     k = _rays(poses[:, 2:3], rel[None, :], table)                                              # (n, B)
-    to_padded, to_local = _offsets(table, spec.cols)
-    base = (r0 + pad) * (spec.cols + 2 * pad) + (c0 + pad)
+    to_padded, to_local = _offsets(table, width - 2 * pad)                  # rows of the window, ``width`` apart
+    base = (r0 - lo_r) * width + (c0 - lo_c)
     seen_code = code[base[:, None, None] + to_padded[k]]                                       # (n, B, S)
     hit = seen_code > 0
     last = np.where(hit.any(axis=2), np.argmax(hit, axis=2), hit.shape[2])
