@@ -132,11 +132,11 @@ def _fan_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: 
     lo_r, lo_c = int(r0.min()) - pad, int(c0.min()) - pad
     hi_r, hi_c = int(r0.max()) + pad + 1, int(c0.max()) + pad + 1
     width = hi_c - lo_c
-    code = np.full((hi_r - lo_r, width), 2, dtype=np.uint8)
+    window = np.full((hi_r - lo_r, width), 2, dtype=np.uint8)
     gr0, gr1, gc0, gc1 = max(lo_r, 0), min(hi_r, spec.rows), max(lo_c, 0), min(hi_c, spec.cols)
     if gr0 < gr1 and gc0 < gc1:
-        code[gr0 - lo_r:gr1 - lo_r, gc0 - lo_c:gc1 - lo_c] = grid[gr0:gr1, gc0:gc1] == OCCUPIED
-    code = code.reshape(-1)
+        window[gr0 - lo_r:gr1 - lo_r, gc0 - lo_c:gc1 - lo_c] = grid[gr0:gr1, gc0:gc1] == OCCUPIED
+    code = window.reshape(-1)
     k = _rays(poses[:, 2:3], rel[None, :], table)                                              # (n, B)
     to_padded, to_local = _offsets(table, width - 2 * pad)                  # rows of the window, ``width`` apart
     base = (r0 - lo_r) * width + (c0 - lo_c)
