@@ -19,9 +19,12 @@ defaults, 0.25 m and 0.25 rad) is an arrival; a base that stops moving for ``sta
 robot driven by hand): nobody follows the planner's paths, so none is sent (a robot on the same Zenoh would take
 them) and the start's look-around is left out. A scan counts as the arrival of the goal under way once the base has
 moved ``drive_step_m`` since the last arrival (the planner decides again on the map it has, and
-:meth:`scoutworker.recon.planner.ScoutPlanner.locate` puts the scout where the drive is); scans that come before the
-mission starts wait for it (the bag may be played first). Once no scan has come for ``drive_end_s``, the drive is
-over: every goal is answered as refused ("the recorded drive has ended"), so the planner ends on what it saw.
+:meth:`scoutworker.recon.planner.ScoutPlanner.locate` puts the scout where the drive is). The drive is paced by the
+planner: its scans are held, in order, and released up to the next arrival only once the planner has sent its
+goal, so the same drive gives the same mission whatever the rate it is played at and however long a decision
+takes (scans that come before the mission starts wait for it in the same way: the bag may be played first). Once
+every scan is released and none has come for ``drive_end_s``, the drive is over: every goal is answered as refused
+("the recorded drive has ended"), so the planner ends on what it saw.
 
 ROS inputs reach the node through :class:`ZenohRosLink`, whose subscribers queue the raw payloads; the node reads
 them on its own thread (:meth:`Ros2BridgeNode.tick`), so decoding and every state change happen where the
@@ -40,6 +43,7 @@ import logging
 import math
 import queue
 import time
+from collections import deque
 from collections.abc import Iterable
 
 import numpy as np
@@ -73,7 +77,7 @@ TF_WAIT_S = 1.0
 MAX_QUEUED = 2000
 #: ``--drive``: ``robot``, a robot that follows the planner's paths; ``recorded``, a drive recorded before.
 DRIVES = ("robot", "recorded")
-#: Scans a recorded drive may hold before the mission starts (older ones are dropped beyond, and counted).
+#: Scans a recorded drive may hold, waiting for the planner (older ones are dropped beyond, and counted).
 MAX_WAITING_SCANS = 20000
 
 
@@ -146,7 +150,7 @@ class Ros2BridgeNode:
                         self.goal_tolerance_m)
         self.drive_step_m, self.drive_end_s = float(drive_step_m), float(drive_end_s)
         self._arrived_at: Pose2D | None = None           # recorded drive: the base at the last arrival
-        self._scan_at = 0.0                              # when the last scan was placed (monotonic)
+        self._scan_at = 0.0                              # when the last scan was placed or heard (monotonic)
         self.drive_over = False
         self.tf = TfBuffer()
         self.spec: MissionSpec | None = None
@@ -163,11 +167,11 @@ class Ros2BridgeNode:
         self._moved_at = 0.0                             # when the base last moved (monotonic)
         self._moved_from: Pose2D | None = None
         self._pending: list = []                         # scans waiting for their transform: (LaserScan, since)
-        self._early: list = []                           # recorded drive, before the start: (LaserScan, laser,
-                                                         # base, mount), placed once it starts
+        self._held: deque = deque()                      # recorded drive, placed scans held for the planner:
+                                                         # (LaserScan, laser, base, mount), in order
         self._last_scan: ScoutScan | None = None
         self._sent_at = 0.0
-        self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0, "before the mission": 0}
+        self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0, "held too long": 0}
         self.wait_for = frozenset(wait_for)
         self._active_in: dict[str, str] = {}
         self.ready_timeout_s, self._waiting_since = float(ready_timeout_s), 0.0
@@ -302,7 +306,7 @@ class Ros2BridgeNode:
             log.warning("starting without every service active after %.0f s", self.ready_timeout_s)
             self.started = True
         if (self.recorded and self.started and not self.finished and not self.drive_over
-                and self._last_scan is not None and not self._pending
+                and self._last_scan is not None and not self._pending and not self._held
                 and time.monotonic() - self._scan_at > self.drive_end_s):
             self.drive_over = True
             log.info("the recorded drive has ended (no scan for %.0f s): the planner ends on what it saw",
@@ -325,20 +329,22 @@ class Ros2BridgeNode:
                 log.warning("dropping a scan of %d beams (at most %d)", len(msg.ranges), MAX_BEAMS)
                 return
             self._pending.append((msg, time.monotonic()))
+            if self.recorded:
+                self._scan_at = time.monotonic()          # the drive goes on
 
     def _place_scans(self) -> None:
         """Each waiting scan whose transform has come, in order; one waiting too long is dropped. Before the
-        mission starts (and after it ends) the robot's scans are of no use and are let go; a recorded drive's wait for
-        the start."""
-        if not self.started or self.finished:
-            if self.recorded and not self.finished:       # a drive played before the mission began: kept for it,
-                self._resolve_early()                     # placed while the transforms at its stamps are held
-                return
-            self._pending.clear()
+        mission starts (and after it ends) the robot's scans are of no use and are let go; a recorded drive's are
+        held for the planner (module text)."""
+        if self.recorded and not self.finished:
+            self._hold()                                  # placed while the transforms at their stamps are held
+            if self.started:
+                self._release()
             return
-        early, self._early = self._early, []
-        for msg, laser, base, mount in early:             # placed before the start, in order
-            self._scan_or_drop(msg, laser, base, mount)
+        if not self.started or self.finished:
+            self._pending.clear()
+            self._held.clear()
+            return
         while self._pending:
             msg, since = self._pending[0]
             found = self._transforms(msg)
@@ -369,10 +375,10 @@ class Ros2BridgeNode:
             self.skipped["undecodable"] += 1
             log.warning("dropping a scan: %s", exc)
 
-    def _resolve_early(self) -> None:
-        """A recorded drive before the mission starts: each waiting scan whose transforms have come is kept with
-        them (the transform history holds seconds, a bag played early may be minutes), at most
-        MAX_WAITING_SCANS (the oldest go beyond, counted); one whose transforms do not come is dropped."""
+    def _hold(self) -> None:
+        """A recorded drive: each waiting scan whose transforms have come is held with them (the transform history
+        holds seconds, a bag played early may be minutes ahead of the planner), at most MAX_WAITING_SCANS (the
+        oldest go beyond, counted); one whose transforms do not come is dropped."""
         while self._pending:
             msg, since = self._pending[0]
             found = self._transforms(msg)
@@ -383,10 +389,16 @@ class Ros2BridgeNode:
                 self.skipped["no transform"] += 1
                 continue
             self._pending.pop(0)
-            self._early.append((msg, *found))
-        if len(self._early) > MAX_WAITING_SCANS:
-            self.skipped["before the mission"] += len(self._early) - MAX_WAITING_SCANS
-            del self._early[:-MAX_WAITING_SCANS]
+            self._held.append((msg, *found))
+        while len(self._held) > MAX_WAITING_SCANS:
+            self.skipped["held too long"] += 1
+            self._held.popleft()
+
+    def _release(self) -> None:
+        """A recorded drive: the held scans, in order, up to the one that answers the goal under way (or the first
+        scan); none while the planner has not sent its goal."""
+        while self._held and (self._goal is not None or self._last_scan is None):
+            self._scan_or_drop(*self._held.popleft())
 
     def _scan(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
         """One placed scan: whether the motion under way ended (arrived, or refused), then the ScoutScan, built

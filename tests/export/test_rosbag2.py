@@ -243,8 +243,9 @@ def test_a_ros2_bag_of_a_drive_played_into_the_live_services_gives_its_route(rec
     """A drive recorded before, as a ROS 2 bag: the recorded single_passage mission exported with ``export
     --rosbag2``; the bag (/scan, /tf) is played by ``scoutworker replay BAG`` into live services whose ros2 bridge
     takes a recorded drive (``--drive recorded``: nobody follows the planner's paths, the drive's scans answer
-    them). The mission validates a worker route round by the wide gap, certified on the ground truth, as the
-    recorded mission did, from exactly the bag's scans."""
+    them), played as fast as it can be (``--rate 0``): the bridge holds the scans for the planner, so the mission
+    is the recorded one, decision for decision, whatever the timing: the same arrivals, scout path and route, a
+    worker route round by the wide gap, certified on the ground truth."""
     from scoutworker.protocol.session import free_tcp_endpoint
     from scoutworker.sim.generate import build
     from scoutworker.sim.scenario import load_scenario, scenario_path
@@ -264,7 +265,8 @@ def test_a_ros2_bag_of_a_drive_played_into_the_live_services_gives_its_route(rec
     try:
         assert ready.wait(60), "".join(lines)[-3000:]
         played = subprocess.run([sys.executable, "-m", "scoutworker", "replay", str(tmp_path / "bag"), "--connect",
-                                 endpoint, "--delay", "1"], capture_output=True, text=True, env=env, timeout=60)
+                                 endpoint, "--delay", "1", "--rate", "0"], capture_output=True, text=True, env=env,
+                                timeout=60)
         assert played.returncode == 0, played.stderr[-2000:]
         proc.wait(timeout=150)
     finally:
@@ -284,4 +286,8 @@ def test_a_ros2_bag_of_a_drive_played_into_the_live_services_gives_its_route(rec
     # the scout was where the drive was: every pose the replayed mission passed is one of the recording's
     drove = {tuple(np.round(s.pose[:2], 3)) for s in scans}
     assert {tuple(np.round(p, 3)) for p in got["scout_path"]} <= drove, label
+    # paced by the planner, the drive played as fast as it can be gives the recorded mission itself
+    assert got["iterations"] == collector.status.iterations, label
+    np.testing.assert_allclose(np.array(got["scout_path"])[:, :2], collector.status.scout_path[:, :2], atol=1e-3)
+    np.testing.assert_array_equal(np.array(got["route"]), collector.route.route.round(6))
     assert "dropping a scan" not in log, label

@@ -124,8 +124,10 @@ def test_a_real_lidars_beams_are_read_as_rep_117_says():
 
 def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
     """A bag played before the mission starts: its transforms run far past what the tf history holds (200 per
-    frame), so each scan is placed as it comes, with the transforms at its stamp, and published once the mission
-    starts: every scan, in order."""
+    frame), so each scan is placed as it comes, with the transforms at its stamp, and held. Once the mission
+    starts the planner paces them: the first scan, then at each goal the scans up to the next arrival (the base
+    1 m on), none while no goal is out; every scan, in order."""
+    from scoutworker.protocol.messages import ScoutGoal
     from scoutworker.protocol.ros2 import TF_MESSAGE
 
     node = _bridge(drive="recorded")
@@ -152,10 +154,24 @@ def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
         node._place_scans()
     assert node.tf.lookup("map", "base_link", 10**9) is None          # the premise: the first stamps are gone
     assert sent == []
-    node.started = True
+    node.started, node.spec = True, SimpleNamespace()
     node._place_scans()
+    node._place_scans()
+    assert [s.frame for s in sent] == [0] and sent[0].arrived        # the start's scan; the planner decides
+    while node._held:
+        before = len(sent)
+        node._place_scans()
+        assert len(sent) == before                                     # no goal out: nothing more
+        node._on_goal("g", ScoutGoal(mission="m", stamp_ns=1, seq=node.seq, node_id=1, path=np.zeros((1, 3))))
+        node._place_scans()
+        batch = [s.arrived for s in sent[before:]]
+        if node._held:                                                 # 0.2 m a scan, the next arrival 1 m on
+            assert batch == [False] * 4 + [True]
+        else:
+            assert batch == [False] * 4                                # the drive's last 0.8 m, no arrival
     assert [s.frame for s in sent] == list(range(200)) and node.skipped["no transform"] == 0
     assert [s.pose[0] for s in sent] == pytest.approx([0.2 * k for k in range(200)])
+    assert [s.seq for s in sent if s.arrived] == list(range(40))
 
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "..", "sim", "scenarios")
