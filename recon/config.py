@@ -27,6 +27,8 @@ class PlannerConfig:
     euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
     progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
     refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
+    phase1_patience_diagonals: float = 2.0  # Phase 1 ends once the scout has driven this many map diagonals
+                                          # since its coverage last rose (Phase 2 takes over); 0: never
     phase1_ends_at_refutation: bool = False  # Phase 1 ends once any segment is refuted (Phase 2's corridors
                                           # take over); off: it makes some runs travel more (docs/maps.md)
     fine_bridge_headings: bool = False    # the validator's bridges also at 16 headings where 8 find no path;
@@ -53,4 +55,5 @@ class PlannerConfig:
 #: The paper as written (the scenario's ``variant: paper``): the settings where our choices differ from its text.
 #: Homes stay geodesic: the paper says "nearest ... in the observed map".
 PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
-                 "refute_segments": False, "prove_infeasibility": False, "detour_bands": False}
+                 "refute_segments": False, "phase1_patience_diagonals": 0.0, "prove_infeasibility": False,
+                 "detour_bands": False}

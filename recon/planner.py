@@ -151,6 +151,9 @@ class ScoutPlanner:
         self.iterations = 0
         self.cap = config.max_iterations or decision_budget(spec, sensor.range_m, config.candidate_spacing_m)
         self.coverage = 0.0
+        self._phase1_best = -1.0                           # Phase 1's highest coverage so far
+        self._phase1_flat_m = 0.0                          # ... and the way the scout was sent since it rose
+        self.phase1_stalled = False                        # Phase 1 ended on its patience
         self.frontier = np.zeros(spec.shape, dtype=bool)
         self.frontier_flat = np.empty(0, dtype=np.int64)   # flat indices of the frontier, as of the last observe
         self.informative = informative_cells(self.grid, self.frontier_flat)   # 1: unknown or frontier cell
@@ -260,9 +263,11 @@ class ScoutPlanner:
             self.coverage = self.corridor.coverage(self.grid, targets)
             # a refuted segment: the straight route fails, and Phase 2 searches the connections still open
             failed = self.config.phase1_ends_at_refutation and bool(refuted.any())
-            if self.coverage < self.config.coverage_threshold and not failed:
+            if self.coverage < self.config.coverage_threshold and not failed and not self._phase1_stalls():
                 choice = self._select_with_resampling(lambda: self._covering_gains(targets))
                 if choice is not None:
+                    assert choice.path is not None                 # a goal
+                    self._phase1_flat_m += float(np.hypot(*np.diff(choice.path[:, :2], axis=0).T).sum())
                     return choice
             self.phase = 2                                   # transition: project G_S onto G_W
             return Decision(DecisionKind.COMPONENTS)
@@ -290,6 +295,20 @@ class ScoutPlanner:
         if choice is not None:
             return choice
         return Decision(DecisionKind.FINISH, reason=Termination.NO_POSITIVE_GAIN_VIEWPOINT)
+
+    def _phase1_stalls(self) -> bool:
+        """Whether Phase 1 has run out of patience: the scout was sent ``phase1_patience_diagonals`` times the map's
+        diagonal since the coverage last rose. The Euclidean tier heads for targets beyond every viewpoint's sight by
+        the straight line; where they lie behind walls (a maze, rooms entered from elsewhere) it leads the scout
+        through every corridor whose end looks near them, and Phase 1 may never end. Phase 2's detour corridors,
+        which run through cells not shown closed, take over the open connections; the remaining targets matter
+        there only where a connection needs them."""
+        if self.coverage > self._phase1_best:
+            self._phase1_best, self._phase1_flat_m = self.coverage, 0.0
+        patience = self.config.phase1_patience_diagonals
+        if patience > 0 and self._phase1_flat_m > patience * math.hypot(*self.spec.size_m):
+            self.phase1_stalled = True
+        return self.phase1_stalled
 
     def _proven_infeasible(self) -> bool:
         """Whether observed obstacles already separate consecutive goals for the worker

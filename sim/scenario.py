@@ -84,6 +84,7 @@ class PlannerParams:
     progress_attempts: bool = _CORE.progress_attempts
     refute_segments: bool = _CORE.refute_segments
     phase1_ends_at_refutation: bool = _CORE.phase1_ends_at_refutation
+    phase1_patience_diagonals: float = _CORE.phase1_patience_diagonals
     fine_bridge_headings: bool = _CORE.fine_bridge_headings
     detour_bands: bool = _CORE.detour_bands
     detour_walls_first: bool = _CORE.detour_walls_first
@@ -101,6 +102,7 @@ _PLANNER_BOUNDS = {
     "coverage_threshold": (0.0, False, 1.0),
     "candidate_spacing_m": (0.0, False, None),
     "bridge_radius_m": (0.0, True, None),
+    "phase1_patience_diagonals": (0.0, True, None),
 }
 # name -> upper bound of the planner's integers (scoutworker.sim.limits)
 _PLANNER_INT_LIMITS = {

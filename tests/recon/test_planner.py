@@ -351,3 +351,47 @@ def test_targets_near_visited_viewpoints_hold_every_target_in_sensor_range_as_vi
     other = targets[::2]                                    # another target set starts afresh
     d2 = np.min(np.linalg.norm(centres[::2, None, :] - visited[None, :, :], axis=2), axis=1)
     np.testing.assert_array_equal(p._targets_near_visited(other), d2 <= p.sensor.range_m * (1 + 1e-6) + 1e-9)
+
+
+def _phase1_goals_before_phase_2(**settings) -> tuple[ScoutPlanner, list[float]]:
+    """A planner whose route corridor is partly unknown, driven decision by decision without a scan: the coverage
+    never rises. Returns it and the length of each Phase 1 path it sent before Phase 1 ended."""
+    p = _planner(**settings)
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    grid[:, :20] = FREE                                            # the left 4 m known free; the goal's side not
+    p.observe(p.apply_patch(0, 0, grid))
+    sent = []
+    for _ in range(200):
+        d = p.decide()
+        if d.kind != "goal" or p.phase != 1:
+            break
+        sent.append(float(np.hypot(*np.diff(d.path[:, :2], axis=0).T).sum()))
+        p.arrive(d.node_id)
+    return p, sent
+
+
+def test_phase_1_ends_once_the_scout_drove_its_patience_without_the_coverage_rising():
+    """``phase1_patience_diagonals``: the scout sent that many map diagonals (here half of 20 m) since the coverage
+    last rose ends Phase 1; Phase 2 takes over. With the patience off, the same decisions go on to the last
+    candidate."""
+    diagonal = math.hypot(*SPEC.size_m)
+    p, sent = _phase1_goals_before_phase_2(phase1_patience_diagonals=0.5)
+    assert p.phase1_stalled and p.phase == 2
+    assert sum(sent[:-1]) <= 0.5 * diagonal < sum(sent)            # the path that crossed the patience was the last
+    off, sent_off = _phase1_goals_before_phase_2(phase1_patience_diagonals=0.0)
+    assert not off.phase1_stalled and len(sent_off) > len(sent) and sent_off[:len(sent)] == sent
+
+
+def test_phase_1_patience_starts_again_when_the_coverage_rises():
+    p = _planner(phase1_patience_diagonals=0.5)
+    grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+    grid[:, :20] = FREE
+    p.observe(p.apply_patch(0, 0, grid))
+    assert p.decide().kind == "goal"
+    p._phase1_flat_m = 0.5 * math.hypot(*SPEC.size_m) - 0.01      # a hair short of the patience
+    d = p.decide()
+    assert d.kind == "goal" and p._phase1_flat_m > 0.5 * math.hypot(*SPEC.size_m)
+    p.arrive(d.node_id)
+    p.observe(p.apply_patch(0, 20, np.full((SPEC.rows, 5), FREE, dtype=np.int8)))   # corridor cells seen
+    d = p.decide()
+    assert d.kind == "goal" and not p.phase1_stalled and p.phase == 1

@@ -47,6 +47,40 @@ def test_the_validators_final_check_gives_the_verdict_the_mission_lattice_missed
     assert without["status"] == "unresolved" and without["scout_distance_m"] == r["scout_distance_m"]
 
 
+def test_a_phase_1_that_sees_no_more_of_the_route_hands_over_to_phase_2(route_feasible, tmp_path):
+    """A case of the real-map suite drawn with another seed (``python -m scoutworker.sim.suite --seed 7``, maze_1),
+    held out of the shipped suite: goal 2 lies in a part of the maze entered from goal 1's room, and the Euclidean
+    tier's straight line leads the scout through the rest of the maze instead. With ``phase1_patience_diagonals``
+    off, Phase 1 runs to the decision cap (820) at 1356 m, its coverage the same from the 20th decision on. With
+    the default (two map diagonals, 181 m without the coverage rising), Phase 2's detour corridor takes the scout
+    to goal 1's room, and the route is validated and certified."""
+    from scoutworker.sim.scenario import SHIPPED_SCENARIOS
+
+    world = (SHIPPED_SCENARIOS.parent / "worlds" / "movingai_maze-128-128-10.map").resolve()
+    path = tmp_path / "maze_heldout.yaml"
+    path.write_text(f"""name: maze_1_seed7
+world: {{map: {world}, resolution: 0.5}}
+map_resolution: 0.2
+scout:
+  start: [25.25, 10.75, 3.1146]
+  footprint: {{type: disk, radius: 0.3}}
+  sensor: {{range: 5.0, fov_deg: 360, beams: 360}}
+worker:
+  start: [25.25, 10.75, 3.1146]
+  footprint: {{type: rectangle, length: 3.0, width: 2.0}}
+goals: [[6.75, 11.25], [3.75, 27.25]]
+planner: {{eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}}
+""")
+    sc = load_scenario(path)
+    run = run_mission(sc, seed=0)
+    r = run.result
+    assert r["status"] == "validated", r["termination"]
+    assert run.nodes["planner"].planner.phase1_stalled
+    assert r["phase1_distance_m"] < 400 and r["scout_distance_m"] < 1000
+    fp = sc.worker_footprint
+    assert route_feasible(r["route"], sc.world, fp.length_m, fp.width_m)
+
+
 @pytest.mark.parametrize("name", ["single_passage", "double_passage"])
 def test_passage_scenarios_validate_a_detour(name, scenario_path, route_feasible):
     sc = load_scenario(scenario_path(name))

@@ -173,7 +173,7 @@ _PLANNER_KNOWN = (
     "eta, beta, gamma, coverage_threshold, max_reconnect_attempts, max_iterations, heading_bins, "
     "candidate_spacing_m, candidates_per_update, bridge_radius_m, planning_beams, prove_infeasibility, "
     "strict_tiers, geodesic_homes, euclidean_way, geodesic_way, progress_attempts, refute_segments, "
-    "phase1_ends_at_refutation, "
+    "phase1_ends_at_refutation, phase1_patience_diagonals, "
     "fine_bridge_headings, detour_bands, detour_walls_first, detour_block_joins, seen_corridor_attempts, "
     "turning_spots, variant"
 )
@@ -229,6 +229,7 @@ INVALID = [
     (_set("planner", [1]), "planner", "must be a mapping, got list"),
     (_set("planner", "alpha", 1.0), "planner.alpha", f"unknown key (known: {_PLANNER_KNOWN})"),
     (_set("planner", "eta", -1), "planner.eta", "must be >= 0, got -1"),
+    (_set("planner", "phase1_patience_diagonals", -2), "planner.phase1_patience_diagonals", "must be >= 0, got -2"),
     (_set("planner", "beta", 0), "planner.beta", "must be > 0, got 0"),
     (_set("planner", "gamma", "x"), "planner.gamma", "must be a number, got 'x'"),
     (_set("planner", "coverage_threshold", 1.5), "planner.coverage_threshold", "must be in (0, 1], got 1.5"),
