@@ -22,9 +22,10 @@ moved ``drive_step_m`` since the last arrival (the planner decides again on the 
 :meth:`scoutworker.recon.planner.ScoutPlanner.locate` puts the scout where the drive is). The drive is paced by the
 planner: its scans are held, in order, and released up to the next arrival only once the planner has sent its
 goal, so the same drive gives the same mission whatever the rate it is played at and however long a decision
-takes (scans that come before the mission starts wait for it in the same way: the bag may be played first). Once
-every scan is released and none has come for ``drive_end_s``, the drive is over: every goal is answered as refused
-("the recorded drive has ended"), so the planner ends on what it saw.
+takes, as long as no scan is dropped (each drop is logged); scans that come before the mission starts wait for it
+in the same way: the bag may be played first. Once every scan is released and none has come for ``drive_end_s``,
+the drive is over: every goal is answered as refused ("the recorded drive has ended"), so the planner ends on
+what it saw, unless scans come again.
 
 ROS inputs reach the node through :class:`ZenohRosLink`, whose subscribers queue the raw payloads; the node reads
 them on its own thread (:meth:`Ros2BridgeNode.tick`), so decoding and every state change happen where the
@@ -169,6 +170,7 @@ class Ros2BridgeNode:
         self._pending: list = []                         # scans waiting for their transform: (LaserScan, since)
         self._held: deque = deque()                      # recorded drive, placed scans held for the planner:
                                                          # (LaserScan, laser, base, mount), in order
+        self._released_stamp: int | None = None          # ... the header stamp of the last one released
         self._last_scan: ScoutScan | None = None
         self._sent_at = 0.0
         self.skipped = {"undecodable": 0, "no transform": 0, "too many beams": 0, "held too long": 0}
@@ -300,6 +302,9 @@ class Ros2BridgeNode:
             except (AttributeError, TypeError, ValueError, OverflowError) as exc:
                 self.skipped["undecodable"] += 1
                 log.warning("dropping a %s on %s: %s", typename, topic, exc)
+            if self.recorded and not self.finished and self._pending:
+                self._hold()                              # each scan with the transforms of its time, however
+                                                          # many a poll brings (the tf history holds 200)
         self._place_scans()
         if self.spec is not None and not self.started and time.monotonic() - self._waiting_since > \
                 self.ready_timeout_s:
@@ -330,7 +335,8 @@ class Ros2BridgeNode:
                 return
             self._pending.append((msg, time.monotonic()))
             if self.recorded:
-                self._scan_at = time.monotonic()          # the drive goes on
+                self._scan_at = time.monotonic()          # the drive goes on (after a pause, too)
+                self.drive_over = False
 
     def _place_scans(self) -> None:
         """Each waiting scan whose transform has come, in order; one waiting too long is dropped. Before the
@@ -387,18 +393,26 @@ class Ros2BridgeNode:
                     return
                 self._pending.pop(0)
                 self.skipped["no transform"] += 1
+                log.warning("dropping a scan: no transform %s -> %s at its stamp after %.1f s", self.map_frame,
+                            msg.header.frame_id, TF_WAIT_S)
                 continue
             self._pending.pop(0)
             self._held.append((msg, *found))
         while len(self._held) > MAX_WAITING_SCANS:
+            if not self.skipped["held too long"]:
+                log.warning("dropping the oldest held scans: more than %d wait for the planner (play the drive "
+                            "slower); the mission is no longer the drive's", MAX_WAITING_SCANS)
             self.skipped["held too long"] += 1
             self._held.popleft()
 
     def _release(self) -> None:
         """A recorded drive: the held scans, in order, up to the one that answers the goal under way (or the first
-        scan); none while the planner has not sent its goal."""
-        while self._held and (self._goal is not None or self._last_scan is None):
-            self._scan_or_drop(*self._held.popleft())
+        scan) and the rest of a scan sent in parts at its stamp; none while the planner has not sent its goal."""
+        while self._held and (self._goal is not None or self._last_scan is None
+                              or stamp_ns_of(self._held[0][0].header) == self._released_stamp):
+            held = self._held.popleft()
+            self._released_stamp = stamp_ns_of(held[0].header)     # a scan sent in parts goes out whole
+            self._scan_or_drop(*held)
 
     def _scan(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
         """One placed scan: whether the motion under way ended (arrived, or refused), then the ScoutScan, built

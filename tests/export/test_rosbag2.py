@@ -290,4 +290,4 @@ def test_a_ros2_bag_of_a_drive_played_into_the_live_services_gives_its_route(rec
     assert got["iterations"] == collector.status.iterations, label
     np.testing.assert_allclose(np.array(got["scout_path"])[:, :2], collector.status.scout_path[:, :2], atol=1e-3)
     np.testing.assert_array_equal(np.array(got["route"]), collector.route.route.round(6))
-    assert "dropping a scan" not in log, label
+    assert "dropping a scan" not in log and "dropped in this mission" not in log, label

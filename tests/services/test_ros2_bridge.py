@@ -8,6 +8,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -122,43 +123,39 @@ def test_a_real_lidars_beams_are_read_as_rep_117_says():
                              intensities=np.zeros(0, dtype=np.float32), **fields), laser_yaw=0.0)
 
 
-def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
-    """A bag played before the mission starts: its transforms run far past what the tf history holds (200 per
-    frame), so each scan is placed as it comes, with the transforms at its stamp, and held. Once the mission
-    starts the planner paces them: the first scan, then at each goal the scans up to the next arrival (the base
-    1 m on), none while no goal is out; every scan, in order."""
-    from scoutworker.protocol.messages import ScoutGoal
+def _tf(c: RosCodec, stamp_ns: int, x: float):
     from scoutworker.protocol.ros2 import TF_MESSAGE
+    return c.msg(TF_MESSAGE, transforms=[c.msg(
+        "geometry_msgs/msg/TransformStamped", header=c.header(stamp_ns, "map"), child_frame_id="base_link",
+        transform=c.msg("geometry_msgs/msg/Transform",
+                        translation=c.msg("geometry_msgs/msg/Vector3", x=x, y=0.0, z=0.0),
+                        rotation=c.msg("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0)))])
 
-    node = _bridge(drive="recorded")
-    sent: list = []
-    node.bus = SimpleNamespace(publish=lambda key, msg: sent.append(msg), subscribe=lambda *a: None, stats=None)
-    c = RosCodec()
 
-    def tf(stamp_ns: int, x: float):
-        return c.msg(TF_MESSAGE, transforms=[c.msg(
-            "geometry_msgs/msg/TransformStamped", header=c.header(stamp_ns, "map"), child_frame_id="base_link",
-            transform=c.msg("geometry_msgs/msg/Transform",
-                            translation=c.msg("geometry_msgs/msg/Vector3", x=x, y=0.0, z=0.0),
-                            rotation=c.msg("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0)))])
+def _laser(c: RosCodec, stamp_ns: int):
+    return c.msg(LASER_SCAN, header=c.header(stamp_ns, "base_link"), angle_min=-0.4, angle_max=0.3,
+                 angle_increment=0.1, time_increment=0.0, scan_time=0.1, range_min=0.05, range_max=10.0,
+                 ranges=np.full(8, 2.0, dtype=np.float32), intensities=np.zeros(0, dtype=np.float32))
 
-    ranges = np.full(8, 2.0, dtype=np.float32)
-    for i in range(800):                                              # 40 s at 20 Hz, a scan every 4th
+
+def _drive(node, c: RosCodec, ticks: range, *, place_every_tick: bool = True) -> None:
+    """The base along x at 1 m/s, /tf at 20 Hz and a scan every 4th tick (0.2 m apart)."""
+    from scoutworker.protocol.ros2 import TF_MESSAGE
+    for i in ticks:
         stamp = 10**9 + i * 50_000_000
-        node._take("/tf", TF_MESSAGE, tf(stamp, 0.05 * i))
+        node._take("/tf", TF_MESSAGE, _tf(c, stamp, 0.05 * i))
         if i % 4 == 0:
-            node._take("/scan", LASER_SCAN, c.msg(
-                LASER_SCAN, header=c.header(stamp, "base_link"), angle_min=-0.4, angle_max=0.3,
-                angle_increment=0.1, time_increment=0.0, scan_time=0.1, range_min=0.05, range_max=10.0,
-                ranges=ranges, intensities=np.zeros(0, dtype=np.float32)))
-        node._place_scans()
-    assert node.tf.lookup("map", "base_link", 10**9) is None          # the premise: the first stamps are gone
-    assert sent == []
-    node.started, node.spec = True, SimpleNamespace()
-    node._place_scans()
-    node._place_scans()
-    assert [s.frame for s in sent] == [0] and sent[0].arrived        # the start's scan; the planner decides
-    while node._held:
+            node._take("/scan", LASER_SCAN, _laser(c, stamp))
+        if place_every_tick:
+            node._place_scans()
+
+
+def _paced(node, sent: list) -> None:
+    """The planner's part: a goal after each arrival, until no held scan is left (each goal must release some)."""
+    from scoutworker.protocol.messages import ScoutGoal
+    for _ in range(len(node._held) + 1):
+        if not node._held:
+            return
         before = len(sent)
         node._place_scans()
         assert len(sent) == before                                     # no goal out: nothing more
@@ -168,10 +165,87 @@ def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
         if node._held:                                                 # 0.2 m a scan, the next arrival 1 m on
             assert batch == [False] * 4 + [True]
         else:
-            assert batch == [False] * 4                                # the drive's last 0.8 m, no arrival
+            assert not any(batch)                                      # the drive's last stretch, no arrival
+    raise AssertionError("held scans left after as many goals as there were scans")
+
+
+def _recorded_node():
+    node = _bridge(drive="recorded")
+    sent: list = []
+    node.bus = SimpleNamespace(publish=lambda key, msg: sent.append(msg), subscribe=lambda *a: None, stats=None)
+    return node, sent
+
+
+def test_a_recorded_drive_played_before_the_mission_keeps_every_scan():
+    """A bag played before the mission starts: its transforms run far past what the tf history holds (200 per
+    frame), so each scan is placed as it comes, with the transforms at its stamp, and held. Once the mission
+    starts the planner paces them: the first scan, then at each goal the scans up to the next arrival (the base
+    1 m on), none while no goal is out; every scan, in order."""
+    node, sent = _recorded_node()
+    c = RosCodec()
+    _drive(node, c, range(800))                                        # 40 s at 20 Hz
+    assert node.tf.lookup("map", "base_link", 10**9) is None          # the premise: the first stamps are gone
+    assert sent == []
+    node.started, node.spec = True, SimpleNamespace()
+    node._place_scans()
+    node._place_scans()
+    assert [s.frame for s in sent] == [0] and sent[0].arrived        # the start's scan; the planner decides
+    _paced(node, sent)
     assert [s.frame for s in sent] == list(range(200)) and node.skipped["no transform"] == 0
     assert [s.pose[0] for s in sent] == pytest.approx([0.2 * k for k in range(200)])
     assert [s.seq for s in sent if s.arrived] == list(range(40))
+
+
+def test_a_recorded_drive_read_in_one_poll_keeps_every_scan():
+    """A bag played as fast as it can be: one poll of the link brings 800 transforms, four times what the tf history
+    holds, before the bridge places anything; each scan is placed with the transforms of its time as the poll is
+    read, so none is dropped."""
+    node, sent = _recorded_node()
+    c = RosCodec()
+    payloads: list = []
+    _drive(SimpleNamespace(_take=lambda topic, typename, msg: payloads.append((topic, typename, msg)),
+                           _place_scans=lambda: None), c, range(800))
+    node.link.poll = lambda: [(topic, typename, b"") for topic, typename, _ in payloads]
+    decoded = iter(payloads)
+    node.codec = SimpleNamespace(decode=lambda payload, typename: next(decoded)[2])
+    node.tick()
+    assert node.skipped["no transform"] == 0 and len(node._held) == 200
+    node.link.poll = lambda: []
+    node.started, node.spec = True, SimpleNamespace()
+    node._place_scans()
+    _paced(node, sent)
+    assert [s.frame for s in sent] == list(range(200))
+
+
+def test_a_recorded_drive_that_pauses_goes_on_when_its_scans_come_again():
+    """No scan for ``drive_end_s``: the goal under way is answered as refused (the drive has ended). Scans that come
+    after it resume the drive: the next goals are answered by them, every scan in order."""
+    from scoutworker.protocol.messages import ScoutGoal
+    node, sent = _recorded_node()
+    node.drive_end_s = 0.05
+    node.link.poll = lambda: []
+    c = RosCodec()
+    node.started, node.spec = True, SimpleNamespace()
+
+    def goal():
+        node._on_goal("g", ScoutGoal(mission="m", stamp_ns=1, seq=node.seq, node_id=1, path=np.zeros((1, 3))))
+
+    _drive(node, c, range(0, 45))                                      # 2.2 m: 12 scans
+    node._place_scans()
+    _paced(node, sent)                                                 # the last scan leaves a goal out
+    time.sleep(0.1)
+    node.tick()
+    assert node.drive_over and sent[-1].error == "the recorded drive has ended" and not sent[-1].motion_ok
+    ended = len(sent)
+    _drive(node, c, range(48, 125))                                    # the drive goes on: 20 scans more
+    assert not node.drive_over
+    goal()                                                             # the planner's answer to the refusal
+    node._place_scans()
+    _paced(node, sent)
+    placed = [s for s in sent if s.error != "the recorded drive has ended"]
+    assert [s.frame for s in placed] == list(range(32))
+    assert [s.pose[0] for s in placed] == pytest.approx([0.2 * k for k in range(32)])
+    assert sum(s.arrived for s in sent[ended:]) == 4                   # 1 m a goal, the last 0.2 m short
 
 
 SCENARIOS = os.path.join(os.path.dirname(__file__), "..", "..", "sim", "scenarios")
