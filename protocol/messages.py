@@ -283,7 +283,7 @@ class ScoutGraph(Message):
         "gains": ("float64", 1), "edges": ("int64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"poses": 3, "edges": 2}
     EXTENSIONS: ClassVar[Mapping[str, Any]] = {"version": 0, "base_version": 0, "base_nodes": 0, "base_edges": 0}
-    REQUESTS: ClassVar[tuple[str, ...]] = ("", "components", "final")
+    REQUESTS: ClassVar[tuple[str, ...]] = ("", "components", "thorough", "final")
 
     seq: int
     map_version: int

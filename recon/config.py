@@ -27,7 +27,7 @@ class PlannerConfig:
     euclidean_way: bool = True            # Euclidean tier alone: least d* + d_min; False: J as everywhere (paper)
     progress_attempts: bool = True        # our attempt rule (see _count_attempt); False: the paper's
     refute_segments: bool = True          # a segment seen obstructed stops holding Phase 1 open; False: paper
-    phase1_patience_diagonals: float = 2.0  # Phase 1 ends once the scout has driven this many map diagonals
+    phase1_patience_diagonals: float = 2.0  # Phase 1 ends once the scout has been sent this many map diagonals
                                           # since its coverage last rose (Phase 2 takes over); 0: never
     phase1_ends_at_refutation: bool = False  # Phase 1 ends once any segment is refuted (Phase 2's corridors
                                           # take over); off: it makes some runs travel more (docs/maps.md)
@@ -49,6 +49,9 @@ class PlannerConfig:
                                           # a validated route on the real-map suite (docs/maps.md)
     turning_spots: bool = False           # G_W also on the worker's own turning spots in every build, not only in
                                           # the final check (scoutworker.recon.validator)
+    thorough_before_giving_up: bool = True  # once the attempt budget is spent, the validator builds G_W from
+                                          # then on as its final check does (16 headings, its own turning spots)
+                                          # and the search goes on where that joins goals; False: the mission ends
     phase2: bool = True
 
 
@@ -56,4 +59,4 @@ class PlannerConfig:
 #: Homes stay geodesic: the paper says "nearest ... in the observed map".
 PAPER_VARIANT = {"strict_tiers": False, "euclidean_way": False, "progress_attempts": False,
                  "refute_segments": False, "phase1_patience_diagonals": 0.0, "prove_infeasibility": False,
-                 "detour_bands": False}
+                 "detour_bands": False, "thorough_before_giving_up": False}

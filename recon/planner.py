@@ -53,6 +53,7 @@ class DecisionKind(StrEnum):
 
     GOAL = "goal"                    # drive the path to the node
     COMPONENTS = "components"        # hand over the validator's components of the current map, then ask again
+    THOROUGH = "thorough"            # the same, built from now on as the validator's final check builds them
     FINISH = "finish"                # the mission is over, for the reason given
 
 
@@ -115,6 +116,7 @@ class _Phase2State:
     failed_attempts: int = 0
     last_progress: tuple[int] | None = None          # the paper's attempt rule: the fewest goal groups so far
     best: dict | None = None                          # ours: the best of each progress measure, per pair
+    thorough: bool = False                            # the validator was asked to build as its final check does
 
 
 class ScoutPlanner:
@@ -281,6 +283,11 @@ class ScoutPlanner:
             return Decision(DecisionKind.FINISH, reason=Termination.NO_POSITIVE_GAIN_VIEWPOINT)
         target_sets, band = self._detour_targets(components) if self._detours is not None else ([], None)
         if self._count_attempt(components, band):
+            if self.config.thorough_before_giving_up and not self._p2.thorough:
+                # before giving up, the validator's strongest build (its final check's) from now on: where that
+                # joins goals the cheap one could not, the attempt rule sees progress and the search goes on
+                self._p2.thorough = True
+                return Decision(DecisionKind.THOROUGH)
             return Decision(DecisionKind.FINISH, reason=Termination.RECONNECTION_ATTEMPTS_EXHAUSTED)
         # the detour corridor's cells, its likeliest-closed ones first, while a viewpoint observes them directly;
         # else the paper's F(H); else a viewpoint that faces or nears the corridor

@@ -87,6 +87,17 @@ class WorkerValidator:
         spot_ids, spot_poses, spot_edges = spots
         return self._builds(spot_ids, spot_poses, spot_edges, max_builds)
 
+    def thorough(self, node_ids: np.ndarray, poses: np.ndarray, edges: np.ndarray,
+                 max_builds: int = 10) -> WorkerGraph:
+        """G_W built from now on as :meth:`final_check` builds it: the bridging planner's 16 headings, the bridges
+        that failed tried again, and the worker's own turning spots beside the scout's viewpoints, build after build
+        while one finds a bridge, at most ``max_builds``. For a mission whose attempt budget is spent: where the
+        cheap build left goals apart that this one joins, the search goes on with it (the planner's
+        ``thorough_before_giving_up``) rather than ending for the final check to join them."""
+        self.builder.refine()
+        self.spots = True
+        return self._builds(node_ids, poses, edges, max_builds)
+
     def _builds(self, node_ids, poses, edges, max_builds: int) -> WorkerGraph:
         """G_W built again while a build finds a bridge or spends its whole bridge budget, at most ``max_builds``."""
         wg = self.evaluate(node_ids, poses, edges)

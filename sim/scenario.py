@@ -91,6 +91,7 @@ class PlannerParams:
     detour_block_joins: bool = _CORE.detour_block_joins
     seen_corridor_attempts: bool = _CORE.seen_corridor_attempts
     turning_spots: bool = _CORE.turning_spots
+    thorough_before_giving_up: bool = _CORE.thorough_before_giving_up
     variant: str = "default"
 
 

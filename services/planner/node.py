@@ -203,10 +203,10 @@ class PlannerNode:
         p = self.planner
         if p.phase == 2 and self.phase1_distance_m is None:
             self.phase1_distance_m = self.distance_m
-        if decision.kind is DecisionKind.COMPONENTS:
+        if decision.kind in (DecisionKind.COMPONENTS, DecisionKind.THOROUGH):
             self.waiting_components = True
             self._asked_at, self._asked = time.monotonic(), 1
-            self._publish_graph("components")
+            self._publish_graph(decision.kind.value)
             return
         if decision.kind is DecisionKind.FINISH:
             self.done, self._reason = True, decision.reason

@@ -103,7 +103,10 @@ class ValidatorNode:
             return                                   # wait for the map the planner decided on
         self._pending = None
         v = self.validator
-        wg = v.evaluate(graph.node_ids, graph.poses, graph.edges)
+        if graph.request == "thorough":                # the planner's attempt budget is spent
+            wg = v.thorough(graph.node_ids, graph.poses, graph.edges)
+        else:
+            wg = v.evaluate(graph.node_ids, graph.poses, graph.edges)
         if graph.request == "final" and not v.connected(wg):
             wg = v.final_check(graph.node_ids, graph.poses, graph.edges) or wg
         labels = wg._labels()

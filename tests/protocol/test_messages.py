@@ -151,7 +151,7 @@ def test_scout_scan_validation(samples, field, value, message):
     (ScoutGoal, {"path": np.array([[0.0, 0.0, np.nan]])}, "ScoutGoal.path: must be finite"),
     (ScoutGraph, {"phase": 3}, "ScoutGraph.phase: must be one of (1, 2), got 3"),
     (ScoutGraph, {"request": "route"},
-     "ScoutGraph.request: must be one of ('', 'components', 'final'), got 'route'"),
+     "ScoutGraph.request: must be one of ('', 'components', 'thorough', 'final'), got 'route'"),
     (ScoutGraph, {"gains": [1.0, 2.0]}, "ScoutGraph.gains: length 2 does not match node_ids "
                                         "length 3"),
     (ScoutGraph, {"node_ids": [0, 4, 4], "edges": [[0, 4]]},

@@ -395,3 +395,18 @@ def test_phase_1_patience_starts_again_when_the_coverage_rises():
     p.observe(p.apply_patch(0, 20, np.full((SPEC.rows, 5), FREE, dtype=np.int8)))   # corridor cells seen
     d = p.decide()
     assert d.kind == "goal" and not p.phase1_stalled and p.phase == 1
+
+
+@pytest.mark.parametrize("thorough", [True, False])
+def test_a_spent_attempt_budget_asks_for_the_validators_final_build_once_before_it_ends(thorough, monkeypatch):
+    """``thorough_before_giving_up``: the first time the attempt budget is spent, the planner asks for the validator's
+    components built as its final check builds them (DecisionKind.THOROUGH); spent again, the mission ends. Off,
+    it ends at once."""
+    from scoutworker.recon.planner import DecisionKind, Termination
+    p = _planner(thorough_before_giving_up=thorough)
+    p.phase = 2
+    monkeypatch.setattr(ScoutPlanner, "_count_attempt", lambda self, components, band=None: True)
+    decisions = [p.decide(_start_and_goal_apart()) for _ in range(2)]
+    first = DecisionKind.THOROUGH if thorough else DecisionKind.FINISH
+    assert [d.kind for d in decisions] == [first, DecisionKind.FINISH]
+    assert decisions[-1].reason == Termination.RECONNECTION_ATTEMPTS_EXHAUSTED

@@ -130,14 +130,18 @@ def test_phase_2_off_ends_at_the_transition_without_a_positive_gain_viewpoint():
 @pytest.mark.parametrize("progress_attempts", [True, False])
 def test_observations_without_progress_within_reach_exhaust_the_attempts(progress_attempts):
     """Both attempt rules: the components within bridging reach, the same verdict again and nothing observed
-    count one failed attempt per decision; the budget ends the mission."""
+    count one failed attempt per decision; the budget spent, the validator's final build is asked for once
+    (``thorough_before_giving_up``), and the same verdict again ends the mission."""
     config = dataclasses.replace(CONFIG, max_reconnect_attempts=2, progress_attempts=progress_attempts)
     p = _in_phase_2(config)
-    reasons = [p.decide(_apart()).reason for _ in range(4)]
+    decisions = [p.decide(_apart()) for _ in range(5)]
+    reasons = [d.reason for d in decisions]
     assert Termination.RECONNECTION_ATTEMPTS_EXHAUSTED in reasons
     first = reasons.index(Termination.RECONNECTION_ATTEMPTS_EXHAUSTED)
     assert p._p2.failed_attempts >= config.max_reconnect_attempts
-    assert all(r is Termination.NO_POSITIVE_GAIN_VIEWPOINT for r in reasons[:first])
+    assert [d.kind for d in decisions[:first]].count(DecisionKind.THOROUGH) == 1
+    assert all(d.reason is Termination.NO_POSITIVE_GAIN_VIEWPOINT for d in decisions[:first]
+               if d.kind is not DecisionKind.THOROUGH)
 
 
 def test_components_farther_apart_than_the_reach_count_no_attempt():

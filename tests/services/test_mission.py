@@ -31,17 +31,26 @@ def _dense(route):
 
 def test_the_validators_final_check_gives_the_verdict_the_mission_lattice_missed(route_feasible, monkeypatch):
     """maze_1 of the real-map suite: during the mission the 8-direction bridging lattice cannot turn the 3 x 2 m
-    worker round a 2.8 m corridor corner, so the scout stops on the attempt budget; the final check's 16 headings
-    validate the route on the map it built, at the same distance. Without the final check the same mission ends
-    unresolved."""
+    worker round a 2.8 m corridor corner, so the scout spends its attempt budget. With
+    ``thorough_before_giving_up`` off, the mission ends there and the final check's 16 headings validate the route
+    on the map it built; without the final check the same mission ends unresolved. With it on (the default), the
+    validator builds as its final check does once the budget is spent, joins the goals, and the mission ends
+    validated then, at the same distance."""
+    import dataclasses
+
     from scoutworker.recon.validator import WorkerValidator
     from scoutworker.sim.scenario import SHIPPED_SCENARIOS
 
     sc = load_scenario(SHIPPED_SCENARIOS / "maps" / "maze_1.yaml")
+    fp = sc.worker_footprint
+    thorough = run_mission(sc, seed=0).result
+    assert (thorough["status"], thorough["termination"]) == ("validated", "validated")
+    assert route_feasible(thorough["route"], sc.world, fp.length_m, fp.width_m)
+    sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, thorough_before_giving_up=False))
     r = run_mission(sc, seed=0).result
     assert (r["status"], r["termination"]) == ("validated", "reconnection_attempts_exhausted")
-    fp = sc.worker_footprint
     assert route_feasible(r["route"], sc.world, fp.length_m, fp.width_m)
+    assert r["scout_distance_m"] == thorough["scout_distance_m"]
     monkeypatch.setattr(WorkerValidator, "final_check", lambda self, *a, **k: None)
     without = run_mission(sc, seed=0).result
     assert without["status"] == "unresolved" and without["scout_distance_m"] == r["scout_distance_m"]
@@ -51,7 +60,7 @@ def test_a_phase_1_that_sees_no_more_of_the_route_hands_over_to_phase_2(route_fe
     """A case of the real-map suite drawn with another seed (``python -m scoutworker.sim.suite --seed 7``, maze_1),
     held out of the shipped suite: goal 2 lies in a part of the maze entered from goal 1's room, and the Euclidean
     tier's straight line leads the scout through the rest of the maze instead. With ``phase1_patience_diagonals``
-    off, Phase 1 runs to the decision cap (820) at 1356 m, its coverage the same from the 20th decision on. With
+    off, Phase 1 runs to the decision cap (820) at 1356 m, its coverage the same from about its 5th decision on. With
     the default (two map diagonals, 181 m without the coverage rising), Phase 2's detour corridor takes the scout
     to goal 1's room, and the route is validated and certified."""
     from scoutworker.sim.scenario import SHIPPED_SCENARIOS
@@ -79,6 +88,43 @@ planner: {{eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconn
     assert r["phase1_distance_m"] < 400 and r["scout_distance_m"] < 1000
     fp = sc.worker_footprint
     assert route_feasible(r["route"], sc.world, fp.length_m, fp.width_m)
+
+
+def test_a_spent_attempt_budget_hands_the_search_the_validators_final_build(route_feasible, tmp_path):
+    """random_1 of the real-map suite drawn with seed 7 (``python -m scoutworker.sim.suite --seed 7``), held out of
+    the shipped suite: 10 % clutter at 0.5 m cells and the 1.5 x 0.95 m worker. The detour corridor between the
+    start's component and goal 1's is seen whole and the cheap build cannot join them, so the attempt budget is
+    spent with goal 3's connection never searched: with ``thorough_before_giving_up`` off the mission ends
+    unresolved. With it on (the default), the validator's final build joins those two, the search goes on to goal
+    3, and the route is validated and certified."""
+    import dataclasses
+
+    from scoutworker.sim.scenario import SHIPPED_SCENARIOS
+
+    world = (SHIPPED_SCENARIOS.parent / "worlds" / "movingai_random-64-64-10.map").resolve()
+    path = tmp_path / "random_heldout.yaml"
+    path.write_text(f"""name: random_1_seed7
+world: {{map: {world}, resolution: 0.5}}
+map_resolution: 0.1
+scout:
+  start: [1.75, 3.25, 0.4229]
+  footprint: {{type: disk, radius: 0.25}}
+  sensor: {{range: 5.0, fov_deg: 180, beams: 181}}
+worker:
+  start: [1.75, 3.25, 0.4229]
+  footprint: {{type: rectangle, length: 1.5, width: 0.95}}
+goals: [[11.75, 7.75], [1.75, 3.25], [18.25, 5.75]]
+planner: {{eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}}
+""")
+    sc = load_scenario(path)
+    r = run_mission(sc, seed=0).result
+    assert r["status"] == "validated", r["termination"]
+    fp = sc.worker_footprint
+    assert route_feasible(r["route"], sc.world, fp.length_m, fp.width_m)
+    off = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, thorough_before_giving_up=False))
+    before = run_mission(off, seed=0).result
+    assert (before["status"], before["termination"]) == ("unresolved", "reconnection_attempts_exhausted")
+    assert before["scout_distance_m"] < r["scout_distance_m"]          # it ended where the search went on
 
 
 @pytest.mark.parametrize("name", ["single_passage", "double_passage"])

@@ -175,7 +175,7 @@ _PLANNER_KNOWN = (
     "strict_tiers, geodesic_homes, euclidean_way, geodesic_way, progress_attempts, refute_segments, "
     "phase1_ends_at_refutation, phase1_patience_diagonals, "
     "fine_bridge_headings, detour_bands, detour_walls_first, detour_block_joins, seen_corridor_attempts, "
-    "turning_spots, variant"
+    "turning_spots, thorough_before_giving_up, variant"
 )
 
 INVALID = [
