@@ -350,6 +350,10 @@ class WorkerComponents(Message):
         "node_ids": ("int64", 1), "labels": ("int64", 1), "goal_labels": ("int64", 1),
         "edges": ("int64", 2)}
     ARRAY_COLUMNS: ClassVar[Mapping[str, int]] = {"edges": 2}
+    #: ``request``: the scout graph's request this answers when it was ``thorough`` ("" for ``components`` and
+    #: ``final``), so that a late answer to an iteration's cheap request is not taken for its thorough one
+    EXTENSIONS: ClassVar[Mapping[str, Any]] = {"request": ""}
+    ANSWERS: ClassVar[tuple[str, ...]] = ("", "thorough")
 
     seq: int
     map_version: int
@@ -359,9 +363,11 @@ class WorkerComponents(Message):
     edges: np.ndarray
     bridges: int
     all_connected: bool
+    request: str = ""
 
     def _validate(self) -> None:
         self._non_negative("seq", "map_version", "bridges")
+        self._one_of("request", self.ANSWERS)
         self._same_length("node_ids", "labels")
         self._require("goal_labels", bool((self.goal_labels >= -1).all()), "must be >= -1")
         ids = self.edges.ravel()

@@ -51,7 +51,7 @@ class PlannerConfig:
                                           # the final check (scoutworker.recon.validator)
     thorough_before_giving_up: bool = True  # once the attempt budget is spent, the validator builds G_W from
                                           # then on as its final check does (16 headings, its own turning spots)
-                                          # and the search goes on where that joins goals; False: the mission ends
+                                          # and the search goes on where that shows progress; False: it ends
     phase2: bool = True
 
 

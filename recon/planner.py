@@ -83,7 +83,8 @@ class Components:
 @dataclass(frozen=True)
 class Decision:
     """``kind``: GOAL (drive ``path`` to ``node_id``), COMPONENTS (need the validator's components for the current
-    map before deciding) or FINISH (with ``reason``)."""
+    map before deciding), THOROUGH (the same, built as the validator's final check builds them) or FINISH (with
+    ``reason``)."""
 
     kind: DecisionKind
     node_id: int = -1
@@ -284,8 +285,9 @@ class ScoutPlanner:
         target_sets, band = self._detour_targets(components) if self._detours is not None else ([], None)
         if self._count_attempt(components, band):
             if self.config.thorough_before_giving_up and not self._p2.thorough:
-                # before giving up, the validator's strongest build (its final check's) from now on: where that
-                # joins goals the cheap one could not, the attempt rule sees progress and the search goes on
+                # before giving up, the validator's strongest build (its final check's) from now on; its answer is
+                # counted as any other: where it shows progress (goals joined, the active components grown, another
+                # corridor), the count starts again and the search goes on, else the budget is spent once more
                 self._p2.thorough = True
                 return Decision(DecisionKind.THOROUGH)
             return Decision(DecisionKind.FINISH, reason=Termination.RECONNECTION_ATTEMPTS_EXHAUSTED)
@@ -302,6 +304,11 @@ class ScoutPlanner:
         if choice is not None:
             return choice
         return Decision(DecisionKind.FINISH, reason=Termination.NO_POSITIVE_GAIN_VIEWPOINT)
+
+    @property
+    def thorough(self) -> bool:
+        """Whether the validator was asked to build G_W as its final check does (for the rest of the mission)."""
+        return self._p2.thorough
 
     def _phase1_stalls(self) -> bool:
         """Whether Phase 1 has run out of patience: the scout was sent ``phase1_patience_diagonals`` times the map's

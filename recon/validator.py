@@ -28,6 +28,7 @@ class WorkerValidator:
         self.builder = WorkerGraphBuilder(spec, self.masks, goals, attach_radius_m, bridge_radius_m,
                                           fine_headings=fine_headings)
         self.spots = turning_spots                  # the worker's own turning spots in every build, not only the last
+        self._thorough = False                      # switched to the final check's build (:meth:`thorough`)
         self.last: WorkerGraph | None = None
         self._routed: tuple[WorkerGraph, RouteResult] | None = None
 
@@ -91,9 +92,13 @@ class WorkerValidator:
                  max_builds: int = 10) -> WorkerGraph:
         """G_W built from now on as :meth:`final_check` builds it: the bridging planner's 16 headings, the bridges
         that failed tried again, and the worker's own turning spots beside the scout's viewpoints, build after build
-        while one finds a bridge, at most ``max_builds``. For a mission whose attempt budget is spent: where the
-        cheap build left goals apart that this one joins, the search goes on with it (the planner's
-        ``thorough_before_giving_up``) rather than ending for the final check to join them."""
+        while one finds a bridge, at most ``max_builds``. For a mission whose attempt budget is spent (the planner's
+        ``thorough_before_giving_up``): where this build joins what the cheap one left apart, the search goes on
+        with it rather than ending for the final check to join it. Asked again, the switch made, it is
+        :meth:`evaluate`."""
+        if self._thorough:
+            return self.evaluate(node_ids, poses, edges)
+        self._thorough = True
         self.builder.refine()
         self.spots = True
         return self._builds(node_ids, poses, edges, max_builds)

@@ -64,6 +64,7 @@ class PlannerNode:
         self.waiting_components = False
         self._asked_at = 0.0               # when the components of this iteration were last asked for
         self._asked = 0                    # how many times
+        self._asked_for = ""               # the answer awaited: "" (components) or "thorough"
         self.done = False
         self._reason = ""                  # why the mission finished
         self.phase1_distance_m = None
@@ -148,8 +149,8 @@ class PlannerNode:
             self._window = None
 
     def _on_components(self, key: str, comp: WorkerComponents) -> None:
-        if self.done or not self.waiting_components or comp.seq != self.seq:
-            return
+        if self.done or not self.waiting_components or comp.seq != self.seq or comp.request != self._asked_for:
+            return                                         # not the answer to this iteration's request
         self.waiting_components = False
         t0 = time.perf_counter()
         self._observe()                                    # streaming: the scans mapped while the validator worked
@@ -206,7 +207,11 @@ class PlannerNode:
         if decision.kind in (DecisionKind.COMPONENTS, DecisionKind.THOROUGH):
             self.waiting_components = True
             self._asked_at, self._asked = time.monotonic(), 1
-            self._publish_graph(decision.kind.value)
+            # once the validator was asked to build as its final check does, every later request says so too: a
+            # validator restarted without its journal takes it up again
+            thorough = decision.kind is DecisionKind.THOROUGH or p.thorough
+            self._asked_for = "thorough" if thorough else ""
+            self._publish_graph("thorough" if thorough else "components")
             return
         if decision.kind is DecisionKind.FINISH:
             self.done, self._reason = True, decision.reason

@@ -120,7 +120,8 @@ class ValidatorNode:
             mission=self.keys.name, stamp_ns=now_ns(), run=self.gate.stamp, seq=graph.seq,
             map_version=graph.map_version, node_ids=ids,
             labels=np.array([labels[i] for i in ids], dtype=np.int64), goal_labels=wg.goal_labels(), edges=edges,
-            bridges=wg.bridges, all_connected=v.connected(wg))
+            bridges=wg.bridges, all_connected=v.connected(wg),
+            request="thorough" if graph.request == "thorough" else "")
         self.bus.publish(self.keys.worker_components, components)
         answer = [(self.keys.worker_components, components)]
         final = graph.request == "final"

@@ -410,3 +410,27 @@ def test_a_spent_attempt_budget_asks_for_the_validators_final_build_once_before_
     first = DecisionKind.THOROUGH if thorough else DecisionKind.FINISH
     assert [d.kind for d in decisions] == [first, DecisionKind.FINISH]
     assert decisions[-1].reason == Termination.RECONNECTION_ATTEMPTS_EXHAUSTED
+
+
+def _groups(*labels: int):
+    from scoutworker.recon.planner import Components
+    return Components(node_ids=-1 - np.arange(len(labels)), labels=np.array(labels),
+                      goal_labels=np.array(labels), all_connected=False)
+
+
+@pytest.mark.parametrize("joined", [True, False])
+def test_the_thorough_answer_is_counted_as_any_other(joined):
+    """The attempt rule counts the answer to the thorough request as any other: goals joined (progress) start the
+    count again and the search goes on; the same verdict again spends the budget once more, and the mission ends.
+    Goals 1 and 2 lie 4 m apart, within the validator's bridging reach, the start joined to goal 1."""
+    from scoutworker.recon.planner import DecisionKind, Termination
+    p = _planner(max_reconnect_attempts=2)
+    p.goals_xy = np.vstack([p.goals_xy, [[10.0, 10.0]]])
+    p.phase = 2
+    kinds = [p.decide(_groups(0, 0, 1)).kind for _ in range(3)]      # the baseline, then two failed attempts
+    assert kinds[-1] is DecisionKind.THOROUGH and DecisionKind.THOROUGH not in kinds[:-1] and p.thorough
+    d = p.decide(_groups(0, 0, 0) if joined else _groups(0, 0, 1))
+    if joined:
+        assert d.reason != Termination.RECONNECTION_ATTEMPTS_EXHAUSTED and p._p2.failed_attempts == 0
+    else:
+        assert (d.kind, d.reason) == (DecisionKind.FINISH, Termination.RECONNECTION_ATTEMPTS_EXHAUSTED)

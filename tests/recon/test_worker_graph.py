@@ -536,3 +536,24 @@ def test_turning_spots_do_not_pass_a_door_the_worker_does_not_fit():
     assert not v.connected()
     spots = [u for u in v.last.positions if u >= v.SPOT_IDS]
     assert any(v.last.positions[u][0] < 14.5 for u in spots) and any(v.last.positions[u][0] > 15.5 for u in spots)
+
+
+def test_the_validators_thorough_build_switches_once_and_stays():
+    """WorkerValidator.thorough: the first call turns on the final check's build (16 headings, the worker's own
+    turning spots) and builds while bridges come; later calls are plain builds of that kind."""
+    from scoutworker.recon.validator import WorkerValidator
+
+    v = WorkerValidator(SPEC, Rectangle(1.6, 1.0), (2.0, 5.9), [(10.0, 1.5)], attach_radius_m=3.0,
+                        bridge_radius_m=6.0)
+    v.apply_patch(0, 0, two_rooms())
+    assert not v.builder.fine_headings and not v.spots
+    builds: list = []
+    evaluate = v.evaluate
+    v.evaluate = lambda *a: builds.append(1) or evaluate(*a)
+    first = v.thorough(IDS, POSES, EDGES)
+    assert v.builder.fine_headings and v.spots and len(builds) >= 1
+    spots = [n for n in first.graph.nodes if n >= v.SPOT_IDS]
+    assert spots                                          # the worker's own turning spots are vertices now
+    builds.clear()
+    again = v.thorough(IDS, POSES, EDGES)
+    assert len(builds) == 1 and sorted(n for n in again.graph.nodes if n >= v.SPOT_IDS) == sorted(spots)

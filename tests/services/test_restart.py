@@ -144,3 +144,27 @@ def test_a_map_patch_lost_to_the_validator_is_made_good_from_the_snapshot_when_a
     bus.spin(2_000_000)
     assert collector.done
     _assert_as_uninterrupted(collector, scenario)
+
+
+def test_a_late_answer_to_the_cheap_request_is_not_taken_for_the_thorough_one():
+    """An iteration can ask twice, for components and then (its attempt budget spent) for the validator's thorough
+    build, at the same seq: a repeated answer to the first (a retry, a respawned validator's journal) must not be
+    taken for the second."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from scoutworker.protocol.messages import WorkerComponents
+
+    node = PlannerNode(InProcessBus(), KEYS)
+    decided: list = []
+    node.planner = SimpleNamespace(decide=lambda components: decided.append(components) or "decision")
+    node._observe, node._act = (lambda: None), (lambda decision: None)
+    node.waiting_components, node.seq, node._asked_for = True, 3, "thorough"
+    cheap = WorkerComponents(mission=KEYS.name, stamp_ns=1, seq=3, map_version=7, node_ids=np.zeros(0, np.int64),
+                             labels=np.zeros(0, np.int64), goal_labels=np.array([0, 1]),
+                             edges=np.zeros((0, 2), np.int64), bridges=0, all_connected=False)
+    node._on_components("k", cheap)
+    assert decided == [] and node.waiting_components
+    node._on_components("k", WorkerComponents(**{**cheap.__dict__, "request": "thorough"}))
+    assert len(decided) == 1 and not node.waiting_components
