@@ -56,6 +56,22 @@ def test_the_validators_final_check_gives_the_verdict_the_mission_lattice_missed
     assert without["status"] == "unresolved" and without["scout_distance_m"] == r["scout_distance_m"]
 
 
+def _held_out_case(tmp_path, map_name: str, setting: str, name: str, start, goals):
+    """A case of the real-map suite drawn with another seed than the shipped one, written as the suite writes its
+    cases (``scoutworker.sim.suite.scenario_doc``: the map's entry, the setting's robots and planner)."""
+    import yaml
+
+    from scoutworker.sim.suite import SUITE_FILE, Case, scenario_doc
+
+    entry = next(e for e in yaml.safe_load(SUITE_FILE.read_text())["maps"] if e["name"] == map_name)
+    case = Case(name=name, map_name=map_name, setting=setting, kind="blocked_straight", truth="feasible",
+                start=start, goals=list(goals))
+    path = tmp_path / f"{name}.yaml"
+    world = (SUITE_FILE.parent / entry["map"]).resolve()
+    path.write_text(yaml.safe_dump(scenario_doc(case, entry, str(world)), sort_keys=False))
+    return load_scenario(path)
+
+
 def test_a_phase_1_that_sees_no_more_of_the_route_hands_over_to_phase_2(route_feasible, tmp_path):
     """A case of the real-map suite drawn with another seed (``python -m scoutworker.sim.suite --seed 7``, maze_1),
     held out of the shipped suite: goal 2 lies in a part of the maze entered from goal 1's room, and the Euclidean
@@ -63,24 +79,7 @@ def test_a_phase_1_that_sees_no_more_of_the_route_hands_over_to_phase_2(route_fe
     off, Phase 1 runs to the decision cap (820) at 1356 m, its coverage the same from about its 5th decision on. With
     the default (two map diagonals, 181 m without the coverage rising), Phase 2's detour corridor takes the scout
     to goal 1's room, and the route is validated and certified."""
-    from scoutworker.sim.scenario import SHIPPED_SCENARIOS
-
-    world = (SHIPPED_SCENARIOS.parent / "worlds" / "movingai_maze-128-128-10.map").resolve()
-    path = tmp_path / "maze_heldout.yaml"
-    path.write_text(f"""name: maze_1_seed7
-world: {{map: {world}, resolution: 0.5}}
-map_resolution: 0.2
-scout:
-  start: [25.25, 10.75, 3.1146]
-  footprint: {{type: disk, radius: 0.3}}
-  sensor: {{range: 5.0, fov_deg: 360, beams: 360}}
-worker:
-  start: [25.25, 10.75, 3.1146]
-  footprint: {{type: rectangle, length: 3.0, width: 2.0}}
-goals: [[6.75, 11.25], [3.75, 27.25]]
-planner: {{eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}}
-""")
-    sc = load_scenario(path)
+    sc = _held_out_case(tmp_path, "maze", "sim", "maze_1", (25.25, 10.75, 3.1146), [(6.75, 11.25), (3.75, 27.25)])
     run = run_mission(sc, seed=0)
     r = run.result
     assert r["status"] == "validated", r["termination"]
@@ -99,24 +98,8 @@ def test_a_spent_attempt_budget_hands_the_search_the_validators_final_build(rout
     3, and the route is validated and certified."""
     import dataclasses
 
-    from scoutworker.sim.scenario import SHIPPED_SCENARIOS
-
-    world = (SHIPPED_SCENARIOS.parent / "worlds" / "movingai_random-64-64-10.map").resolve()
-    path = tmp_path / "random_heldout.yaml"
-    path.write_text(f"""name: random_1_seed7
-world: {{map: {world}, resolution: 0.5}}
-map_resolution: 0.1
-scout:
-  start: [1.75, 3.25, 0.4229]
-  footprint: {{type: disk, radius: 0.25}}
-  sensor: {{range: 5.0, fov_deg: 180, beams: 181}}
-worker:
-  start: [1.75, 3.25, 0.4229]
-  footprint: {{type: rectangle, length: 1.5, width: 0.95}}
-goals: [[11.75, 7.75], [1.75, 3.25], [18.25, 5.75]]
-planner: {{eta: 5.0, beta: 1.0, gamma: 0.7, coverage_threshold: 0.98, max_reconnect_attempts: 8}}
-""")
-    sc = load_scenario(path)
+    sc = _held_out_case(tmp_path, "random", "real", "random_1", (1.75, 3.25, 0.4229),
+                        [(11.75, 7.75), (1.75, 3.25), (18.25, 5.75)])
     r = run_mission(sc, seed=0).result
     assert r["status"] == "validated", r["termination"]
     fp = sc.worker_footprint
