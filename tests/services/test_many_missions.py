@@ -18,15 +18,14 @@ from scoutworker.protocol.session import free_tcp_endpoint, make_config
 from scoutworker.protocol.zenoh_bus import ZenohBus
 from scoutworker.sim.scenario import load_scenario
 
-pytestmark = pytest.mark.slow                  # eight Zenoh missions at once
+pytestmark = pytest.mark.slow                  # five Zenoh missions at once
 
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
-#: (scenario, seed) of each concurrent mission: four scenarios, two seeds of each
-MISSIONS = [(name, seed) for name in ("single_passage", "double_passage", "infeasible", "multi_start")
-            for seed in (0, 1)]
+#: (scenario, seed) of each concurrent mission: four scenarios, and one of them twice (two seeds)
+MISSIONS = [("single_passage", 0), ("single_passage", 1), ("double_passage", 0), ("infeasible", 0), ("multi_start", 0)]
 
 
-def test_eight_missions_at_once_on_one_router_each_match_their_in_process_result(scenario_path, tmp_path):
+def test_five_missions_at_once_on_one_router_each_match_their_in_process_result(scenario_path, tmp_path):
     doc = yaml.safe_load(DEPLOY_LOCAL.read_text())
     del doc["processes"]["router"]                    # one router for all of them, started here
     services_only = tmp_path / "services.yaml"

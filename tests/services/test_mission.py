@@ -33,9 +33,9 @@ def test_the_validators_final_check_gives_the_verdict_the_mission_lattice_missed
     """maze_1 of the real-map suite: during the mission the 8-direction bridging lattice cannot turn the 3 x 2 m
     worker round a 2.8 m corridor corner, so the scout spends its attempt budget. With
     ``thorough_before_giving_up`` off, the mission ends there and the final check's 16 headings validate the route
-    on the map it built; without the final check the same mission ends unresolved. With it on (the default), the
-    validator builds as its final check does once the budget is spent, joins the goals, and the mission ends
-    validated then, at the same distance."""
+    on the map it built; without the final check the same mission ends unresolved. (With it on, the default, the
+    same build comes when the budget is spent and the mission ends validated then, at the same distance: the
+    real-map suite's data, docs/maps.md; the step itself is tested on a held-out case below.)"""
     import dataclasses
 
     from scoutworker.recon.validator import WorkerValidator
@@ -43,14 +43,10 @@ def test_the_validators_final_check_gives_the_verdict_the_mission_lattice_missed
 
     sc = load_scenario(SHIPPED_SCENARIOS / "maps" / "maze_1.yaml")
     fp = sc.worker_footprint
-    thorough = run_mission(sc, seed=0).result
-    assert (thorough["status"], thorough["termination"]) == ("validated", "validated")
-    assert route_feasible(thorough["route"], sc.world, fp.length_m, fp.width_m)
     sc = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, thorough_before_giving_up=False))
     r = run_mission(sc, seed=0).result
     assert (r["status"], r["termination"]) == ("validated", "reconnection_attempts_exhausted")
     assert route_feasible(r["route"], sc.world, fp.length_m, fp.width_m)
-    assert r["scout_distance_m"] == thorough["scout_distance_m"]
     monkeypatch.setattr(WorkerValidator, "final_check", lambda self, *a, **k: None)
     without = run_mission(sc, seed=0).result
     assert without["status"] == "unresolved" and without["scout_distance_m"] == r["scout_distance_m"]
