@@ -74,6 +74,9 @@ log = logging.getLogger(__name__)
 
 #: How long a scan may wait for the transform at its stamp [s] before it is dropped.
 TF_WAIT_S = 1.0
+#: The same for a recorded drive, which runs on no clock of its own: a bag's transforms come when the replay and
+#: this process get to them, and a scan given up for one that was late would change the mission.
+RECORDED_TF_WAIT_S = 30.0
 #: Raw ROS payloads queued between two ticks at most (newer ones are dropped beyond, and counted).
 MAX_QUEUED = 2000
 #: ``--drive``: ``robot``, a robot that follows the planner's paths; ``recorded``, a drive recorded before.
@@ -365,13 +368,13 @@ class Ros2BridgeNode:
             self._pending.pop(0)
             self._scan_or_drop(msg, *found)
 
-    def _transforms(self, msg) -> tuple[Pose2D, Pose2D, Pose2D] | None:
+    def _transforms(self, msg, tolerance_ns: int = 100_000_000) -> tuple[Pose2D, Pose2D, Pose2D] | None:
         """The laser and the base in the map, and the laser on the base, at a scan's stamp; None while one is
-        missing."""
+        missing (``tolerance_ns``: how far beyond the newest transform, or before the oldest, a stamp may lie)."""
         stamp = stamp_ns_of(msg.header)
-        found = (self.tf.lookup(self.map_frame, msg.header.frame_id, stamp),
-                 self.tf.lookup(self.map_frame, self.base_frame, stamp),
-                 self.tf.lookup(self.base_frame, msg.header.frame_id, stamp))
+        found = (self.tf.lookup(self.map_frame, msg.header.frame_id, stamp, tolerance_ns),
+                 self.tf.lookup(self.map_frame, self.base_frame, stamp, tolerance_ns),
+                 self.tf.lookup(self.base_frame, msg.header.frame_id, stamp, tolerance_ns))
         return None if None in found else found
 
     def _scan_or_drop(self, msg, laser: Pose2D, base: Pose2D, mount: Pose2D) -> None:
@@ -387,14 +390,16 @@ class Ros2BridgeNode:
         oldest go beyond, counted); one whose transforms do not come is dropped."""
         while self._pending:
             msg, since = self._pending[0]
-            found = self._transforms(msg)
+            # a transform at or after the scan's stamp, as tf2's message filter waits for: a drive played fast
+            # brings the next scan before the transform of its own time, and the last one is not where it was
+            found = self._transforms(msg, tolerance_ns=0)
             if found is None:
-                if time.monotonic() - since < TF_WAIT_S:
+                if time.monotonic() - since < RECORDED_TF_WAIT_S:
                     return
                 self._pending.pop(0)
                 self.skipped["no transform"] += 1
                 log.warning("dropping a scan: no transform %s -> %s at its stamp after %.1f s", self.map_frame,
-                            msg.header.frame_id, TF_WAIT_S)
+                            msg.header.frame_id, RECORDED_TF_WAIT_S)
                 continue
             self._pending.pop(0)
             self._held.append((msg, *found))
