@@ -4,7 +4,6 @@ ends with the result it has in process (issue 10, item 1); a respawned recorder 
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import os
 import signal
@@ -26,18 +25,17 @@ from scoutworker.sim.scenario import load_scenario
 pytestmark = pytest.mark.slow                  # processes killed and respawned during Zenoh missions
 
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
-#: iteration -> process killed when the planner reports it: each process once, in Phase 1 and in Phase 2
-KILLS = {10: "bridge", 25: "mapper", 40: "planner", 55: "recorder", 70: "validator", 85: "router", 100: "planner"}
+#: iteration -> process killed when the planner reports it: each process once, the planner in Phase 1 and in Phase 2
+#: (double_passage, seed 0: 38 decisions; statuses up to seq 2 are Phase 1's)
+KILLS = {2: "planner", 3: "bridge", 8: "mapper", 13: "recorder", 18: "validator", 23: "router", 28: "planner"}
 
 
 def test_every_process_killed_once_mid_mission_and_the_result_is_the_in_process_one(scenario_path, tmp_path):
-    scenario = load_scenario(scenario_path("indoor"))
-    # Phase 1 held open over the later segments (130 decisions, the first 80 in Phase 1), so the kills fall in both
-    # phases; with phase1_ends_at_refutation the first scan ends Phase 1
-    scenario = dataclasses.replace(scenario, planner=dataclasses.replace(scenario.planner,
-                                                                          phase1_ends_at_refutation=False))
-    ref = run_mission(scenario, seed=0).result
-    assert ref["status"] == "validated"            # lock-step indoor validates (README: streamed, not every time)
+    scenario = load_scenario(scenario_path("double_passage"))
+    phases: dict[int, int] = {}                    # seq -> the phase of its first status, when the kill falls
+    ref = run_mission(scenario, seed=0, on_status=lambda status: phases.setdefault(status.seq, status.phase)).result
+    assert ref["status"] == "validated"
+    assert {phases[seq] for seq in KILLS} == {1, 2}, phases       # the kills fall in both phases
     endpoint = free_tcp_endpoint()
     out = io.StringIO()
     recording = tmp_path / "session.mcap"
