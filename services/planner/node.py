@@ -207,9 +207,9 @@ class PlannerNode:
         if decision.kind in (DecisionKind.COMPONENTS, DecisionKind.THOROUGH):
             self.waiting_components = True
             self._asked_at, self._asked = time.monotonic(), 1
-            # once the validator was asked to build as its final check does, every later request says so too: a
-            # validator restarted without its journal takes it up again
-            thorough = decision.kind is DecisionKind.THOROUGH or p.thorough
+            # once the validator was asked to build as its final check does (a THOROUGH decision sets it), every
+            # later request says so too: a validator restarted without its journal takes it up again
+            thorough = p.thorough
             self._asked_for = "thorough" if thorough else ""
             self._publish_graph("thorough" if thorough else "components")
             return
