@@ -19,6 +19,8 @@ from scipy import ndimage
 
 from .grid import OCCUPIED, GridSpec
 
+_EIGHT = np.ones((3, 3), dtype=bool)          # 8-connected regions
+
 
 def _threshold_m(radius_m: float, resolution_m: float) -> float:
     # 1 mm for the return's cell: the mapper marks the cell just past the return point
@@ -31,16 +33,30 @@ def possible_regions(grid: np.ndarray, spec: GridSpec, radius_m: float) -> np.nd
     closed = np.pad(grid == OCCUPIED, 1, constant_values=True)
     distance = ndimage.distance_transform_edt(~closed)[1:-1, 1:-1] * spec.resolution_m
     possible = distance >= _threshold_m(radius_m, spec.resolution_m)
-    labels, _ = ndimage.label(possible, structure=np.ones((3, 3), dtype=bool))
+    labels, _ = ndimage.label(possible, structure=_EIGHT)
     return labels.astype(np.int32, copy=False)
 
 
 class PossibleRegions:
     """:func:`possible_regions` kept up to date cell by cell: occupied cells never become free again, so a new
-    one only removes the cells within the threshold of it, and nothing else changes."""
+    one only removes the cells within the threshold of it, and nothing else changes.
 
-    def __init__(self, spec: GridSpec, radius_m: float):
+    Regions only ever shrink or split. Given ``watched`` cells (flat indices: the goals), ``splits`` counts the
+    changes that may have cut a region in two where it matters, found inside the change alone: the box of the cells
+    it closes grown by a ring of one cell (the sides that are not the map edge), in which a region now reaches
+    the ring in two or more pieces, or leaves a watched cell in a piece that does not reach it. A path from a cell
+    outside that grown box enters and leaves it through the ring, which the change does not close, so where no
+    region of the box split, every two cells still joined before are joined now; a piece closed off inside the
+    box changes nothing elsewhere. While ``splits`` stands, the regions of the watched cells stand too (a watched
+    cell closed aside), so the whole map need not be labelled again. Without watched cells nothing is counted."""
+
+    def __init__(self, spec: GridSpec, radius_m: float, watched: np.ndarray | None = None):
         self.spec = spec
+        self.splits = 0
+        self._watched: np.ndarray | None = None
+        if watched is not None:
+            self._watched = np.zeros(spec.shape, dtype=bool)
+            self._watched.reshape(-1)[np.asarray(watched, dtype=np.int64)] = True
         threshold = _threshold_m(radius_m, spec.resolution_m)
         t = threshold / spec.resolution_m                                      # in cells
         n = max(0, int(math.ceil(t)))
@@ -69,10 +85,44 @@ class PossibleRegions:
         near = ndimage.binary_dilation(seeds, structure=self._kernel)
         window = self.possible[r0:r1, c0:c1]
         if (window & near).any():
+            if self._watched is not None and self._may_split(r0, r1, c0, c1, near):
+                self.splits += 1
             window &= ~near
             self._labels = None
             self.version += 1
             self._boxes.append((r0, r1, c0, c1))
+
+    def _may_split(self, r0: int, r1: int, c0: int, c1: int, near: np.ndarray) -> bool:
+        """Whether removing ``near`` (the window r0:r1, c0:c1) may split a region (see the class text): labels of
+        the window and a one-cell ring round it, before and after."""
+        rows, cols = self.spec.shape
+        R0, R1, C0, C1 = max(0, r0 - 1), min(rows, r1 + 1), max(0, c0 - 1), min(cols, c1 + 1)
+        before = self.possible[R0:R1, C0:C1]
+        gone = np.zeros(before.shape, dtype=bool)
+        gone[r0 - R0:r1 - R0, c0 - C0:c1 - C0] = near
+        after = before & ~gone
+        lb, _ = ndimage.label(before, structure=_EIGHT)
+        la, _ = ndimage.label(after, structure=_EIGHT)
+        # the ring: the window's sides that are not the map edge (nothing enters there), outside the removed box
+        ring = np.zeros(before.shape, dtype=bool)
+        ring[0, :] |= R0 > 0
+        ring[-1, :] |= R1 < rows
+        ring[:, 0] |= C0 > 0
+        ring[:, -1] |= C1 < cols
+        # the pieces that reach the ring, by the region they were part of: two of one region is a split
+        at = ring & after
+        pieces = np.unique(np.stack([lb[at], la[at]]), axis=1)
+        if pieces.shape[1] and np.unique(pieces[0]).size < pieces.shape[1]:
+            return True
+        # a piece closed off inside the window (no cell on the ring) that holds a watched cell
+        assert self._watched is not None
+        watched = self._watched[R0:R1, C0:C1] & after
+        if watched.any():
+            reaching = np.zeros(int(la.max()) + 1, dtype=bool)
+            reaching[la[at]] = True
+            if not reaching[la[watched]].all():
+                return True
+        return False
 
     def changed_since(self, version: int) -> tuple[int, int, int, int] | None:
         """The box (rows r0:r1, cols c0:c1) holding every cell that closed after ``version``; None when none did."""
@@ -85,7 +135,7 @@ class PossibleRegions:
     def labels(self) -> np.ndarray:
         """The regions' labels (int32, 0 = nowhere), recomputed only after a change."""
         if self._labels is None:
-            labels, _ = ndimage.label(self.possible, structure=np.ones((3, 3), dtype=bool))
+            labels, _ = ndimage.label(self.possible, structure=_EIGHT)
             self._labels = labels.astype(np.int32, copy=False)
         return self._labels
 

@@ -171,7 +171,11 @@ class ScoutPlanner:
         self._new_occupied: list[np.ndarray] = []          # cells that became occupied since the last observe
         self._occupied_from_free: list[np.ndarray] = []    # ... of which were known free before
         # infeasible_proven: the worker disk's possible regions, kept as occupied cells appear
-        self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m) \
+        goal_rc = spec.cell_of(*np.asarray(self.goals_xy, dtype=float).T)
+        inside = spec.in_bounds(*goal_rc)
+        self._goal_cells = spec.flat(goal_rc[0][inside], goal_rc[1][inside])   # the proof's watched cells
+        self._regions = PossibleRegions(spec, worker_footprint.inscribed_radius_m,
+                                        watched=self._goal_cells if config.prove_infeasibility else None) \
             if config.prove_infeasibility or config.detour_bands else None
         self._detours = DetourBands(spec, worker_footprint.inscribed_radius_m, masks=worker_masks,
                                     block_joins=config.detour_block_joins) \
@@ -182,7 +186,7 @@ class ScoutPlanner:
         self._scout_regions = PossibleRegions(spec, scout_r) if config.geodesic_way else None
         self._scout_ways = DetourBands(spec, scout_r, block_joins=True) if config.geodesic_way else None
         self._corridor_cells: np.ndarray | None = None    # the last detour corridor's cells (flat)
-        self._proof_checked = -1                           # the regions' version the goals were last checked at
+        self._proof_checked: tuple | None = None           # the regions' splits and goal cells when last checked
         self.proof_labels: np.ndarray | None = None        # the worker disk's possible regions, when proven
         self.proven_pairs: list[tuple[int, int]] = []      # goal pairs proven not joinable (0 = worker start)
 
@@ -264,6 +268,8 @@ class ScoutPlanner:
             refuted = self.corridor.refuted(self.grid)
             targets = self.corridor.targets(self.grid, refuted)
             self.coverage = self.corridor.coverage(self.grid, targets)
+            if self.config.prove_infeasibility and self._proven_infeasible():
+                return Decision(DecisionKind.FINISH, reason=Termination.INFEASIBLE_PROVEN)
             # a refuted segment: the straight route fails, and Phase 2 searches the connections still open
             failed = self.config.phase1_ends_at_refutation and bool(refuted.any())
             if self.coverage < self.config.coverage_threshold and not failed and not self._phase1_stalls():
@@ -326,12 +332,13 @@ class ScoutPlanner:
 
     def _proven_infeasible(self) -> bool:
         """Whether observed obstacles already separate consecutive goals for the worker
-        (scoutworker.recon.infeasibility);
-        checked again only when new occupied cells changed the regions (the only change that can close one)."""
+        (scoutworker.recon.infeasibility). The whole map is labelled again only when a region may have split
+        (``PossibleRegions.splits``) or a goal's cell closed: no other change can separate the goals."""
         regions = self._regions
         assert regions is not None                         # kept whenever the proof is on
-        if regions.version != self._proof_checked:
-            self._proof_checked = regions.version
+        key = (regions.splits, regions.possible.reshape(-1)[self._goal_cells].tobytes())
+        if key != self._proof_checked:
+            self._proof_checked = key
             labels = regions.labels()
             pairs = separated_goals(labels, self.spec, np.asarray(self.goals_xy, dtype=float))
             if pairs:

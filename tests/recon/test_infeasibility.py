@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from scoutworker.recon.grid import FREE, OCCUPIED, UNKNOWN, GridSpec
 from scoutworker.recon.infeasibility import PossibleRegions, possible_regions, separated_goals
@@ -86,3 +87,60 @@ def test_changed_since_bounds_every_cell_that_closed_after_a_version():
         outside = np.ones(SPEC.shape, dtype=bool)
         outside[r0:r1, c0:c1] = False
         assert not (closed & outside).any()
+
+
+def _partition(labels: np.ndarray, cells: np.ndarray) -> list[frozenset]:
+    """The watched cells grouped by region (cells with no region left out)."""
+    lab = labels.reshape(-1)[cells]
+    return sorted((frozenset(cells[lab == v].tolist()) for v in np.unique(lab[lab > 0])), key=min)
+
+
+@pytest.mark.parametrize("radius", [0.6, 0.35])       # 0.35 m: the cells at the map's edge are possible too
+def test_the_regions_of_the_watched_cells_change_only_where_a_split_is_counted(radius):
+    """Walls grown segment by segment (corridors closing, rooms and pockets forming) on random maps: whenever
+    ``splits`` stands, the watched cells left open fall into the same regions as before, by a fresh labelling of
+    the whole map; walls did cut regions here, and the count rose at well under half the changes (the whole map is
+    labelled again only then)."""
+    rng = np.random.default_rng(3)
+    counted = cut = closes = 0
+    for trial in range(6):
+        watched = rng.choice(SPEC.rows * SPEC.cols, size=12, replace=False)
+        kept = PossibleRegions(SPEC, radius, watched=watched)
+        grid = np.full(SPEC.shape, UNKNOWN, dtype=np.int8)
+        last = _partition(possible_regions(grid, SPEC, radius), watched)
+        for step in range(25):
+            r0, c0 = rng.integers(0, SPEC.rows), rng.integers(0, SPEC.cols)
+            length = int(rng.integers(5, 60))
+            if rng.random() < 0.5:
+                rr, cc = np.full(length, r0), np.clip(c0 + np.arange(length), 0, SPEC.cols - 1)
+            else:
+                rr, cc = np.clip(r0 + np.arange(length), 0, SPEC.rows - 1), np.full(length, c0)
+            new = np.unique(SPEC.flat(rr, cc))
+            new = new[grid.reshape(-1)[new] != OCCUPIED]
+            grid.reshape(-1)[new] = OCCUPIED
+            splits, version = kept.splits, kept.version
+            kept.close(new)
+            now = _partition(possible_regions(grid, SPEC, radius), watched)
+            alive = frozenset(watched[kept.possible.reshape(-1)[watched]].tolist())
+            unsplit = sorted((group & alive for group in last if group & alive), key=min)   # less closed cells
+            if kept.splits == splits:
+                assert now == unsplit, (trial, step)
+            counted += kept.splits > splits
+            closes += kept.version > version
+            cut += now != unsplit
+            last = now
+    assert cut > 0 and counted < closes // 2
+
+
+def test_a_goal_walled_in_inside_one_change_is_a_split():
+    """A ring of wall closed round a watched cell by one change: the piece it leaves reaches nothing outside the
+    change, and is counted (the rest of the map is not cut); with only a cell outside watched, it is not."""
+    cell, outside = SPEC.flat(25, 50), SPEC.flat(5, 5)
+    for watch, want in ((cell, 1), (outside, 0)):
+        kept = PossibleRegions(SPEC, 0.35, watched=np.array([watch]))
+        r, c = np.meshgrid(np.arange(15, 36), np.arange(40, 61), indexing="ij")
+        edge = (r == 15) | (r == 35) | (c == 40) | (c == 60)
+        kept.close(SPEC.flat(r[edge], c[edge]))
+        labels = kept.labels().reshape(-1)
+        assert labels[cell] > 0 and labels[cell] != labels[outside]               # walled in, and open
+        assert kept.splits == want, watch

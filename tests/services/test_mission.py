@@ -134,6 +134,18 @@ def test_infeasible_ends_unresolved_without_route(scenario_path):
     assert r["scout_distance_m"] < 200.0
 
 
+def test_a_start_closed_in_by_doors_only_the_scout_fits_is_proven_at_the_first_scan():
+    """The real-map suite's room8_0: the worker starts in a room of the MovingAI room map whose doors are narrower
+    than its inscribed disk. Phase 1 asks for the proof too, so the first scan ends the mission, where Phase 1
+    would cover the straight route through those doors until its patience ran out (182 m before)."""
+    from scoutworker.sim.suite import OUT_DIR
+    sc = load_scenario(OUT_DIR / "room8_0.yaml")
+    r = run_mission(sc, seed=0).result
+    assert (r["status"], r["termination"], r["route"]) == ("unresolved", "infeasible_proven", None)
+    assert r["iterations"] == 0 and r["scout_distance_m"] == 0.0 and r["phase1_distance_m"] == 0.0
+    assert [0, 1] in r["unresolved"]                    # the start's room is closed: no leg from it is possible
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_every_returned_route_is_feasible_on_ground_truth(seed, scenario_path, route_feasible):
     sc = load_scenario(scenario_path("single_passage"))
