@@ -109,11 +109,15 @@ class PossibleRegions:
         ring[-1, :] |= R1 < rows
         ring[:, 0] |= C0 > 0
         ring[:, -1] |= C1 < cols
-        # the pieces that reach the ring, by the region they were part of: two of one region is a split
+        # the pieces that reach the ring, by the region they were part of: two of one region may be a split
         at = ring & after
-        pieces = np.unique(np.stack([lb[at], la[at]]), axis=1)
+        pieces, first = np.unique(np.stack([lb[at], la[at]]), axis=1, return_index=True)
         if pieces.shape[1] and np.unique(pieces[0]).size < pieces.shape[1]:
-            return True
+            split = np.isin(pieces[0], pieces[0][np.diff(pieces[0], prepend=-1) == 0])
+            rr, cc = np.nonzero(at)
+            if not self._joined_round(r0, r1, c0, c1, near, pieces[0][split], rr[first[split]] + R0,
+                                      cc[first[split]] + C0):
+                return True
         # a piece closed off inside the window (no cell on the ring) that holds a watched cell
         assert self._watched is not None
         watched = self._watched[R0:R1, C0:C1] & after
@@ -123,6 +127,47 @@ class PossibleRegions:
             if not reaching[la[watched]].all():
                 return True
         return False
+
+    def _joined_round(self, r0: int, r1: int, c0: int, c1: int, near: np.ndarray, region: np.ndarray,
+                      rows: np.ndarray, cols: np.ndarray) -> bool:
+        """Whether the pieces (a cell of each: ``rows``, ``cols``) of each region (``region``, its label in the
+        small window) are still joined round the change where it matters: labels of ever larger boxes about it,
+        after the change, out to the whole map. Pieces joined inside a box are joined. A piece closed off inside
+        a box (it reaches none of the box's sides that are not the map edge) is a split only if it holds a watched
+        cell, and is set aside otherwise. Pieces still apart across the whole map are a split."""
+        assert self._watched is not None
+        n_rows, n_cols = self.spec.shape
+        grow = 2 * max(r1 - r0, c1 - c0)
+        while True:
+            R0, R1 = max(0, r0 - grow), min(n_rows, r1 + grow)
+            C0, C1 = max(0, c0 - grow), min(n_cols, c1 + grow)
+            after = self.possible[R0:R1, C0:C1].copy()
+            after[r0 - R0:r1 - R0, c0 - C0:c1 - C0] &= ~near
+            labels, n = ndimage.label(after, structure=_EIGHT)
+            sides = np.zeros(after.shape, dtype=bool)
+            sides[0, :] |= R0 > 0
+            sides[-1, :] |= R1 < n_rows
+            sides[:, 0] |= C0 > 0
+            sides[:, -1] |= C1 < n_cols
+            open_ = np.zeros(n + 1, dtype=bool)
+            open_[labels[sides]] = True
+            got = labels[rows - R0, cols - C0]
+            closed = ~open_[got]
+            if closed.any():
+                watched = np.zeros(n + 1, dtype=bool)
+                watched[labels[self._watched[R0:R1, C0:C1] & after]] = True
+                if watched[got[closed]].any():
+                    return False                           # a watched cell closed off
+                region, rows, cols, got = region[~closed], rows[~closed], cols[~closed], got[~closed]
+            # every region's remaining pieces under one label: joined
+            order = np.argsort(region, kind="stable")
+            reg, lab = region[order], got[order]
+            starts = np.r_[True, reg[1:] != reg[:-1]] if reg.size else np.zeros(0, dtype=bool)
+            if (lab == np.repeat(lab[starts], np.diff(np.r_[np.flatnonzero(starts), reg.size]))).all():
+                return True
+            if (R0, R1, C0, C1) == (0, n_rows, 0, n_cols):
+                return False
+            grow *= 2
 
     def changed_since(self, version: int) -> tuple[int, int, int, int] | None:
         """The box (rows r0:r1, cols c0:c1) holding every cell that closed after ``version``; None when none did."""

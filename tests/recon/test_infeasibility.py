@@ -144,3 +144,21 @@ def test_a_goal_walled_in_inside_one_change_is_a_split():
         labels = kept.labels().reshape(-1)
         assert labels[cell] > 0 and labels[cell] != labels[outside]               # walled in, and open
         assert kept.splits == want, watch
+
+
+def test_a_wall_seen_in_pieces_that_leaves_every_region_joined_is_no_split():
+    """Each piece of a wall cuts its own change's box in two, but the map stays joined round the wall's ends; the
+    inside of a thick obstacle, closed off once its outline is whole, holds no watched cell: neither counts, and
+    the map is not labelled again for them. The cut across the whole map does count."""
+    kept = PossibleRegions(SPEC, 0.35, watched=np.array([SPEC.flat(5, 5), SPEC.flat(45, 95)]))
+    for c in range(20, 60, 10):                                          # a wall along row 25, piece by piece
+        kept.close(SPEC.flat(np.full(10, 25), np.arange(c, c + 10)))
+    r, c = np.meshgrid(np.arange(5, 21), np.arange(70, 91), indexing="ij")   # a block's outline, side by side
+    outline = (r == 5) | (r == 20) | (c == 70) | (c == 90)
+    kept.close(SPEC.flat(r[outline & (c < 80)], c[outline & (c < 80)]))
+    kept.close(SPEC.flat(r[outline & (c >= 80)], c[outline & (c >= 80)]))
+    assert kept.splits == 0
+    kept.close(SPEC.flat(np.arange(50), np.full(50, 65)))                # a wall across the map, row 0 to 49
+    assert kept.splits == 1
+    labels = kept.labels().reshape(-1)
+    assert labels[SPEC.flat(5, 5)] != labels[SPEC.flat(45, 95)]

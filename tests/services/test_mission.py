@@ -146,6 +146,21 @@ def test_a_start_closed_in_by_doors_only_the_scout_fits_is_proven_at_the_first_s
     assert [0, 1] in r["unresolved"]                    # the start's room is closed: no leg from it is possible
 
 
+def test_the_proof_relabelling_only_at_splits_gives_the_mission_it_gives_relabelling_at_every_change(monkeypatch):
+    """room16_0 of the real-map suite, proven after tens of scans: the same result when every change counts as a
+    split (the whole map labelled again at each, as before the economy)."""
+    from scoutworker.recon.infeasibility import PossibleRegions
+    from scoutworker.sim.suite import OUT_DIR
+    sc = load_scenario(OUT_DIR / "room16_0.yaml")
+    kept = run_mission(sc, seed=0).result
+    monkeypatch.setattr(PossibleRegions, "_may_split", lambda self, *args: True)
+    every = run_mission(sc, seed=0).result
+    assert kept["termination"] == "infeasible_proven" and kept["iterations"] > 10
+    kept.pop("timing_ms")
+    every.pop("timing_ms")
+    assert kept == every
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_every_returned_route_is_feasible_on_ground_truth(seed, scenario_path, route_feasible):
     sc = load_scenario(scenario_path("single_passage"))
