@@ -104,11 +104,7 @@ class PossibleRegions:
         lb, _ = ndimage.label(before, structure=_EIGHT)
         la, _ = ndimage.label(after, structure=_EIGHT)
         # the ring: the window's sides that are not the map edge (nothing enters there), outside the removed box
-        ring = np.zeros(before.shape, dtype=bool)
-        ring[0, :] |= R0 > 0
-        ring[-1, :] |= R1 < rows
-        ring[:, 0] |= C0 > 0
-        ring[:, -1] |= C1 < cols
+        ring = self._sides(R0, R1, C0, C1)
         # the pieces that reach the ring, by the region they were part of: two of one region may be a split
         at = ring & after
         pieces, first = np.unique(np.stack([lb[at], la[at]]), axis=1, return_index=True)
@@ -128,6 +124,17 @@ class PossibleRegions:
                 return True
         return False
 
+    def _sides(self, R0: int, R1: int, C0: int, C1: int) -> np.ndarray:
+        """The cells of the box rows R0:R1, cols C0:C1 on its sides that are not the map edge: where a path from
+        outside the box enters it."""
+        rows, cols = self.spec.shape
+        sides = np.zeros((R1 - R0, C1 - C0), dtype=bool)
+        sides[0, :] |= R0 > 0
+        sides[-1, :] |= R1 < rows
+        sides[:, 0] |= C0 > 0
+        sides[:, -1] |= C1 < cols
+        return sides
+
     def _joined_round(self, r0: int, r1: int, c0: int, c1: int, near: np.ndarray, region: np.ndarray,
                       rows: np.ndarray, cols: np.ndarray) -> bool:
         """Whether the pieces (a cell of each: ``rows``, ``cols``) of each region (``region``, its label in the
@@ -144,13 +151,8 @@ class PossibleRegions:
             after = self.possible[R0:R1, C0:C1].copy()
             after[r0 - R0:r1 - R0, c0 - C0:c1 - C0] &= ~near
             labels, n = ndimage.label(after, structure=_EIGHT)
-            sides = np.zeros(after.shape, dtype=bool)
-            sides[0, :] |= R0 > 0
-            sides[-1, :] |= R1 < n_rows
-            sides[:, 0] |= C0 > 0
-            sides[:, -1] |= C1 < n_cols
             open_ = np.zeros(n + 1, dtype=bool)
-            open_[labels[sides]] = True
+            open_[labels[self._sides(R0, R1, C0, C1)]] = True
             got = labels[rows - R0, cols - C0]
             closed = ~open_[got]
             if closed.any():
