@@ -22,6 +22,14 @@ from .grid import OCCUPIED, GridSpec
 _EIGHT = np.ones((3, 3), dtype=bool)          # 8-connected regions
 
 
+def _apart(region: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """For cells given by their ``region`` and their ``label`` in a later labelling: does the cell's region carry
+    more than one label (it fell apart)?"""
+    pairs = np.unique(np.stack([region, label]), axis=1)
+    values, counts = np.unique(pairs[0], return_counts=True)
+    return np.isin(region, values[counts > 1])
+
+
 def _threshold_m(radius_m: float, resolution_m: float) -> float:
     # 1 mm for the return's cell: the mapper marks the cell just past the return point
     return radius_m - math.sqrt(2) * resolution_m - 1e-3
@@ -108,14 +116,14 @@ class PossibleRegions:
         # the pieces that reach the ring, by the region they were part of: two of one region may be a split
         at = ring & after
         pieces, first = np.unique(np.stack([lb[at], la[at]]), axis=1, return_index=True)
-        if pieces.shape[1] and np.unique(pieces[0]).size < pieces.shape[1]:
-            split = np.isin(pieces[0], pieces[0][np.diff(pieces[0], prepend=-1) == 0])
+        split = _apart(pieces[0], pieces[1])
+        if split.any():
             rr, cc = np.nonzero(at)
             if not self._joined_round(r0, r1, c0, c1, near, pieces[0][split], rr[first[split]] + R0,
                                       cc[first[split]] + C0):
                 return True
         # a piece closed off inside the window (no cell on the ring) that holds a watched cell
-        assert self._watched is not None
+        assert self._watched is not None                   # called only with watched cells
         watched = self._watched[R0:R1, C0:C1] & after
         if watched.any():
             reaching = np.zeros(int(la.max()) + 1, dtype=bool)
@@ -161,11 +169,7 @@ class PossibleRegions:
                 if watched[got[closed]].any():
                     return False                           # a watched cell closed off
                 region, rows, cols, got = region[~closed], rows[~closed], cols[~closed], got[~closed]
-            # every region's remaining pieces under one label: joined
-            order = np.argsort(region, kind="stable")
-            reg, lab = region[order], got[order]
-            starts = np.r_[True, reg[1:] != reg[:-1]] if reg.size else np.zeros(0, dtype=bool)
-            if (lab == np.repeat(lab[starts], np.diff(np.r_[np.flatnonzero(starts), reg.size]))).all():
+            if not _apart(region, got).any():                 # every region's remaining pieces under one label
                 return True
             if (R0, R1, C0, C1) == (0, n_rows, 0, n_cols):
                 return False
