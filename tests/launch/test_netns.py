@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -35,6 +36,8 @@ SCENARIO = ROOT / "sim" / "scenarios" / "single_passage.yaml"
 ROUTER_PORT = 7447                      # base.yaml's default listen port; free in a fresh namespace
 STOP_TIMEOUT_S = 10.0                   # the launcher's grace: 5 s for the services, 5 s for the router
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+LEASE_MS = 3000                         # Zenoh's lease in the link-cut test (its default: 10 s)
+CUT_S = 8.0                             # how long the link is down there
 
 pytestmark = [pytest.mark.skipif(skip_reason() is not None, reason=skip_reason() or ""),
               pytest.mark.slow]                  # network namespaces, Zenoh routers and whole missions
@@ -127,31 +130,51 @@ def test_mission_across_robot_and_base_namespaces(netns_pair, tmp_path):
         assert f"[{service}] " in robot_out
 
 
+def _short_lease(tmp_path: Path) -> Path:
+    """A copy of deploy/ whose robot and base sessions have Zenoh's lease at ``LEASE_MS``: a cut longer than the
+    lease, the case under test, then takes seconds, not tens of them."""
+    deploy = tmp_path / "deploy"
+    shutil.copytree(DEPLOY, deploy)
+    for name in ("zenoh-base.json5", "zenoh-robot.json5"):
+        f = deploy / name
+        text = f.read_text()
+        lease = f"transport: {{ link: {{ tx: {{ lease: {LEASE_MS} }} }}, unicast:"
+        shorter = text.replace("transport: { unicast:", lease)
+        assert shorter != text, f"{name}: no transport block to put the lease in"
+        f.write_text(shorter)
+    return deploy
+
+
 def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair, tmp_path):
-    """The link between robot and base goes down for 20 s, twice Zenoh's 10 s lease, while the mission runs
-    (a 15 s cut used to hang it for good). The robot's loop runs on the robot's own router meanwhile; the
-    planner asks the validator again until the link is back, and the mission ends as if never cut."""
+    """The link between robot and base goes down for 8 s, well over twice Zenoh's lease (3 s here, so that a cut
+    longer than the lease takes seconds; a 15 s cut used to hang it for good at the default 10 s lease), while the
+    mission runs. The robot's loop runs on the robot's own router meanwhile; the planner asks the validator again
+    until the link is back, and the mission ends as if never cut."""
     pair = netns_pair
     path = ROOT / "sim" / "scenarios" / "double_passage.yaml"
     expected = run_mission(load_scenario(path), method="ours", seed=0).result
     base_endpoint = f"tcp/{pair.base_ip}:{ROUTER_PORT}"
     result = tmp_path / "out.json"
+    deploy = _short_lease(tmp_path)
 
-    base = _launch(pair, pair.base, str(DEPLOY / "base.yaml"))
-    robot = _launch(pair, pair.robot, str(DEPLOY / "robot.yaml"), "--connect", base_endpoint)
+    base = _launch(pair, pair.base, str(deploy / "base.yaml"))
+    robot = _launch(pair, pair.robot, str(deploy / "robot.yaml"), "--connect", base_endpoint)
     base_out = robot_out = ""
     try:
         local = f"tcp/127.0.0.1:{ROUTER_PORT}"
         assert wait_alive(pair, pair.base, local, ("bridge", "mapper", "planner", "validator"), 30.0), \
             "services not all alive after 30 s"
         operator = subprocess.Popen(
-            pair.exec(pair.base, *CLI, "start", str(path), "--config", str(DEPLOY / "zenoh-base.json5"),
+            pair.exec(pair.base, *CLI, "start", str(path), "--config", str(deploy / "zenoh-base.json5"),
                       "--mode", "client", "--result", str(result), "--quiet", "--wait", "15", "--timeout", "120"),
             cwd=ROOT, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         assert wait_for_iteration(pair, pair.base, local, 2, 30.0)      # iteration 2 reported: mid-mission
         assert operator.poll() is None, "the mission ended before the cut"
         pair.link(up=False)
-        time.sleep(20.0)
+        cut = time.monotonic()
+        time.sleep(LEASE_MS / 1000 + 1.5)
+        seen_in_cut = alive_in(pair, pair.base, local)   # the robot's tokens, once the lease has run out
+        time.sleep(max(0.0, CUT_S - (time.monotonic() - cut)))
         pair.link(up=True)
         out, err = operator.communicate(timeout=100)
     finally:
@@ -159,3 +182,5 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
     logs = f"--- operator\n{err[-2000:]}\n--- base\n{base_out[-3000:]}\n--- robot\n{robot_out[-4000:]}"
     _result(operator, result, expected, logs)
     assert "asking again" in robot_out, logs          # the planner did wait for the validator across the cut
+    robot_side = {f"sw/default/alive/{s}" for s in ("bridge", "mapper", "planner")}
+    assert not robot_side & set(seen_in_cut), (seen_in_cut, logs)    # the cut outlasted the lease: the base lost them
