@@ -18,7 +18,7 @@ from scoutworker.recon.config import PlannerConfig
 
 from . import limits
 from .errors import MapLoadError, ScenarioError
-from .maps import MOVINGAI_SUFFIXES, BoundedLoader, WorldMap, load_world
+from .maps import MOVINGAI_SUFFIXES, WorldMap, load_bounded, load_world
 
 log = logging.getLogger(__name__)
 
@@ -533,7 +533,7 @@ def load_scenario(path, overrides=()) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(label, "<file>", f"cannot read: {getattr(exc, 'strerror', None) or exc}") from exc
     try:
-        doc = yaml.load(text, Loader=BoundedLoader)
+        doc = load_bounded(text)
     except RecursionError as exc:
         raise ScenarioError(label, "<file>", "collections nested too deeply to read") from exc
     except yaml.YAMLError as exc:

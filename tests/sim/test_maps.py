@@ -369,3 +369,24 @@ def test_world_map_rejects_bad_data(args, reason):
     with pytest.raises(MapLoadError) as info:
         WorldMap(*args)
     assert str(info.value) == reason
+
+
+@pytest.mark.parametrize("text", [
+    "name: x\ngoals: [[1.0, 2.0], [3, 4]]\n", "a: &x [1]\nb: *x\n", "{a: 1, a: 2}", "", "- - [1, {b: c}]\n",
+    "a: " + "[" * 32 + "]" * 32, "a: [1, 2", "a: b: c", "[" * 100_000, "- " * 40 + "x",
+    "a: !!python/object:os.system x", "key: 'unterminated", "\ufeffa: 1\n", "a:\n  - 1\n - 2\n",
+])
+def test_bounded_yaml_reads_and_refuses_as_the_pure_loader_does(text):
+    """libyaml's fast path gives the pure-Python loader's document, or its error word for word, with the nesting limit
+    (32) kept."""
+    import yaml
+
+    from scoutworker.sim.maps import BoundedLoader, load_bounded
+
+    def read(load):
+        try:
+            return "ok", load(text)
+        except yaml.YAMLError as exc:
+            return "error", str(exc)
+
+    assert read(load_bounded) == read(lambda t: yaml.load(t, Loader=BoundedLoader))
