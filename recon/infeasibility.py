@@ -72,10 +72,13 @@ class PossibleRegions:
         dr, dc = np.meshgrid(d, d, indexing="ij")
         self._kernel = np.hypot(dr, dc) * spec.resolution_m < threshold       # the fresh test, term for term
         self._n = n
-        self.possible = np.ones(spec.shape, dtype=bool)           # a disk within the margin fits anywhere
-        if t > 0:
-            edge = np.pad(np.zeros(spec.shape, dtype=bool), 1, constant_values=True)
-            self.possible = ndimage.distance_transform_edt(~edge)[1:-1, 1:-1] * spec.resolution_m >= threshold
+        # the map edge closes the cells within the threshold of it: a cell's distance to the edge is that to the
+        # nearest side, a whole number of cells (as a distance transform of the map padded by a closed ring gives
+        # it), so no whole-map transform or float copy is needed
+        rows, cols = spec.shape
+        near_side = [np.minimum(np.arange(k) + 1, k - np.arange(k)) * spec.resolution_m >= threshold
+                     for k in (rows, cols)]
+        self.possible = np.logical_and.outer(*near_side) if t > 0 else np.ones(spec.shape, dtype=bool)
         self._labels: np.ndarray | None = None
         self.version = 0                                          # bumped whenever ``possible`` changes
         self._boxes: list[tuple[int, int, int, int]] = []         # the window each version changed, in order

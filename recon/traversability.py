@@ -39,17 +39,33 @@ class ClearanceField:
         if window.empty:
             return
         inner = window.padded(self.pad, self.spec)
+        for r in range(inner.row0, inner.row1, _TILE):            # over tiles, not cells
+            for c in range(inner.col0, inner.col1, _TILE):
+                self._update_tile(grid, Window(r, c, min(r + _TILE, inner.row1), min(c + _TILE, inner.col1)))
+
+    def _update_tile(self, grid: np.ndarray, inner: Window) -> None:
+        """The fields over ``inner`` from the cells within the cap of it: nearer ones than the cap are all there, so
+        the distances up to the cap are those of the whole map."""
         outer = inner.padded(self.pad, self.spec)
-        block = np.pad(grid[outer.slices], 1, constant_values=OCCUPIED)   # the world ends at the map edge
-        r0, c0 = inner.row0 - outer.row0 + 1, inner.col0 - outer.col0 + 1
+        rows, cols = self.spec.shape
+        # the world ends at the map edge: a ring of occupied cells on the sides of the block that are the edge
+        edge = ((int(outer.row0 == 0), int(outer.row1 == rows)), (int(outer.col0 == 0), int(outer.col1 == cols)))
+        block = np.pad(grid[outer.slices], edge, constant_values=OCCUPIED)
+        r0, c0 = inner.row0 - outer.row0 + edge[0][0], inner.col0 - outer.col0 + edge[1][0]
         sl = (slice(r0, r0 + inner.row1 - inner.row0), slice(c0, c0 + inner.col1 - inner.col0))
         res = self.spec.resolution_m
         for target, blocked in ((self.nonfree_m, block != FREE), (self.occupied_m, block == OCCUPIED)):
-            if blocked.any():
-                dist = ndimage.distance_transform_edt(~blocked) * res
+            if not blocked.any():
+                target[inner.slices] = self.cap_m                 # nothing within the cap
+            elif blocked[sl].all():
+                target[inner.slices] = 0.0
             else:
-                dist = np.full(blocked.shape, np.inf)
-            target[inner.slices] = np.minimum(dist[sl], self.cap_m)
+                target[inner.slices] = np.minimum(ndimage.distance_transform_edt(~blocked)[sl] * res, self.cap_m)
+
+
+#: Side [cells] of the tiles an update is computed in: the distance transform's float64 output and its index
+#: workspace stay within a few MB however large the window (the whole map, when the field is made).
+_TILE = 512
 
 
 def clearance_cap_m(masks: FootprintMasks) -> float:

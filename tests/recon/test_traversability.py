@@ -311,3 +311,39 @@ def test_flat_gather_of_interior_poses_equals_reading_each_mask_cell(fp, bins, g
     r = m.reach_cells
     interior = (row >= r) & (row < spec.rows - r) & (col >= r) & (col < spec.cols - r)
     assert interior.any() and (~interior).any()                 # both paths were taken
+
+
+def _capped_reference(grid: np.ndarray, blocked_of, res: float, cap: float) -> np.ndarray:
+    """The field's definition over the whole map at once: capped distance to the nearest blocked cell centre, the
+    cells beyond the map edge blocked."""
+    from scipy import ndimage
+    blocked = np.pad(blocked_of(grid), 1, constant_values=True)
+    return np.minimum(ndimage.distance_transform_edt(~blocked)[1:-1, 1:-1] * res, cap).astype(np.float32)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clearance_field_on_tiles_equals_the_whole_map_at_once(seed):
+    """A map several tiles wide (512 cells), with unknown expanses, free rooms with sparse obstacles (distances up to
+    the cap) and walls across tile borders: the field made and updated tile by tile equals the whole-map distances,
+    bit for bit."""
+    rng = np.random.default_rng(seed)
+    rows, cols = (int(v) for v in rng.integers(520, 1200, 2))
+    grid = np.full((rows, cols), UNKNOWN, dtype=np.int8)
+    for _ in range(6):                                           # rooms of free cells with scattered walls
+        r, c = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        h, w = int(rng.integers(5, 400)), int(rng.integers(5, 400))
+        grid[r:r + h, c:c + w] = rng.choice(np.array([FREE, OCCUPIED], dtype=np.int8),
+                                            size=grid[r:r + h, c:c + w].shape, p=[0.998, 0.002])
+    grid[:, int(rng.integers(0, cols))] = OCCUPIED               # a wall across the map
+    spec = GridSpec(rows, cols, RES)
+    cap = clearance_cap_m(masks(Rectangle(4.85, 2.2), heading_bins=8))
+    field = ClearanceField(grid, spec, cap)
+    np.testing.assert_array_equal(field.occupied_m, _capped_reference(grid, lambda g: g == OCCUPIED, RES, cap))
+    for _ in range(3):
+        r, c = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        window = Window(r, c, min(r + int(rng.integers(1, 700)), rows), min(c + int(rng.integers(1, 700)), cols))
+        grid[window.slices] = rng.choice(np.array([UNKNOWN, FREE, OCCUPIED], dtype=np.int8),
+                                         size=grid[window.slices].shape, p=[0.05, 0.945, 0.005])
+        field.update(grid, window)
+        np.testing.assert_array_equal(field.nonfree_m, _capped_reference(grid, lambda g: g != FREE, RES, cap))
+        np.testing.assert_array_equal(field.occupied_m, _capped_reference(grid, lambda g: g == OCCUPIED, RES, cap))
