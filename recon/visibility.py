@@ -68,6 +68,14 @@ def _offsets(table: RayTable, cols: int) -> tuple[np.ndarray, np.ndarray]:
     return table.padded_flat(cols), table.local_flat()
 
 
+@lru_cache(maxsize=16)
+def _to_grid(table: RayTable, cols: int) -> np.ndarray:
+    """(window**2,) flat offset in a grid of ``cols`` columns of each cell of the ``window`` square centred on the
+    origin cell."""
+    lr, lc = np.divmod(np.arange(table.window ** 2), table.window)
+    return (lr - table.reach) * cols + (lc - table.reach)
+
+
 def directions_for(fov_rad: float, beams: int) -> int:
     """Table size for a sensor: at least four table directions per beam spacing, a multiple of 8 so that the axis
     and diagonal directions are exact."""
@@ -148,10 +156,9 @@ def _fan_batch(grid, spec: GridSpec, poses: np.ndarray, rel: np.ndarray, table: 
     w2 = table.window ** 2
     where = (np.arange(n)[:, None, None] * w2 + to_local[k])[keep]
     tally = np.bincount(where, minlength=n * w2)
-    idx = np.flatnonzero(tally)
+    idx = np.flatnonzero(tally.astype(bool))             # nonzero() over bools is several times its speed on int64
     who, loc = np.divmod(idx, w2)
-    lr, lc = np.divmod(loc, table.window)
-    flat = (r0[who] + lr - pad) * spec.cols + (c0[who] + lc - pad)
+    flat = (r0[who] * spec.cols + c0[who]) + _to_grid(table, spec.cols)[loc]
     cuts = np.searchsorted(who, np.arange(1, n))
     return keep.sum(axis=2).astype(np.int16), np.split(flat, cuts), np.split(tally[idx].astype(np.int32), cuts)
 
