@@ -63,6 +63,7 @@ class ScoutGraph:
         self._adjacency: csr_matrix | None = None
         self._kdtree: cKDTree | None = None
         self._tried: set[tuple[int, int]] = set()
+        self._near: tuple[tuple[int, int, int, int], bytes, tuple[np.ndarray, ...]] | None = None   # _near_frontier
 
     # -- nodes -------------------------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -176,13 +177,13 @@ class ScoutGraph:
         if not front.any():
             return []
         # free cells within the sampling radius of a frontier cell of the changed area
-        dist, (near_r, near_c) = ndimage.distance_transform_edt(~front, return_indices=True)
-        eligible = (grid[area.slices] == FREE) & (dist * spec.resolution_m <= self.sample_radius_m)
-        rows, cols = np.nonzero(eligible)
+        rows, cols, near_r, near_c = self._near_frontier(area, front)
+        free = grid[area.slices][rows, cols] == FREE
+        rows, cols, near_r, near_c = rows[free], cols[free], near_r[free], near_c[free]
         if rows.size == 0:
             return []
         x, y = spec.center_of(rows + area.row0, cols + area.col0)
-        fx, fy = spec.center_of(near_r[rows, cols] + area.row0, near_c[rows, cols] + area.col0)
+        fx, fy = spec.center_of(near_r + area.row0, near_c + area.col0)
         yaw = np.arctan2(fy - y, fx - x)                 # a viewpoint looks at its nearest frontier cell
         pick = self._first_not_redundant(x, y, yaw, self.rng.permutation(rows.size), 8 * self.candidates_per_update)
         rows, cols, x, y, fx, fy, yaw = (a[pick] for a in (rows, cols, x, y, fx, fy, yaw))
@@ -201,6 +202,22 @@ class ScoutGraph:
             blocked |= conflict[i]
             chosen.append(self.add_node((x[i], y[i], yaw[i])))
         return chosen
+
+    def _near_frontier(self, area: Window, front: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The cells of ``area`` within the sampling radius of a cell of ``front`` (in row-major order), and the
+        nearest such cell of each (rows and columns within ``area``), by a distance transform of the area.
+
+        It depends on ``area`` and ``front`` alone, so the last one is kept: a resampling near the same targets as
+        the last one (most decisions of a Phase 1 whose targets no viewpoint sees) needs no transform."""
+        key = (area.row0, area.row1, area.col0, area.col1)
+        packed = np.packbits(front).tobytes()
+        if self._near is not None and self._near[0] == key and self._near[1] == packed:
+            return self._near[2]
+        dist, (near_r, near_c) = ndimage.distance_transform_edt(~front, return_indices=True)
+        rows, cols = np.nonzero(dist * self.spec.resolution_m <= self.sample_radius_m)
+        out = (rows.astype(np.int32), cols.astype(np.int32), near_r[rows, cols], near_c[rows, cols])
+        self._near = (key, packed, out)
+        return out
 
     def _first_not_redundant(self, x, y, yaw, order: np.ndarray, count: int) -> np.ndarray:
         """The first ``count`` entries of ``order`` (a random permutation) whose candidate is not redundant: a
