@@ -26,6 +26,10 @@ class SensorModel:
     beams: int
 
 
+#: The most cells of a sampling area whose nearest frontier cells the scout graph keeps (16 MB).
+_NEAR_KEPT_CELLS = 1 << 20
+
+
 class ScoutGraph:
     """G_S = (V_S, E_S) with v = (q_v, iota_v, psi_v) and the cells Vis(v) each viewpoint observes.
 
@@ -209,14 +213,15 @@ class ScoutGraph:
 
         It depends on ``area`` and ``front`` alone, so the last one is kept: a resampling near the same targets as
         the last one (most decisions of a Phase 1 whose targets no viewpoint sees) needs no transform."""
-        key = (area.row0, area.row1, area.col0, area.col1)
+        key = (area.row0, area.row1, area.col0, area.col1, self.sample_radius_m)
         packed = np.packbits(front).tobytes()
         if self._near is not None and self._near[0] == key and self._near[1] == packed:
             return self._near[2]
         dist, (near_r, near_c) = ndimage.distance_transform_edt(~front, return_indices=True)
         rows, cols = np.nonzero(dist * self.spec.resolution_m <= self.sample_radius_m)
         out = (rows.astype(np.int32), cols.astype(np.int32), near_r[rows, cols], near_c[rows, cols])
-        self._near = (key, packed, out)
+        # kept only while small (16 bytes a cell): a resampling over every frontier of a large map is not
+        self._near = (key, packed, out) if rows.size <= _NEAR_KEPT_CELLS else None
         return out
 
     def _first_not_redundant(self, x, y, yaw, order: np.ndarray, count: int) -> np.ndarray:

@@ -192,6 +192,7 @@ class BoundedLoader(yaml.SafeLoader):
 _C_LOADER = getattr(yaml, "CSafeLoader", None)   # libyaml's, shipped in PyYAML's wheels; absent in a bare build
 _OPEN = (yaml.SequenceStartEvent, yaml.MappingStartEvent)
 _CLOSE = (yaml.SequenceEndEvent, yaml.MappingEndEvent)
+_LEAF = (yaml.ScalarEvent, yaml.AliasEvent)
 
 
 def load_bounded(text: str) -> Any:
@@ -199,11 +200,14 @@ def load_bounded(text: str) -> Any:
 
     The pure-Python loader takes 6.4 s over a scenario of 200 000 goals (1.8 MB); libyaml 0.3 s. Its composer is in
     C, so the nesting is counted first on its event stream (flat: no recursion), and the document is composed only
-    once that is within the limit. A document too deep or not valid is read again by the pure loader, for its
-    error (a bad file is read twice; the nesting limit stops the second read as early as the first)."""
-    if _C_LOADER is None:
+    once that is within the limit, counted as the pure loader counts it (every node, a scalar one deeper than its
+    collection). A document too deep or not valid is read again by the pure loader, for its error (a bad file is
+    read twice; the nesting limit stops the second read as early as the first), and so is one holding a tab, which
+    libyaml accepts as a separator where the pure loader refuses it: each document loads, or is refused, as it
+    was by the pure loader alone."""
+    if _C_LOADER is None or "\t" in text:             # libyaml takes tabs as separators where PyYAML refuses them
         return yaml.load(text, Loader=BoundedLoader)
-    depth = 0
+    depth = 0                                      # collections open: the depth BoundedLoader gives a node in them
     try:
         for event in yaml.parse(text, Loader=_C_LOADER):
             if isinstance(event, _OPEN):
@@ -212,6 +216,8 @@ def load_bounded(text: str) -> Any:
                     break
             elif isinstance(event, _CLOSE):
                 depth -= 1
+            elif isinstance(event, _LEAF) and depth >= limits.MAX_SCENARIO_NESTING:
+                break                              # a scalar or alias is a node one deeper than its collection
         else:
             return yaml.load(text, Loader=_C_LOADER)
     except yaml.YAMLError:

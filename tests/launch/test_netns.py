@@ -146,7 +146,7 @@ def _short_lease(tmp_path: Path) -> Path:
 
 
 def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair, tmp_path):
-    """The link between robot and base goes down for 8 s, well over twice Zenoh's lease (3 s here, so that a cut
+    """The link between robot and base goes down for 8 s, over twice Zenoh's lease (3 s here, so that a cut
     longer than the lease takes seconds; a 15 s cut used to hang it for good at the default 10 s lease), while the
     mission runs. The robot's loop runs on the robot's own router meanwhile; the planner asks the validator again
     until the link is back, and the mission ends as if never cut."""
@@ -183,4 +183,5 @@ def test_a_long_link_cut_mid_mission_is_survived_with_the_same_result(netns_pair
     _result(operator, result, expected, logs)
     assert "asking again" in robot_out, logs          # the planner did wait for the validator across the cut
     robot_side = {f"sw/default/alive/{s}" for s in ("bridge", "mapper", "planner")}
+    assert "sw/default/alive/validator" in seen_in_cut, (seen_in_cut, logs)   # the query did see the base's own
     assert not robot_side & set(seen_in_cut), (seen_in_cut, logs)    # the cut outlasted the lease: the base lost them

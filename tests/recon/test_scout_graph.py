@@ -277,3 +277,24 @@ def test_shrinking_fans_for_new_walls_keeps_what_casting_them_again_keeps():
         for a, b in zip(shrink.vis, cast.vis):
             np.testing.assert_array_equal(a, b)
     assert len(shrink) > 5 and sum(shrunk) > 5                  # the shrinking path was taken, for several nodes
+
+
+def test_a_resampling_near_the_same_targets_reuses_the_transform_and_samples_as_a_fresh_one():
+    """Resampling near the targets of the last resampling takes the kept nearest-frontier cells: the nodes it adds
+    and the random stream after it are those of a graph that computes them afresh; other targets are computed."""
+    grid = _half_open()
+    field = ClearanceField(grid, SPEC, clearance_cap_m(MASKS))
+    seeds = np.flatnonzero(frontier_mask(grid))[::3]
+    graphs = [_graph(5, per_update=2), _graph(5, per_update=2)]
+    for sg in graphs:
+        sg.add_node((1.5, 3.0, 0.0), visited=True)
+        sg.resample_near(grid, field, seeds, frontier_mask(grid))
+    kept = graphs[0]._near
+    assert kept is not None
+    graphs[1]._near = None                                     # the second graph computes the transform again
+    added = [sg.resample_near(grid, field, seeds, frontier_mask(grid)) for sg in graphs]
+    assert graphs[0]._near is kept and added[0] == added[1] and len(added[0]) > 0
+    np.testing.assert_array_equal(graphs[0].poses, graphs[1].poses)
+    assert graphs[0].rng.random() == graphs[1].rng.random()
+    graphs[0].resample_near(grid, field, seeds[1:], frontier_mask(grid))
+    assert graphs[0]._near is not kept                          # other targets: computed, and kept in its place

@@ -321,13 +321,14 @@ def _capped_reference(grid: np.ndarray, blocked_of, res: float, cap: float) -> n
     return np.minimum(ndimage.distance_transform_edt(~blocked)[1:-1, 1:-1] * res, cap).astype(np.float32)
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(5))
 def test_clearance_field_on_tiles_equals_the_whole_map_at_once(seed):
     """A map several tiles wide (512 cells), with unknown expanses, free rooms with sparse obstacles (distances up to
     the cap) and walls across tile borders: the field made and updated tile by tile equals the whole-map distances,
     bit for bit."""
     rng = np.random.default_rng(seed)
-    rows, cols = (int(v) for v in rng.integers(520, 1200, 2))
+    # the last map is four tiles a side: tiles inside it hold no occupied cell within the cap, nor the map edge
+    rows, cols = (int(v) for v in rng.integers(520, 1200, 2)) if seed < 4 else (2048, 1900)
     grid = np.full((rows, cols), UNKNOWN, dtype=np.int8)
     for _ in range(6):                                           # rooms of free cells with scattered walls
         r, c = int(rng.integers(0, rows)), int(rng.integers(0, cols))

@@ -375,10 +375,13 @@ def test_world_map_rejects_bad_data(args, reason):
     "name: x\ngoals: [[1.0, 2.0], [3, 4]]\n", "a: &x [1]\nb: *x\n", "{a: 1, a: 2}", "", "- - [1, {b: c}]\n",
     "a: " + "[" * 32 + "]" * 32, "a: [1, 2", "a: b: c", "[" * 100_000, "- " * 40 + "x",
     "a: !!python/object:os.system x", "key: 'unterminated", "\ufeffa: 1\n", "a:\n  - 1\n - 2\n",
+    "[" * 32 + "1" + "]" * 32, "[" * 31 + "1" + "]" * 31, "a: " + "[" * 31 + "1" + "]" * 31,
+    "[" * 31 + "{a: 1}" + "]" * 31, "[" * 31 + "*x" + "]" * 31, "[" * 31 + "[]" + "]" * 31,
+    "a:\tb", "goals: [[1.0,\t2.0]]", "a: 1\t# c", "a: {b:\tc}", "a: 'x\ty'",
 ])
 def test_bounded_yaml_reads_and_refuses_as_the_pure_loader_does(text):
-    """libyaml's fast path gives the pure-Python loader's document, or its error word for word, with the nesting limit
-    (32) kept."""
+    """libyaml's fast path gives the pure-Python loader's document, or its error word for word: the nesting limit (32)
+    counted as it counts it (a scalar one deeper than its collection), tabs refused where it refuses them."""
     import yaml
 
     from scoutworker.sim.maps import BoundedLoader, load_bounded
