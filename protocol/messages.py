@@ -322,6 +322,11 @@ class ScoutGraph(Message):
         if self.whole:
             self._require("base_nodes", self.base_nodes == 0 and self.base_edges == 0,
                           "a whole graph (base_version 0) has base_nodes and base_edges 0")
+            if self.version > 0 and bool((ids == np.arange(len(ids))).all()):
+                # ids 0..n-1 (so unique): an unknown id is one outside that range, found without a hash of the ids
+                outside = self.edges[(self.edges < 0) | (self.edges >= len(ids))]
+                self._require("edges", outside.size == 0, f"refer to unknown node ids {np.unique(outside)[:5]}")
+                return
             self._require("node_ids", len(np.unique(ids)) == len(ids), "ids must be unique")
             if self.version > 0:
                 self._require("node_ids", bool((ids == np.arange(len(ids))).all()),

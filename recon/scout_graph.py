@@ -157,7 +157,7 @@ class ScoutGraph:
         rows, cols = np.divmod(seeds_flat, self.spec.cols)
         seeds[rows, cols] = True
         window = Window.bounding(rows, cols)
-        new_ids = self._sample_candidates(grid, clearance, window, seeds)
+        new_ids = self._sample_candidates(grid, clearance, window, seeds, keep=True)
         self._connect(grid, clearance, window, new_ids)
         self._vis.refresh(grid, frontier, self.poses, window, new_ids, np.empty(0, dtype=np.int64), None, informative)
         return new_ids
@@ -173,7 +173,8 @@ class ScoutGraph:
         self._vis.refresh(grid, frontier, self.poses, window, [nid], np.empty(0, dtype=np.int64), None, informative)
         return nid
 
-    def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray) -> list[int]:
+    def _sample_candidates(self, grid, clearance, window: Window, frontier: np.ndarray,
+                           keep: bool = False) -> list[int]:
         spec = self.spec
         reach = int(math.ceil(self.sample_radius_m / spec.resolution_m))
         area = window.padded(reach, spec)
@@ -181,7 +182,7 @@ class ScoutGraph:
         if not front.any():
             return []
         # free cells within the sampling radius of a frontier cell of the changed area
-        rows, cols, near_r, near_c = self._near_frontier(area, front)
+        rows, cols, near_r, near_c = self._near_frontier(area, front, keep)
         free = grid[area.slices][rows, cols] == FREE
         rows, cols, near_r, near_c = rows[free], cols[free], near_r[free], near_c[free]
         if rows.size == 0:
@@ -207,21 +208,24 @@ class ScoutGraph:
             chosen.append(self.add_node((x[i], y[i], yaw[i])))
         return chosen
 
-    def _near_frontier(self, area: Window, front: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _near_frontier(self, area: Window, front: np.ndarray, keep: bool) -> tuple[np.ndarray, ...]:
         """The cells of ``area`` within the sampling radius of a cell of ``front`` (in row-major order), and the
         nearest such cell of each (rows and columns within ``area``), by a distance transform of the area.
 
-        It depends on ``area`` and ``front`` alone, so the last one is kept: a resampling near the same targets as
-        the last one (most decisions of a Phase 1 whose targets no viewpoint sees) needs no transform."""
+        It depends on ``area`` and ``front`` alone, so the last resampling's (``keep``) is kept: a resampling near
+        the same targets as the last one (most decisions of a Phase 1 whose targets no viewpoint sees) needs no
+        transform. The sampling after each scan, near the frontier it changed, neither reads nor replaces it: its
+        area is new every time."""
         key = (area.row0, area.row1, area.col0, area.col1, self.sample_radius_m)
-        packed = np.packbits(front).tobytes()
-        if self._near is not None and self._near[0] == key and self._near[1] == packed:
+        packed = np.packbits(front).tobytes() if keep else b""
+        if keep and self._near is not None and self._near[0] == key and self._near[1] == packed:
             return self._near[2]
         dist, (near_r, near_c) = ndimage.distance_transform_edt(~front, return_indices=True)
         rows, cols = np.nonzero(dist * self.spec.resolution_m <= self.sample_radius_m)
         out = (rows.astype(np.int32), cols.astype(np.int32), near_r[rows, cols], near_c[rows, cols])
         # kept only while small (16 bytes a cell): a resampling over every frontier of a large map is not
-        self._near = (key, packed, out) if rows.size <= _NEAR_KEPT_CELLS else None
+        if keep:
+            self._near = (key, packed, out) if rows.size <= _NEAR_KEPT_CELLS else None
         return out
 
     def _first_not_redundant(self, x, y, yaw, order: np.ndarray, count: int) -> np.ndarray:

@@ -157,6 +157,9 @@ def test_scout_scan_validation(samples, field, value, message):
     (ScoutGraph, {"node_ids": [0, 4, 4], "edges": [[0, 4]]},
      "ScoutGraph.node_ids: ids must be unique"),
     (ScoutGraph, {"edges": [[0, 5]]}, "ScoutGraph.edges: refer to unknown node ids [5]"),
+    (ScoutGraph, {"version": 2, "node_ids": [0, 1, 2], "edges": [[9, 0], [-1, 2], [0, 3], [9, 3]]},
+     "ScoutGraph.edges: refer to unknown node ids [-1  3  9]"),   # ids 0..n-1: the range check, same words
+    (ScoutGraph, {"version": 2, "node_ids": [0, 2, 2], "edges": [[0, 2]]}, "ScoutGraph.node_ids: ids must be unique"),
     (ScoutGraph, {"visited": [1, 0, 1]},
      "ScoutGraph.visited: expected ndarray bool 1-D, got int64 1-D"),
     (WorkerComponents, {"labels": [0]},

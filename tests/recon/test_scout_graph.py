@@ -291,6 +291,9 @@ def test_a_resampling_near_the_same_targets_reuses_the_transform_and_samples_as_
         sg.resample_near(grid, field, seeds, frontier_mask(grid))
     kept = graphs[0]._near
     assert kept is not None
+    for sg in graphs:                                          # a scan's sampling in between leaves it kept
+        sg.update(grid, field, Window(0, 10, 30, 16), frontier_mask(grid))
+    assert graphs[0]._near is kept
     graphs[1]._near = None                                     # the second graph computes the transform again
     added = [sg.resample_near(grid, field, seeds, frontier_mask(grid)) for sg in graphs]
     assert graphs[0]._near is kept and added[0] == added[1] and len(added[0]) > 0
