@@ -67,7 +67,8 @@ class ScoutGraph:
         self._adjacency: csr_matrix | None = None
         self._kdtree: cKDTree | None = None
         self._tried: set[tuple[int, int]] = set()
-        self._near: tuple[tuple[int, int, int, int], bytes, tuple[np.ndarray, ...]] | None = None   # _near_frontier
+        # the last resampling's area, frontier and cells near it (_near_frontier)
+        self._near: tuple[tuple[int, int, int, int, float], bytes, tuple[np.ndarray, ...]] | None = None
 
     # -- nodes -------------------------------------------------------------------------------------------------
     def __len__(self) -> int:
