@@ -201,10 +201,10 @@ def load_bounded(text: str) -> Any:
     libyaml reads a large document (a scenario of many goals) some twenty times faster than the pure-Python loader.
     Its composer is in C, so the nesting is counted first on its event stream (flat: no recursion), and the
     document is composed only once that is within the limit, counted as the pure loader counts it (every node, a
-    scalar one deeper than its collection). A document too deep or not valid is read again by the pure loader, for its error (a bad file is
-    read twice; the nesting limit stops the second read as early as the first), and so is one holding a tab, which
-    libyaml accepts as a separator where the pure loader refuses it: each document loads, or is refused, as it
-    was by the pure loader alone."""
+    scalar one deeper than its collection). A document too deep or not valid is read again by the pure loader, for
+    its error (a bad file is read twice; the nesting limit stops the second read as early as the first), and so is
+    one holding a tab, which libyaml accepts as a separator where the pure loader refuses it: each document loads,
+    or is refused, as it was by the pure loader alone."""
     if _C_LOADER is None or "\t" in text:            # libyaml takes tabs as separators where PyYAML refuses them
         return yaml.load(text, Loader=BoundedLoader)
     depth = 0                                      # collections open: the depth BoundedLoader gives a node in them
