@@ -18,14 +18,14 @@ from scoutworker.protocol.session import free_tcp_endpoint, make_config
 from scoutworker.protocol.zenoh_bus import ZenohBus
 from scoutworker.sim.scenario import load_scenario
 
-pytestmark = pytest.mark.slow                  # five Zenoh missions at once
+pytestmark = pytest.mark.slow                  # three Zenoh missions at once
 
 DEPLOY_LOCAL = Path(__file__).resolve().parents[2] / "deploy" / "local.yaml"
-#: (scenario, seed) of each concurrent mission: four scenarios, and one of them twice (two seeds)
-MISSIONS = [("single_passage", 0), ("single_passage", 1), ("double_passage", 0), ("infeasible", 0), ("multi_start", 0)]
+#: (scenario, seed) of each concurrent mission: two scenarios, one of them twice (two seeds), one mission infeasible
+MISSIONS = [("single_passage", 0), ("single_passage", 1), ("infeasible", 0)]
 
 
-def test_five_missions_at_once_on_one_router_each_match_their_in_process_result(scenario_path, tmp_path):
+def test_three_missions_at_once_on_one_router_each_match_their_in_process_result(scenario_path, tmp_path):
     doc = yaml.safe_load(DEPLOY_LOCAL.read_text())
     del doc["processes"]["router"]                    # one router for all of them, started here
     services_only = tmp_path / "services.yaml"

@@ -57,8 +57,8 @@ def test_launched_local_manifest_matches_the_in_process_mission(scenario_path, t
 
 def test_other_scenarios_over_zenoh_match_in_process(scenario_path, tmp_path):
     """Lock-step makes the Zenoh mission reproduce the in-process result, whatever the scenario, seed and scout
-    start (launched on a router of its own; the other scenarios, two seeds each, run over Zenoh at once in
-    test_many_missions.py)."""
+    start (launched on a router of its own; single_passage at two seeds and infeasible run over Zenoh at once in
+    test_many_missions.py, double_passage across robot and base namespaces in tests/launch/test_netns.py)."""
     cases = [("multi_start", 3, 2)]
     procs = []
     for name, seed, start in cases:

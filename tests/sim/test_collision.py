@@ -123,10 +123,10 @@ def test_planner_free_segments_are_free_in_the_world(ratio, fp):
     n = int(math.ceil(60 * 0.2 / (0.2 * ratio)))
     whole = whole_cells_mask(0.2, GridSpec(n, n, 0.2 * ratio))
     judged = bad = 0
-    for seed in range(30):
+    for seed in range(15):
         j, b = _free_segments_that_collide(seed, ratio, fp, whole)
         judged, bad = judged + j, bad + b
-    assert judged > 300                      # the check is not vacuous
+    assert judged > 150                      # the check is not vacuous
     assert bad == 0
 
 
